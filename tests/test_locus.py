@@ -1,0 +1,166 @@
+"""Loci: analytic geometry checked against closed forms and finite differences."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from models.errors import FileFormatError, ParameterError
+from planners.locus import csv_locus, polyline_locus, s_locus, v_locus
+
+
+def _interior(locus, n=997):
+    """Arc lengths strictly inside pieces (away from junctions by > h)."""
+    s = np.linspace(0.0, locus.length, n)[1:-1]
+    h = 1e-6
+    away = np.all(np.abs(s[:, None] - locus.breaks[None, :]) > 2 * h, axis=1)
+    return s[away], h
+
+
+@pytest.mark.parametrize("r", [0.01, 0.003, 0.2])
+def test_s_locus_length_start_end(r):
+    L = s_locus(r)
+    assert L.length == pytest.approx(2.5 * math.pi * r, rel=1e-14)
+    np.testing.assert_allclose(L.point(0.0), [0.0, 0.0], atol=1e-15)
+    # eqs 4.3, 4.7: end = centre2 + r(cos(-3π/4), sin(-3π/4)) − start
+    start = np.array([r * (1 + 1 / math.sqrt(2)), r * (3 + 1 / math.sqrt(2))])
+    end = np.array([r, r]) + r * np.array([math.cos(-0.75 * math.pi), math.sin(-0.75 * math.pi)])
+    np.testing.assert_allclose(L.end_point, end - start, atol=1e-14 * max(1, r) + 1e-16)
+    # the junction: first arc at λ = 3π/2 on centre (r, 3r) is (r, 2r)
+    np.testing.assert_allclose(L.point(1.25 * math.pi * r), np.array([r, 2 * r]) - start,
+                               atol=1e-15)
+
+
+def test_s_locus_points_on_the_two_circles():
+    r = 0.01
+    L = s_locus(r)
+    start = np.array([r * (1 + 1 / math.sqrt(2)), r * (3 + 1 / math.sqrt(2))])
+    s1 = np.linspace(0, 1.25 * math.pi * r, 50)
+    s2 = np.linspace(1.25 * math.pi * r, L.length, 50)
+    d1 = np.hypot(*(L.point(s1) + start - [r, 3 * r]).T)
+    d2 = np.hypot(*(L.point(s2) + start - [r, r]).T)
+    np.testing.assert_allclose(d1, r, rtol=1e-12)
+    np.testing.assert_allclose(d2, r, rtol=1e-12)
+    np.testing.assert_allclose(L.curvature(s1[1:-1]), 1 / r)
+    np.testing.assert_allclose(L.curvature(s2[1:]), -1 / r)
+
+
+@pytest.mark.parametrize("make", [lambda: s_locus(0.01), lambda: v_locus(),
+                                  lambda: polyline_locus([[0, 0], [0.03, 0.01], [0.02, 0.05],
+                                                          [0.06, 0.04]], 0.004)])
+def test_derivatives_match_finite_differences(make):
+    L = make()
+    s, h = _interior(L)
+    fd_t = (L.point(s + h) - L.point(s - h)) / (2 * h)
+    np.testing.assert_allclose(L.tangent(s), fd_t, atol=1e-8)
+    np.testing.assert_allclose(np.hypot(*L.tangent(s).T), 1.0, rtol=1e-14)
+    fd_dt = (L.tangent(s + h) - L.tangent(s - h)) / (2 * h)
+    np.testing.assert_allclose(L.second_derivative(s), fd_dt, atol=1e-6 * np.max(
+        np.abs(L.curvature(s))) + 1e-9)
+    kappa_fd = np.einsum("ij,ij->i", fd_dt, L.normal(s))
+    np.testing.assert_allclose(L.curvature(s), kappa_fd, rtol=1e-6, atol=1e-9)
+    # continuity of point and tangent across every junction
+    for b in L.breaks[1:-1]:
+        np.testing.assert_allclose(L.point(b - 1e-9), L.point(b + 1e-9), atol=3e-9)
+        np.testing.assert_allclose(L.tangent(b - 1e-9), L.tangent(b + 1e-9), atol=1e-5)
+
+
+def test_v_locus_geometry():
+    seg, ang, rad = 0.05, math.pi / 3, 0.005
+    V = v_locus(seg, ang, rad)
+    kinds = [p.kind for p in V.primitives]
+    assert kinds == ["line", "arc", "line"]
+    cut = rad / math.tan(ang / 2)
+    assert V.primitives[0].length == pytest.approx(seg - cut, rel=1e-14)
+    assert V.primitives[2].length == pytest.approx(seg - cut, rel=1e-14)
+    assert V.primitives[1].length == pytest.approx((math.pi - ang) * rad, rel=1e-14)
+    # the two straight lines, extended, meet at the virtual vertex seg away from each free end
+    t0 = V.tangent(0.0)
+    t1 = V.tangent(V.length)
+    vertex = V.point(0.0) + seg * t0
+    np.testing.assert_allclose(V.end_point - seg * t1, vertex, atol=1e-15)
+    # included angle between the segments (as seen from the vertex)
+    cos_inc = float(np.dot(-t0, t1))
+    assert math.acos(cos_inc) == pytest.approx(ang, rel=1e-12)
+    # symmetric about the vertical through the vertex, vertex below the free ends
+    s = np.linspace(0, V.length, 201)
+    p = V.point(s) - vertex
+    q = V.point(V.length - s) - vertex
+    np.testing.assert_allclose(p[:, 0], -q[:, 0], atol=1e-15)
+    np.testing.assert_allclose(p[:, 1], q[:, 1], atol=1e-15)
+    assert vertex[1] < 0 and V.end_point[1] == pytest.approx(0.0, abs=1e-15)
+    assert V.end_point[0] > 0  # travelled left to right
+    # arc tangency: tangent continuous at both arc ends, arc centre `rad` from both lines
+    for b in V.breaks[1:3]:
+        np.testing.assert_allclose(V.tangent(b - 1e-12), V.tangent(b), atol=1e-9)
+    mid = V.primitives[1].length / 2 + V.breaks[1]
+    centre = V.point(mid) + rad * V.normal(mid)
+    for t, anchor in ((t0, V.point(0.0)), (t1, V.end_point)):
+        d = centre - anchor
+        assert abs(d[0] * t[1] - d[1] * t[0]) == pytest.approx(rad, rel=1e-12)
+    assert np.hypot(*(centre - vertex)) == pytest.approx(rad / math.sin(ang / 2), rel=1e-12)
+
+
+def test_s_out_of_range_is_an_error_not_a_clip():
+    L = s_locus()
+    with pytest.raises(ParameterError, match=r"arc length s must lie in \[0"):
+        L.point(L.length * 1.01)
+    with pytest.raises(ParameterError, match="arc length"):
+        L.tangent(-1e-6)
+    with pytest.raises(ParameterError, match="finite"):
+        L.point(np.nan)
+
+
+def test_bad_geometry_is_refused():
+    with pytest.raises(ParameterError, match="radius r must be > 0"):
+        s_locus(-0.01)
+    with pytest.raises(ParameterError, match="corner_radius"):
+        v_locus(corner_radius=0.05)
+    with pytest.raises(ParameterError, match="angle"):
+        v_locus(angle=math.pi)
+
+
+def test_distance_is_exact_offset():
+    for L in (s_locus(), v_locus()):
+        s = np.linspace(0, L.length, 301)
+        # offsets towards the inside of arcs smaller than the radius are still the distance
+        off = 0.0007
+        pts = L.point(s) + off * L.normal(s)
+        np.testing.assert_allclose(L.distance(pts), off, rtol=1e-9)
+        np.testing.assert_allclose(L.distance(L.point(s)), 0.0, atol=1e-15)
+
+
+def test_csv_locus(tmp_path):
+    f = tmp_path / "l.csv"
+    f.write_text("x,y\n1.0,2.0\n1.05,2.0\n1.05,2.04\n")
+    L = csv_locus(f, corner_radius=0.01)
+    assert [p.kind for p in L.primitives] == ["line", "arc", "line"]
+    np.testing.assert_allclose(L.end_point, [0.05, 0.04], atol=1e-15)
+    # the 90° corner with radius 0.01 cuts 0.01 from each segment and adds a quarter circle
+    assert L.length == pytest.approx(0.04 + 0.03 + 0.5 * math.pi * 0.01, rel=1e-13)
+    # clipped corner: radius too large for the 0.04 m end segment → shrinks to fit
+    L2 = csv_locus(f, corner_radius=0.1)
+    assert L2.params["clipped_corners"][0]["radius_m"] == pytest.approx(0.04, rel=1e-12)
+    assert L2.distance(np.array([[0.0, 0.0], [0.05, 0.04]])).max() < 1e-15
+
+
+@pytest.mark.parametrize("body,match", [
+    ("x,y\n0,0\n", "at least 2 points"),
+    ("x,y\n0,0\n0.1,0\n0.1,0\n", "row 4 repeats the point of row 3"),
+    ("x,y\n0,0\nnan,0\n", ":3: column 'x' is not finite"),
+    ("a,b\n0,0\n1,1\n", "header must be 'x,y'"),
+    ("x,y\n0,0\n0.1,0\n0.0,0\n", "reverses at row 3"),
+    ("x,y\n0,0\nfoo,1\n", "not a number"),
+])
+def test_csv_locus_bad_files(tmp_path, body, match):
+    f = tmp_path / "bad.csv"
+    f.write_text(body)
+    with pytest.raises(FileFormatError, match=match):
+        csv_locus(f)
+
+
+def test_csv_missing_file(tmp_path):
+    with pytest.raises(FileFormatError, match="does not exist"):
+        csv_locus(tmp_path / "nope.csv")
