@@ -1,0 +1,162 @@
+"""The belt-drive move planner: trapezoid (eqs. 2.3–2.5) + feed-forward compensator (2.13–2.14).
+
+``plan_belt(BeltMoveSpec(...)) -> Plan`` gives the plan folder of SPEC.md §3 for rig ``belt``:
+column ``belt.reference`` is the planned r, ``belt.motor`` the command u sent to the servo
+(the compensated "modified taught data", or r itself when compensation is off).
+
+With compensation the plan runs on past the end of the move for ``tail`` seconds with r held
+at its end value, because u = F·r has a transient of its own after r stops (four poles at γ);
+the tail is chosen so that the command has settled to within ``tail_tolerance``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from models.belt import BeltDriveParams
+from models.errors import InfeasibleError, ParameterError
+from models.validate import as_float, positive
+from planners.compensator import check_gamma, check_sampling, compensate, input_demand
+from planners.plan import Plan
+from planners.trapezoid import trapezoid
+
+PROFILES = ("trapezoid", "step")
+
+
+@dataclass(frozen=True)
+class BeltMoveSpec:
+    """What the belt planner is asked.
+
+    Attributes:
+        q_to: target position, rad. q_from: start position, rad (default 0).
+        v_max: cruise limit, rad/s (Table 2.1: 24). a_max: acceleration limit, rad/s² (4314).
+        ts: sampling time T, s (Table 2.1: 125 µs).
+        gamma: pole location of H(s), rad/s (Table 2.1: −130).
+        compensate: apply F(s) = H(s)/G_L(s) (the modified taught data).
+        profile: ``"trapezoid"`` (minimum time) or ``"step"`` (r jumps to q_to at t = 0).
+        step_duration: length of a step plan, s (before any tail).
+        tail_tolerance: the compensated command must be within this of q_to at the end, rad.
+        torque_limit: if set, refuse a plan whose command asks more motor torque, N·m.
+        speed_limit: if set, refuse a plan whose command asks more motor speed, rad/s.
+        params: the belt drive (the compensator inverts it; the plan records it).
+    """
+
+    q_to: float
+    q_from: float = 0.0
+    v_max: float = 24.0
+    a_max: float = 4314.0
+    ts: float = 125e-6
+    gamma: float = -130.0
+    compensate: bool = True
+    profile: str = "trapezoid"
+    step_duration: float = 0.1
+    tail_tolerance: float = 1e-8
+    torque_limit: float | None = None
+    speed_limit: float | None = None
+    params: BeltDriveParams = field(default_factory=BeltDriveParams)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "q_to", as_float("q_to", self.q_to, "rad"))
+        object.__setattr__(self, "q_from", as_float("q_from", self.q_from, "rad"))
+        object.__setattr__(self, "v_max", positive("v_max", self.v_max, "rad/s"))
+        object.__setattr__(self, "a_max", positive("a_max", self.a_max, "rad/s²"))
+        object.__setattr__(self, "ts", positive("ts", self.ts, "s"))
+        object.__setattr__(self, "gamma", check_gamma(self.gamma))
+        object.__setattr__(self, "step_duration",
+                           positive("step_duration", self.step_duration, "s"))
+        object.__setattr__(self, "tail_tolerance",
+                           positive("tail_tolerance", self.tail_tolerance, "rad"))
+        if self.profile not in PROFILES:
+            raise ParameterError(f"profile must be one of {PROFILES}, got {self.profile!r}")
+        if self.q_to == self.q_from:
+            raise ParameterError(
+                f"q_to must differ from q_from (both {self.q_to:g} rad): nothing to plan")
+        if self.torque_limit is not None:
+            object.__setattr__(self, "torque_limit",
+                               positive("torque_limit", self.torque_limit, "N·m"))
+        if self.speed_limit is not None:
+            object.__setattr__(self, "speed_limit",
+                               positive("speed_limit", self.speed_limit, "rad/s"))
+        if self.compensate:
+            check_sampling(self.params, self.gamma, self.ts)
+
+
+def _settle_tail(spec: BeltMoveSpec, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Extend r with its end value until F·r has settled; returns (r_ext, u)."""
+    # H's four coincident poles: the envelope of (γt)³e^{γt}/3! falls below 1e-8·|Δ| within
+    # about 30/|γ|; start there and double if needed.
+    n_tail = int(math.ceil(30.0 / abs(spec.gamma) / spec.ts))
+    dist = abs(spec.q_to - spec.q_from)
+    for _ in range(6):
+        r_ext = np.concatenate([r, np.full(n_tail, r[-1])])
+        u = compensate(spec.params, spec.gamma, r_ext, spec.ts)
+        tail = u[r.size:]
+        if np.max(np.abs(tail[-max(1, n_tail // 10):] - spec.q_to)) <= spec.tail_tolerance * max(1.0, dist):
+            return r_ext, u
+        n_tail *= 2
+    raise InfeasibleError(
+        f"the compensated command did not settle within {n_tail * spec.ts:g} s after the move "
+        f"(gamma = {spec.gamma:g} rad/s)")
+
+
+def plan_belt(spec: BeltMoveSpec) -> Plan:
+    """Plan a belt-drive move; see :class:`BeltMoveSpec`. Returns a ``belt`` Plan."""
+    t0 = time.perf_counter()
+    if spec.profile == "trapezoid":
+        prof = trapezoid(spec.q_from, spec.q_to, spec.v_max, spec.a_max)
+        _, r = prof.sample(spec.ts)
+        move_time = prof.duration
+        switches = prof.switch_times().tolist()
+        shape = {"triangular": prof.triangular, "t_acc": prof.t_acc, "t_cruise": prof.t_cruise,
+                 "v_peak": prof.v_peak}
+    else:
+        n = int(math.ceil(spec.step_duration / spec.ts))
+        r = np.full(n + 1, spec.q_to)
+        move_time = 0.0
+        switches = [0.0]
+        shape = {}
+    u_before = spec.q_from
+    if spec.compensate:
+        # The system rests at q_from before t = 0; prepend that rest sample so a step at t = 0
+        # is seen by the compensator, then drop it again.
+        r_full, u = _settle_tail(spec, np.concatenate([[u_before], r]))
+        r, u = r_full[1:], u[1:]
+    else:
+        u = r.copy()
+    t = np.arange(r.size) * spec.ts
+    demand = input_demand(spec.params, np.concatenate([[u_before], u]), spec.ts)
+    wall = time.perf_counter() - t0
+    if spec.torque_limit is not None and demand.peak_torque > spec.torque_limit:
+        raise InfeasibleError(
+            f"the command asks {demand.peak_torque:.4g} N·m of motor torque at "
+            f"t = {demand.t_peak_torque - spec.ts:.4g} s, above torque_limit = "
+            f"{spec.torque_limit:g} N·m (move gamma closer to 0 or lower a_max)")
+    if spec.speed_limit is not None and demand.peak_motor_speed > spec.speed_limit:
+        raise InfeasibleError(
+            f"the command asks {demand.peak_motor_speed:.4g} rad/s of motor speed at "
+            f"t = {demand.t_peak_motor_speed - spec.ts:.4g} s, above speed_limit = "
+            f"{spec.speed_limit:g} rad/s")
+    ref_vel = np.diff(r) / spec.ts
+    ref_acc = np.diff(r, 2) / spec.ts**2 if r.size > 2 else np.zeros(1)
+    params = {k: v for k, v in asdict(spec).items() if k != "params"}
+    params["belt"] = asdict(spec.params)
+    metrics = {
+        "move_time": move_time,
+        "acceleration_switch_times": switches,
+        "peak_reference_velocity": float(np.max(np.abs(ref_vel))) if ref_vel.size else 0.0,
+        "peak_reference_acceleration": float(np.max(np.abs(ref_acc))),
+        "velocity_ratio_to_limit": float(np.max(np.abs(ref_vel)) / spec.v_max) if ref_vel.size else 0.0,
+        "acceleration_ratio_to_limit": float(np.max(np.abs(ref_acc)) / spec.a_max),
+        "command_demand": demand.as_dict(),
+        "planning_wall_time": wall,
+        **shape,
+    }
+    name = ("trapezoid" if spec.profile == "trapezoid" else "step") + (
+        "+compensator" if spec.compensate else "")
+    return Plan(rig="belt", planner=name, t=t,
+                columns={"belt.motor": u, "belt.reference": r},
+                joints=("belt.motor",), ts=spec.ts, params=params, metrics=metrics)
