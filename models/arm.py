@@ -210,6 +210,26 @@ class ArmParams:
             self.check_limits(alpha, beta, points=(xa, ya))
         return alpha, beta
 
+    def ik1(self, x: float, y: float, elbow: int = 1,
+            singular_tol: float = SINGULAR_SIN_BETA) -> tuple[float, float]:
+        """Scalar fast path of :meth:`ik` (same formulas and errors, no joint-limit check).
+
+        For planners that call inverse kinematics thousands of times per plan.
+        """
+        l2, l3 = self.l2, self.l3
+        c = (x * x + y * y - l2 * l2 - l3 * l3) / (2.0 * l2 * l3)
+        if not (-1.0 <= c <= 1.0) or (1.0 - c * c) < singular_tol * singular_tol:
+            self.ik(x, y, elbow=elbow, singular_tol=singular_tol, check_limits=False)
+            raise InfeasibleError(  # pragma: no cover - ik raised above
+                f"robot {self.name} cannot reach ({x:g}, {y:g}) m")
+        sb = elbow * math.sqrt(1.0 - c * c)
+        alpha = math.atan2(x, y) - math.atan2(l3 * sb, l2 + l3 * c)
+        if alpha > math.pi:
+            alpha -= 2 * math.pi
+        elif alpha <= -math.pi:
+            alpha += 2 * math.pi
+        return alpha, math.atan2(sb, c)
+
     def check_limits(self, alpha: Any, beta: Any,
                      points: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         """Raise InfeasibleError naming the first sample whose α or β is outside its range."""

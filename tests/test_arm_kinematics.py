@@ -140,3 +140,18 @@ def test_servo_gains_follow_effective_inertia():
     assert MK3.servo_kv == pytest.approx((j[0] * 150, j[1] * 150))
     assert MK3.force_limit == pytest.approx((1.5 * j[0] * 0.3, 1.5 * j[1] * 0.3))
     assert MK3.counts_per_rad[0] == pytest.approx(8192 * 160 / (2 * math.pi))
+
+
+def test_scalar_ik_equals_vector_ik_and_raises_the_same():
+    rng = np.random.default_rng(5)
+    for _ in range(100):
+        a, b = rng.uniform(-1.4, 1.4), rng.uniform(0.05, 2.5)
+        x, y = MK3.fk(a, b)
+        for elbow in (1, -1):
+            va, vb = MK3.ik(x, y, elbow=elbow, check_limits=False)
+            sa, sb = MK3.ik1(float(x), float(y), elbow=elbow)
+            assert (sa, sb) == pytest.approx((float(va), float(vb)), abs=1e-12)
+    with pytest.raises(InfeasibleError, match="robot B .*reach"):
+        MK3.ik1(0.6, 0.0)
+    with pytest.raises(InfeasibleError, match="singularity"):
+        MK3.ik1(*(float(v) for v in MK3.fk(0.3, 1e-8)))
