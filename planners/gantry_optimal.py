@@ -1,0 +1,327 @@
+"""The exact time-optimal cooperative planner for two XY gantries (not in the thesis).
+
+Problem (eqs 4.12–4.14): move the relative position ``rel = P_A − P_B`` along a locus
+``P(s)`` (arc length ``s``) from rest to rest in minimum time, with every axis of robot k
+within ``|ẍ^k|, |ÿ^k| ≤ a_k``.
+
+Why this is optimal
+-------------------
+*Upper bound.* ``rel¨ = P_A¨ − P_B¨``, and each robot's acceleration lies in its box
+``[−a_k, a_k]²`` (the mirroring of B's x axis maps its box onto itself). So ``rel¨`` lies in
+the Minkowski sum of the two boxes, the box ``[−(a_A + a_B), a_A + a_B]²``. Any cooperative
+motion is therefore a motion of a single point along the locus under per-axis limits
+``a_A + a_B``; its time is at least the time-optimal parameterisation (TOPP) of the locus
+under those limits.
+
+*Achieved.* Split the relative motion in constant shares: ``dP_A = w·rel``,
+``dP_B = −(1 − w)·rel``. Then ``|P_A¨| = w|rel¨|`` and ``|P_B¨| = (1 − w)|rel¨|`` per axis,
+so both robots are inside their boxes iff ``|rel¨| ≤ a_eff(w) = min(a_A/w, a_B/(1 − w))``.
+With ``w = a_A/(a_A + a_B)`` (proportional split), ``a_eff = a_A + a_B``: the bound is met,
+so TOPP under ``a_A + a_B`` *is* the cooperative optimum. For equal robots the relative limit
+doubles and, since a TOPP time scales as ``1/√a``, the optimum is ``1/√2`` of the
+single-robot time (robot B stopped, limit ``a_A``).
+
+*Fairness band* (eq. 4.15, on by default): A's share of every step must lie in
+``[lo, hi]`` (default [0.35, 0.65]). With a constant split the share is exactly ``w``, so the
+band is ``w ∈ [lo, hi]``; ``a_eff(w)`` rises up to the proportional split and falls after it,
+so the best constant split in the band is the proportional split clipped to the band. The
+band costs time only when ``a_A/(a_A + a_B)`` lies outside it (``a_A/a_B`` outside
+[0.54, 1.86] for the default band); then ``a_eff < a_A + a_B`` and the time grows by
+``√((a_A + a_B)/a_eff)``. That the constant split is optimal *under the band* is claimed
+only among constant splits: a share varying along the locus is not explored (SPEC.md §2 asks
+for the best constant split).
+
+The TOPP itself (written here, numpy only)
+------------------------------------------
+In the phase plane ``x = ṡ²``, ``u = s̈`` (so ``dx/ds = 2u``) the relative acceleration is
+``P'(s) u + P''(s) x``, linear in ``(u, x)``: each axis gives ``|P'_j u + P''_j x| ≤ a_eff``.
+The locus is split into short intervals (each primitive on its own, so no interval straddles
+a curvature jump) with constant ``u`` per interval; the constraints are imposed at *both* ends
+of every interval (at the far end with ``x + 2hu``), so the continuous acceleration is within
+the limit at every interval end and off it only by O(h²) inside arcs (and exactly on lines).
+The maximum velocity curve (the largest ``x`` with a feasible ``u``) is closed form per
+interval (pairwise intersections of the constraint bands). A backward pass computes the
+largest controllable ``x`` at every grid point (from which rest at the end is still reachable:
+the reachability sets of TOPP-RA, here intervals ``[0, x̄_i]`` in closed form), and a forward
+pass from rest takes the largest feasible ``u`` that stays controllable. This greedy forward
+pass is the time-optimal solution of the discretised problem (it maximises ``x`` at every
+grid point, and time is ``∫ ds/√x``); switching points (bang-bang, including touches of the
+velocity limit at arc extremes where a tangent is axis-aligned) come out of it without being
+searched for.
+
+Time sampling (made exact)
+--------------------------
+The continuous profile has constant ``s̈`` per interval, so ``s(t)`` is piecewise quadratic
+and ``rel(t) = P(s(t))`` is C¹. The plan samples it at ``T_s``: the duration is rounded *up*
+to a whole number of samples by a uniform slow-down ``t → c·t`` (c ≥ 1, which scales every
+acceleration by ``1/c²``), chosen also large enough to absorb the O(h²) excess measured at
+interval midpoints. Because ``rel`` is C¹ and piecewise C², a sample's second difference is a
+triangle-weighted average of the continuous acceleration over the two neighbouring samples,
+so it cannot exceed the continuous peak — also at arc/line junctions, where the continuous
+acceleration jumps but its average does not overshoot. The second differences are checked
+after sampling anyway and the slow-down is increased (never the limits relaxed) if any
+exceeds the limit; ``slowdown`` and ``continuous_time`` are reported in the metrics.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from models.errors import InfeasibleError, ParameterError
+from models.gantry import DualGantryParams
+from models.validate import positive_int
+from planners.gantry_common import FairnessBand, build_plan, second_differences
+from planners.locus import Locus
+from planners.plan import Plan
+
+#: |coefficient of u| below this is treated as zero (the row bounds x alone)
+_EPS = 1e-13
+
+
+@dataclass(frozen=True)
+class TimeParameterization:
+    """A time-optimal profile along a locus under per-axis limits.
+
+    Attributes:
+        s: grid of arc lengths, shape (M+1,), m.
+        x: ṡ² at the grid points, shape (M+1,), m²/s².
+        u: s̈ on each interval, shape (M,), m/s².
+        t: time at the grid points, shape (M+1,), s (``t[-1]`` is the duration).
+        a_limit: per-axis limit (x, y) of the relative acceleration, m/s².
+        peak_ratio_mid: largest |acceleration| / limit at interval midpoints (≥ ~1 − O(h²)).
+    """
+
+    s: np.ndarray
+    x: np.ndarray
+    u: np.ndarray
+    t: np.ndarray
+    a_limit: tuple[float, float]
+    peak_ratio_mid: float
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1])
+
+    def evaluate(self, tau: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Arc length and speed ṡ at times ``tau`` (s, in [0, duration]); each (K,)."""
+        tau = np.clip(np.asarray(tau, dtype=float), 0.0, self.duration)
+        i = np.clip(np.searchsorted(self.t, tau, side="right") - 1, 0, self.u.size - 1)
+        d = tau - self.t[i]
+        v0 = np.sqrt(self.x[i])
+        s = self.s[i] + v0 * d + 0.5 * self.u[i] * d * d
+        s = np.minimum(np.maximum(s, self.s[i]), self.s[i + 1])
+        return s, v0 + self.u[i] * d
+
+
+def _grid(locus: Locus, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Grid points (every primitive end included) and the primitive of each interval."""
+    h_target = locus.length / n
+    pts = [np.array([0.0])]
+    piece = []
+    for k, (a, b) in enumerate(zip(locus.breaks[:-1], locus.breaks[1:])):
+        m = max(2, int(math.ceil((b - a) / h_target)))
+        pts.append(np.linspace(a, b, m + 1)[1:])
+        piece.append(np.full(m, k))
+    s = np.concatenate(pts)
+    s[-1] = locus.length
+    return s, np.concatenate(piece)
+
+
+def _tangent_terms(locus: Locus, piece: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, ...]:
+    """P' and P'' at ``s`` evaluated on the given primitive (left/right limits at junctions)."""
+    starts, heads, kap = locus._arrays()
+    th = heads[piece] + kap[piece] * (s - locus.breaks[piece])
+    c, sn = np.cos(th), np.sin(th)
+    k = kap[piece]
+    return c, sn, -k * sn, k * c  # P'_x, P'_y, P''_x, P''_y
+
+
+def time_optimal(locus: Locus, a_limit: float | tuple[float, float],
+                 n_grid: int = 3000) -> TimeParameterization:
+    """Time-optimal rest-to-rest parameterisation of ``locus`` under per-axis limits.
+
+    Args:
+        locus: the path (arc length parameterised).
+        a_limit: per-axis limit of the path point's acceleration, m/s² (scalar or (x, y)).
+        n_grid: target number of grid intervals over the whole locus (each primitive gets
+            at least 2).
+    Returns:
+        the profile; raises :class:`InfeasibleError` if the locus cannot be traversed.
+    """
+    ax, ay = (a_limit, a_limit) if np.isscalar(a_limit) else a_limit
+    ax = float(ax)
+    ay = float(ay)
+    if not (ax > 0 and ay > 0 and math.isfinite(ax) and math.isfinite(ay)):
+        raise ParameterError(f"acceleration limit must be > 0 m/s² per axis, got ({ax}, {ay})")
+    n_grid = positive_int("n_grid", n_grid)
+    s, piece = _grid(locus, n_grid)
+    h = np.diff(s)
+    m = h.size
+    px0, py0, qx0, qy0 = _tangent_terms(locus, piece, s[:-1])
+    px1, py1, qx1, qy1 = _tangent_terms(locus, piece, s[1:])
+    # rows |c u + d x_i| <= a : near end (x_i) and far end (x_{i+1} = x_i + 2 h u)
+    c = np.stack([px0, py0, px1 + 2 * h * qx1, py1 + 2 * h * qy1], axis=1)
+    d = np.stack([qx0, qy0, qx1, qy1], axis=1)
+    a = np.array([ax, ay, ax, ay])[None, :] * np.ones((m, 1))
+    tiny = np.abs(c) <= _EPS
+    cs = np.where(tiny, 1.0, c)
+    beta = np.where(tiny, 0.0, -d / cs)               # band centre slope: u ∈ βx ± γ
+    gamma = np.where(tiny, np.inf, a / np.abs(cs))    # band half-width
+    # maximum velocity curve: rows that bound x alone, and pairwise band intersections
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_only = np.where(tiny & (np.abs(d) > 0), a / np.abs(d), np.inf).min(axis=1)
+        db = beta[:, :, None] - beta[:, None, :]
+        gg = gamma[:, :, None] + gamma[:, None, :]
+        pair = np.where(db > 1e-300, gg / np.where(db > 1e-300, db, 1.0), np.inf)
+    pair = np.where(np.isnan(pair), np.inf, pair)
+    mvc = np.minimum(x_only, pair.reshape(m, -1).min(axis=1))
+    # backward pass (controllable sets [0, xbar_i]): lower band edge βx − γ <= (xbar − x)/2h
+    B = 2 * h[:, None] * beta + 1.0
+    A = 2 * h[:, None] * np.where(tiny, 0.0, gamma)
+    use = ~tiny
+    xbar = np.empty(m + 1)
+    xbar[m] = 0.0
+    mvc_l = mvc.tolist()
+    rows = [[(float(A[i, j]), float(B[i, j])) for j in range(4) if use[i, j]] for i in range(m)]
+    nxt = 0.0
+    for i in range(m - 1, -1, -1):
+        best = mvc_l[i]
+        for Aj, Bj in rows[i]:
+            if Bj > 0.0:
+                v = (nxt + Aj) / Bj
+                if v < best:
+                    best = v
+        if best < 0.0:
+            best = 0.0
+        xbar[i] = best
+        nxt = best
+    # forward pass from rest: the largest u that keeps x_{i+1} controllable
+    x = np.empty(m + 1)
+    u = np.empty(m)
+    x[0] = 0.0
+    up_rows = [[(float(beta[i, j]), float(gamma[i, j])) for j in range(4) if use[i, j]]
+               for i in range(m)]
+    h_l = h.tolist()
+    xi = 0.0
+    for i in range(m):
+        hi = h_l[i]
+        ui = (xbar[i + 1] - xi) / (2 * hi)
+        for bj, gj in up_rows[i]:
+            v = bj * xi + gj
+            if v < ui:
+                ui = v
+        xn = xi + 2 * hi * ui
+        if xn < 0.0:
+            xn = 0.0
+            ui = -xi / (2 * hi)
+        u[i] = ui
+        x[i + 1] = xn
+        xi = xn
+    x[m] = 0.0
+    u[m - 1] = -x[m - 1] / (2 * h_l[m - 1])
+    root = np.sqrt(x)
+    denom = root[:-1] + root[1:]
+    if np.any(denom <= 0.0):
+        i = int(np.argmax(denom <= 0.0))
+        raise InfeasibleError(f"the locus cannot be traversed: the speed is zero on both ends "
+                              f"of the interval at s = {s[i]:.6g} m")
+    t = np.concatenate([[0.0], np.cumsum(2 * h / denom)])
+    # acceleration at interval midpoints (x is linear in s on an interval)
+    smid = 0.5 * (s[:-1] + s[1:])
+    pxm, pym, qxm, qym = _tangent_terms(locus, piece, smid)
+    xm = 0.5 * (x[:-1] + x[1:])
+    ratio = max(float(np.max(np.abs(pxm * u + qxm * xm)) / ax),
+                float(np.max(np.abs(pym * u + qym * xm)) / ay))
+    return TimeParameterization(s=s, x=x, u=u, t=t, a_limit=(ax, ay), peak_ratio_mid=ratio)
+
+
+@dataclass(frozen=True)
+class SplitChoice:
+    """The share of the relative motion each robot takes (constant along the locus).
+
+    Attributes:
+        w: robot A's share (dP_A = w·rel, dP_B = −(1 − w)·rel).
+        a_eff: per-axis limit of the relative acceleration this split allows, m/s².
+        a_bound: the Minkowski bound a_A + a_B (or a_A alone for ``single``), m/s².
+    """
+
+    w: float
+    a_eff: float
+    a_bound: float
+
+
+def choose_split(a_a: float, a_b: float, fairness: FairnessBand | None,
+                 single: bool = False) -> SplitChoice:
+    """The best constant split (see the module docstring); ``single``: B stopped, w = 1."""
+    if single:
+        return SplitChoice(1.0, a_a, a_a)
+    w = a_a / (a_a + a_b)
+    if fairness is not None:
+        w = min(max(w, fairness.lo), fairness.hi)
+    return SplitChoice(w, min(a_a / w, a_b / (1.0 - w)), a_a + a_b)
+
+
+def sample_profile(topp: TimeParameterization, ts: float, locus: Locus,
+                   limit_ratio: float = 1.0, max_rounds: int = 8
+                   ) -> tuple[np.ndarray, np.ndarray, float]:
+    """Sample a profile at ``ts`` so that every second difference is within the limit.
+
+    Returns ``(s_samples, rel (K, 2), slowdown c)``; the last sample is the locus end.
+    ``limit_ratio`` is the largest acceptable |second difference| / limit (1 by default).
+    """
+    T = topp.duration
+    c = max(1.0, math.sqrt(max(topp.peak_ratio_mid, 1.0)))
+    lim = np.array(topp.a_limit)
+    for _ in range(max_rounds):
+        n = max(2, int(math.ceil(c * T / ts - 1e-9)))
+        c = n * ts / T
+        tau = np.arange(n + 1) * ts / c
+        s, _ = topp.evaluate(tau)
+        s[-1] = locus.length
+        rel = locus.point(s)
+        relp = np.vstack([rel, rel[-1:]])  # at rest after the end
+        acc = np.stack([second_differences(relp[:, j], ts) for j in range(2)], axis=1)
+        worst = float(np.max(np.abs(acc) / lim))
+        if worst <= limit_ratio * (1 + 1e-12):
+            return s, rel, c
+        c *= math.sqrt(worst / limit_ratio) * (1 + 1e-9)
+    raise InfeasibleError(f"could not sample the profile at T_s = {ts:g} s within the limits "
+                          f"after {max_rounds} slow-downs (worst ratio {worst:.6g})")
+
+
+def plan_optimal(rig: DualGantryParams, locus: Locus,
+                 fairness: FairnessBand | None = FairnessBand(), single: bool = False,
+                 n_grid: int = 3000) -> Plan:
+    """The exact cooperative optimum (``planner="optimal"``) or the one-robot optimum
+    (``single=True``: robot B stopped, A's limits, ``planner="single"``).
+
+    Args:
+        rig: the two gantries; their ``a_max`` are the per-axis limits, ``rig.ts`` the T_s.
+        locus: the relative locus.
+        fairness: the band of eq. 4.15 for the split, or None (ignored for ``single``).
+        n_grid: TOPP grid intervals (see :func:`time_optimal`).
+    """
+    t0 = time.perf_counter()
+    split = choose_split(rig.a.a_max, rig.b.a_max, None if single else fairness, single)
+    topp = time_optimal(locus, split.a_eff, n_grid=n_grid)
+    s, rel, c = sample_profile(topp, rig.ts, locus)
+    d_a = split.w * rel
+    d_b = -(1.0 - split.w) * rel
+    wall = time.perf_counter() - t0
+    name = "single" if single else "optimal"
+    params = {"planner": name, "fairness": None if (single or fairness is None)
+              else fairness.as_list(), "split_w": split.w, "a_max_A": rig.a.a_max,
+              "a_max_B": rig.b.a_max, "a_rel_limit": split.a_eff, "n_grid": n_grid,
+              "robot_B_stopped": single}
+    metrics = {"completion_time": (s.size - 1) * rig.ts,
+               "continuous_time": topp.duration, "slowdown": c,
+               "minkowski_bound_m_s2": split.a_bound, "a_rel_limit": split.a_eff,
+               "fairness_costs_time": bool(split.a_eff < split.a_bound * (1 - 1e-12)),
+               "split_w": split.w, "grid_intervals": int(topp.u.size),
+               "peak_ratio_mid_continuous": topp.peak_ratio_mid, "wall_time_s": wall,
+               "peak_tangential_speed": float(np.max(np.sqrt(topp.x)))}
+    return build_plan(rig, locus, name, s, d_a, d_b, params, metrics)
