@@ -1,0 +1,591 @@
+"""The two-stage cooperative planner of thesis sec. 3.4 for the two planar arms.
+
+Stage 1 (segment level, sec. 3.4.4–3.4.5, Fig. 3.4): the cooperative trajectory P_A − P_B
+(``planners.coop_trajectory``) is cut into segments of time T. At every knot the planner
+grows the state tree of Fig. 3.4:
+
+1. robot A's joint velocities on the grid k1, k2 ∈ [−1, 1] (eq. 3.10, ``grid`` points per
+   axis): ``q̇_A,i = q̇_A,i−1 + f·k·T``;
+2. A's next knot by Euler's formula (eq. 3.11) ``q_A,i+1 = q_A,i + q̇_A,i·T`` and its tip by
+   forward kinematics (eq. 3.12);
+3. B's tip by complementary motion (eq. 3.13) so that P_A − P_B equals the objective at the
+   knot, and B's joints by inverse kinematics on its elbow branch (eq. 3.14);
+4. B's joint accelerations by the second difference (eq. 3.15); a candidate is feasible when
+   all four knot-level joint accelerations are within f (A's are f·k by construction), B's
+   point is reachable away from singularities and all joints are within their ranges;
+5. the short-listing criterion (eq. 3.16) keeps the *refined* candidates;
+6. the objective (eq. 3.8) ranks them, best first;
+7. depth-first backtracking: only the best remaining child is expanded; a node whose
+   expansion yields no refined child is deleted and its next sibling tried; when no sibling
+   is left the parent is deleted too and the search backs up one level (fold-back).
+
+Stage 2 (sec. 3.4.7): the knots of all four joints are interpolated at T_s with the
+minimum-acceleration quartic (eqs 3.17–3.25, ``planners.quartic``).
+
+Readings where the thesis is open (SPEC.md §2 asks us to choose and state them):
+
+- **Rest at both ends (boundary conditions).** The quartic of eq. 3.25 forces each segment's
+  displacement to v0·T, where v0 is the knot velocity at the segment's start (Euler); a joint
+  is at rest at t = 0 only if its first segment does not move. The planner therefore puts one
+  *rest segment* before the specified trajectory: knots t_i = i·T with the objective
+  rel_0 = rel_1 = 0 and rel_i = spec((i−1)·T) for i ≥ 1, i.e. the plan's objective is the
+  specified trajectory delayed by T (the ``rel_x, rel_y`` columns are that delayed objective,
+  so they still start at zero). At the end the velocity at the last knot is set to 0 (the
+  joints come to rest at the last knot); this adds the *stop condition* to the last segment:
+  every joint's knot-level acceleration (0 − q̇_N−1)/T at the last knot must be within f.
+  Thus every plan starts and ends at rest and the quartic's ±3f bound holds on every segment.
+  The plan lasts N·T = T + ⌈duration/T⌉·T (2.8 s for the thesis case whose specified trajectory
+  lasts 2.68 s); ``metrics["spec_duration"]`` and ``metrics["lead_in"]`` report both.
+- **B's knot velocities** are the forward differences (q_B,i+1 − q_B,i)/T, the same Euler
+  relation (eq. 3.11) that defines A's, so the quartic's displacement condition holds for B
+  too; the velocity at the last knot is 0 as for A.
+- **Eq. 3.8 is evaluated on the candidate's own knot velocities** (``fairness="knot"``):
+  Z = |max(|α̇_A,i|, |β̇_A,i|) − max(|α̇_B,i|, |β̇_B,i|)| for the segment being planned, and the
+  smallest Z is best (the thesis prints "Max" but means the smallest difference, SPEC.md §2).
+  ``fairness="running"`` evaluates it on the running maxima over the path so far instead.
+  Ties are broken by grid order (k1 then k2, from −1 to +1), so the search is deterministic.
+- **Eq. 3.16 is anchored per joint at the single-robot solution and is one-sided in
+  magnitude.** The single-robot solution of a robot is that robot following the whole
+  cooperative trajectory alone while the other holds still (the degenerate solution the thesis
+  calls the special non-terminating solution); its knot-level joint accelerations ᵐa_j^i are
+  computed once from its inverse kinematics on the same knots. A candidate is refined when
+  every joint satisfies |ᵈa_j^i| ≤ |ᵐa_j^i| + a_allowance, so that the single-robot solution of
+  either robot always lies inside the band (its own joints on the boundary, the idle robot's
+  at zero). ``allowance = inf`` switches short-listing off.
+- **Knot-level tolerance.** Inverse kinematics is exact, so at every knot P_A − P_B equals the
+  objective to rounding (tested below 1e-9 m); between knots the quartics of the four joints
+  do not keep the relative motion on the locus exactly, and ``metrics`` reports that
+  interpolation contour error.
+
+Failure: no feasible decomposition → :class:`InfeasibleError` naming the deepest segment any
+branch reached and its time span; running out of the node budget → InfeasibleError naming the
+segment being expanded and the deepest reached. A partial plan is never returned.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Literal, Protocol, Sequence
+
+import numpy as np
+
+from models.arm import SINGULAR_SIN_BETA, DualArmParams
+from models.errors import InfeasibleError, ParameterError
+from models.validate import non_negative, positive, positive_int
+from planners.coop_trajectory import A_MAX_C, V_MAX_C, CoopTrajectory
+from planners.locus import Locus, s_locus
+from planners.plan import Plan
+from planners.quartic import euler_knot_velocities, interpolate_knots, samples_per_segment
+
+JOINTS = ("A.alpha", "A.beta", "B.alpha", "B.beta")
+
+#: relative slack on "≤ f" so that a value equal to the limit up to rounding counts as within.
+_LIMIT_SLACK = 1e-12
+
+ProgressFn = Callable[[int, int, int], None]
+
+
+# =============================================================================== spec
+@dataclass(frozen=True)
+class TwoStageSpec:
+    """What the two-stage planner is asked.
+
+    Attributes:
+        arms: the two robots and their frames (``models.arm.DualArmParams``).
+        locus: objective locus, relative to its start, m (default: the S with r = 0.01 m).
+        v_max: cooperative speed limit v_max^c, m/s (0.035).
+        a_max: cooperative tangential acceleration limit a_max^c, m/s² (0.08).
+        T: segment time, s (0.1); an integer multiple of ``Ts``.
+        Ts: sampling time, s (0.002).
+        f: joint acceleration limit at knot level, every joint, rad/s² (0.3, Table 3.1).
+        grid: points per axis of A's k1, k2 grid (eq. 3.10), odd ≥ 3 so that k = 0 is on it.
+        allowance: a_allowance of eq. 3.16, rad/s², ≥ 0 or ``math.inf`` (no short-listing).
+        node_budget: most node expansions the search may make.
+        fairness: ``"knot"`` or ``"running"`` (what eq. 3.8 is evaluated on; see the module).
+    """
+
+    arms: DualArmParams = field(default_factory=DualArmParams)
+    locus: Locus = field(default_factory=s_locus)
+    v_max: float = V_MAX_C
+    a_max: float = A_MAX_C
+    T: float = 0.1
+    Ts: float = 0.002
+    f: float = 0.3
+    grid: int = 21
+    allowance: float = 0.2
+    node_budget: int = 20000
+    fairness: Literal["knot", "running"] = "knot"
+
+    def __post_init__(self) -> None:
+        s = object.__setattr__
+        if not isinstance(self.arms, DualArmParams):
+            raise ParameterError(f"arms must be a models.arm.DualArmParams, got {type(self.arms).__name__}")
+        if not isinstance(self.locus, Locus):
+            raise ParameterError(f"locus must be a planners.locus.Locus, got {type(self.locus).__name__}")
+        s(self, "v_max", positive("v_max^c", self.v_max, "m/s"))
+        s(self, "a_max", positive("a_max^c", self.a_max, "m/s²"))
+        s(self, "T", positive("T (segment time)", self.T, "s"))
+        s(self, "Ts", positive("T_s (sampling time)", self.Ts, "s"))
+        samples_per_segment(self.T, self.Ts)
+        s(self, "f", positive("f (joint acceleration limit)", self.f, "rad/s²"))
+        g = positive_int("grid", self.grid)
+        if g < 3 or g % 2 == 0:
+            raise ParameterError(f"grid must be an odd whole number >= 3 (so that k = 0 is on "
+                                 f"the grid), got {g}")
+        s(self, "grid", g)
+        if isinstance(self.allowance, (int, float)) and self.allowance == math.inf:
+            s(self, "allowance", math.inf)
+        else:
+            s(self, "allowance", non_negative("allowance (eq. 3.16)", self.allowance, "rad/s²"))
+        s(self, "node_budget", positive_int("node_budget", self.node_budget))
+        if self.fairness not in ("knot", "running"):
+            raise ParameterError(f"fairness must be 'knot' or 'running', got {self.fairness!r}")
+
+    @property
+    def trajectory(self) -> CoopTrajectory:
+        """The specified cooperative trajectory (eqs 3.5, 3.6)."""
+        return CoopTrajectory(self.locus, self.v_max, self.a_max)
+
+    def as_dict(self) -> dict[str, Any]:
+        """Every parameter, JSON-ready, for plan.json."""
+        return {"arms": self.arms.as_dict(), "locus": self.locus.describe(),
+                "v_max_c": self.v_max, "a_max_c": self.a_max, "T": self.T, "T_s": self.Ts,
+                "f": self.f, "joint_acceleration_limit": self.f, "grid": self.grid,
+                "allowance": None if math.isinf(self.allowance) else self.allowance,
+                "short_listing": not math.isinf(self.allowance),
+                "node_budget": self.node_budget, "fairness": self.fairness,
+                "readings": {
+                    "boundary": "one rest segment before the specified trajectory; "
+                                "velocity 0 at the last knot (stop condition within f)",
+                    "b_knot_velocity": "forward difference (Euler, eq. 3.11)",
+                    "eq_3_8": f"evaluated on the {self.fairness} knot velocities, minimised",
+                    "eq_3_16": "per joint |a_dual| <= |a_single-robot| + allowance",
+                }}
+
+
+# ========================================================================= search
+class Expand(Protocol):
+    def __call__(self, level: int, node: Any) -> Sequence[Any]: ...
+
+
+@dataclass(frozen=True)
+class SearchStats:
+    """Counters of the state-tree search (Fig. 3.4).
+
+    Attributes:
+        nodes_expanded: nodes whose children were generated (the root included).
+        deletions: nodes deleted because they had no refined child (or all their children
+            were deleted).
+        fold_backs: times the search moved up one level after the last sibling was deleted.
+        deepest: deepest level any node reached (the root is level 0).
+    """
+
+    nodes_expanded: int
+    deletions: int
+    fold_backs: int
+    deepest: int
+
+
+@dataclass(frozen=True)
+class SearchResult:
+    """A root-to-goal path: ``nodes[l]`` is the node chosen at level l (``nodes[0]`` the root),
+    ``ranks[l-1]`` its rank among its siblings (0 = best)."""
+
+    nodes: tuple[Any, ...]
+    ranks: tuple[int, ...]
+    stats: SearchStats
+
+
+class SearchFailed(Exception):
+    """Raised by :func:`backtracking_search`; carries the stats and where it stopped."""
+
+    def __init__(self, reason: Literal["exhausted", "budget"], level: int, stats: SearchStats):
+        super().__init__(reason)
+        self.reason = reason
+        self.level = level
+        self.stats = stats
+
+
+def backtracking_search(root: Any, depth: int, expand: Expand, node_budget: int,
+                        progress: Callable[[int, int], None] | None = None) -> SearchResult:
+    """Depth-first backtracking over a state tree, expanding only the best remaining child.
+
+    Fig. 3.4 / steps 1–7 of sec. 3.4.3: ``expand(level, node)`` returns the node's refined
+    children, best first (an empty sequence when none is feasible). The search takes the
+    first child, expands it, and so on until a node at level ``depth`` is reached. A node with
+    no children is deleted and its next sibling tried; when no sibling is left, the parent is
+    deleted and the search backs up one level (fold-back) to try the parent's next sibling.
+
+    Args:
+        root: the node at level 0. depth: level of the goal nodes (≥ 1).
+        expand: the child generator. node_budget: most expansions allowed.
+        progress: called as ``progress(level, nodes_expanded)`` after each expansion.
+    Returns:
+        the first path found, in the order above.
+    Raises:
+        SearchFailed: ``"exhausted"`` when even the root's children are all deleted,
+            ``"budget"`` when ``node_budget`` expansions did not suffice.
+    """
+    levels: list[Sequence[Any]] = []  # levels[l] = children of the node chosen at level l
+    ptr: list[int] = []               # ptr[l] = index of the child being tried in levels[l]
+    expanded = deletions = fold_backs = deepest = 0
+
+    def stats() -> SearchStats:
+        return SearchStats(expanded, deletions, fold_backs, deepest)
+
+    node = root
+    while True:
+        level = len(levels)  # level of ``node``
+        if level == depth:
+            path = [root] + [levels[i][ptr[i]] for i in range(depth)]
+            return SearchResult(tuple(path), tuple(ptr), stats())
+        if expanded >= node_budget:
+            raise SearchFailed("budget", level, stats())
+        children = expand(level, node)
+        expanded += 1
+        if progress is not None:
+            progress(level, expanded)
+        if len(children) > 0:
+            levels.append(children)
+            ptr.append(0)
+            deepest = max(deepest, level + 1)
+            node = children[0]
+            continue
+        # no refined child: delete this node, then fold back while no sibling is left
+        if level == 0:
+            raise SearchFailed("exhausted", 0, stats())
+        deletions += 1
+        ptr[-1] += 1
+        while ptr[-1] >= len(levels[-1]):
+            levels.pop()
+            ptr.pop()
+            fold_backs += 1
+            if not levels:
+                raise SearchFailed("exhausted", 0, stats())
+            deletions += 1  # the parent, whose last child was just deleted
+            ptr[-1] += 1
+        node = levels[-1][ptr[-1]]
+
+
+# ===================================================================== the arms
+@dataclass(frozen=True)
+class _Node:
+    """State at knot i: joints there, the previous knot of B, A's velocity on segment i−1."""
+
+    knot: int
+    qa: np.ndarray        # (2,) rad
+    va_prev: np.ndarray   # (2,) rad/s
+    qb: np.ndarray        # (2,) rad
+    qb_prev: np.ndarray   # (2,) rad
+    run_a: float = 0.0    # running max |q̇_A| so far, rad/s
+    run_b: float = 0.0    # running max |q̇_B| so far, rad/s
+
+
+class _Children(Sequence[_Node]):
+    """A node's refined children, sorted best first (arrays, materialised on access)."""
+
+    def __init__(self, knot: int, qa: np.ndarray, va: np.ndarray, qb: np.ndarray,
+                 qb_prev: np.ndarray, run_a: np.ndarray, run_b: np.ndarray) -> None:
+        self.knot, self.qa, self.va, self.qb = knot, qa, va, qb
+        self.qb_prev, self.run_a, self.run_b = qb_prev, run_a, run_b
+
+    def __len__(self) -> int:
+        return int(self.qa.shape[0])
+
+    def __getitem__(self, j):  # type: ignore[override]
+        return _Node(self.knot, self.qa[j], self.va[j], self.qb[j], self.qb_prev,
+                     float(self.run_a[j]), float(self.run_b[j]))
+
+
+def k_grid(n: int) -> np.ndarray:
+    """The (k1, k2) pairs of eq. 3.10, shape (n², 2), k1 major, each in linspace(−1, 1, n)."""
+    k = np.linspace(-1.0, 1.0, n)
+    k1, k2 = np.meshgrid(k, k, indexing="ij")
+    return np.stack([k1.ravel(), k2.ravel()], axis=1)
+
+
+def ik_b_masked(arms: DualArmParams, X: np.ndarray, Y: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:  # eq. 3.14 over a candidate set
+    """B's joints for global points (X, Y), shape (G,) each → (q (G, 2) rad, ok (G,) bool).
+
+    A point out of reach, within ``SINGULAR_SIN_BETA`` of a singularity or outside B's joint
+    ranges is marked not ok (a candidate that is simply infeasible) instead of raising; the
+    reachable ones are solved by ``ArmParams.ik`` itself. (A local helper: ``models.arm``'s
+    IK raises on the first bad point, which is right for a plan but not for a search.)
+    """
+    arm = arms.b
+    x, y = arms.to_local("B", X, Y)
+    c = (x * x + y * y - arm.l2**2 - arm.l3**2) / (2.0 * arm.l2 * arm.l3)
+    ok = np.abs(c) < 1.0
+    ok[ok] = np.sqrt(1.0 - c[ok] ** 2) >= SINGULAR_SIN_BETA
+    q = np.zeros((x.size, 2))
+    if ok.any():
+        a, b = arm.ik(x[ok], y[ok], elbow=arms.elbow_b, check_limits=False)
+        q[ok, 0], q[ok, 1] = a, b
+        ok &= _within(q, arm.alpha_range, arm.beta_range)
+    return q, ok
+
+
+def _within(q: np.ndarray, ra: tuple[float, float], rb: tuple[float, float]) -> np.ndarray:
+    return ((q[:, 0] >= ra[0]) & (q[:, 0] <= ra[1]) & (q[:, 1] >= rb[0]) & (q[:, 1] <= rb[1]))
+
+
+def objective_knots(spec: TwoStageSpec) -> tuple[np.ndarray, np.ndarray, CoopTrajectory]:
+    """The planner's knots: times (N+1,) s and objective P_A − P_B (N+1, 2) m, with the rest
+    segment in front (rel_0 = rel_1 = 0, rel_i = spec((i−1)T)); and the specified trajectory."""
+    traj = spec.trajectory
+    k = traj.knots(spec.T)
+    rel = np.vstack([k.position[:1], k.position])
+    t = np.arange(rel.shape[0]) * spec.T
+    return t, rel, traj
+
+
+def single_robot_accelerations(spec: TwoStageSpec, rel: np.ndarray) -> np.ndarray:
+    """Knot-level joint accelerations ᵐa of each robot doing the whole motion alone, (N+1, 4).
+
+    Robot A alone: P_A = start + rel, B still; robot B alone: P_B = start − rel, A still. Second
+    differences (eq. 3.15) with the robot at rest before the first and after the last knot.
+    These anchor the short-listing criterion (eq. 3.16).
+    """
+    arms = spec.arms
+    P0 = np.asarray(arms.start)
+    out = []
+    for robot, sign in (("A", 1.0), ("B", -1.0)):
+        P = P0 + sign * rel
+        try:
+            a, b = arms.ik_global(robot, P[:, 0], P[:, 1])
+        except InfeasibleError as e:
+            raise InfeasibleError(f"the single-robot reference of eq. 3.16 for robot {robot} "
+                                  f"is not reachable: {e}") from None
+        q = np.stack([a, b], axis=1)
+        q = np.vstack([q[:1], q, q[-1:]])
+        out.append(np.diff(q, n=2, axis=0) / spec.T**2)
+    return np.hstack(out)
+
+
+class _ArmsTree:
+    """The state tree of the two arms: expands a node into its refined, ranked children."""
+
+    def __init__(self, spec: TwoStageSpec, rel: np.ndarray, a_single: np.ndarray) -> None:
+        self.spec = spec
+        self.rel = rel
+        self.n = rel.shape[0] - 1  # last knot index N
+        self.K = k_grid(spec.grid)
+        self.dv = spec.f * spec.T * self.K  # eq. 3.10's velocity increments, (G, 2)
+        self.offset = np.zeros(2)  # P_A − P_B at t = 0 (both tips start at the same point)
+        self.band = np.abs(a_single) + spec.allowance  # eq. 3.16, (N+1, 4)
+        self.lim = spec.f * (1.0 + _LIMIT_SLACK)
+        self.stop_lim = spec.f * spec.T * (1.0 + _LIMIT_SLACK)
+
+    def expand(self, level: int, node: _Node) -> _Children:
+        spec, arms, T = self.spec, self.spec.arms, self.spec.T
+        i = node.knot
+        va = node.va_prev + self.dv                       # eq. 3.10, (G, 2)
+        qa = node.qa + va * T                             # eq. 3.11
+        xa, ya = arms.fk_global("A", qa[:, 0], qa[:, 1])  # eq. 3.12
+        target = self.rel[i + 1] + self.offset
+        qb, ok = ik_b_masked(arms, xa - target[0], ya - target[1])  # eqs 3.13, 3.14
+        ok &= _within(qa, arms.a.alpha_range, arms.a.beta_range)
+        acc_b = (qb - 2.0 * node.qb + node.qb_prev) / T**2  # eq. 3.15
+        acc_a = (va - node.va_prev) / T                    # = f·k
+        ok &= np.all(np.abs(acc_b) <= self.lim, axis=1)
+        vb = (qb - node.qb) / T
+        if i + 1 == self.n:  # stop condition: velocity 0 at the last knot within f
+            ok &= np.all(np.abs(va) <= self.stop_lim, axis=1)
+            ok &= np.all(np.abs(vb) <= self.stop_lim, axis=1)
+        # short-listing, eq. 3.16
+        band = self.band[i]
+        ok &= np.all(np.abs(acc_a) <= band[:2], axis=1) & np.all(np.abs(acc_b) <= band[2:], axis=1)
+        idx = np.flatnonzero(ok)
+        ma = np.max(np.abs(va[idx]), axis=1)
+        mb = np.max(np.abs(vb[idx]), axis=1)
+        ra, rb = np.maximum(ma, node.run_a), np.maximum(mb, node.run_b)
+        # eq. 3.8, minimised: on this segment's knot velocities, or on the running maxima
+        z = np.abs(ra - rb) if spec.fairness == "running" else np.abs(ma - mb)
+        order = idx[np.argsort(z, kind="stable")]
+        rank = np.argsort(z, kind="stable")
+        return _Children(i + 1, qa[order], va[order], qb[order], node.qb, ra[rank], rb[rank])
+
+
+# ======================================================================= result
+@dataclass(frozen=True)
+class TwoStageStats:
+    """What the planner reports about its search and its plan.
+
+    Attributes:
+        nodes_expanded, deletions, fold_backs: state-tree counters (Fig. 3.4).
+        deepest_segment: deepest segment index the search reached.
+        n_segments: segments of the plan (rest segment included).
+        fairness: |max_t max|q̇_A| − max_t max|q̇_B|| over the whole plan at knot level, rad/s.
+        fairness_ratio: min/max of those two maxima (1 = perfectly even), dimensionless.
+        mean_z: mean of eq. 3.8 over the segments (the chosen candidates), rad/s.
+        peak_knot_acceleration: per joint, the largest knot-level |q̈| (eq. 3.15/3.20), rad/s².
+        peak_sample_acceleration: per joint, the largest |second difference|/T_s² of the
+            T_s samples (how the single-robot planners measure it), rad/s².
+        peak_interp_acceleration: per joint, the sup of the quartics' |p''| = 3·peak knot, rad/s².
+        peak_velocity: per joint, largest |q̇| of the samples, rad/s.
+        max_knot_error: largest |P_A − P_B − objective| at the knots, m.
+        max_interp_error: largest |P_A − P_B − objective| at the samples, m.
+        wall_time: planning time, s.
+    """
+
+    nodes_expanded: int
+    deletions: int
+    fold_backs: int
+    deepest_segment: int
+    n_segments: int
+    fairness: float
+    fairness_ratio: float
+    mean_z: float
+    peak_knot_acceleration: dict[str, float]
+    peak_sample_acceleration: dict[str, float]
+    peak_interp_acceleration: dict[str, float]
+    peak_velocity: dict[str, float]
+    max_knot_error: float
+    max_interp_error: float
+    wall_time: float
+
+    def as_dict(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+@dataclass(frozen=True)
+class TwoStageResult:
+    """The two-stage plan with its knot-level solution and statistics.
+
+    Attributes:
+        plan: ``planners.plan.Plan`` (rig ``"arms"``, planner ``"two-stage"``), columns
+            ``A.alpha, A.beta, B.alpha, B.beta`` (rad), ``A.ee_x, A.ee_y, B.ee_x, B.ee_y``
+            (global, m) and ``rel_x, rel_y`` (objective P_A − P_B, zero at the start, m).
+        knot_t: knot times, (N+1,), s. knot_q: joints at the knots, (N+1, 4), rad, JOINTS order.
+        knot_v: knot velocities (Euler), (N+1, 4), rad/s. knot_acc: knot-level accelerations
+            at knots 0..N (rest before the first knot), (N+1, 4), rad/s².
+        knot_rel: objective P_A − P_B at the knots, (N+1, 2), m.
+        stats: :class:`TwoStageStats`.
+    """
+
+    plan: Plan
+    knot_t: np.ndarray
+    knot_q: np.ndarray
+    knot_v: np.ndarray
+    knot_acc: np.ndarray
+    knot_rel: np.ndarray
+    stats: TwoStageStats
+
+
+def _segment_text(seg: int, T: float) -> str:
+    return f"segment {seg} (t = {seg * T:.3g}..{(seg + 1) * T:.3g} s)"
+
+
+def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None = None
+                   ) -> TwoStageResult:
+    """Decompose the cooperative trajectory between the two arms and interpolate it.
+
+    Args:
+        spec: what to plan (default: the thesis case).
+        progress: optional ``progress(segment, n_segments, nodes_expanded)``, called after
+            every node expansion (segment = the one just expanded); the planner prints nothing.
+    Returns:
+        :class:`TwoStageResult`.
+    Raises:
+        InfeasibleError: no decomposition exists under the limits (names the deepest segment
+            and its time), the node budget ran out (names the segment), or the start or the
+            single-robot reference is out of reach.
+    """
+    t0 = time.perf_counter()
+    spec = spec if spec is not None else TwoStageSpec()
+    arms, T = spec.arms, spec.T
+    knot_t, rel, traj = objective_knots(spec)
+    n = rel.shape[0] - 1
+    a_single = single_robot_accelerations(spec, rel)
+    tree = _ArmsTree(spec, rel, a_single)
+    q0 = arms.start_configuration()
+    qa0 = np.array([q0["A.alpha"], q0["A.beta"]])
+    qb0 = np.array([q0["B.alpha"], q0["B.beta"]])
+    # knot 0 → knot 1 is the rest segment: the search starts at knot 1 with everything still
+    root = _Node(knot=1, qa=qa0, va_prev=np.zeros(2), qb=qb0, qb_prev=qb0)
+    n_levels = n - 1
+
+    def on_progress(level: int, nodes: int) -> None:
+        if progress is not None:
+            progress(level + 1, n, nodes)
+
+    try:
+        found = backtracking_search(root, n_levels, tree.expand, spec.node_budget, on_progress)
+    except SearchFailed as e:
+        stuck = min(e.stats.deepest + 1, n - 1)  # deepest segment a branch tried to plan
+        if e.reason == "budget":
+            raise InfeasibleError(
+                f"two-stage planner: node budget of {spec.node_budget} expansions exhausted while "
+                f"expanding {_segment_text(e.level + 1, T)}; the deepest segment reached was "
+                f"{_segment_text(stuck, T)} of {n} (raise node_budget, the grid or the "
+                f"allowance, or lower the cooperative speed)") from None
+        raise InfeasibleError(
+            f"two-stage planner: no decomposition exists under f = {spec.f:g} rad/s² with grid "
+            f"{spec.grid} and allowance {spec.allowance:g} rad/s²: every branch of the state "
+            f"tree dies, none gets past {_segment_text(stuck, T)} of {n} "
+            f"(after {e.stats.nodes_expanded} expansions)") from None
+
+    nodes = found.nodes
+    qa = np.vstack([qa0] + [nd.qa for nd in nodes])
+    qb = np.vstack([qb0] + [nd.qb for nd in nodes])
+    knot_q = np.hstack([qa, qb])
+    knot_v = euler_knot_velocities(knot_q, T, v_end=np.zeros(4))
+    knot_acc = np.diff(np.vstack([np.zeros((1, 4)), knot_v]), axis=0) / T
+
+    samples = interpolate_knots(knot_q, knot_v, T, spec.Ts)
+    t = samples.t
+    cols: dict[str, np.ndarray] = {j: samples.position[:, c] for c, j in enumerate(JOINTS)}
+    xa, ya = arms.fk_global("A", cols["A.alpha"], cols["A.beta"])
+    xb, yb = arms.fk_global("B", cols["B.alpha"], cols["B.beta"])
+    objective = traj.position(np.clip(t - T, 0.0, None))  # the rest segment delays it by T
+    cols.update({"A.ee_x": xa, "A.ee_y": ya, "B.ee_x": xb, "B.ee_y": yb,
+                 "rel_x": objective[:, 0], "rel_y": objective[:, 1]})
+
+    # statistics
+    m = samples_per_segment(T, spec.Ts)
+    ka, kb = np.max(np.abs(knot_v[:, :2])), np.max(np.abs(knot_v[:, 2:]))
+    z_seg = np.abs(np.max(np.abs(knot_v[1:-1, :2]), axis=1) - np.max(np.abs(knot_v[1:-1, 2:]), axis=1))
+    achieved = np.stack([xa - xb, ya - yb], axis=1)
+    err = np.linalg.norm(achieved - objective, axis=1)
+    sd = np.diff(samples.position, n=2, axis=0) / spec.Ts**2
+    per = lambda a: {j: float(a[c]) for c, j in enumerate(JOINTS)}  # noqa: E731
+    stats = TwoStageStats(
+        nodes_expanded=found.stats.nodes_expanded, deletions=found.stats.deletions,
+        fold_backs=found.stats.fold_backs, deepest_segment=found.stats.deepest,
+        n_segments=n, fairness=float(abs(ka - kb)),
+        fairness_ratio=float(min(ka, kb) / max(ka, kb)) if max(ka, kb) > 0 else 1.0,
+        mean_z=float(np.mean(z_seg)) if z_seg.size else 0.0,
+        peak_knot_acceleration=per(np.max(np.abs(knot_acc), axis=0)),
+        peak_sample_acceleration=per(np.max(np.abs(sd), axis=0)),
+        peak_interp_acceleration=per(samples.peak_acceleration_exact),
+        peak_velocity=per(np.max(np.abs(samples.velocity), axis=0)),
+        max_knot_error=float(np.max(err[::m])), max_interp_error=float(np.max(err)),
+        wall_time=time.perf_counter() - t0)
+    metrics = _metrics(stats, spec, traj)
+    plan = Plan(rig="arms", planner="two-stage", t=t, columns=cols, joints=JOINTS, ts=spec.Ts,
+                params=spec.as_dict(), metrics=metrics)
+    for a in (knot_t, knot_q, knot_v, knot_acc, rel):
+        a.setflags(write=False)
+    return TwoStageResult(plan=plan, knot_t=knot_t, knot_q=knot_q, knot_v=knot_v,
+                          knot_acc=knot_acc, knot_rel=rel, stats=stats)
+
+
+def _metrics(stats: TwoStageStats, spec: TwoStageSpec, traj: CoopTrajectory) -> dict[str, Any]:
+    out: dict[str, Any] = stats.as_dict()
+    out["spec_duration"] = traj.duration
+    out["lead_in"] = spec.T
+    out["acceleration_limit"] = spec.f
+    out["peak_knot_acceleration_ratio"] = {j: v / spec.f
+                                           for j, v in stats.peak_knot_acceleration.items()}
+    out["peak_sample_acceleration_ratio"] = {j: v / spec.f
+                                             for j, v in stats.peak_sample_acceleration.items()}
+    out["planning_wall_time"] = stats.wall_time
+    return out
+
+
+__all__ = ["JOINTS", "SearchFailed", "SearchResult", "SearchStats", "TwoStageResult",
+           "TwoStageSpec", "TwoStageStats", "backtracking_search", "ik_b_masked", "k_grid",
+           "objective_knots", "plan_two_stage", "single_robot_accelerations"]
