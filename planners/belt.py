@@ -37,8 +37,8 @@ class BeltMoveSpec:
         ts: sampling time T, s (Table 2.1: 125 µs).
         gamma: pole location of H(s), rad/s (Table 2.1: −130).
         compensate: apply F(s) = H(s)/G_L(s) (the modified taught data).
-        profile: ``"trapezoid"`` (minimum time) or ``"step"`` (r jumps to q_to at t = 0).
-        step_duration: length of a step plan, s (before any tail).
+        profile: ``"trapezoid"`` (minimum time) or ``"step"`` (r jumps to q_to at t = ts).
+        step_duration: length of a step plan, s (before any tail); the step is at t = ts.
         tail_tolerance: the compensated command must be within this of q_to at the end, rad.
         torque_limit: if set, refuse a plan whose command asks more motor torque, N·m.
         speed_limit: if set, refuse a plan whose command asks more motor speed, rad/s.
@@ -114,31 +114,28 @@ def plan_belt(spec: BeltMoveSpec) -> Plan:
         shape = {"triangular": prof.triangular, "t_acc": prof.t_acc, "t_cruise": prof.t_cruise,
                  "v_peak": prof.v_peak}
     else:
+        # The rig rests at q_from at t = 0; r jumps to q_to at t = ts (one sample in).
         n = int(math.ceil(spec.step_duration / spec.ts))
-        r = np.full(n + 1, spec.q_to)
-        move_time = 0.0
-        switches = [0.0]
+        r = np.concatenate([[spec.q_from], np.full(n, spec.q_to)])
+        move_time = spec.ts
+        switches = [spec.ts]
         shape = {}
-    u_before = spec.q_from
     if spec.compensate:
-        # The system rests at q_from before t = 0; prepend that rest sample so a step at t = 0
-        # is seen by the compensator, then drop it again.
-        r_full, u = _settle_tail(spec, np.concatenate([[u_before], r]))
-        r, u = r_full[1:], u[1:]
+        r, u = _settle_tail(spec, r)
     else:
         u = r.copy()
     t = np.arange(r.size) * spec.ts
-    demand = input_demand(spec.params, np.concatenate([[u_before], u]), spec.ts)
+    demand = input_demand(spec.params, u, spec.ts)
     wall = time.perf_counter() - t0
     if spec.torque_limit is not None and demand.peak_torque > spec.torque_limit:
         raise InfeasibleError(
             f"the command asks {demand.peak_torque:.4g} N·m of motor torque at "
-            f"t = {demand.t_peak_torque - spec.ts:.4g} s, above torque_limit = "
+            f"t = {demand.t_peak_torque:.4g} s, above torque_limit = "
             f"{spec.torque_limit:g} N·m (move gamma closer to 0 or lower a_max)")
     if spec.speed_limit is not None and demand.peak_motor_speed > spec.speed_limit:
         raise InfeasibleError(
             f"the command asks {demand.peak_motor_speed:.4g} rad/s of motor speed at "
-            f"t = {demand.t_peak_motor_speed - spec.ts:.4g} s, above speed_limit = "
+            f"t = {demand.t_peak_motor_speed:.4g} s, above speed_limit = "
             f"{spec.speed_limit:g} rad/s")
     ref_vel = np.diff(r) / spec.ts
     ref_acc = np.diff(r, 2) / spec.ts**2 if r.size > 2 else np.zeros(1)

@@ -38,6 +38,8 @@ class Scenario:
         units: per metric, for the table.
         settle: extra simulated time after the plan ends, s.
         simulate: whether the scenario runs the plan through MuJoCo.
+        group, variant: scenarios of one group are printed side by side, one column per
+            variant (e.g. the same belt move compensated and uncompensated).
     """
 
     name: str
@@ -50,6 +52,8 @@ class Scenario:
     settle: float = 0.0
     simulate: bool = True
     default_tolerance: Tolerance = Tolerance()
+    group: str = ""
+    variant: str = ""
 
     def tolerance(self, metric: str) -> Tolerance:
         return self.tolerances.get(metric, self.default_tolerance)

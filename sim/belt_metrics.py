@@ -1,0 +1,151 @@
+"""What a belt-drive run is judged by (thesis sec. 2.3 and 2.5).
+
+- ``move_time``: the planned move's duration, s.
+- ``velocity_spike``: the "spiky phenomenon" of sec. 2.3 — the motor velocity's departure,
+  rad/s, from what the same servo would do with a rigid belt (K_L → ∞, the 2nd-order model
+  that cannot show the spike), driven by the same command; and ``spike_time`` where it peaks.
+  ``velocity_spike_derived`` is the same measured as the thesis did, from the motor positions
+  by numerical differentiation.
+- ``peak_motor_velocity`` (rad/s) and ``peak_motor_acc_filtered`` (rad/s², from positions by
+  double differentiation and the 4th-order Chebyshev low-pass at 100 Hz, as the thesis did).
+- Load position error e = θ_L − θ_target (Fig. 2.11): ``peak_tracking_error`` max |θ_L − r|
+  during the run, ``final_error`` |e| at the end of the run, ``error_at_move_end``.
+- ``residual_vibration``: after the move, the largest amplitude, rad, of the belt mode in the
+  load position: the measured state minus the equilibrium of the held command, projected on
+  the lightly damped eigenvector pair of the 4th-order model (:func:`belt_mode_amplitude`).
+- ``overshoot``: how far the load passes the target after the move, rad (0 when it never does).
+- ``settling_time``: time after the move's end until |e| stays within ``band`` (default
+  0.1 mrad), s; None if it never does within the run.
+- ``peak_motor_torque``: max |τ_M| of the actuator, N·m.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from models.belt import BeltDriveParams, belt_state_space
+from models.lti import StateSpace, simulate_zoh
+from models.signal import ChebyshevLowPass, differentiate
+from models.validate import positive
+from planners.plan import Plan
+from sim.run import Run
+
+#: Settling band of the load position error, rad (0.1 mrad ≈ 0.006°).
+DEFAULT_BAND = 1e-4
+#: The thesis's acceleration filter on the belt machine (sec. 2.5).
+BELT_LOWPASS = ChebyshevLowPass(cutoff_hz=100.0)
+
+
+@dataclass(frozen=True)
+class BeltRunMetrics:
+    """Metrics of one belt run (see module docstring for definitions and units)."""
+
+    move_time: float
+    velocity_spike: float
+    spike_time: float
+    velocity_spike_derived: float
+    peak_motor_velocity: float
+    peak_motor_acc_filtered: float
+    peak_tracking_error: float
+    error_at_move_end: float
+    final_error: float
+    residual_vibration: float
+    overshoot: float
+    settling_time: float | None
+    peak_motor_torque: float
+    band: float
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def rigid_belt_velocity(params: BeltDriveParams, u: np.ndarray, ts: float) -> np.ndarray:
+    """Motor velocity of the rigid-belt servo under the ZOH command u, rad/s (N,)."""
+    J = params.J_M + params.J_L
+    A = np.array([[0.0, 1.0], [-params.servo_kp / J, -(params.K_vg + params.D_L) / J]])
+    B = np.array([[0.0], [params.servo_kp / J]])
+    ss = StateSpace(A, B, np.array([[0.0, 1.0]]), np.zeros((1, 1)))
+    return simulate_zoh(ss, u, ts, x0=np.array([u[0], 0.0])).outputs[0][:-1]
+
+
+def belt_mode_amplitude(params: BeltDriveParams, run: Run) -> np.ndarray:
+    """Amplitude of the belt mode in the load position over the run, rad, shape (N,).
+
+    x − x_eq(u) is projected on the left eigenvector of the complex pole pair with the largest
+    imaginary part; the load's share of that mode is |2 V[θ_L, k] z_k|.
+    """
+    ss = belt_state_space(params)
+    w, V = np.linalg.eig(ss.A)
+    k = int(np.argmax(np.abs(w.imag)))
+    Vi = np.linalg.inv(V)
+    x_eq = -np.linalg.solve(ss.A, ss.B[:, 0])          # equilibrium per unit held input
+    m, ld = run.joints["belt.motor"], run.joints["belt.load"]
+    X = np.stack([m.position, m.velocity, ld.position, ld.velocity]) - np.outer(x_eq, m.command)
+    return np.abs(2.0 * V[2, k] * (Vi[k] @ X))
+
+
+def belt_metrics(plan: Plan, run: Run, params: BeltDriveParams,
+                 band: float = DEFAULT_BAND) -> BeltRunMetrics:
+    """Compute :class:`BeltRunMetrics` of ``run`` (which played ``plan``)."""
+    band = positive("band", band, "rad")
+    ts = plan.ts
+    t = run.t
+    motor, load = run.joints["belt.motor"], run.joints["belt.load"]
+    u = motor.command
+    n_plan = plan.n
+    r = np.concatenate([plan["belt.reference"], np.full(run.n - n_plan, plan["belt.reference"][-1])])
+    target = float(plan["belt.reference"][-1])
+    move_time = float(plan.metrics.get("move_time", 0.0))
+
+    rigid = rigid_belt_velocity(params, u, ts)
+    dev = np.abs(motor.velocity - rigid)
+    k_spike = int(np.argmax(dev))
+    der = differentiate(motor.position, ts, lowpass=BELT_LOWPASS)
+    dev_derived = np.abs(der.velocity - rigid)[1:-1]
+
+    e = load.position - target
+    k_end = min(run.n - 1, int(np.ceil(move_time / ts - 1e-9)))
+    mode_amp = belt_mode_amplitude(params, run)
+    direction = np.sign(target - float(plan["belt.reference"][0]))
+    over = direction * e[k_end:]
+    outside = np.flatnonzero(np.abs(e[k_end:]) > band)
+    if outside.size == 0:
+        settling = 0.0
+    elif outside[-1] == run.n - 1 - k_end:
+        settling = None
+    else:
+        settling = float(t[k_end + outside[-1] + 1] - t[k_end])
+    return BeltRunMetrics(
+        move_time=move_time,
+        velocity_spike=float(dev[k_spike]),
+        spike_time=float(t[k_spike]),
+        velocity_spike_derived=float(np.max(dev_derived)),
+        peak_motor_velocity=float(np.max(np.abs(motor.velocity))),
+        peak_motor_acc_filtered=float(np.max(np.abs(der.acceleration))),
+        peak_tracking_error=float(np.max(np.abs(load.position - r))),
+        error_at_move_end=float(abs(e[k_end])),
+        final_error=float(abs(e[-1])),
+        residual_vibration=float(np.max(mode_amp[k_end:])),
+        overshoot=float(max(0.0, np.max(over))),
+        settling_time=settling,
+        peak_motor_torque=float(np.max(np.abs(run.extra["belt.motor.force"]))),
+        band=band,
+    )
+
+
+def belt_run_signals(plan: Plan, run: Run, params: BeltDriveParams) -> dict[str, np.ndarray]:
+    """Derived signals worth keeping with a run (each (N,)): the planned reference, the load
+    error, the rigid-belt motor velocity, and the thesis-style derived motor velocity and
+    filtered acceleration."""
+    ref = plan["belt.reference"]
+    r = np.concatenate([ref, np.full(run.n - plan.n, ref[-1])])
+    der = differentiate(run.joints["belt.motor"].position, plan.ts, lowpass=BELT_LOWPASS)
+    return {
+        "belt.reference": r,
+        "belt.load_error": run.joints["belt.load"].position - ref[-1],
+        "belt.motor.vel_rigid": rigid_belt_velocity(params, run.joints["belt.motor"].command, plan.ts),
+        "belt.motor.vel_derived": der.velocity,
+        "belt.motor.acc_filtered": der.acceleration,
+    }

@@ -1,0 +1,126 @@
+"""Rerun recordings: shared helpers (bulk columns, files, viewer) and reading a recording back.
+
+Every series is sent with ``rr.send_columns`` in one call per entity (never one call per
+sample) on the ``time`` timeline (simulated time, as a duration). Recordings are written to a
+``.rrd`` file headless; ``spawn=True`` also opens the viewer when one is installed.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+from typing import Iterable, Mapping, Sequence
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from models.errors import TwinrigError
+
+TIMELINE = "time"
+
+
+class RecordingError(TwinrigError):
+    """A recording could not be written, opened or read."""
+
+
+def open_recording(app_id: str, path: str | Path | None, spawn: bool = False,
+                   blueprint: rrb.Blueprint | None = None) -> rr.RecordingStream:
+    """A new recording stream writing to ``path`` (if given) and/or the viewer (if ``spawn``)."""
+    rec = rr.RecordingStream(app_id)
+    if path is not None:
+        Path(path).parent.mkdir(parents=True, exist_ok=True)
+        rec.save(str(path), default_blueprint=blueprint)
+    if spawn:
+        if shutil.which("rerun") is None:
+            raise RecordingError("--spawn needs the Rerun viewer ('rerun' on PATH); none is "
+                                 "installed here — open the .rrd file on a machine that has it")
+        rec.spawn(default_blueprint=blueprint)
+    return rec
+
+
+def time_column(t: np.ndarray) -> rr.TimeColumn:
+    """Simulated time (s) as the ``time`` duration timeline."""
+    return rr.TimeColumn(TIMELINE, duration=np.asarray(t, float))
+
+
+def send_scalars(rec: rr.RecordingStream, entity: str, t: np.ndarray, values: np.ndarray,
+                 name: str | None = None, color: Sequence[int] | None = None) -> None:
+    """One scalar series (N,) at ``entity``, in one bulk call, with an optional static style."""
+    v = np.asarray(values, float)
+    if name is not None or color is not None:
+        kw = {}
+        if name is not None:
+            kw["names"] = [name]
+        if color is not None:
+            kw["colors"] = [color]
+        rec.log(entity, rr.SeriesLines(**kw), static=True)
+    rr.send_columns(entity, indexes=[time_column(t)], columns=rr.Scalars.columns(scalars=v),
+                    recording=rec)
+
+
+def send_limit(rec: rr.RecordingStream, entity: str, t: np.ndarray, value: float,
+               name: str = "limit") -> None:
+    """A constant limit line over the run's time span (two samples suffice)."""
+    t = np.asarray(t, float)
+    send_scalars(rec, entity, np.array([t[0], t[-1]]), np.array([value, value]), name=name,
+                 color=(200, 60, 60))
+
+
+def send_text(rec: rr.RecordingStream, entity: str, text: str) -> None:
+    rec.log(entity, rr.TextDocument(text, media_type=rr.MediaType.MARKDOWN), static=True)
+
+
+def decimate(n: int, max_points: int) -> np.ndarray:
+    """Indices of at most ``max_points`` evenly spread samples of ``n`` (first and last kept)."""
+    if n <= max_points:
+        return np.arange(n)
+    idx = np.unique(np.linspace(0, n - 1, max_points).round().astype(int))
+    return idx
+
+
+def read_scalars(path: str | Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Read every scalar series of a ``.rrd`` file: ``{entity: (t (N,), values (N,))}``.
+
+    Time is in seconds on the ``time`` timeline; used by tests and by ``twinrig`` tools that
+    inspect a recording without the viewer.
+    """
+    from rerun.chunk import RrdReader
+
+    path = Path(path)
+    if not path.is_file():
+        raise RecordingError(f"recording {str(path)!r} does not exist")
+    try:
+        reader = RrdReader(path)
+        chunks = list(reader.stream())
+    except Exception as e:  # the reader raises several types for a corrupt file
+        raise RecordingError(f"{path}: cannot read the recording ({e})") from None
+    parts: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+    for ch in chunks:
+        if ch.is_static or TIMELINE not in ch.timeline_names:
+            continue
+        rb = ch.to_record_batch()
+        if "Scalars:scalars" not in rb.schema.names:
+            continue
+        tcol = rb.column(TIMELINE).cast("int64").to_numpy() * 1e-9
+        vals = np.array([v[0] if v else np.nan for v in rb.column("Scalars:scalars").to_pylist()])
+        parts.setdefault(ch.entity_path, []).append((tcol, vals))
+    out = {}
+    for ent, lst in parts.items():
+        t = np.concatenate([a for a, _ in lst])
+        v = np.concatenate([b for _, b in lst])
+        order = np.argsort(t, kind="stable")
+        out[ent] = (t[order], v[order])
+    return out
+
+
+def list_entities(path: str | Path) -> list[str]:
+    """Entity paths present in a ``.rrd`` file (static and temporal)."""
+    from rerun.chunk import RrdReader
+
+    return sorted({ch.entity_path for ch in RrdReader(Path(path)).stream()})
+
+
+def series_views(origins: Iterable[tuple[str, str]]) -> list[rrb.TimeSeriesView]:
+    """Time-series views from ``(origin, name)`` pairs."""
+    return [rrb.TimeSeriesView(origin=o, name=n) for o, n in origins]

@@ -1,0 +1,5 @@
+import sys
+
+from twinrig.cli import main
+
+sys.exit(main())

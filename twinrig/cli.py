@@ -1,0 +1,240 @@
+"""The ``twinrig`` command: plan, simulate, record, regress, compare (and, with ``hw``, run
+on a rig or its emulator).
+
+Every user error is a :class:`models.errors.TwinrigError` and is printed as one line
+``twinrig: error: ...`` with exit status 2; nothing prints a Python traceback to a user
+(set ``TWINRIG_DEBUG=1`` to see one for an internal error).
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import os
+import sys
+import traceback
+from pathlib import Path
+
+from models.errors import FileFormatError, TwinrigError
+from twinrig import rigs
+
+DESCRIPTION = """\
+twinrig — a MuJoCo testbed for the trajectory planners of the thesis "Trajectory Planners
+for Cooperative Control of Two Industrial Robots and Belt Drives": plan a motion, run it
+headless in simulation, look at it in Rerun, and send the same references to the real rig.
+
+typical use:
+  twinrig regress                                  run the built-in scenarios vs golden values
+  twinrig plan belt --to 6.2832 --out plans/2pi    plan a belt move (compensated)
+  twinrig sim belt --plan plans/2pi --out runs/2pi simulate it; writes run.csv, metrics.json, run.rrd
+"""
+
+
+class _Formatter(argparse.RawDescriptionHelpFormatter):
+    pass
+
+
+def _progress(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def _rig_module(name: str):
+    try:
+        return rigs.load(name)
+    except ModuleNotFoundError as e:
+        raise TwinrigError(f"rig {name!r} is not available in this checkout ({e})") from None
+
+
+# ---------------------------------------------------------------------------- commands
+def cmd_plan(args: argparse.Namespace) -> int:
+    mod = _rig_module(args.rig)
+    plan = mod.plan_from_args(args)
+    folder = plan.save(args.out)
+    print(f"{plan.rig} plan by {plan.planner}: {plan.n} samples at ts = {plan.ts:g} s, "
+          f"duration {plan.duration:.6g} s -> {folder}")
+    for line in getattr(mod, "summary", lambda p: [])(plan):
+        print("  " + line)
+    if args.rerun:
+        mod.record(plan, None, Path(folder) / "plan.rrd", args.spawn)
+        print(f"  recording: {Path(folder) / 'plan.rrd'}")
+    return 0
+
+
+def simulate_plan(rig: str, plan_dir: str, settle: float | None):
+    """Load a plan folder, check it is for ``rig``, simulate it; returns (mod, plan, run)."""
+    from planners.plan import Plan
+    from sim.scene import load_scene
+    from sim.simulator import simulate
+
+    mod = _rig_module(rig)
+    plan = Plan.load(plan_dir)
+    if plan.rig != rig:
+        raise FileFormatError(f"plan folder {plan_dir!r} is a {plan.rig!r} plan, not {rig!r}")
+    scene = mod.scene_for(plan) if hasattr(mod, "scene_for") else load_scene(mod.SCENE)
+    s = mod.settle_time(plan) if settle is None else settle
+    last = [-1]
+
+    def prog(frac: float) -> None:
+        pct = int(frac * 100) // 10 * 10
+        if pct != last[0]:
+            last[0] = pct
+            print(f"\r  simulating {pct:3d} %", end="", file=sys.stderr, flush=True)
+
+    run = simulate(scene, plan, settle=s, progress=prog)
+    print("\r  simulating 100 %", file=sys.stderr, flush=True)
+    if hasattr(mod, "run_signals"):
+        run = run.with_extra(mod.run_signals(plan, run))
+    run = run.with_metrics(mod.run_metrics(plan, run))
+    return mod, plan, run
+
+
+def cmd_sim(args: argparse.Namespace) -> int:
+    mod, plan, run = simulate_plan(args.rig, args.plan, args.settle)
+    out = Path(args.out)
+    run.save(out)
+    print(f"{args.rig} run: {run.n} samples, {run.t[-1]:.6g} s simulated "
+          f"({run.meta['substeps']} × {run.meta['physics_dt']:g} s physics steps per command, "
+          f"{run.meta['wall_time']:.2f} s wall) -> {out}")
+    for k, v in run.metrics.items():
+        if isinstance(v, float):
+            print(f"  {k:<26} {v:.6g}")
+        elif not isinstance(v, (dict, list)):
+            print(f"  {k:<26} {v}")
+    if args.rerun or args.spawn:
+        mod.record(plan, run, out / "run.rrd" if args.rerun else None, args.spawn)
+        if args.rerun:
+            print(f"  recording: {out / 'run.rrd'}")
+    return 0
+
+
+def cmd_regress(args: argparse.Namespace) -> int:
+    from twinrig.regress import regress
+
+    out = Path(args.out) if args.out else None
+    return regress(args.only or None, update_golden=args.update_golden, out_dir=out,
+                   progress=_progress)
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    mod = _rig_module(args.rig)
+    return int(mod.compare(args))
+
+
+# ---------------------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="twinrig", description=DESCRIPTION, formatter_class=_Formatter)
+    sub = ap.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    names = rigs.available()
+
+    p_plan = sub.add_parser("plan", help="plan a motion for a rig and write a plan folder",
+                            description="Plan a motion and write a plan folder (plan.csv, "
+                                        "plan.json; SPEC.md §3).", formatter_class=_Formatter)
+    psub = p_plan.add_subparsers(dest="rig", metavar="RIG", required=True)
+    for name in names:
+        mod = _safe(name)
+        if mod is None:
+            continue
+        pp = psub.add_parser(name, help=mod.HELP, description=f"Plan for the {mod.HELP}.",
+                             formatter_class=_Formatter)
+        mod.add_plan_arguments(pp)
+        pp.add_argument("--out", required=True, metavar="DIR", help="plan folder to write")
+        pp.add_argument("--rerun", action="store_true", help="also write plan.rrd (Rerun) into the folder")
+        pp.add_argument("--spawn", action="store_true", help="open the Rerun viewer (if installed)")
+        pp.set_defaults(func=cmd_plan)
+
+    p_sim = sub.add_parser("sim", help="run a plan folder through the rig's MuJoCo scene",
+                           description="Simulate a plan in MuJoCo (ZOH at the plan's sampling "
+                                       "time, whole physics substeps) and write a run folder "
+                                       "(run.csv, metrics.json, run.rrd).",
+                           formatter_class=_Formatter)
+    ssub = p_sim.add_subparsers(dest="rig", metavar="RIG", required=True)
+    for name in names:
+        mod = _safe(name)
+        if mod is None:
+            continue
+        sp = ssub.add_parser(name, help=f"simulate a {name} plan", formatter_class=_Formatter,
+                             description=f"Simulate a plan for the {mod.HELP}.")
+        sp.add_argument("--plan", required=True, metavar="DIR", help="plan folder (from twinrig plan)")
+        sp.add_argument("--out", required=True, metavar="DIR", help="run folder to write")
+        sp.add_argument("--settle", type=float, default=None, metavar="S",
+                        help="simulated time after the plan ends, s (default: the rig's own)")
+        sp.add_argument("--no-rerun", dest="rerun", action="store_false",
+                        help="do not write run.rrd")
+        sp.add_argument("--spawn", action="store_true", help="open the Rerun viewer (if installed)")
+        sp.set_defaults(func=cmd_sim)
+
+    p_reg = sub.add_parser("regress", help="run the built-in scenarios and compare with golden values",
+                           description="Plan and simulate every built-in scenario, compare its "
+                                       "metrics with the golden values kept in "
+                                       "twinrig/golden/<rig>.json (tolerances in the table), "
+                                       "print the table, exit 1 on any regression.",
+                           formatter_class=_Formatter)
+    p_reg.add_argument("--update-golden", action="store_true",
+                       help="store this run's metrics as the new golden values")
+    p_reg.add_argument("--out", metavar="DIR", default=None,
+                       help="also write each scenario's plan, run and recording under DIR")
+    p_reg.add_argument("--only", nargs="*", metavar="PATTERN", default=None,
+                       help="only scenarios matching these names or globs (e.g. 'belt.*')")
+    p_reg.set_defaults(func=cmd_regress)
+
+    cmp_rigs = [n for n in names if _safe(n) is not None and hasattr(_safe(n), "compare")]
+    if cmp_rigs:
+        p_cmp = sub.add_parser("compare", help="reproduce a thesis comparison table",
+                               description="Reproduce a thesis comparison (Table 3.2 for the "
+                                           "arms, Table 4.3 for the gantries) and print ours "
+                                           "beside the thesis's.", formatter_class=_Formatter)
+        csub = p_cmp.add_subparsers(dest="rig", metavar="RIG", required=True)
+        for name in cmp_rigs:
+            mod = _safe(name)
+            cp = csub.add_parser(name, help=f"the {name} comparison", formatter_class=_Formatter,
+                                 description=(mod.compare.__doc__ or "").strip() or None)
+            if hasattr(mod, "add_compare_arguments"):
+                mod.add_compare_arguments(cp)
+            cp.set_defaults(func=cmd_compare)
+
+    if importlib.util.find_spec("twinrig.commands_hw") is not None:
+        hwmod = importlib.import_module("twinrig.commands_hw")
+        hwmod.add_commands(sub)
+    return ap
+
+
+_MODS: dict[str, object] = {}
+
+
+def _safe(name: str):
+    """The rig module, or None if it fails to import (reported by ``twinrig regress``)."""
+    if name not in _MODS:
+        try:
+            _MODS[name] = rigs.load(name)
+        except Exception as e:  # a rig under construction must not break the others' commands
+            if os.environ.get("TWINRIG_DEBUG"):
+                traceback.print_exc()
+            print(f"twinrig: warning: rig {name!r} unavailable: {type(e).__name__}: {e}",
+                  file=sys.stderr)
+            _MODS[name] = None
+    return _MODS[name]
+
+
+def main(argv: list[str] | None = None) -> int:
+    try:
+        ap = build_parser()
+        args = ap.parse_args(argv)
+        return int(args.func(args) or 0)
+    except TwinrigError as e:
+        print(f"twinrig: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("twinrig: interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 0
+    except Exception as e:  # a bug: say so plainly, keep the traceback for TWINRIG_DEBUG
+        if os.environ.get("TWINRIG_DEBUG"):
+            traceback.print_exc()
+        print(f"twinrig: internal error: {type(e).__name__}: {e} "
+              "(set TWINRIG_DEBUG=1 for the traceback, and please report it)", file=sys.stderr)
+        return 3
+
+
+if __name__ == "__main__":
+    sys.exit(main())

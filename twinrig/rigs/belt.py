@@ -1,0 +1,171 @@
+"""The belt-driven machine in the CLI: planning options, run metrics, recording, scenarios.
+
+This module is the reference implementation of the rig-module interface described in
+:mod:`twinrig.rigs`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from models.belt import BeltDriveParams
+from planners.belt import BeltMoveSpec, plan_belt
+from planners.plan import Plan
+from sim.belt_metrics import DEFAULT_BAND, belt_metrics, belt_run_signals
+from sim.belt_scene import load_belt_scene
+from sim.recording_belt import record_belt
+from sim.run import Run
+from sim.scene import Scene
+from twinrig.scenario import Scenario, Tolerance
+
+NAME = "belt"
+SCENE = "belt_drive"
+HELP = "belt-driven machine (thesis ch. 2): trapezoid + feed-forward compensator"
+
+#: Simulated time after every belt plan, s: long enough for the uncompensated load to settle.
+SETTLE = 1.0
+
+
+def add_plan_arguments(p: argparse.ArgumentParser) -> None:
+    d = BeltMoveSpec(q_to=1.0)
+    bp = BeltDriveParams()
+    p.add_argument("--to", dest="q_to", type=float, required=True, metavar="RAD",
+                   help="target motor/load position, rad")
+    p.add_argument("--from", dest="q_from", type=float, default=d.q_from, metavar="RAD",
+                   help=f"start position, rad (default {d.q_from:g})")
+    p.add_argument("--vmax", type=float, default=d.v_max, metavar="RAD/S",
+                   help=f"velocity limit, rad/s (default {d.v_max:g}, Table 2.1)")
+    p.add_argument("--amax", type=float, default=d.a_max, metavar="RAD/S2",
+                   help=f"acceleration limit, rad/s² (default {d.a_max:g}, Table 2.1)")
+    p.add_argument("--gamma", type=float, default=d.gamma, metavar="RAD/S",
+                   help=f"the 4 coincident poles of H(s), rad/s, < 0 (default {d.gamma:g}, Table 2.1)")
+    p.add_argument("--ts", type=float, default=d.ts, metavar="S",
+                   help=f"sampling time T, s (default {d.ts:g} = 125 µs, the COSMOS interface)")
+    p.add_argument("--profile", choices=("trapezoid", "step"), default="trapezoid",
+                   help="minimum-time trapezoid (eqs. 2.3-2.5) or a step at t = ts (default trapezoid)")
+    p.add_argument("--step-duration", type=float, default=d.step_duration, metavar="S",
+                   help=f"length of a step plan, s (default {d.step_duration:g})")
+    p.add_argument("--no-compensation", action="store_true",
+                   help="send the planned reference itself instead of the modified taught data")
+    p.add_argument("--torque-limit", type=float, default=None, metavar="NM",
+                   help="refuse a plan whose command asks more motor torque, N·m (default: report only)")
+    p.add_argument("--speed-limit", type=float, default=None, metavar="RAD/S",
+                   help="refuse a plan whose command asks more motor speed, rad/s (default: report only)")
+    g = p.add_argument_group("belt-drive parameters (Table 2.1; J_M, J_L from SPEC.md)")
+    for name, unit in (("K_p", "1/s"), ("K_vg", "N·m·s/rad"), ("K_L", "N·m/rad"),
+                       ("D_L", "N·m·s/rad"), ("J_M", "kg·m²"), ("J_L", "kg·m²")):
+        g.add_argument(f"--{name.replace('_', '-')}", dest=name, type=float,
+                       default=getattr(bp, name), metavar="VALUE",
+                       help=f"{name}, {unit} (default {getattr(bp, name):g})")
+
+
+def params_from_args(args: argparse.Namespace) -> BeltDriveParams:
+    return BeltDriveParams(K_p=args.K_p, K_vg=args.K_vg, K_L=args.K_L, D_L=args.D_L,
+                           J_M=args.J_M, J_L=args.J_L)
+
+
+def plan_from_args(args: argparse.Namespace) -> Plan:
+    spec = BeltMoveSpec(q_to=args.q_to, q_from=args.q_from, v_max=args.vmax, a_max=args.amax,
+                        ts=args.ts, gamma=args.gamma, compensate=not args.no_compensation,
+                        profile=args.profile, step_duration=args.step_duration,
+                        torque_limit=args.torque_limit, speed_limit=args.speed_limit,
+                        params=params_from_args(args))
+    return plan_belt(spec)
+
+
+def params_of(plan: Plan) -> BeltDriveParams:
+    """The belt parameters a plan was made for (defaults for a plan that names none)."""
+    return BeltDriveParams(**plan.params.get("belt", {}))
+
+
+def scene_for(plan: Plan) -> Scene:
+    """The belt scene carrying the plan's parameter set."""
+    p = params_of(plan)
+    return load_belt_scene(None if p == BeltDriveParams() else p)
+
+
+def settle_time(plan: Plan) -> float:
+    return SETTLE
+
+
+def run_metrics(plan: Plan, run: Run) -> dict:
+    return belt_metrics(plan, run, params_of(plan)).as_dict()
+
+
+def run_signals(plan: Plan, run: Run) -> dict:
+    """Extra columns for run.csv (reference, load error, derived velocity/acceleration)."""
+    return belt_run_signals(plan, run, params_of(plan))
+
+
+def record(plan: Plan, run: Run | None, path: Path | None, spawn: bool = False) -> None:
+    record_belt(plan, run, path, spawn, params_of(plan))
+
+
+def summary(plan: Plan) -> list[str]:
+    """Lines printed after planning."""
+    m = plan.metrics
+    dem = m.get("command_demand", {})
+    lines = [f"move time {m.get('move_time', 0):.6g} s"
+             + (" (triangular)" if m.get("triangular") else ""),
+             f"command asks: peak motor torque {dem.get('peak_torque', float('nan')):.4g} N·m, "
+             f"peak motor speed {dem.get('peak_motor_speed', float('nan')):.4g} rad/s, "
+             f"peak command rate {dem.get('peak_input_rate', float('nan')):.4g} rad/s"]
+    return lines
+
+
+# --------------------------------------------------------------------- scenarios
+_TOL = {
+    "move_time": Tolerance(1e-9, 1e-12),
+    "velocity_spike": Tolerance(2e-2, 1e-6),
+    "spike_time": Tolerance(0.0, 2e-3),
+    "velocity_spike_derived": Tolerance(2e-2, 1e-6),
+    "peak_motor_velocity": Tolerance(1e-3, 1e-6),
+    "peak_motor_acc_filtered": Tolerance(1e-2, 1e-3),
+    "peak_tracking_error": Tolerance(1e-3, 1e-7),
+    "error_at_move_end": Tolerance(1e-3, 1e-7),
+    "final_error": Tolerance(0.0, 1e-6),
+    "residual_vibration": Tolerance(0.1, 1e-6),
+    "overshoot": Tolerance(0.0, 1e-6),
+    "settling_time": Tolerance(0.0, 2e-3),
+    "peak_motor_torque": Tolerance(1e-3, 1e-7),
+}
+_UNITS = {
+    "move_time": "s", "velocity_spike": "rad/s", "spike_time": "s",
+    "velocity_spike_derived": "rad/s", "peak_motor_velocity": "rad/s",
+    "peak_motor_acc_filtered": "rad/s²", "peak_tracking_error": "rad",
+    "error_at_move_end": "rad", "final_error": "rad", "residual_vibration": "rad",
+    "overshoot": "rad", "settling_time": "s", "peak_motor_torque": "N·m",
+}
+_MOVES = (
+    ("2pi_fast", "2π rad at the thesis limits, 24 rad/s, 4314 rad/s²",
+     dict(q_to=2 * math.pi, v_max=24.0, a_max=4314.0)),
+    ("short", "0.1 rad, short enough to be triangular",
+     dict(q_to=0.1, v_max=24.0, a_max=4314.0)),
+    ("2pi_slow", "2π rad at low speed, 2.4 rad/s, 431.4 rad/s²",
+     dict(q_to=2 * math.pi, v_max=2.4, a_max=431.4)),
+    ("step", "0.1 rad step", dict(q_to=0.1, profile="step")),
+)
+
+
+def _evaluate(plan: Plan, run: Run) -> dict:
+    m = run_metrics(plan, run)
+    m.pop("band", None)
+    return m
+
+
+def scenarios() -> list[Scenario]:
+    out = []
+    for key, desc, kw in _MOVES:
+        for comp in (True, False):
+            variant = "comp" if comp else "uncomp"
+            spec = BeltMoveSpec(compensate=comp, **kw)
+            out.append(Scenario(
+                name=f"belt.{key}.{variant}", rig=NAME,
+                description=f"{desc} — {'compensated' if comp else 'uncompensated'} "
+                            f"(settling band ±{DEFAULT_BAND:g} rad)",
+                make_plan=lambda spec=spec: plan_belt(spec),
+                evaluate=_evaluate, tolerances=_TOL, units=_UNITS, settle=SETTLE,
+                group=f"belt.{key}", variant=variant))
+    return out
