@@ -104,6 +104,9 @@ class TwoStageSpec:
         allowance: a_allowance of eq. 3.16, rad/s², ≥ 0 or ``math.inf`` (no short-listing).
         node_budget: most node expansions the search may make.
         fairness: ``"knot"`` or ``"running"`` (what eq. 3.8 is evaluated on; see the module).
+        ee_speed_max: optional bound on each robot's own end-effector speed at knot level,
+            |P_i+1 − P_i|/T, m/s (``None``: no bound). Not in sec. 3.4: SPEC.md §1.2's
+            minimum-time comparison asks that each end effector stay within v_max^c.
     """
 
     arms: DualArmParams = field(default_factory=DualArmParams)
@@ -117,6 +120,7 @@ class TwoStageSpec:
     allowance: float = 0.2
     node_budget: int = 20000
     fairness: Literal["knot", "running"] = "knot"
+    ee_speed_max: float | None = None
 
     def __post_init__(self) -> None:
         s = object.__setattr__
@@ -142,6 +146,8 @@ class TwoStageSpec:
         s(self, "node_budget", positive_int("node_budget", self.node_budget))
         if self.fairness not in ("knot", "running"):
             raise ParameterError(f"fairness must be 'knot' or 'running', got {self.fairness!r}")
+        if self.ee_speed_max is not None:
+            s(self, "ee_speed_max", positive("ee_speed_max", self.ee_speed_max, "m/s"))
 
     @property
     def trajectory(self) -> CoopTrajectory:
@@ -156,6 +162,7 @@ class TwoStageSpec:
                 "allowance": None if math.isinf(self.allowance) else self.allowance,
                 "short_listing": not math.isinf(self.allowance),
                 "node_budget": self.node_budget, "fairness": self.fairness,
+                "ee_speed_max": self.ee_speed_max,
                 "readings": {
                     "boundary": "one rest segment before the specified trajectory; "
                                 "velocity 0 at the last knot (stop condition within f)",
@@ -378,6 +385,8 @@ class _ArmsTree:
         self.band = np.abs(a_single) + spec.allowance  # eq. 3.16, (N+1, 4)
         self.lim = spec.f * (1.0 + _LIMIT_SLACK)
         self.stop_lim = spec.f * spec.T * (1.0 + _LIMIT_SLACK)
+        self.ee_lim = (None if spec.ee_speed_max is None
+                       else spec.ee_speed_max * spec.T * (1.0 + _LIMIT_SLACK))
 
     def expand(self, level: int, node: _Node) -> _Children:
         spec, arms, T = self.spec, self.spec.arms, self.spec.T
@@ -392,6 +401,12 @@ class _ArmsTree:
         acc_a = (va - node.va_prev) / T                    # = f·k
         ok &= np.all(np.abs(acc_b) <= self.lim, axis=1)
         vb = (qb - node.qb) / T
+        if self.ee_lim is not None:  # each end effector's own speed (optional)
+            pa = np.array(arms.fk_global("A", node.qa[0], node.qa[1]))
+            pb = pa - (self.rel[i] + self.offset)
+            ok &= np.hypot(xa - pa[0], ya - pa[1]) <= self.ee_lim
+            pbx, pby = xa - target[0], ya - target[1]
+            ok &= np.hypot(pbx - pb[0], pby - pb[1]) <= self.ee_lim
         if i + 1 == self.n:  # stop condition: velocity 0 at the last knot within f
             ok &= np.all(np.abs(va) <= self.stop_lim, axis=1)
             ok &= np.all(np.abs(vb) <= self.stop_lim, axis=1)
@@ -428,6 +443,8 @@ class TwoStageStats:
         peak_velocity: per joint, largest |q̇| of the samples, rad/s.
         max_knot_error: largest |P_A − P_B − objective| at the knots, m.
         max_interp_error: largest |P_A − P_B − objective| at the samples, m.
+        peak_ee_speed_knot: ``{"A", "B", "rel"}``: largest end-effector (and relative) speed
+            at knot level |ΔP|/T, m/s. peak_ee_speed_sample: the same from the T_s samples.
         wall_time: planning time, s.
     """
 
@@ -445,6 +462,8 @@ class TwoStageStats:
     peak_velocity: dict[str, float]
     max_knot_error: float
     max_interp_error: float
+    peak_ee_speed_knot: dict[str, float]
+    peak_ee_speed_sample: dict[str, float]
     wall_time: float
 
     def as_dict(self) -> dict[str, Any]:
@@ -485,8 +504,10 @@ def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None
 
     Args:
         spec: what to plan (default: the thesis case).
-        progress: optional ``progress(segment, n_segments, nodes_expanded)``, called after
-            every node expansion (segment = the one just expanded); the planner prints nothing.
+        progress: optional ``progress(segment, n_segments, nodes_expanded)``, called when the
+            search first expands a segment, every 200 expansions while it backtracks, and once
+            when it has found the solution (segment = the one being expanded); the planner
+            itself prints nothing.
     Returns:
         :class:`TwoStageResult`.
     Raises:
@@ -508,8 +529,13 @@ def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None
     root = _Node(knot=1, qa=qa0, va_prev=np.zeros(2), qb=qb0, qb_prev=qb0)
     n_levels = n - 1
 
+    reported = {"nodes": 0, "deepest": 0}
+
     def on_progress(level: int, nodes: int) -> None:
-        if progress is not None:
+        # throttled: a new deepest segment, or every 200 expansions while backtracking
+        if progress is not None and (level + 1 > reported["deepest"]
+                                     or nodes - reported["nodes"] >= 200):
+            reported["nodes"], reported["deepest"] = nodes, max(reported["deepest"], level + 1)
             progress(level + 1, n, nodes)
 
     try:
@@ -528,6 +554,8 @@ def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None
             f"tree dies, none gets past {_segment_text(stuck, T)} of {n} "
             f"(after {e.stats.nodes_expanded} expansions)") from None
 
+    if progress is not None and reported["nodes"] != found.stats.nodes_expanded:
+        progress(n - 1, n, found.stats.nodes_expanded)
     nodes = found.nodes
     qa = np.vstack([qa0] + [nd.qa for nd in nodes])
     qb = np.vstack([qb0] + [nd.qb for nd in nodes])
@@ -549,6 +577,11 @@ def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None
     ka, kb = np.max(np.abs(knot_v[:, :2])), np.max(np.abs(knot_v[:, 2:]))
     z_seg = np.abs(np.max(np.abs(knot_v[1:-1, :2]), axis=1) - np.max(np.abs(knot_v[1:-1, 2:]), axis=1))
     achieved = np.stack([xa - xb, ya - yb], axis=1)
+    ee = {"A": np.stack([xa, ya], 1), "B": np.stack([xb, yb], 1), "rel": achieved}
+    speed_knot = {r: float(np.max(np.linalg.norm(np.diff(p[::m], axis=0), axis=1)) / T)
+                  for r, p in ee.items()}
+    speed_sample = {r: float(np.max(np.linalg.norm(np.diff(p, axis=0), axis=1)) / spec.Ts)
+                    for r, p in ee.items()}
     err = np.linalg.norm(achieved - objective, axis=1)
     sd = np.diff(samples.position, n=2, axis=0) / spec.Ts**2
     per = lambda a: {j: float(a[c]) for c, j in enumerate(JOINTS)}  # noqa: E731
@@ -563,6 +596,7 @@ def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None
         peak_interp_acceleration=per(samples.peak_acceleration_exact),
         peak_velocity=per(np.max(np.abs(samples.velocity), axis=0)),
         max_knot_error=float(np.max(err[::m])), max_interp_error=float(np.max(err)),
+        peak_ee_speed_knot=speed_knot, peak_ee_speed_sample=speed_sample,
         wall_time=time.perf_counter() - t0)
     metrics = _metrics(stats, spec, traj)
     plan = Plan(rig="arms", planner="two-stage", t=t, columns=cols, joints=JOINTS, ts=spec.Ts,

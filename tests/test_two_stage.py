@@ -146,10 +146,18 @@ def test_fairness_statistic_and_progress(thesis):
     assert res.stats.fairness_ratio == pytest.approx(min(a, b) / max(a, b))
     # the load is shared: B moves as much as A (neither robot idles)
     assert res.stats.fairness_ratio > 0.8
-    assert len(calls) == res.stats.nodes_expanded
-    assert [c[2] for c in calls] == list(range(1, len(calls) + 1))
+    nodes = [c[2] for c in calls]
+    assert nodes == sorted(set(nodes)) and nodes[-1] == res.stats.nodes_expanded
     assert all(c[1] == res.stats.n_segments for c in calls)
-    assert calls[-1][0] == res.stats.n_segments - 1
+    assert {c[0] for c in calls} == set(range(1, res.stats.n_segments))  # every segment shown
+
+
+def test_progress_is_throttled_while_backtracking():
+    calls = []
+    spec = TwoStageSpec(v_max=0.035 * 1.08, a_max=0.08 * 1.08, node_budget=1000)
+    with pytest.raises(InfeasibleError):
+        plan_two_stage(spec, progress=lambda *a: calls.append(a))
+    assert 5 <= len(calls) <= 1000 // 200 + 30
 
 
 def test_one_arm_alone_would_exceed_f_so_both_must_move(thesis):
@@ -346,3 +354,18 @@ def test_running_fairness_reading_also_satisfies_the_limits():
     acc = _rest_padded_second_difference(res.knot_q, 0.1)
     assert np.max(np.abs(acc)) <= F * (1 + 1e-9)
     assert res.stats.max_knot_error <= KNOT_TOL
+
+
+def test_end_effector_speed_bound_holds_at_knot_level():
+    arms = DualArmParams()
+    res = plan_two_stage(TwoStageSpec(ee_speed_max=0.02))
+    q = res.knot_q
+    for r, cols in (("A", (0, 1)), ("B", (2, 3))):
+        X, Y = arms.fk_global(r, q[:, cols[0]], q[:, cols[1]])
+        speed = np.hypot(np.diff(X), np.diff(Y)) / 0.1
+        assert speed.max() <= 0.02 * (1 + 1e-9)
+        assert res.stats.peak_ee_speed_knot[r] == pytest.approx(speed.max())
+    # the relative speed is not bounded by it (up to v_max^c = 0.035)
+    assert res.stats.peak_ee_speed_knot["rel"] > 0.03
+    with pytest.raises(InfeasibleError, match="segment"):
+        plan_two_stage(TwoStageSpec(ee_speed_max=0.01, node_budget=500))
