@@ -230,6 +230,39 @@ class ArmParams:
             alpha += 2 * math.pi
         return alpha, math.atan2(sb, c)
 
+    def path_derivatives(self, alpha: Any, beta: Any, dp: Any, ddp: Any
+                         ) -> tuple[np.ndarray, np.ndarray]:
+        """Joint-path derivatives along a tip path p(s): q' = J⁻¹ p', q'' = J⁻¹ (p'' − J' q').
+
+        Args:
+            alpha, beta: joint angles on the path, shape (N,), rad.
+            dp, ddp: dp/ds and d²p/ds² in the robot's frame, shape (N, 2) (1 and 1/m for an
+                arc-length parameter).
+        Returns:
+            (dq/ds shape (N, 2) rad/m, d²q/ds² shape (N, 2) rad/m²).
+        Raises InfeasibleError at a singular configuration (|sin β| < SINGULAR_SIN_BETA).
+        """
+        a = np.atleast_1d(np.asarray(alpha, float))
+        b = np.atleast_1d(np.asarray(beta, float))
+        dp = np.asarray(dp, float).reshape(-1, 2)
+        ddp = np.asarray(ddp, float).reshape(-1, 2)
+        if np.any(np.abs(np.sin(b)) < SINGULAR_SIN_BETA):
+            k = int(np.argmax(np.abs(np.sin(b)) < SINGULAR_SIN_BETA))
+            raise InfeasibleError(f"robot {self.name}: singular configuration at sample {k} "
+                                  f"(β = {b[k]:.6g} rad), the joint path has no derivative")
+        j = self.jacobian(a, b)
+        dq = np.linalg.solve(j, dp[..., None])[..., 0]
+        ab = a + b
+        w = dq[:, 0] + dq[:, 1]
+        jd = np.empty_like(j)
+        jd[:, 0, 0] = -self.l2 * np.sin(a) * dq[:, 0] - self.l3 * np.sin(ab) * w
+        jd[:, 0, 1] = -self.l3 * np.sin(ab) * w
+        jd[:, 1, 0] = -self.l2 * np.cos(a) * dq[:, 0] - self.l3 * np.cos(ab) * w
+        jd[:, 1, 1] = -self.l3 * np.cos(ab) * w
+        rhs = ddp - np.einsum("nij,nj->ni", jd, dq)
+        ddq = np.linalg.solve(j, rhs[..., None])[..., 0]
+        return dq, ddq
+
     def check_limits(self, alpha: Any, beta: Any,
                      points: tuple[np.ndarray, np.ndarray] | None = None) -> None:
         """Raise InfeasibleError naming the first sample whose α or β is outside its range."""

@@ -155,3 +155,21 @@ def test_scalar_ik_equals_vector_ik_and_raises_the_same():
         MK3.ik1(0.6, 0.0)
     with pytest.raises(InfeasibleError, match="singularity"):
         MK3.ik1(*(float(v) for v in MK3.fk(0.3, 1e-8)))
+
+
+def test_path_derivatives_match_finite_differences_of_ik():
+    # tip path: a circle of radius 0.02 m around (0.3, 0.2), parameter s = arc length
+    r, c = 0.02, np.array([0.3, 0.2])
+    s = np.linspace(0.0, 0.1, 41)
+    h = 1e-5
+
+    def p(s):
+        return c + r * np.stack([np.cos(s / r), np.sin(s / r)], axis=-1)
+    dp = np.stack([-np.sin(s / r), np.cos(s / r)], axis=-1)
+    ddp = -np.stack([np.cos(s / r), np.sin(s / r)], axis=-1) / r
+    q = np.stack(MK2.ik(*p(s).T), axis=-1)
+    qp = np.stack(MK2.ik(*p(s + h).T), axis=-1)
+    qm = np.stack(MK2.ik(*p(s - h).T), axis=-1)
+    dq, ddq = MK2.path_derivatives(q[:, 0], q[:, 1], dp, ddp)
+    np.testing.assert_allclose(dq, (qp - qm) / (2 * h), rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(ddq, (qp - 2 * q + qm) / h ** 2, rtol=1e-4, atol=1e-2)
