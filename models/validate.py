@@ -30,7 +30,7 @@ def as_float(name: str, value: Any, unit: str = "") -> float:
     except (TypeError, ValueError):
         raise ParameterError(f"{name} must be a number{u}, got {value!r}") from None
     if not math.isfinite(x):
-        raise ParameterError(f"{name} must be finite{u}, got {_fmt(x)}")
+        raise ParameterError(f"{name} must be finite ({unit or 'no unit'}), got {_fmt(x)}")
     return x
 
 

@@ -183,27 +183,32 @@ def simulate(scene: Scene, plan: Plan, settle: float = 0.0,
     if n_settle:
         cmds = np.vstack([cmds, np.repeat(cmds[-1:], n_settle, axis=0)])
     sim = Simulator(scene, plan.ts)
-    n, nj = cmds.shape[0], len(scene.joint_names)
-    Q, QD, QDD = np.empty((n, nj)), np.empty((n, nj)), np.empty((n, nj))
-    F = np.empty((n, len(order)))
+    n = cmds.shape[0]
+    m = scene.model
+    # Whole rows are copied in the loop (no fancy indexing: it is the hot path); the joints'
+    # columns are picked out afterwards.
+    Q, QD, QDD = np.empty((n, m.nq)), np.empty((n, m.nv)), np.empty((n, m.nv))
+    F = np.empty((n, m.nu))
     sim.reset(cmds[0])
-    d, m = sim.data, sim.model
-    qadr, dadr, sub = scene.qpos_adr, scene.dof_adr, sim.substeps
+    d = sim.data
+    sub = sim.substeps
+    forward, step = mujoco.mj_forward, mujoco.mj_step
     t0 = time.perf_counter()
     chunk = max(1, n // 20)
     for k in range(n):
-        d.ctrl[:] = cmds[k]
-        mujoco.mj_forward(m, d)
-        Q[k] = d.qpos[qadr]
-        QD[k] = d.qvel[dadr]
-        QDD[k] = d.qacc[dadr]
+        d.ctrl = cmds[k]
+        forward(m, d)
+        Q[k] = d.qpos
+        QD[k] = d.qvel
+        QDD[k] = d.qacc
         F[k] = d.actuator_force
-        mujoco.mj_step(m, d, sub)
+        step(m, d, sub)
         if k % WARNING_CHECK_EVERY == 0:
             check_warnings(d, f"in scene {scene.name!r}")
         if progress is not None and k % chunk == 0:
             progress(k / n)
     check_warnings(d, f"in scene {scene.name!r}")
+    Q, QD, QDD = Q[:, scene.qpos_adr], QD[:, scene.dof_adr], QDD[:, scene.dof_adr]
     wall = time.perf_counter() - t0
     t = np.arange(n) * plan.ts
     joints = {}
