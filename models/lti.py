@@ -103,9 +103,11 @@ class StateSpace:
     def __post_init__(self) -> None:
         A = np.atleast_2d(np.asarray(self.A, float)) if np.size(self.A) else np.zeros((0, 0))
         n = A.shape[0]
+        D = np.asarray(self.D, float)
+        p = D.size                                  # single input: one D entry per output
         B = np.asarray(self.B, float).reshape(n, 1)
-        C = np.asarray(self.C, float).reshape(-1, n) if n else np.asarray(self.C, float).reshape(-1, 0)
-        D = np.asarray(self.D, float).reshape(C.shape[0], 1)
+        C = np.asarray(self.C, float).reshape(p, n)
+        D = D.reshape(p, 1)
         if A.shape != (n, n):
             raise ParameterError(f"A must be square, got shape {A.shape}")
         if self.output_names and len(self.output_names) != C.shape[0]:
