@@ -1,0 +1,283 @@
+"""Rig descriptions for the hardware layer: joints, period, limits and sensors of each rig.
+
+A :class:`RigSpec` is everything the actuator interface, the pre-flight check, the network
+protocol and the emulator need to know about a rig, so the code above it is rig-agnostic:
+
+- ``joints``: the commanded joints in actuator order (the plan's ``joints``), each with its
+  :class:`JointLimits` (position range, velocity, acceleration, following error).
+- ``channels``: what the rig measures, in stream order: one :class:`Encoder` per actuated
+  joint, plus extra sensors (the belt machine's :class:`LaserSensor` on the load).
+- ``period``: the servo/reference period, s (belt 125 µs, arms and gantries 2 ms).
+
+Readings and defaults not in the thesis (stated, all parameters):
+
+- Belt: one motor encoder of 8192 pulse/rev at gear 1 (Table C.1's encoder; the belt is 1:1);
+  the laser sensor (sec. 2.1.2, 2.5) sees the load only within ±0.05 rad of the target (about
+  ±2 mm at a 40 mm pulley) with a resolution of 1e-5 rad. Command limits: ±100 rad,
+  100 rad/s, 2e4 rad/s² (the compensated command of a 24 rad/s, 4314 rad/s² trapezoid peaks
+  near 75 rad/s and 8.4e3 rad/s²: the compensator leads), following error 5 rad (the
+  compensated command leads the motor by about 2 rad).
+- Arms: encoders 8192 pulse/rev through gear 160 on joints 2 and 3 of both robots
+  (Table C.1, MK3; the MK2's gears are not given and default to the same); joint ranges
+  from :class:`models.arm.ArmParams`; velocity 2 rad/s, acceleration 5 rad/s² (servo
+  capability, our default, well above the planners' 0.3 rad/s² knot-level limit and the
+  ±3f sample-level peaks of the quartic), following error 0.2 rad.
+- Gantries: a rotary encoder of 8192 pulse/rev on a ball screw of 10 mm lead per axis
+  (819 200 pulse/m); axis ranges from :class:`models.gantry.GantryParams`; velocity
+  0.5 m/s, acceleration 10 m/s², following error 0.02 m.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+from models.errors import ParameterError
+from models.validate import positive
+
+RIGS = ("belt", "arms", "gantry")
+
+#: Scene file stem of each rig (``scenes/<stem>.xml``).
+SCENES = {"belt": "belt_drive", "arms": "dual_arm", "gantry": "dual_gantry"}
+
+#: Table C.1: shaft encoder resolution, pulse/rev.
+ENCODER_PULSES_PER_REV = 8192
+
+
+@dataclass(frozen=True)
+class JointLimits:
+    """Limits of one commanded joint (rad or m; per second and per second squared).
+
+    Attributes:
+        name: joint name (``belt.motor``, ``A.alpha``, ``B.x``).
+        lower, upper: position range.
+        velocity: largest |velocity| of the command (and of the measured joint, with the
+            emulator's margin), unit/s.
+        acceleration: largest |acceleration| of the command, unit/s².
+        following_error: largest |measured − commanded| position during a run.
+    """
+
+    name: str
+    lower: float
+    upper: float
+    velocity: float
+    acceleration: float
+    following_error: float
+
+    def __post_init__(self) -> None:
+        for k in ("lower", "upper"):
+            v = float(getattr(self, k))
+            if not math.isfinite(v):
+                raise ParameterError(f"{self.name}.{k} must be finite, got {v}")
+            object.__setattr__(self, k, v)
+        if not self.lower < self.upper:
+            raise ParameterError(f"{self.name}: lower limit {self.lower:g} must be < upper "
+                                 f"limit {self.upper:g}")
+        for k in ("velocity", "acceleration", "following_error"):
+            object.__setattr__(self, k, positive(f"{self.name}.{k}", getattr(self, k)))
+
+
+@dataclass(frozen=True)
+class Encoder:
+    """A position encoder on joint ``joint``: reads round(q·counts_per_unit) pulses.
+
+    Attributes:
+        name: channel name (equals the joint name).
+        joint: the scene joint it reads.
+        counts_per_unit: conversion factor CF, pulse/rad or pulse/m.  # eq. C.1
+    """
+
+    name: str
+    joint: str
+    counts_per_unit: float
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "counts_per_unit",
+                           positive(f"{self.name}.counts_per_unit", self.counts_per_unit,
+                                    "pulse/unit"))
+
+    @property
+    def resolution(self) -> float:
+        """One pulse, rad or m."""
+        return 1.0 / self.counts_per_unit
+
+    def measure(self, q: float, aim: float | None = None) -> tuple[float, bool]:
+        """(reading, valid): the position rounded to whole pulses; always valid."""
+        return round(q * self.counts_per_unit) / self.counts_per_unit, True
+
+
+@dataclass(frozen=True)
+class LaserSensor:
+    """A laser displacement sensor with a limited range around the target (sec. 2.5).
+
+    Attributes:
+        name: channel name (``belt.load``). joint: the scene joint it sees.
+        half_range: it sees the joint within ±half_range of the aim point, rad.
+        resolution: reading quantum, rad.
+    """
+
+    name: str
+    joint: str
+    half_range: float = 0.05
+    resolution: float = 1e-5
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "half_range", positive(f"{self.name}.half_range",
+                                                        self.half_range, "rad"))
+        object.__setattr__(self, "resolution", positive(f"{self.name}.resolution",
+                                                        self.resolution, "rad"))
+
+    def measure(self, q: float, aim: float | None = None) -> tuple[float, bool]:
+        """(reading, valid): valid only within ±half_range of ``aim`` (0 when invalid)."""
+        if aim is None or abs(q - aim) > self.half_range:
+            return 0.0, False
+        return aim + round((q - aim) / self.resolution) * self.resolution, True
+
+
+Channel = Encoder | LaserSensor
+
+
+@dataclass(frozen=True)
+class RigSpec:
+    """One rig as the hardware layer sees it.
+
+    Attributes:
+        name: ``belt``, ``arms`` or ``gantry``. scene: scene stem in ``scenes/``.
+        period: servo/reference period, s.
+        limits: per commanded joint, in actuator order.
+        channels: measured channels, in stream order (encoders first, one per joint).
+        laser_aim: for each laser channel, the index of the commanded joint whose final
+            set-point is the laser's aim point (the sensor is placed at the target).
+        lowpass_hz: cut-off of the Chebyshev low-pass for derived accelerations, Hz
+            (thesis: 100 for the belt, 20 for the arms; 20 for the gantries, our default).
+    """
+
+    name: str
+    scene: str
+    period: float
+    limits: tuple[JointLimits, ...]
+    channels: tuple[Channel, ...]
+    laser_aim: dict[str, int] = field(default_factory=dict)
+    lowpass_hz: float = 20.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "period", positive("period", self.period, "s"))
+        object.__setattr__(self, "limits", tuple(self.limits))
+        object.__setattr__(self, "channels", tuple(self.channels))
+        if not self.limits:
+            raise ParameterError(f"rig {self.name!r} needs at least one joint")
+        names = [c.name for c in self.channels]
+        if len(set(names)) != len(names):
+            raise ParameterError(f"rig {self.name!r}: duplicate channel names {names}")
+
+    @property
+    def joints(self) -> tuple[str, ...]:
+        """Commanded joint names in actuator order."""
+        return tuple(lim.name for lim in self.limits)
+
+    @property
+    def channel_names(self) -> tuple[str, ...]:
+        return tuple(c.name for c in self.channels)
+
+    @property
+    def n_joints(self) -> int:
+        return len(self.limits)
+
+    @property
+    def n_channels(self) -> int:
+        return len(self.channels)
+
+    def limit(self, joint: str) -> JointLimits:
+        for lim in self.limits:
+            if lim.name == joint:
+                return lim
+        raise ParameterError(f"rig {self.name!r} has no joint {joint!r}; joints: {list(self.joints)}")
+
+    def encoder(self, joint: str) -> Encoder:
+        for c in self.channels:
+            if isinstance(c, Encoder) and c.joint == joint:
+                return c
+        raise ParameterError(f"rig {self.name!r} has no encoder on joint {joint!r}")
+
+    def with_period(self, period: float) -> "RigSpec":
+        return replace(self, period=period)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "scene": self.scene, "period": self.period,
+                "joints": list(self.joints), "channels": list(self.channel_names),
+                "limits": {lim.name: {"lower": lim.lower, "upper": lim.upper,
+                                      "velocity": lim.velocity,
+                                      "acceleration": lim.acceleration,
+                                      "following_error": lim.following_error}
+                           for lim in self.limits},
+                "resolution": {c.name: c.resolution for c in self.channels}}
+
+
+def rotary_counts_per_rad(pulses_per_rev: float = ENCODER_PULSES_PER_REV,
+                          gear: float = 1.0) -> float:
+    """CF = N·N_i/(2π), pulse/rad.  # eq. C.1"""
+    return positive("pulses_per_rev", pulses_per_rev, "pulse/rev") * positive("gear", gear) / (2 * math.pi)
+
+
+def screw_counts_per_m(pulses_per_rev: float = ENCODER_PULSES_PER_REV, lead: float = 0.01) -> float:
+    """Counts per metre of a rotary encoder on a ball screw of ``lead`` m/rev."""
+    return positive("pulses_per_rev", pulses_per_rev, "pulse/rev") / positive("lead", lead, "m/rev")
+
+
+def belt_rig(period: float = 125e-6, position_range: float = 100.0, velocity: float = 100.0,
+             acceleration: float = 2e4, following_error: float = 5.0,
+             laser_half_range: float = 0.05, laser_resolution: float = 1e-5) -> RigSpec:
+    """The belt-driven machine (ch. 2); defaults in the module docstring."""
+    lim = JointLimits("belt.motor", -position_range, position_range, velocity, acceleration,
+                      following_error)
+    return RigSpec("belt", SCENES["belt"], period, (lim,),
+                   (Encoder("belt.motor", "belt.motor", rotary_counts_per_rad()),
+                    LaserSensor("belt.load", "belt.load", laser_half_range, laser_resolution)),
+                   laser_aim={"belt.load": 0}, lowpass_hz=100.0)
+
+
+def arms_rig(period: float = 2e-3, velocity: float = 2.0, acceleration: float = 5.0,
+             following_error: float = 0.2, params: Any = None) -> RigSpec:
+    """The two Performer arms (ch. 3); joint ranges and encoders from ``models.arm``."""
+    from models.arm import DualArmParams
+    p = params if params is not None else DualArmParams()
+    limits, chans = [], []
+    for robot, arm in (("A", p.a), ("B", p.b)):
+        cf = arm.counts_per_rad
+        for i, (j, rng) in enumerate((("alpha", arm.alpha_range), ("beta", arm.beta_range))):
+            name = f"{robot}.{j}"
+            limits.append(JointLimits(name, rng[0], rng[1], velocity, acceleration, following_error))
+            chans.append(Encoder(name, name, cf[i]))
+    return RigSpec("arms", SCENES["arms"], period, tuple(limits), tuple(chans), lowpass_hz=20.0)
+
+
+def gantry_rig(period: float = 2e-3, velocity: float = 0.5, acceleration: float = 10.0,
+               following_error: float = 0.02, screw_lead: float = 0.01,
+               params: Any = None) -> RigSpec:
+    """The two XY gantries (ch. 4); axis ranges from ``models.gantry``."""
+    from models.gantry import DualGantryParams
+    p = params if params is not None else DualGantryParams()
+    cf = screw_counts_per_m(lead=screw_lead)
+    limits, chans = [], []
+    for robot, g in (("A", p.a), ("B", p.b)):
+        for ax, rng in (("x", g.x_range), ("y", g.y_range)):
+            name = f"{robot}.{ax}"
+            limits.append(JointLimits(name, rng[0], rng[1], velocity, acceleration, following_error))
+            chans.append(Encoder(name, name, cf))
+    return RigSpec("gantry", SCENES["gantry"], period, tuple(limits), tuple(chans), lowpass_hz=20.0)
+
+
+def rig_spec(name: str, **overrides: Any) -> RigSpec:
+    """The :class:`RigSpec` of rig ``name`` (``belt``, ``arms``, ``gantry``)."""
+    makers = {"belt": belt_rig, "arms": arms_rig, "gantry": gantry_rig}
+    if name not in makers:
+        raise ParameterError(f"rig must be one of {list(RIGS)}, got {name!r}")
+    return makers[name](**overrides)
+
+
+def quantum(spec: RigSpec) -> np.ndarray:
+    """(n_channels,) reading quantum of every channel, rad or m."""
+    return np.array([c.resolution for c in spec.channels])
