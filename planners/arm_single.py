@@ -521,3 +521,36 @@ def plan_single_appendix_e(spec: SingleArmSpec, progress: Callable[[str], None] 
               "mode": mode, "moving_robot": "A", "mvc_cap": spec.mvc_cap}
     return arm_plan("single-appendix-e", rig, t, q, (pts[:, 0], pts[:, 1]), spec.ts, params,
                     metrics, spec.knot_T)
+
+
+def plan_single_specified(locus: Locus, rig: DualArmParams | None = None, v_max_c: float = V_MAX,
+                          a_max_c: float = 0.08, ts: float = 0.002, knot_T: float = 0.1,
+                          lead_in: float = 0.0) -> Plan:
+    """Robot A alone (B holds still) following the *specified* cooperative trajectory.
+
+    The equal-time row of Table 3.2 (SPEC.md §1.2): the same trapezoidal speed law along the
+    locus (eqs 3.5–3.6, ``planners.coop_trajectory``) that the pair follows, drawn by A alone;
+    it ignores the joint acceleration limit (the plan's metrics show how far it exceeds it:
+    about 0.68 rad/s² at knot level on the S). ``lead_in`` (s) holds the start first, e.g. the
+    two-stage plan's rest segment, so that both plans share one time axis.
+    """
+    from planners.coop_trajectory import CoopTrajectory
+
+    t0 = time.perf_counter()
+    rig = rig if rig is not None else DualArmParams()
+    ts = positive("ts", ts, "s")
+    traj = CoopTrajectory(locus, v_max_c, a_max_c)
+    n_lead = int(round(lead_in / ts))
+    n = n_lead + int(math.ceil(traj.duration / ts - 1e-9)) + 1
+    t = np.arange(n) * ts
+    pts = traj.position(np.clip(t - n_lead * ts, 0.0, traj.duration))
+    x0, y0 = (float(v) for v in rig.to_local("A", *rig.start))
+    qa, qb = rig.a.ik(x0 + pts[:, 0], y0 + pts[:, 1], elbow=rig.elbow_a)
+    q0 = rig.start_configuration()
+    q = {"A.alpha": qa, "A.beta": qb, "B.alpha": np.full(n, q0["B.alpha"]),
+         "B.beta": np.full(n, q0["B.beta"])}
+    params = {"locus": locus.describe(), "v_max_c": v_max_c, "a_max_c": a_max_c,
+              "moving_robot": "A", "lead_in": n_lead * ts}
+    metrics = {"wall_time": time.perf_counter() - t0, "spec_duration": traj.duration}
+    return arm_plan("single-specified", rig, t, q, (pts[:, 0], pts[:, 1]), ts, params, metrics,
+                    knot_T)

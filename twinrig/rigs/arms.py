@@ -1,0 +1,456 @@
+"""The two Performer-style arms in the CLI (thesis ch. 3): planning, run metrics, Table 3.2.
+
+``twinrig plan arms --locus {s,v,FILE.csv} --planner {two-stage,single-appendix-e,
+single-optimal,single-specified}``; ``twinrig sim arms``; ``twinrig compare arms`` reproduces
+Table 3.2 as SPEC.md §1.2 defines it (see :func:`compare`).
+
+Run metrics (from the MuJoCo run): the achieved relative position P_A − P_B (relative to the
+start) against the plan's objective ``rel_x, rel_y`` at the same instants — the error in X and
+in Y (Table 3.2's "maximum error in X / in Y") — and the contour error proper (distance to
+the locus). The same figures under the decoupled 2nd-order servo model (eq. 3.9,
+``models.arm_servo``) are reported beside them with the prefix ``model2.``. The workpiece is
+the translation-only plate of the thesis (B's tip point); the locus drawn on a plate rigidly
+fixed to B's last link (it turns with α_B + β_B) is reported as ``rigid_plate.*``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from models.arm import DualArmParams
+from models.arm_servo import relative_position, simulate_second_order, tracking_errors
+from models.errors import FileFormatError, InfeasibleError, ParameterError
+from planners.arm_optimal import plan_single_optimal
+from planners.arm_single import SingleArmSpec, plan_single_appendix_e, plan_single_specified
+from planners.coop_trajectory import A_MAX_C, V_MAX_C, CoopTrajectory
+from planners.locus import Locus, Primitive, csv_locus, s_locus, v_locus
+from planners.plan import Plan
+from sim.run import Run
+from twinrig.scenario import Scenario, Tolerance
+
+NAME = "arms"
+SCENE = "dual_arm"
+HELP = "two Performer-style arms (thesis ch. 3): two-stage cooperative planner vs one arm"
+
+JOINTS = ("A.alpha", "A.beta", "B.alpha", "B.beta")
+PLANNERS = ("two-stage", "single-appendix-e", "single-optimal", "single-specified")
+#: simulated time after every arm plan, s (the servo lag 1/K_p ≈ 67 ms decays well within it)
+SETTLE = 0.5
+#: the thesis's Table 3.2
+THESIS = {"mono_time": 2.67, "coop_time": 2.38, "mono_err_x": 6.1e-3, "mono_err_y": 5.6e-3,
+          "coop_err_x": 2.7e-3, "coop_err_y": 1.3e-3}
+
+
+# ------------------------------------------------------------------------- planning
+def make_locus(name: str, radius: float = 0.01, corner_radius: float = 0.005) -> Locus:
+    """``"s"``, ``"v"`` or a CSV file path (header ``x,y``) → the locus."""
+    if name == "s":
+        return s_locus(radius)
+    if name == "v":
+        return v_locus()
+    return csv_locus(name, corner_radius)
+
+
+def add_plan_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--locus", default="s", metavar="{s,v,FILE.csv}",
+                   help="objective locus: the S (SPEC §1.4), the V (§1.3) or a CSV of points "
+                        "(header x,y, metres; taken relative to its first point) (default s)")
+    p.add_argument("--planner", choices=PLANNERS, default="two-stage",
+                   help="two-stage cooperative planner (sec. 3.4), single-robot minimum time "
+                        "(Appendix E), its exact optimum (toppra), or robot A alone on the "
+                        "specified trajectory (default two-stage)")
+    p.add_argument("--radius", type=float, default=0.01, metavar="M",
+                   help="S-locus arc radius r_s, m (default 0.01)")
+    p.add_argument("--corner-radius", type=float, default=0.005, metavar="M",
+                   help="CSV locus: radius of the arc that replaces each corner, m (default 0.005)")
+    p.add_argument("--vmax", type=float, default=V_MAX_C, metavar="M/S",
+                   help=f"cooperative speed limit v_max^c (and the single arm's end-effector "
+                        f"speed limit), m/s (default {V_MAX_C:g})")
+    p.add_argument("--amax", type=float, default=A_MAX_C, metavar="M/S2",
+                   help=f"cooperative tangential acceleration limit a_max^c, m/s² (default {A_MAX_C:g})")
+    p.add_argument("--joint-amax", type=float, default=0.3, metavar="RAD/S2",
+                   help="joint acceleration limit f of every joint, rad/s² (default 0.3)")
+    p.add_argument("--ts", type=float, default=0.002, metavar="S",
+                   help="sampling time T_s, s (default 0.002)")
+    g = p.add_argument_group("two-stage planner (sec. 3.4)")
+    g.add_argument("--segment-time", type=float, default=0.1, metavar="S",
+                   help="segmentation time T, s, a multiple of T_s (default 0.1)")
+    g.add_argument("--grid", type=int, default=21, metavar="N",
+                   help="points per axis of robot A's k1, k2 grid (eq. 3.10), odd (default 21)")
+    g.add_argument("--allowance", type=float, default=0.2, metavar="RAD/S2",
+                   help="short-listing allowance of eq. 3.16, rad/s²; 'inf' switches it off (default 0.2)")
+    g.add_argument("--fairness", choices=("knot", "running"), default="knot",
+                   help="what eq. 3.8 is evaluated on (default knot)")
+    g.add_argument("--node-budget", type=int, default=20000, metavar="N",
+                   help="most node expansions of the tree search (default 20000)")
+    g.add_argument("--ee-speed-max", type=float, default=None, metavar="M/S",
+                   help="bound each end effector's own knot-level speed, m/s (default none)")
+    g2 = p.add_argument_group("single-robot planners (Appendix E and the optimum)")
+    g2.add_argument("--delta", type=float, default=0.01,
+                    help="Appendix E bisection tolerance δ on the index (default 0.01)")
+    g2.add_argument("--mode", choices=("auto", "sections", "min"), default="auto",
+                    help="Appendix E: literal S split ('sections') or forward/backward minimum "
+                         "with switch points ('min', = 'auto') (default auto)")
+    g2.add_argument("--n-grid", type=int, default=2000, metavar="N",
+                    help="toppra grid intervals for single-optimal (default 2000)")
+
+
+def rig_with_limit(joint_amax: float) -> DualArmParams:
+    """The default rig with every joint's acceleration limit set to ``joint_amax`` (rad/s²)."""
+    import dataclasses
+
+    d = DualArmParams()
+    return DualArmParams(a=dataclasses.replace(d.a, a_max=joint_amax),
+                         b=dataclasses.replace(d.b, a_max=joint_amax))
+
+
+def plan_from_args(args: argparse.Namespace) -> Plan:
+    loc = make_locus(args.locus, args.radius, args.corner_radius)
+    rig = rig_with_limit(args.joint_amax)
+    if args.planner == "two-stage":
+        from planners.two_stage import TwoStageSpec, plan_two_stage
+
+        spec = TwoStageSpec(arms=rig, locus=loc, v_max=args.vmax, a_max=args.amax,
+                            T=args.segment_time, Ts=args.ts, f=args.joint_amax, grid=args.grid,
+                            allowance=args.allowance, node_budget=args.node_budget,
+                            fairness=args.fairness, ee_speed_max=args.ee_speed_max)
+        return plan_two_stage(spec, progress=_print_progress).plan
+    if args.planner == "single-specified":
+        return plan_single_specified(loc, rig, args.vmax, args.amax, args.ts)
+    spec1 = SingleArmSpec(loc, rig, v_max=args.vmax, ts=args.ts, delta=args.delta, mode=args.mode)
+    if args.planner == "single-appendix-e":
+        return plan_single_appendix_e(spec1)
+    return plan_single_optimal(spec1, n_grid=args.n_grid)
+
+
+def _print_progress(seg: int, n: int, nodes: int) -> None:
+    print(f"\r  two-stage: segment {seg}/{n}, {nodes} nodes expanded", end="", flush=True)
+    if seg >= n:
+        print()
+
+
+def summary(plan: Plan) -> list[str]:
+    from planners.arm_single import joint_motion_metrics
+
+    m = joint_motion_metrics(plan.t, {j: plan[j] for j in JOINTS}, plan.ts,
+                             {j: 1.0 for j in JOINTS}, 0.1)
+    lines = [f"duration {plan.duration:.4f} s ({plan.planner})"]
+    for j in JOINTS:
+        lines.append(f"{j:8s} peak acc {m[f'{j}.peak_acc_knot']:.3f} rad/s² knot level, "
+                     f"{m[f'{j}.peak_acc_sample']:.3f} rad/s² sample level")
+    return lines
+
+
+def settle_time(plan: Plan) -> float:
+    return SETTLE
+
+
+# ------------------------------------------------------------------------- run metrics
+def rig_of(plan: Plan) -> DualArmParams:
+    """The rig a plan was made for (the default rig with the plan's joint limit)."""
+    p = plan.params
+    rp = p.get("rig") or p.get("arms") or {}
+    a_max = (rp.get("A") or {}).get("a_max", 0.3) if isinstance(rp, dict) else 0.3
+    return rig_with_limit(float(a_max))
+
+
+def locus_of(plan: Plan) -> Locus:
+    """Rebuild the plan's locus from ``params["locus"]`` (its primitives)."""
+    d = plan.params.get("locus")
+    if not isinstance(d, dict) or "primitives" not in d:
+        raise FileFormatError(f"plan ({plan.planner}) names no locus primitives in plan.json")
+    prims = tuple(Primitive(start=tuple(q["start"]), heading=q["heading_rad"],
+                            curvature=q["curvature_1_per_m"], length=q["length_m"])
+                  for q in d["primitives"])
+    extra = {k: v for k, v in d.items() if k not in ("name", "length_m", "primitives")}
+    return Locus(prims, name=str(d.get("name", "locus")), params=extra)
+
+
+def _extend(x: np.ndarray, n: int) -> np.ndarray:
+    x = np.asarray(x, float)
+    return x[:n] if x.size >= n else np.concatenate([x, np.full(n - x.size, x[-1])])
+
+
+def arm_run_signals(plan: Plan, positions: dict[str, np.ndarray], rig: DualArmParams,
+                    locus: Locus) -> dict[str, np.ndarray]:
+    """Achieved relative position, objective, errors and the rigid-plate locus, each (N,)."""
+    n = positions["A.alpha"].size
+    rx, ry = relative_position(rig, positions)
+    ox, oy = _extend(plan["rel_x"], n), _extend(plan["rel_y"], n)
+    ex, ey = tracking_errors((rx, ry), (ox, oy))
+    contour = locus.distance(np.stack([rx, ry], axis=1))
+    # a plate rigidly fixed to B's last link turns (CCW in the global frame) by Δ(α_B + β_B)
+    q0 = rig.start_configuration()
+    dphi = positions["B.alpha"] + positions["B.beta"] - (q0["B.alpha"] + q0["B.beta"])
+    c, s = np.cos(-dphi), np.sin(-dphi)
+    px, py = c * rx - s * ry, s * rx + c * ry
+    return {"rel_x": rx, "rel_y": ry, "rel_x.ref": ox, "rel_y.ref": oy, "err_x": ex,
+            "err_y": ey, "contour_error": contour, "rigid_plate.rel_x": px,
+            "rigid_plate.rel_y": py,
+            "rigid_plate.contour_error": locus.distance(np.stack([px, py], axis=1)),
+            "rigid_plate.angle": dphi}
+
+
+def _error_figures(sig: dict[str, np.ndarray], prefix: str = "") -> dict[str, float]:
+    return {f"{prefix}max_err_x": float(np.max(np.abs(sig["err_x"]))),
+            f"{prefix}max_err_y": float(np.max(np.abs(sig["err_y"]))),
+            f"{prefix}max_contour_error": float(np.max(sig["contour_error"])),
+            f"{prefix}rms_contour_error": float(np.sqrt(np.mean(sig["contour_error"] ** 2))),
+            f"{prefix}final_error": float(math.hypot(sig["err_x"][-1], sig["err_y"][-1]))}
+
+
+def model2_positions(plan: Plan, settle: float) -> dict[str, np.ndarray]:
+    """Joint outputs of the 2nd-order servo model (eq. 3.9) for the plan's commands."""
+    rig = rig_of(plan)
+    r = simulate_second_order({j: plan[j] for j in JOINTS}, plan.ts,
+                              {j: rig.arm(j[0]).k_p for j in JOINTS},
+                              {j: rig.arm(j[0]).k_v for j in JOINTS}, settle=settle)
+    return dict(r.position)
+
+
+def run_signals(plan: Plan, run: Run) -> dict[str, np.ndarray]:
+    """Extra columns for run.csv: achieved and objective relative position, errors, plate."""
+    pos = {j: run.position(j) for j in JOINTS}
+    return arm_run_signals(plan, pos, rig_of(plan), locus_of(plan))
+
+
+def run_metrics(plan: Plan, run: Run) -> dict[str, float]:
+    rig, loc = rig_of(plan), locus_of(plan)
+    pos = {j: run.position(j) for j in JOINTS}
+    sig = arm_run_signals(plan, pos, rig, loc)
+    m = _error_figures(sig)
+    m["rigid_plate.max_contour_error"] = float(np.max(sig["rigid_plate.contour_error"]))
+    m["rigid_plate.max_angle_deg"] = float(np.degrees(np.max(np.abs(sig["rigid_plate.angle"]))))
+    # torque use: fraction of samples with any actuator at its force range
+    sat, peak = 0, 0.0
+    any_sat = np.zeros(run.n, bool)
+    for j in JOINTS:
+        f = run.extra.get(f"{j}.force")
+        if f is None:
+            continue
+        lim = rig.arm(j[0]).force_limit[0 if j.endswith("alpha") else 1]
+        ratio = np.abs(f) / lim
+        peak = max(peak, float(ratio.max()))
+        any_sat |= ratio >= 1 - 1e-9
+    m["peak_force_ratio"] = peak
+    m["saturated_fraction"] = float(any_sat.mean())
+    settle = max(0.0, float(run.t[-1] - plan.t[-1]))
+    pm = model2_positions(plan, settle)
+    n = min(run.n, pm["A.alpha"].size)
+    sig2 = arm_run_signals(plan, {j: pm[j][:n] for j in JOINTS}, rig, loc)
+    m.update(_error_figures(sig2, "model2."))
+    m["plan_duration"] = plan.duration
+    return m
+
+
+def record(plan: Plan, run: Run | None, path: Path | None, spawn: bool = False) -> None:
+    from sim.recording_arms import record_arms
+
+    sig = run_signals(plan, run) if run is not None else None
+    record_arms(plan, run, path, spawn, rig_of(plan), locus_of(plan), sig)
+
+
+# ------------------------------------------------------------------------- Table 3.2
+def peaks(plan: Plan, knot_T: float = 0.1) -> dict[str, float]:
+    """Largest joint acceleration over all four joints at knot level (second differences at
+    ``knot_T``) and at sample level (at ``plan.ts``), rad/s², computed the same way for every
+    planner (``planners.arm_single.joint_motion_metrics``)."""
+    from planners.arm_single import joint_motion_metrics
+
+    m = joint_motion_metrics(plan.t, {j: plan[j] for j in JOINTS}, plan.ts,
+                             {j: 1.0 for j in JOINTS}, knot_T)
+    return {"peak_acc_knot": max(m[f"{j}.peak_acc_knot"] for j in JOINTS),
+            "peak_acc_sample": max(m[f"{j}.peak_acc_sample"] for j in JOINTS)}
+
+
+def _simulate(plan: Plan, settle: float = SETTLE) -> tuple[Run, dict[str, float]]:
+    from sim.scene import load_scene
+    from sim.simulator import simulate
+
+    run = simulate(load_scene(SCENE), plan, settle=settle)
+    return run, run_metrics(plan, run)
+
+
+def two_stage_plan(factor: float = 1.0, ee_speed_max: float | None = None,
+                   node_budget: int = 20000, locus: Locus | None = None):
+    """The two-stage plan of the cooperative trapezoid scaled by ``factor`` (v and a together)."""
+    from planners.two_stage import TwoStageSpec, plan_two_stage
+
+    spec = TwoStageSpec(locus=locus or s_locus(), v_max=V_MAX_C * factor, a_max=A_MAX_C * factor,
+                        ee_speed_max=ee_speed_max, node_budget=node_budget)
+    return plan_two_stage(spec)
+
+
+def fastest_cooperative(hi: float = 2.0, iterations: int = 8, node_budget: int = 4000,
+                        cache: Path | None = None) -> dict[str, Any]:
+    """Bisection on the factor scaling v_max^c and a_max^c together: the largest the two-stage
+    planner can still decompose with each end effector's own speed ≤ v_max^c (knot level).
+
+    Capped at ``iterations`` bisection steps with a reduced node budget per attempt (a budget
+    exhausted counts as "cannot decompose"); the result is cached as JSON in ``cache`` if given.
+    Returns ``{"factor", "duration" (specified trajectory, s), "plan_duration", "attempts"}``.
+    """
+    key = {"hi": hi, "iterations": iterations, "node_budget": node_budget, "v": V_MAX_C,
+           "a": A_MAX_C}
+    if cache is not None and cache.is_file():
+        try:
+            d = json.loads(cache.read_text())
+            if d.get("key") == key:
+                return d["result"]
+        except (json.JSONDecodeError, KeyError):
+            pass
+    attempts = []
+
+    def ok(f: float) -> bool:
+        try:
+            two_stage_plan(f, ee_speed_max=V_MAX_C, node_budget=node_budget)
+            attempts.append((f, True))
+            return True
+        except InfeasibleError:
+            attempts.append((f, False))
+            return False
+
+    lo = 1.0
+    if not ok(lo):
+        raise InfeasibleError("the two-stage planner cannot decompose even the specified "
+                              "trajectory with each end effector within v_max^c")
+    h = hi
+    if ok(h):
+        lo = h
+    else:
+        for _ in range(iterations):
+            mid = 0.5 * (lo + h)
+            if ok(mid):
+                lo = mid
+            else:
+                h = mid
+    res = two_stage_plan(lo, ee_speed_max=V_MAX_C, node_budget=node_budget)
+    out = {"factor": lo, "duration": CoopTrajectory(s_locus(), V_MAX_C * lo, A_MAX_C * lo).duration,
+           "plan_duration": res.plan.duration, "attempts": attempts}
+    if cache is not None:
+        cache.parent.mkdir(parents=True, exist_ok=True)
+        cache.write_text(json.dumps({"key": key, "result": out}, indent=1))
+    return out
+
+
+def table_3_2(iterations: int = 8, node_budget: int = 4000, cache: Path | None = None,
+              simulate_runs: bool = True) -> dict[str, Any]:
+    """Every figure of our Table 3.2 (SPEC.md §1.2), as a dict (see :func:`compare`)."""
+    t0 = time.perf_counter()
+    out: dict[str, Any] = {}
+    loc = s_locus()
+    coop = two_stage_plan(1.0).plan
+    lead = float(coop.metrics.get("lead_in", 0.1))
+    mono_eq = plan_single_specified(loc, lead_in=lead)
+    plans = {"equal.single": mono_eq, "equal.coop": coop}
+    spec1 = SingleArmSpec(loc)
+    plans["min.single_appendix_e"] = plan_single_appendix_e(spec1)
+    plans["min.single_optimal"] = plan_single_optimal(spec1)
+    fc = fastest_cooperative(iterations=iterations, node_budget=node_budget, cache=cache)
+    plans["min.coop"] = two_stage_plan(fc["factor"], ee_speed_max=V_MAX_C,
+                                       node_budget=node_budget).plan
+    out["fastest_coop"] = fc
+    for k, p in plans.items():
+        m = p.metrics
+        out[k] = {"duration": p.duration, "spec_duration": m.get("spec_duration"), **peaks(p)}
+    if simulate_runs:
+        for k in ("equal.single", "equal.coop"):
+            _, rm = _simulate(plans[k])
+            out[k].update({x: rm[x] for x in ("max_err_x", "max_err_y", "max_contour_error",
+                                              "model2.max_err_x", "model2.max_err_y",
+                                              "model2.max_contour_error", "saturated_fraction",
+                                              "peak_force_ratio",
+                                              "rigid_plate.max_contour_error")})
+    out["wall_time"] = time.perf_counter() - t0
+    return out
+
+
+def add_compare_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--iterations", type=int, default=8,
+                   help="bisection steps for the fastest cooperative trapezoid (default 8)")
+    p.add_argument("--node-budget", type=int, default=4000,
+                   help="node budget of each bisection attempt (default 4000)")
+    p.add_argument("--cache", default=None, metavar="FILE.json",
+                   help="cache the bisection result in this file (default: no cache)")
+    p.add_argument("--json", default=None, metavar="FILE.json", help="also write the table as JSON")
+
+
+def compare(args: argparse.Namespace) -> int:
+    """Table 3.2: task completion time (minimum time) and maximum X/Y error (equal time),
+    one arm vs the pair, ours beside the thesis's."""
+    r = table_3_2(args.iterations, args.node_budget, Path(args.cache) if args.cache else None)
+    mm = 1e3
+    eqs, eqc = r["equal.single"], r["equal.coop"]
+    print("Table 3.2 — ours (thesis)")
+    print(f"{'':34s}{'mono-robot':>22s}{'cooperative':>22s}")
+    ms = r["min.single_appendix_e"]
+    mo = r["min.single_optimal"]
+    mc = r["min.coop"]
+    print(f"{'min. time: completion [s]':34s}{ms['duration']:>14.3f} ({THESIS['mono_time']:.2f})"
+          f"{mc['spec_duration']:>14.3f} ({THESIS['coop_time']:.2f})")
+    print(f"{'   exact single-arm optimum [s]':34s}{mo['duration']:>14.3f}")
+    print(f"{'   cooperative plan incl. lead-in [s]':34s}{'':>22s}{mc['duration']:>14.3f}")
+    print(f"{'   fastest factor on v,a':34s}{'':>22s}{r['fastest_coop']['factor']:>14.4f}")
+    print(f"{'equal time: max err X [mm] MuJoCo':34s}{eqs['max_err_x'] * mm:>14.2f} ({THESIS['mono_err_x'] * mm:.1f})"
+          f"{eqc['max_err_x'] * mm:>14.2f} ({THESIS['coop_err_x'] * mm:.1f})")
+    print(f"{'equal time: max err Y [mm] MuJoCo':34s}{eqs['max_err_y'] * mm:>14.2f} ({THESIS['mono_err_y'] * mm:.1f})"
+          f"{eqc['max_err_y'] * mm:>14.2f} ({THESIS['coop_err_y'] * mm:.1f})")
+    print(f"{'   X [mm] 2nd-order model':34s}{eqs['model2.max_err_x'] * mm:>14.2f}{'':8s}{eqc['model2.max_err_x'] * mm:>14.2f}")
+    print(f"{'   Y [mm] 2nd-order model':34s}{eqs['model2.max_err_y'] * mm:>14.2f}{'':8s}{eqc['model2.max_err_y'] * mm:>14.2f}")
+    print(f"{'   contour error [mm] MuJoCo':34s}{eqs['max_contour_error'] * mm:>14.2f}{'':8s}{eqc['max_contour_error'] * mm:>14.2f}")
+    print(f"{'   time at force limit [%]':34s}{eqs['saturated_fraction'] * 100:>14.1f}{'':8s}{eqc['saturated_fraction'] * 100:>14.1f}")
+    print("peak joint acceleration [rad/s²] (knot level / sample level) and duration [s]:")
+    for k in ("equal.single", "equal.coop", "min.single_appendix_e", "min.single_optimal", "min.coop"):
+        v = r[k]
+        print(f"  {k:24s} {v['peak_acc_knot']:.3f} / {v['peak_acc_sample']:.3f}   {v['duration']:.3f} s")
+    if args.json:
+        Path(args.json).write_text(json.dumps(r, indent=1, default=float))
+    return 0
+
+
+# ------------------------------------------------------------------------- scenarios
+_UNITS = {"duration": "s", "max_err_x": "m", "max_err_y": "m", "max_contour_error": "m",
+          "model2.max_err_x": "m", "model2.max_err_y": "m", "peak_acc_knot": "rad/s²",
+          "peak_acc_sample": "rad/s²", "saturated_fraction": "-", "final_error": "m"}
+_TOL = {"duration": Tolerance(0.0, 1e-9), "max_err_x": Tolerance(2e-2, 2e-6),
+        "max_err_y": Tolerance(2e-2, 2e-6), "max_contour_error": Tolerance(2e-2, 2e-6),
+        "model2.max_err_x": Tolerance(1e-6, 1e-9), "model2.max_err_y": Tolerance(1e-6, 1e-9),
+        "peak_acc_knot": Tolerance(1e-3, 1e-6), "peak_acc_sample": Tolerance(1e-3, 1e-6),
+        "saturated_fraction": Tolerance(0.0, 0.02), "final_error": Tolerance(0.0, 1e-5)}
+
+
+def _evaluate(plan: Plan, run: Run | None) -> dict[str, float]:
+    out = {"duration": plan.duration, **peaks(plan)}
+    if run is not None:
+        rm = run_metrics(plan, run)
+        for k in ("max_err_x", "max_err_y", "max_contour_error", "model2.max_err_x",
+                  "model2.max_err_y", "saturated_fraction", "final_error"):
+            out[k] = rm[k]
+    return out
+
+
+def scenarios() -> list[Scenario]:
+    loc = s_locus()
+    common = dict(rig=NAME, evaluate=_evaluate, tolerances=_TOL, units=_UNITS, settle=SETTLE)
+    return [
+        Scenario(name="arms.equal_time.coop", description="S, specified trajectory (2.68 s), "
+                 "two-stage decomposition between both arms", group="arms.equal_time",
+                 variant="coop", make_plan=lambda: two_stage_plan(1.0).plan, **common),
+        Scenario(name="arms.equal_time.single", description="S, specified trajectory (2.68 s), "
+                 "robot A alone (B holds still)", group="arms.equal_time", variant="single",
+                 make_plan=lambda: plan_single_specified(loc, lead_in=0.1), **common),
+        Scenario(name="arms.min_time.appendix_e", description="S, single-robot minimum time, "
+                 "Appendix E bisection", group="arms.min_time", variant="appendix_e",
+                 make_plan=lambda: plan_single_appendix_e(SingleArmSpec(loc)), **common),
+        Scenario(name="arms.min_time.optimal", description="S, single-robot exact time optimum "
+                 "(toppra)", group="arms.min_time", variant="optimal", simulate=False,
+                 make_plan=lambda: plan_single_optimal(SingleArmSpec(loc), n_grid=1000),
+                 **{k: v for k, v in common.items() if k != "settle"}),
+    ]
