@@ -416,10 +416,10 @@ def compare(args: argparse.Namespace) -> int:
 
 
 # ------------------------------------------------------------------------- scenarios
-_UNITS = {"duration": "s", "max_err_x": "m", "max_err_y": "m", "max_contour_error": "m",
+_UNITS = {"coop_trajectory_duration": "s", "duration": "s", "max_err_x": "m", "max_err_y": "m", "max_contour_error": "m",
           "model2.max_err_x": "m", "model2.max_err_y": "m", "peak_acc_knot": "rad/s²",
           "peak_acc_sample": "rad/s²", "saturated_fraction": "-", "final_error": "m"}
-_TOL = {"duration": Tolerance(0.0, 1e-9), "max_err_x": Tolerance(2e-2, 2e-6),
+_TOL = {"coop_trajectory_duration": Tolerance(0.0, 1e-6), "duration": Tolerance(0.0, 1e-9), "max_err_x": Tolerance(2e-2, 2e-6),
         "max_err_y": Tolerance(2e-2, 2e-6), "max_contour_error": Tolerance(2e-2, 2e-6),
         "model2.max_err_x": Tolerance(1e-6, 1e-9), "model2.max_err_y": Tolerance(1e-6, 1e-9),
         "peak_acc_knot": Tolerance(1e-3, 1e-6), "peak_acc_sample": Tolerance(1e-3, 1e-6),
@@ -428,6 +428,8 @@ _TOL = {"duration": Tolerance(0.0, 1e-9), "max_err_x": Tolerance(2e-2, 2e-6),
 
 def _evaluate(plan: Plan, run: Run | None) -> dict[str, float]:
     out = {"duration": plan.duration, **peaks(plan)}
+    if plan.planner == "two-stage":
+        out["coop_trajectory_duration"] = float(plan.metrics["spec_duration"])
     if run is not None:
         rm = run_metrics(plan, run)
         for k in ("max_err_x", "max_err_y", "max_contour_error", "model2.max_err_x",
@@ -449,6 +451,13 @@ def scenarios() -> list[Scenario]:
         Scenario(name="arms.min_time.appendix_e", description="S, single-robot minimum time, "
                  "Appendix E bisection", group="arms.min_time", variant="appendix_e",
                  make_plan=lambda: plan_single_appendix_e(SingleArmSpec(loc)), **common),
+        Scenario(name="arms.min_time.coop", description="S, fastest cooperative trapezoid the "
+                 "two-stage planner decomposes with each end effector within v_max^c "
+                 "(bisection on v_max^c, a_max^c together, 6 steps, 3000 nodes each)",
+                 group="arms.min_time", variant="coop",
+                 make_plan=lambda: two_stage_plan(
+                     fastest_cooperative(iterations=6, node_budget=3000)["factor"],
+                     ee_speed_max=V_MAX_C, node_budget=3000).plan, **common),
         Scenario(name="arms.min_time.optimal", description="S, single-robot exact time optimum "
                  "(toppra)", group="arms.min_time", variant="optimal", simulate=False,
                  make_plan=lambda: plan_single_optimal(SingleArmSpec(loc), n_grid=1000),
