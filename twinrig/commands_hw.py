@@ -1,0 +1,176 @@
+"""The hardware sub-commands of ``twinrig``: ``run``, ``emulate`` and ``export``.
+
+``twinrig/cli.py`` calls :func:`add_commands`; each sub-command sets ``func(args) -> int``.
+Standalone: ``python -m twinrig.commands_hw run belt --plan DIR --backend sim --out DIR``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from hw.adapter import AdapterOptions, UdpActuators, parse_udp_url
+from hw.emulator import add_emulate_arguments, emulate_from_args
+from hw.rigs import RIGS, rig_spec
+from hw.runner import RunOptions, run_plan
+from hw.sim_backend import SimActuators
+from hw.taught import to_taught, write_taught
+from models.errors import ParameterError, TwinrigError
+from models.signal import ChebyshevLowPass
+from planners.plan import Plan
+from sim.run import RUN_RRD, Run
+
+RUN_LOG = "run.log.jsonl"
+
+
+def _rig_module(name: str):
+    try:
+        from twinrig import rigs
+        return rigs.load(name)
+    except (ImportError, KeyError):
+        return None
+
+
+def plan_extras(plan: Plan, run: Run) -> dict[str, np.ndarray]:
+    """The plan's information columns for run.csv (SPEC.md §3): ``belt.reference`` as is;
+    cooperative ``rel_x, rel_y`` as their objective ``rel_x.ref, rel_y.ref``."""
+    out = {}
+    for name, col in plan.columns.items():
+        if name in plan.joints or col.shape[0] == 0:
+            continue
+        key = name if name.endswith("reference") else f"{name}.ref"
+        if name.startswith(("rel_", "belt.")):
+            full = np.full(run.n, col[-1])
+            full[:min(run.n, col.size)] = col[:run.n]
+            out[key] = full
+    return out
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    plan = Plan.load(args.plan)
+    if plan.rig != args.rig:
+        raise ParameterError(f"plan in {str(args.plan)!r} is for rig {plan.rig!r}, not {args.rig!r}")
+    spec = rig_spec(args.rig)
+    mod = _rig_module(args.rig)
+    settle = args.settle
+    if settle is None:
+        settle = float(mod.settle_time(plan)) if mod is not None and hasattr(mod, "settle_time") else 0.0
+    if args.backend == "sim":
+        act = SimActuators(spec)
+    else:
+        host, port = parse_udp_url(args.backend)
+        act = UdpActuators(spec, host, port, AdapterOptions(feedback_timeout=args.feedback_timeout))
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    lowpass = ChebyshevLowPass(args.lowpass) if args.lowpass else None
+    opts = RunOptions(settle=settle, lowpass=lowpass)
+    with act:
+        run = run_plan(plan, act, opts, log=out / RUN_LOG)
+    run = run.with_extra(plan_extras(plan, run))
+    metrics = {}
+    if mod is not None and hasattr(mod, "run_metrics"):
+        metrics = dict(mod.run_metrics(plan, run))
+    run = run.with_metrics(metrics)
+    run.save(out)
+    if not args.no_record and mod is not None and hasattr(mod, "record"):
+        mod.record(plan, run, out / RUN_RRD, False)
+    print(f"run of {run.n} samples on {act.backend} written to {out}")
+    return 0
+
+
+def _cmd_emulate(args: argparse.Namespace) -> int:
+    return emulate_from_args(args)
+
+
+def _parse_cf(items: list[str] | None) -> dict[str, float]:
+    out = {}
+    for it in items or []:
+        name, sep, val = it.partition("=")
+        try:
+            out[name] = float(val)
+        except ValueError:
+            sep = ""
+        if not sep:
+            raise ParameterError(f"--cf must be JOINT=PULSES_PER_UNIT, got {it!r}")
+    return out
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    plan = Plan.load(args.plan)
+    if args.format != "taught":
+        raise ParameterError(f"--format must be 'taught', got {args.format!r}")
+    if plan.rig not in RIGS:
+        raise ParameterError(f"plan rig {plan.rig!r} is not one of {list(RIGS)}")
+    spec = rig_spec(plan.rig)
+    data = to_taught(plan, spec, args.units, _parse_cf(args.cf))
+    write_taught(data, args.out, plan, spec)
+    print(f"taught data ({args.units}, {data.values.shape[0]} samples of "
+          f"{', '.join(data.joints)}) written to {args.out}")
+    return 0
+
+
+def add_commands(subparsers: argparse._SubParsersAction) -> None:
+    """Add `run`, `emulate` and `export` sub-commands (each with useful --help)."""
+    p = subparsers.add_parser(
+        "run", help="run a plan through the actuator interface (simulator or a rig over UDP)",
+        description="Run a plan folder on a backend and write the run folder (run.csv, "
+                    "metrics.json, run.rrd, and the run log run.log.jsonl written as it goes). "
+                    "The plan is checked against the rig's limits before anything moves.")
+    p.add_argument("rig", choices=list(RIGS), help="the rig the plan is for")
+    p.add_argument("--plan", required=True, type=Path, help="plan folder (plan.csv + plan.json)")
+    p.add_argument("--backend", default="sim",
+                   help="'sim' (MuJoCo) or 'udp://HOST:PORT' (a rig or `twinrig emulate`); "
+                        "default sim")
+    p.add_argument("--out", required=True, type=Path, help="run folder to write")
+    p.add_argument("--settle", type=float, default=None,
+                   help="hold the last set-point this long after the plan, s (default: the "
+                        "rig's settle time)")
+    p.add_argument("--lowpass", type=float, default=None,
+                   help="Chebyshev low-pass cut-off for measured accelerations, Hz (default: "
+                        "100 for the belt, 20 for the arms and gantries)")
+    p.add_argument("--feedback-timeout", type=float, default=1.0,
+                   help="stop when the rig sends no feedback this long, s (default 1.0)")
+    p.add_argument("--no-record", action="store_true", help="do not write run.rrd")
+    p.set_defaults(func=_cmd_run)
+
+    p = subparsers.add_parser(
+        "emulate", help="emulate a rig on UDP (plays set-points into the MuJoCo scene)",
+        description="A rig emulator speaking the twinrig protocol (hw/PROTOCOL.md): encoder "
+                    "quantisation, the belt's laser near the target, its own watchdog.")
+    add_emulate_arguments(p)
+    p.set_defaults(func=_cmd_emulate)
+
+    p = subparsers.add_parser(
+        "export", help="export a plan as taught data for controllers that take a file",
+        description="Write the plan's commanded joints at the sampling time, in SI units or in "
+                    "absolute encoder pulses (CF = N*N_i/2pi, Appendix C), each count rounded "
+                    "from the exact value.")
+    p.add_argument("--plan", required=True, type=Path, help="plan folder")
+    p.add_argument("--format", default="taught", choices=["taught"],
+                   help="output format (default taught)")
+    p.add_argument("--units", default="si", choices=["si", "pulses"],
+                   help="si (rad, m) or pulses (encoder counts); default si")
+    p.add_argument("--cf", action="append", metavar="JOINT=PULSES_PER_UNIT",
+                   help="override a joint's conversion factor (default: 8192 pulse/rev x gear "
+                        "/ 2pi; gantry 8192 pulse/rev / 10 mm lead); repeatable")
+    p.add_argument("--out", required=True, type=Path, help="file to write")
+    p.set_defaults(func=_cmd_export)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m twinrig.commands_hw")
+    sub = parser.add_subparsers(dest="command", required=True)
+    add_commands(sub)
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except TwinrigError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
