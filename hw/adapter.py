@@ -311,12 +311,13 @@ class UdpActuators(Actuators):
         if self._acked < len(self._sp) and now - self._ack_progress > self.opt.retransmit_after:
             self._send_ptr = self._acked  # nothing acknowledged lately: go back
         # feedback holes
-        if self._fb and now - self._hole_asked > self.opt.resend_after:
-            top = max(self._fb)
-            if top > self._delivered and self._delivered not in self._fb:
+        if now - self._hole_asked > self.opt.resend_after:
+            # the rig has played up to _played (STATUS); anything below it not here is lost
+            known_end = max(max(self._fb) + 1 if self._fb else 0, self._played)
+            if known_end > self._delivered and self._delivered not in self._fb:
                 k = self._delivered
                 end = k
-                while end < top and end not in self._fb:
+                while end < known_end and end not in self._fb:
                     end += 1
                 self._send(P.Resend(k, end - k))
                 self.stats["resends"] += 1

@@ -206,7 +206,7 @@ class RigSpec:
         return replace(self, period=period)
 
     def as_dict(self) -> dict[str, Any]:
-        return {"name": self.name, "scene": self.scene, "period": self.period,
+        return {"rig": self.name, "scene": self.scene, "period": self.period,
                 "joints": list(self.joints), "channels": list(self.channel_names),
                 "limits": {lim.name: {"lower": lim.lower, "upper": lim.upper,
                                       "velocity": lim.velocity,
