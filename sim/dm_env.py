@@ -45,13 +45,11 @@ Readings (stated here, the thesis has no RL interface):
 from __future__ import annotations
 
 import copy
+import ctypes.util
 import math
 import os
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
-
-import mujoco
-import numpy as np
 
 
 def _choose_gl_backend() -> None:
@@ -59,20 +57,57 @@ def _choose_gl_backend() -> None:
 
     dm_control chooses its OpenGL backend once, when ``dm_control.mujoco`` is first imported:
     by default GLFW, which cannot open a context without a display. With no display and no
-    ``MUJOCO_GL`` set we choose EGL (offscreen); with a display we leave the default so that
+    ``MUJOCO_GL`` set we choose EGL (offscreen) if libEGL is installed; with a display we leave the default so that
     dm_control's viewer (which needs GLFW) works. An explicit ``MUJOCO_GL`` always wins.
     """
     if "MUJOCO_GL" in os.environ:
         return
     if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
         return
+    if ctypes.util.find_library("EGL") is None:
+        return  # no libEGL: rendering will be reported unavailable (sim.video.renderer_status)
     os.environ["MUJOCO_GL"] = "egl"
 
 
-_choose_gl_backend()
+_choose_gl_backend()  # before mujoco is imported: it reads MUJOCO_GL at import time too
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+
+def _import_dm_mujoco() -> tuple[object, str | None]:
+    """``dm_control.mujoco``, and why rendering is unavailable if its GL backend failed.
+
+    A backend named by ``MUJOCO_GL`` whose library is missing (``osmesa`` without
+    libosmesa6, ``egl`` without libEGL) makes dm_control's import fail. Physics without
+    rendering still works, so we import it again with rendering switched off, keep the
+    reason for :func:`sim.video.renderer_status`, and restore ``MUJOCO_GL``.
+    """
+    import sys
+
+    try:
+        from dm_control import mujoco as dmm
+
+        return dmm, None
+    except Exception as e:  # ImportError, AttributeError from PyOpenGL, RuntimeError, ...
+        asked = os.environ.get("MUJOCO_GL")
+        why = f"MUJOCO_GL={asked} cannot be loaded ({type(e).__name__}: {e})"
+        for name in [n for n in sys.modules if n == "dm_control" or n.startswith("dm_control.")]:
+            del sys.modules[name]
+        os.environ["MUJOCO_GL"] = "disable"
+        try:
+            from dm_control import mujoco as dmm
+        finally:
+            if asked is None:
+                os.environ.pop("MUJOCO_GL", None)
+            else:
+                os.environ["MUJOCO_GL"] = asked
+        return dmm, why
+
+
+dm_mujoco, GL_IMPORT_ERROR = _import_dm_mujoco()
 
 import dm_env  # noqa: E402
-from dm_control import mujoco as dm_mujoco  # noqa: E402
 from dm_control.rl import control  # noqa: E402
 from dm_env import specs  # noqa: E402
 
@@ -157,7 +192,6 @@ class TrackingTask(control.Task):
         self.plan = plan
         self.scene = scene
         self.settle = non_negative("settle", settle, "s")
-        self.substeps = substeps_for(plan.ts, scene.physics_dt)
         self.actuator_names = scene.actuator_names
         try:
             order = [scene.actuator_index(j) for j in plan.joints]
@@ -168,6 +202,7 @@ class TrackingTask(control.Task):
             missing = set(scene.actuator_names) - set(plan.joints)
             raise SceneError(f"plan gives no command for actuators {sorted(missing)} of scene "
                              f"{scene.name!r}")
+        self.substeps = substeps_for(plan.ts, scene.physics_dt)
         n_settle = int(math.ceil(self.settle / plan.ts - 1e-9))
         self.n_steps = plan.n - 1 + n_settle
         cmds = np.empty((plan.n, len(order)))

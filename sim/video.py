@@ -33,7 +33,7 @@ import numpy as np
 import rerun as rr
 
 from sim import dm_env as _dm_env  # chooses the GL backend before dm_control is imported
-from dm_control import mujoco as dm_mujoco  # noqa: E402
+dm_mujoco = _dm_env.dm_mujoco
 
 from models.errors import ParameterError, TwinrigError  # noqa: E402
 from models.validate import positive  # noqa: E402
@@ -67,6 +67,8 @@ def gl_backend() -> str:
 
 def renderer_status() -> str | None:
     """None if offscreen rendering works here, else why not (one line). Cached per process."""
+    if "status" not in _STATUS and _dm_env.GL_IMPORT_ERROR is not None:
+        _STATUS["status"] = _dm_env.GL_IMPORT_ERROR
     if "status" not in _STATUS:
         try:
             m = mujoco.MjModel.from_xml_string(
