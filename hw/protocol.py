@@ -221,7 +221,8 @@ def _name(s: str) -> bytes:
 
 
 def _text(s: str) -> bytes:
-    return s.encode("utf-8")[:MAX_TEXT]
+    """UTF-8, cut to MAX_TEXT bytes at a character boundary."""
+    return s.encode("utf-8")[:MAX_TEXT].decode("utf-8", errors="ignore").encode("utf-8")
 
 
 def _payload(msg: Message) -> bytes:
@@ -300,7 +301,10 @@ def _decode_name(b: bytes) -> str:
 def _decode_text(b: bytes) -> str:
     if len(b) > MAX_TEXT:
         raise ProtocolError(f"text longer than {MAX_TEXT} bytes")
-    return b.decode("utf-8", errors="replace")
+    try:
+        return b.decode("utf-8")
+    except UnicodeDecodeError:
+        raise ProtocolError("text is not valid UTF-8") from None
 
 
 def _enum(cls, v: int, what: str):
