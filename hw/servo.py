@@ -125,3 +125,21 @@ class ServoLoop:
 
     def encoder_mask(self) -> np.ndarray:
         return np.array([isinstance(c, Encoder) for c in self.spec.channels])
+
+
+def servo_force_estimate(scene: Scene, actuator: str, u: np.ndarray, q: np.ndarray,
+                         qd: np.ndarray) -> np.ndarray:
+    """The force a position servo exerts from its command and the measured state, N or N·m.
+
+    For a measured run (no force sensor) this applies the actuator's own law,
+    ``gain·u + bias₁·q + bias₂·q̇`` (MuJoCo's position actuator: kp·(u − q) − kv·q̇; the
+    belt's eq. 2.6), clamped to the actuator's force range when it has one. It is an
+    estimate: q̇ comes from differentiated encoder readings.
+    """
+    m = scene.model
+    a = scene.actuator_index(actuator)
+    f = m.actuator_gainprm[a, 0] * u + m.actuator_biasprm[a, 1] * q + m.actuator_biasprm[a, 2] * qd
+    if m.actuator_forcelimited[a]:
+        lo, hi = m.actuator_forcerange[a]
+        f = np.clip(f, lo, hi)
+    return np.asarray(f, float)

@@ -16,6 +16,7 @@ from hw.adapter import AdapterOptions, UdpActuators, parse_udp_url
 from hw.emulator import add_emulate_arguments, emulate_from_args
 from hw.rigs import RIGS, rig_spec
 from hw.runner import RunOptions, run_plan
+from hw.servo import servo_force_estimate
 from hw.sim_backend import SimActuators
 from hw.taught import to_taught, write_taught
 from models.errors import ParameterError, TwinrigError
@@ -49,6 +50,26 @@ def plan_extras(plan: Plan, run: Run) -> dict[str, np.ndarray]:
     return out
 
 
+def add_force_estimates(run: Run, mod, plan: Plan) -> Run:
+    """A measured run has no force sensor: add ``<joint>.force`` from the servo law
+    (:func:`hw.servo.servo_force_estimate`) so rig metrics that need it work; marked in meta."""
+    from sim.scene import load_scene
+    scene = mod.scene_for(plan) if mod is not None and hasattr(mod, "scene_for") else \
+        load_scene(rig_spec(run.rig).scene)
+    est = {}
+    for j in run.actuated:
+        key = f"{j}.force"
+        if key not in run.extra:
+            jt = run.joints[j]
+            est[key] = servo_force_estimate(scene, j, jt.command, jt.position, jt.velocity)
+    if not est:
+        return run
+    from dataclasses import replace
+    run = run.with_extra(est)
+    return replace(run, meta={**run.meta, "force": "estimated from the servo law and the "
+                                                    "measured state (no force sensor)"})
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     plan = Plan.load(args.plan)
     if plan.rig != args.rig:
@@ -59,7 +80,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if settle is None:
         settle = float(mod.settle_time(plan)) if mod is not None and hasattr(mod, "settle_time") else 0.0
     if args.backend == "sim":
-        act = SimActuators(spec)
+        scene = mod.scene_for(plan) if mod is not None and hasattr(mod, "scene_for") else None
+        act = SimActuators(spec, scene)
     else:
         host, port = parse_udp_url(args.backend)
         act = UdpActuators(spec, host, port, AdapterOptions(feedback_timeout=args.feedback_timeout))
@@ -69,7 +91,13 @@ def _cmd_run(args: argparse.Namespace) -> int:
     opts = RunOptions(settle=settle, lowpass=lowpass)
     with act:
         run = run_plan(plan, act, opts, log=out / RUN_LOG)
-    run = run.with_extra(plan_extras(plan, run))
+    if run.meta.get("measured"):
+        run = add_force_estimates(run, mod, plan)
+    if mod is not None and hasattr(mod, "run_signals"):
+        run = run.with_extra({k: v for k, v in mod.run_signals(plan, run).items()
+                              if k not in run.extra})
+    else:
+        run = run.with_extra(plan_extras(plan, run))
     metrics = {}
     if mod is not None and hasattr(mod, "run_metrics"):
         metrics = dict(mod.run_metrics(plan, run))
