@@ -173,3 +173,30 @@ def test_sequence_gap_stops_the_rig():
         st = c.last_status()
         c.close()
     assert st.reason == P.Reason.SEQUENCE_GAP
+
+
+@pytest.mark.parametrize("rig", ["arms", "gantry"])
+def test_other_rigs_agree_with_the_simulator_within_half_a_pulse(rig):
+    from hw.rigs import SCENES
+    from planners.plan import Plan
+    from sim.scene import scene_path
+    if not scene_path(SCENES[rig]).is_file():
+        pytest.skip(f"scene {SCENES[rig]} not in scenes/ yet")
+    spec = rig_spec(rig)
+    if rig == "arms":
+        from models.arm import DualArmParams
+        p = DualArmParams()
+        start = [*p.a.home_configuration(), *p.b.home_configuration()]
+    else:
+        start = [0.5 * (lim.lower + lim.upper) for lim in spec.limits]
+    ts, n = spec.period, 400
+    t = np.arange(n) * ts
+    s = 0.5 * (1 - np.cos(np.pi * t / t[-1])) * 0.02
+    cols = {j: start[i] + (s if i % 2 == 0 else -s) for i, j in enumerate(spec.joints)}
+    plan = Plan(rig, "test", t, cols, tuple(cols), ts)
+    ref = simulate(load_scene(spec.scene), plan)
+    with emulator_thread(spec) as emu, UdpActuators(spec, *emu.address) as act:
+        run = run_plan(plan, act)
+    for ch in spec.channels:
+        err = np.abs(run.position(ch.joint) - ref.position(ch.joint)).max()
+        assert err <= 0.5 / ch.counts_per_unit + 1e-12, ch.name
