@@ -26,8 +26,10 @@ class ChebyshevLowPass:
     Attributes:
         cutoff_hz: pass-band edge, Hz (100 for the belt, 20 for the arms).
         order: filter order (thesis: 4).
-        ripple_db: pass-band ripple, dB (not in the thesis: 0.5).
-        zero_phase: filter forward and backward (no delay) instead of forward only.
+        ripple_db: pass-band ripple of the filter as applied, dB (not in the thesis: 0.5).
+        zero_phase: filter forward and backward (no delay) instead of forward only. The two
+            passes square the gain, so each pass is designed with half the ripple and the
+            applied filter keeps ``ripple_db``.
     """
 
     cutoff_hz: float
@@ -49,8 +51,8 @@ class ChebyshevLowPass:
             raise ParameterError(
                 f"cutoff_hz must be < the Nyquist frequency {nyq:g} Hz for ts = {ts:g} s, "
                 f"got {self.cutoff_hz:g}")
-        sos = scipy.signal.cheby1(self.order, self.ripple_db, self.cutoff_hz, fs=1.0 / ts,
-                                  output="sos")
+        rp = self.ripple_db / 2.0 if self.zero_phase else self.ripple_db
+        sos = scipy.signal.cheby1(self.order, rp, self.cutoff_hz, fs=1.0 / ts, output="sos")
         if self.zero_phase:
             if x.size <= 3 * (2 * sos.shape[0] + 1):
                 raise ParameterError(

@@ -118,7 +118,7 @@ def trapezoid(q0: float, q1: float, v_max: float, a_max: float, unit: str = "rad
         raise ParameterError(f"the move distance is 0 {unit} (q_from = q_to = {q0:g}): nothing to plan")
     if dist >= v_max**2 / a_max:      # v_max is reached: trapezoid
         t_acc = v_max / a_max
-        t_cruise = dist / v_max - v_max / a_max
+        t_cruise = max(0.0, dist / v_max - v_max / a_max)   # never −1e-18 at the boundary
         v_peak = v_max
     else:                              # too short: triangle
         t_acc = math.sqrt(dist / a_max)
