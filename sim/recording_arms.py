@@ -44,6 +44,8 @@ def arms_blueprint() -> rrb.Blueprint:
             rrb.Vertical(
                 rrb.Spatial3DView(origin="/arms/world", name="arms (MuJoCo geometry)"),
                 rrb.Spatial2DView(origin="/arms/workpiece", name="locus on the workpiece"),
+                rrb.Spatial2DView(origin="/camera", name="camera (twinrig sim --video)"),
+                row_shares=[3, 3, 2],
             ),
             rrb.Vertical(
                 rrb.Grid(*joint_views, name="joints"),

@@ -36,6 +36,7 @@ def belt_blueprint() -> rrb.Blueprint:
                 rrb.TimeSeriesView(origin="/belt/load_error", name="load error θ_L − target (rad)"),
                 rrb.TimeSeriesView(origin="/belt/torque", name="motor torque (N·m)"),
                 rrb.Spatial3DView(origin="/belt/world", name="belt drive"),
+                rrb.Spatial2DView(origin="/camera", name="camera (twinrig sim --video)"),
                 rrb.TextDocumentView(origin="/belt/info", name="plan"),
             ),
         ),

@@ -85,11 +85,11 @@ def simulate_plan(rig: str, plan_dir: str, settle: float | None):
     if hasattr(mod, "run_signals"):
         run = run.with_extra(mod.run_signals(plan, run))
     run = run.with_metrics(mod.run_metrics(plan, run))
-    return mod, plan, run
+    return mod, plan, run, scene, s
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
-    mod, plan, run = simulate_plan(args.rig, args.plan, args.settle)
+    mod, plan, run, scene, settle = simulate_plan(args.rig, args.plan, args.settle)
     out = Path(args.out)
     run.save(out)
     print(f"{args.rig} run: {run.n} samples, {run.t[-1]:.6g} s simulated "
@@ -104,6 +104,18 @@ def cmd_sim(args: argparse.Namespace) -> int:
         mod.record(plan, run, out / "run.rrd" if args.rerun else None, args.spawn)
         if args.rerun:
             print(f"  recording: {out / 'run.rrd'}")
+    if args.video:
+        if not args.rerun:
+            raise TwinrigError("--video adds camera frames to run.rrd: it needs the recording "
+                               "(drop --no-rerun)")
+        from sim.video import RenderingError, add_video
+
+        print("  rendering camera frames offscreen ...", file=sys.stderr, flush=True)
+        try:
+            nframes = add_video(plan, out / "run.rrd", scene, settle=settle)
+        except RenderingError as e:
+            raise TwinrigError(f"--video: {e}") from None
+        print(f"  video: {nframes} camera frames added to {out / 'run.rrd'} (entity /camera)")
     return 0
 
 
@@ -161,6 +173,9 @@ def build_parser() -> argparse.ArgumentParser:
         sp.add_argument("--no-rerun", dest="rerun", action="store_false",
                         help="do not write run.rrd")
         sp.add_argument("--spawn", action="store_true", help="open the Rerun viewer (if installed)")
+        sp.add_argument("--video", action="store_true",
+                        help="render the run offscreen (dm_control; MUJOCO_GL=egl when headless) "
+                             "and add camera frames to run.rrd at 25 frames per simulated second")
         sp.set_defaults(func=cmd_sim)
 
     p_reg = sub.add_parser("regress", help="run the built-in scenarios and compare with golden values",
