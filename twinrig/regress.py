@@ -133,7 +133,13 @@ def print_table(results: list[ScenarioResult], stream: TextIO) -> None:
     for r in results:
         groups.setdefault(r.scenario.group or r.scenario.name, []).append(r)
     for gname, rs in groups.items():
-        stream.write(f"\n{gname}: {rs[0].scenario.description.split(' — ')[0]}\n")
+        heads_desc = {r.scenario.description.split(" — ")[0] for r in rs}
+        if len(heads_desc) == 1:
+            stream.write(f"\n{gname}: {heads_desc.pop()}\n")
+        else:
+            stream.write(f"\n{gname}:\n")
+            for r in rs:
+                stream.write(f"  {r.scenario.variant or r.scenario.name}: {r.scenario.description}\n")
         for r in rs:
             if r.error:
                 stream.write(f"  [{r.scenario.variant or r.scenario.name}] ERROR: {r.error}\n")
