@@ -61,9 +61,9 @@ def test_filtered_acceleration_of_a_noisy_sinusoid_is_close_to_the_true_one():
     # the filter removes the noise: what is left is the filter's own effect on the signal
     noise_left = np.max(np.abs(d.acceleration[inner] - lp.apply(true, TS)[inner]))
     assert noise_left < raw_err / 20
-    # and the 10 Hz signal is in the pass band: gain error at most that of the ripple (applied
-    # twice by the forward–backward pass: 1 − 0.944² = 11 %), plus the residual noise
-    assert np.max(np.abs(d.acceleration[inner] - true[inner])) < 0.11 * w**2 + noise_left
+    # and the 10 Hz signal is in the pass band: gain error at most the stated ripple
+    # (0.5 dB: 1 − 10^(−0.5/20) = 5.6 %), plus the residual noise
+    assert np.max(np.abs(d.acceleration[inner] - true[inner])) < 0.057 * w**2 + noise_left
 
 
 def gain(lp: ChebyshevLowPass, f: float, ts: float, n: int = 40000) -> float:
@@ -78,9 +78,9 @@ def gain(lp: ChebyshevLowPass, f: float, ts: float, n: int = 40000) -> float:
 @pytest.mark.parametrize("zero_phase", [False, True], ids=["causal", "zero-phase"])
 def test_chebyshev_pass_band_within_ripple_and_stop_band_attenuated(zero_phase):
     # ripple_db is documented as *the* pass-band ripple of the filter; the filter as applied
-    # (apply) must keep the pass-band gain within [10^(−ripple/20), 1]. NB: forward–backward
-    # filtering squares the gain, so unless the design compensates, the zero-phase filter
-    # has twice the ripple in dB (and its DC gain is 10^(−2·ripple/20) for an even order).
+    # (apply) must keep the pass-band gain within [10^(−ripple/20), 1]. Forward–backward
+    # filtering squares the gain, so the zero-phase design must compensate (it once had
+    # twice the ripple in dB, i.e. an 11 % low DC gain for an even order).
     lp = ChebyshevLowPass(cutoff_hz=100.0, zero_phase=zero_phase)
     lo = 10 ** (-lp.ripple_db / 20)
     for f in (0.5, 5.0, 30.0, 60.0, 95.0):
