@@ -26,7 +26,9 @@ class ChebyshevLowPass:
     Attributes:
         cutoff_hz: pass-band edge, Hz (100 for the belt, 20 for the arms).
         order: filter order (thesis: 4).
-        ripple_db: pass-band ripple of the filter as applied, dB (not in the thesis: 0.5).
+        ripple_db: pass-band ripple of the filter as applied, dB (not in the thesis: 0.5). The
+            gain is normalised to 1 at DC (a constant acceleration reads exactly), so the
+            pass band lies within [1, 10^(ripple/20)].
         zero_phase: filter forward and backward (no delay) instead of forward only. The two
             passes square the gain, so each pass is designed with half the ripple and the
             applied filter keeps ``ripple_db``.
@@ -53,6 +55,10 @@ class ChebyshevLowPass:
                 f"got {self.cutoff_hz:g}")
         rp = self.ripple_db / 2.0 if self.zero_phase else self.ripple_db
         sos = scipy.signal.cheby1(self.order, rp, self.cutoff_hz, fs=1.0 / ts, output="sos")
+        # unit DC gain: an even-order Chebyshev-I sits at the bottom of its ripple at DC, which
+        # would read a constant acceleration 5.6 % low (0.5 dB); scale it to exactly 1.
+        _, h0 = scipy.signal.sosfreqz(sos, worN=[0.0])
+        sos[0, :3] /= abs(h0[0])
         if self.zero_phase:
             if x.size <= 3 * (2 * sos.shape[0] + 1):
                 raise ParameterError(

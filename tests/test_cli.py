@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import csv
-import inspect
 import json
 import shutil
 import sys
@@ -146,27 +145,6 @@ def test_argparse_errors_exit_2(capsys):
     assert "--to" in capsys.readouterr().err
 
 
-class _CurrentStdout:
-    """Writes to whatever sys.stdout is *now* (capsys swaps it per test)."""
-
-    def write(self, s: str) -> int:
-        return sys.stdout.write(s)
-
-    def flush(self) -> None:
-        sys.stdout.flush()
-
-
-@pytest.fixture
-def regress_to_current_stdout(monkeypatch):
-    """Work-around for the bug shown by test_regress_prints_to_the_current_stdout: regress()
-    binds ``stream=sys.stdout`` at import time, so its table escapes capsys. Point the default
-    at the current stdout so the other regress tests can read the table."""
-    d = list(twinrig.regress.regress.__defaults__)
-    names = [p for p in inspect.signature(twinrig.regress.regress).parameters][-len(d):]
-    d[names.index("stream")] = _CurrentStdout()
-    monkeypatch.setattr(twinrig.regress.regress, "__defaults__", tuple(d))
-
-
 def test_regress_prints_to_the_current_stdout(capsys):
     # `twinrig regress` must write its table to sys.stdout as it is when called (so that
     # capsys, contextlib.redirect_stdout or an embedding program see it); a default argument
@@ -176,7 +154,6 @@ def test_regress_prints_to_the_current_stdout(capsys):
     assert "no scenario matches" in out, "regress output did not go to the current sys.stdout"
 
 
-@pytest.mark.usefixtures("regress_to_current_stdout")
 def test_regress_belt_step_passes(capsys):
     rc, out, err = run_cli(capsys, "regress", "--only", "belt.step.*")
     assert rc == 0, out + err
@@ -184,7 +161,6 @@ def test_regress_belt_step_passes(capsys):
     assert "FAIL" not in out
 
 
-@pytest.mark.usefixtures("regress_to_current_stdout")
 def test_doctored_golden_fails(tmp_path, capsys, monkeypatch):
     g = json.loads((REAL_GOLDEN / "belt.json").read_text())
     g["belt.step.comp"]["peak_motor_torque"] *= 1.5
@@ -196,7 +172,6 @@ def test_doctored_golden_fails(tmp_path, capsys, monkeypatch):
     assert "1 passed, 1 failed" in out
 
 
-@pytest.mark.usefixtures("regress_to_current_stdout")
 def test_update_golden_writes_the_file(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(twinrig.regress, "GOLDEN_DIR", tmp_path / "golden")
     rc, out, err = run_cli(capsys, "regress", "--only", "belt.step.uncomp", "--update-golden")
@@ -214,13 +189,11 @@ def test_update_golden_writes_the_file(tmp_path, capsys, monkeypatch):
     assert rc == 0 and "1 passed, 0 failed" in out
 
 
-@pytest.mark.usefixtures("regress_to_current_stdout")
 def test_regress_unknown_pattern_exits_1(capsys):
     rc, out, _ = run_cli(capsys, "regress", "--only", "no.such.*")
     assert rc == 1 and "no scenario matches" in out
 
 
-@pytest.mark.usefixtures("regress_to_current_stdout")
 def test_regress_out_writes_plan_run_and_recording(tmp_path, capsys, monkeypatch):
     golden = tmp_path / "golden"
     golden.mkdir()

@@ -62,8 +62,8 @@ def test_filtered_acceleration_of_a_noisy_sinusoid_is_close_to_the_true_one():
     noise_left = np.max(np.abs(d.acceleration[inner] - lp.apply(true, TS)[inner]))
     assert noise_left < raw_err / 20
     # and the 10 Hz signal is in the pass band: gain error at most the stated ripple
-    # (0.5 dB: 1 − 10^(−0.5/20) = 5.6 %), plus the residual noise
-    assert np.max(np.abs(d.acceleration[inner] - true[inner])) < 0.057 * w**2 + noise_left
+    # (0.5 dB: 10^(0.5/20) − 1 = 5.9 %), plus the residual noise
+    assert np.max(np.abs(d.acceleration[inner] - true[inner])) < 0.060 * w**2 + noise_left
 
 
 def gain(lp: ChebyshevLowPass, f: float, ts: float, n: int = 40000) -> float:
@@ -77,15 +77,15 @@ def gain(lp: ChebyshevLowPass, f: float, ts: float, n: int = 40000) -> float:
 
 @pytest.mark.parametrize("zero_phase", [False, True], ids=["causal", "zero-phase"])
 def test_chebyshev_pass_band_within_ripple_and_stop_band_attenuated(zero_phase):
-    # ripple_db is documented as *the* pass-band ripple of the filter; the filter as applied
-    # (apply) must keep the pass-band gain within [10^(−ripple/20), 1]. Forward–backward
-    # filtering squares the gain, so the zero-phase design must compensate (it once had
-    # twice the ripple in dB, i.e. an 11 % low DC gain for an even order).
+    # ripple_db is documented as *the* pass-band ripple of the filter, normalised to unit DC
+    # gain; the filter as applied (apply) must keep the pass-band gain within
+    # [1, 10^(ripple/20)]. Forward–backward filtering squares the gain, so the zero-phase
+    # design must compensate (it once had twice the ripple in dB).
     lp = ChebyshevLowPass(cutoff_hz=100.0, zero_phase=zero_phase)
-    lo = 10 ** (-lp.ripple_db / 20)
+    hi = 10 ** (lp.ripple_db / 20)
     for f in (0.5, 5.0, 30.0, 60.0, 95.0):
         g = gain(lp, f, TS)
-        assert lo - 1e-3 <= g <= 1.0 + 1e-3, f"gain {g:.4f} at {f} Hz outside [{lo:.4f}, 1]"
+        assert 1.0 - 1e-3 <= g <= hi + 1e-3, f"gain {g:.4f} at {f} Hz outside [1, {hi:.4f}]"
     # a 4th-order filter: ≥ ~24 dB/octave, so far above the cut-off the gain collapses
     passes = 2 if zero_phase else 1
     for f, max_gain in ((400.0, 1e-2), (1000.0, 1e-3)):
@@ -109,10 +109,10 @@ def test_causal_chebyshev_frequency_response_is_the_4th_order_design():
     warp = np.tan(np.pi * f / fs) / np.tan(np.pi * 20.0 / fs)
     Tn = np.where(warp <= 1, np.cos(4 * np.arccos(np.minimum(warp, 1))),
                   np.cosh(4 * np.arccosh(np.maximum(warp, 1))))
-    expected = 1 / np.sqrt(1 + eps**2 * Tn**2)
+    # normalised to unit gain at DC, where the even-order textbook response is 1/√(1+ε²)
+    expected = np.sqrt(1 + eps**2) / np.sqrt(1 + eps**2 * Tn**2)
     np.testing.assert_allclose(np.abs(Hh), expected, rtol=1e-6, atol=1e-9)
-    # 4th order even: the DC gain is the bottom of the ripple
-    assert np.abs(Hh[0]) < 1.0
+    assert np.abs(Hh[0]) > 1.0                         # 2 Hz: on a ripple crest above DC
 
 
 def test_zero_phase_filter_has_no_delay():
@@ -127,11 +127,11 @@ def test_zero_phase_filter_has_no_delay():
 
 
 def test_causal_filter_starts_at_rest_on_the_first_value():
-    # no start-up transient: a constant input gives a constant output from sample 0 on, at
-    # the filter's DC gain (an even-order Chebyshev-I has DC gain 10^(−ripple/20))
+    # no start-up transient: a constant input gives the same constant from sample 0 on (the
+    # gain is normalised to 1 at DC, so a constant acceleration reads exactly)
     lp = ChebyshevLowPass(cutoff_hz=100.0, zero_phase=False)
     y = lp.apply(np.full(500, 2.5), TS)
-    np.testing.assert_allclose(y, 2.5 * 10 ** (-lp.ripple_db / 20), rtol=1e-9)
+    np.testing.assert_allclose(y, 2.5, rtol=1e-9)
 
 
 # ------------------------------------------------------------------ errors

@@ -175,9 +175,11 @@ def print_table(results: list[ScenarioResult], stream: TextIO) -> None:
 
 
 def regress(patterns: list[str] | None = None, update_golden: bool = False,
-            out_dir: Path | None = None, stream: TextIO = sys.stdout,
+            out_dir: Path | None = None, stream: TextIO | None = None,
             progress: Callable[[str], None] | None = None) -> int:
-    """Run the scenarios; print the table; return 0 if nothing regressed, else 1."""
+    """Run the scenarios; print the table (to ``stream``, default the current stdout); return
+    0 if nothing regressed, else 1."""
+    stream = stream if stream is not None else sys.stdout
     scs, errors = collect(patterns)
     if not scs and not errors:
         stream.write(f"no scenario matches {patterns}\n")
