@@ -98,33 +98,42 @@ class _Search:
         self.locus, self.T, self.a_a, self.a_b = locus, T, a_a, a_b
         self.fair = fairness
         self.single = single
+        starts, heads, kap = locus._arrays()
+        self._prims = (locus.breaks, starts[:, 0], starts[:, 1], heads, kap,
+                       len(locus.primitives) - 1, locus.length)
+
+    def _point(self, sq: np.ndarray) -> np.ndarray:
+        """Locus points at ``sq`` (already within [0, L] up to rounding), (K, 2), m."""
+        breaks, sx, sy, heads, kap, last, L = self._prims
+        sq = np.minimum(sq, L)
+        k = np.minimum(np.searchsorted(breaks, sq, side="right") - 1, last)
+        u = sq - breaks[k]
+        half = 0.5 * kap[k] * u
+        fac = np.sinc(half / np.pi)                     # sin(half)/half, exact at 0
+        mid = heads[k] + half
+        return np.stack([sx[k] + u * fac * np.cos(mid), sy[k] + u * fac * np.sin(mid)], axis=1)
 
     def evaluate(self, s: float, rel: np.ndarray, va: np.ndarray, vb: np.ndarray,
                  ds: np.ndarray, fold_a: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray,
                                                         np.ndarray]:
         """For each trial ``ds``: (A feasible, both feasible, δ_A (K,2), δ_B (K,2))."""
         T, aa, ab = self.T, self.a_a, self.a_b
-        q = self.locus.point(s + ds)                      # c) trial point, eq. 4.4
+        q = self._point(s + ds)                            # c) trial point, eq. 4.4
         d = q - rel                                       # d) direction vector, eq. 4.8
         n = np.hypot(d[:, 0], d[:, 1])
         dh = d / n[:, None]
         lo_box = va * T - aa * T * T                      # e) A's reachable box, eq. 4.17
         hi_box = va * T + aa * T * T
-        mu_lo = np.zeros_like(n) - np.inf
-        mu_hi = np.zeros_like(n) + np.inf
-        for j in range(2):
-            c = dh[:, j]
-            big = np.abs(c) > 1e-15
-            cs = np.where(big, c, 1.0)
-            m1 = lo_box[j] / cs
-            m2 = hi_box[j] / cs
-            lo_j = np.where(big, np.minimum(m1, m2), -np.inf)
-            hi_j = np.where(big, np.maximum(m1, m2), np.inf)
-            # an axis the segment does not move along must be able to stop (eq. 4.21, m = 0)
-            ok0 = big | ((lo_box[j] <= 0.0) & (hi_box[j] >= 0.0))
-            lo_j = np.where(ok0, lo_j, np.inf)
-            mu_lo = np.maximum(mu_lo, lo_j)
-            mu_hi = np.minimum(mu_hi, hi_j)
+        big = np.abs(dh) > 1e-15
+        cs = np.where(big, dh, 1.0)
+        m1 = lo_box / cs
+        m2 = hi_box / cs
+        # an axis the segment does not move along must be able to stop (eq. 4.21, m = 0)
+        ok0 = big | ((lo_box <= 0.0) & (hi_box >= 0.0))
+        lo_j = np.where(big, np.minimum(m1, m2), np.where(ok0, -np.inf, np.inf))
+        hi_j = np.where(big, np.maximum(m1, m2), np.inf)
+        mu_lo = lo_j.max(axis=1)
+        mu_hi = hi_j.min(axis=1)
         slack = _TOL * (np.abs(mu_lo) + np.abs(mu_hi) + n)
         if self.single:
             feas_a = (mu_lo <= n + slack) & (n <= mu_hi + slack)
@@ -145,7 +154,7 @@ class _Search:
 
 def plan_thesis(rig: DualGantryParams, locus: Locus,
                 fairness: FairnessBand | None = FairnessBand(), single: bool = False,
-                max_steps: int = 400_000) -> Plan:
+                max_steps: int = 50_000) -> Plan:
     """Plan with the thesis's algorithm (``planner="thesis"`` or ``"thesis-single"``).
 
     Args:
@@ -250,10 +259,11 @@ def plan_thesis(rig: DualGantryParams, locus: Locus,
     def end_rollout(start: int, fold_a: bool, first: float | None) -> str:
         """From knot ``start``, decelerate with the end's fold-back rules until the end.
 
-        The first step takes the increment ``first`` with A's progressive choice when given.
+        The first step takes the increment ``first`` when given.
         Leaves the knots in the lists and returns ``"landed"`` (at the end, stoppage
-        velocity met), ``"over"`` (too fast to stop at the end) or ``"short"`` (the robots
-        came to stoppage velocity, or to a no-solution, before the end).
+        velocity met), ``"over"`` (too fast to stop at the end), ``"short"`` (the robots
+        came to stoppage velocity, or to a no-solution, before the end) or
+        ``"infeasible"`` (the forced first increment is not feasible).
         """
         del s_l[start + 1:], pa_l[start + 1:], pb_l[start + 1:], mode_l[start + 1:]
         counter["landing_rollouts"] += 1
@@ -266,7 +276,9 @@ def plan_thesis(rig: DualGantryParams, locus: Locus,
             if k > start and is_slow(k):
                 return "short"
             if k == start and first is not None:
-                res, clipped = step(k, False, True, first)
+                res, clipped = step(k, fold_a, True, first)
+                if res is None:
+                    return "infeasible"
             else:
                 res, clipped = step(k, fold_a, True)
             if res is None:
@@ -287,7 +299,6 @@ def plan_thesis(rig: DualGantryParams, locus: Locus,
         the robots are then at stoppage velocity short of the end and planning continues).
         """
         fold_a = "A" in robots
-        orig_s = list(s_l)
         for k in ("A", "B"):
             pointer[k] = L if k in robots or k == "B" else pointer[k]
         d = 0
@@ -307,19 +318,28 @@ def plan_thesis(rig: DualGantryParams, locus: Locus,
             if out == "over":
                 continue
             lo_ds = s_l[start + 1] - s_l[start]                 # smallest increment: short
-            hi_ds = orig_s[start + 1] - orig_s[start]           # progressive: over
-            for _ in range(60):
+            short_ds = None                                     # a verified "short" start
+            hi_res, _ = step(start, fold_a, False)              # largest increment
+            if hi_res is None:
+                return end_rollout(start, fold_a, None)
+            hi_ds = hi_res[0]
+            out = end_rollout(start, fold_a, hi_ds)
+            if out == "landed":
+                return out
+            if out == "short":
+                return out      # even the largest increment stops short: plan the hop
+            for _ in range(40):
                 mid = 0.5 * (lo_ds + hi_ds)
                 out = end_rollout(start, fold_a, mid)
                 if out == "landed":
                     return out
                 if out == "short":
-                    lo_ds = mid
+                    lo_ds = short_ds = mid
                 else:
                     hi_ds = mid
                 if hi_ds - lo_ds <= 1e-14 * L:
                     break
-            return end_rollout(start, fold_a, lo_ds)
+            return end_rollout(start, fold_a, short_ds)
 
     anchor = [0]
 
