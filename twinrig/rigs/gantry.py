@@ -1,0 +1,315 @@
+"""The two XY gantries in the CLI (thesis ch. 4): minimum-time cooperative planning.
+
+``twinrig plan gantry --locus {s,v,FILE.csv} --planner {thesis,optimal,single,thesis-single}
+[--amax A [--amax-b B]] [--fairness LO:HI|off] [--ts ...] --out DIR``; ``twinrig sim gantry``;
+``twinrig compare gantry`` (Table 4.3 as the issue defines it, see :func:`compare`).
+
+Planners: ``thesis`` is the fold-back planner of sec. 4.3.2 (``planners.gantry_thesis``),
+``optimal`` the exact cooperative optimum (``planners.gantry_optimal``), ``single`` the exact
+optimum of robot A alone (B stopped), ``thesis-single`` the thesis planner with B stopped and
+the fairness band off (the thesis's "ceasing the movement of one robot").
+
+Run metrics (from the MuJoCo run): the achieved relative position P_A − P_B (from the measured
+joints, relative to the start) against the plan's objective ``rel_x, rel_y`` at the same
+instants (``err_x``, ``err_y``) and its distance to the locus (the contour error).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from models.errors import FileFormatError, ParameterError
+from models.gantry import DualGantryParams
+from planners.gantry_common import JOINTS, FairnessBand
+from planners.gantry_optimal import plan_optimal
+from planners.gantry_thesis import plan_thesis
+from planners.locus import Locus, Primitive, csv_locus, s_locus, v_locus
+from planners.plan import Plan
+from sim.run import Run
+from twinrig.scenario import Scenario, Tolerance
+
+NAME = "gantry"
+SCENE = "dual_gantry"
+HELP = "two XY gantries (thesis ch. 4): minimum-time cooperative planning, thesis vs optimum"
+
+PLANNERS = ("thesis", "optimal", "single", "thesis-single")
+#: simulated time after every plan, s (the servo lag 1/K_p ≈ 67 ms decays well within it)
+SETTLE = 0.4
+#: default per-axis acceleration limit per locus, m/s² (SPEC.md §1.3)
+DEFAULT_AMAX = {"s": 1.0, "v": 0.5}
+
+
+# ------------------------------------------------------------------------- planning
+def make_locus(name: str, radius: float = 0.01, corner_radius: float = 0.005) -> Locus:
+    """``"s"``, ``"v"`` or a CSV file path (header ``x,y``) → the locus."""
+    if name == "s":
+        return s_locus(radius)
+    if name == "v":
+        return v_locus()
+    return csv_locus(name, corner_radius)
+
+
+def add_plan_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--locus", default="s", metavar="{s,v,FILE.csv}",
+                   help="objective relative locus: the S (SPEC §1.4), the V (§1.3) or a CSV of "
+                        "points (header x,y, metres; taken relative to its first point) "
+                        "(default s)")
+    p.add_argument("--planner", choices=PLANNERS, default="thesis",
+                   help="thesis: fold-back planner of sec. 4.3.2; optimal: exact cooperative "
+                        "optimum; single: exact optimum of robot A alone; thesis-single: the "
+                        "thesis planner with B stopped (default thesis)")
+    p.add_argument("--amax", type=float, default=None, metavar="M/S2",
+                   help="per-axis acceleration limit of robot A, m/s² (default 1.0 for the S "
+                        "and CSV loci, 0.5 for the V)")
+    p.add_argument("--amax-b", type=float, default=None, metavar="M/S2",
+                   help="per-axis acceleration limit of robot B, m/s² (default: A's)")
+    p.add_argument("--fairness", default="0.35:0.65", metavar="LO:HI|off",
+                   help="fairness band of eq. 4.15 on each robot's share of every step, or "
+                        "'off' (default 0.35:0.65; ignored by single and thesis-single)")
+    p.add_argument("--ts", type=float, default=0.002, metavar="S",
+                   help="sampling (= segmentation) time T_s, s (default 0.002)")
+    p.add_argument("--radius", type=float, default=0.01, metavar="M",
+                   help="S-locus arc radius r, m (default 0.01)")
+    p.add_argument("--corner-radius", type=float, default=0.005, metavar="M",
+                   help="CSV locus: radius of the arc that replaces each corner, m (default 0.005)")
+    p.add_argument("--n-grid", type=int, default=3000, metavar="N",
+                   help="optimal/single: phase-plane grid intervals (default 3000)")
+
+
+def make_rig(a_max: float, a_max_b: float | None = None, ts: float = 0.002) -> DualGantryParams:
+    """The default rig with the given per-axis limits (m/s²) and sampling time (s)."""
+    rig = DualGantryParams().with_limits(a_max, a_max_b)
+    return dataclasses.replace(rig, ts=ts)
+
+
+def make_plan(locus: Locus, planner: str, rig: DualGantryParams,
+              fairness: FairnessBand | None = FairnessBand(), n_grid: int = 3000) -> Plan:
+    """Plan ``locus`` with one of :data:`PLANNERS`."""
+    if planner == "optimal":
+        return plan_optimal(rig, locus, fairness=fairness, n_grid=n_grid)
+    if planner == "single":
+        return plan_optimal(rig, locus, single=True, n_grid=n_grid)
+    if planner == "thesis":
+        return plan_thesis(rig, locus, fairness=fairness)
+    if planner == "thesis-single":
+        return plan_thesis(rig, locus, single=True)
+    raise ParameterError(f"planner must be one of {', '.join(PLANNERS)}, got {planner!r}")
+
+
+def plan_from_args(args: argparse.Namespace) -> Plan:
+    loc = make_locus(args.locus, args.radius, args.corner_radius)
+    a = args.amax if args.amax is not None else DEFAULT_AMAX.get(args.locus, 1.0)
+    rig = make_rig(a, args.amax_b, args.ts)
+    return make_plan(loc, args.planner, rig, FairnessBand.parse(args.fairness), args.n_grid)
+
+
+def summary(plan: Plan) -> list[str]:
+    m = plan.metrics
+    lines = [f"completion time {plan.duration:.4f} s ({plan.planner}), planned in "
+             f"{m.get('wall_time_s', float('nan')) * 1e3:.1f} ms"]
+    for j in JOINTS:
+        lines.append(f"{j:4s} peak |acc| {m[f'{j}.peak_acceleration']:.4f} m/s² "
+                     f"({m[f'{j}.acceleration_ratio'] * 100:.2f} % of the limit), peak |vel| "
+                     f"{m[f'{j}.peak_velocity']:.4f} m/s")
+    lines.append(f"fairness (A's share per step) {m['fairness_min']:.3f} … {m['fairness_max']:.3f},"
+                 f" overall {m['fairness_overall']:.3f}")
+    if "fold_backs" in m:
+        lines.append(f"fold-backs {m['fold_backs']} (at the end {m['end_fold_backs']}), deepest "
+                     f"{m['max_fold_back_degree']}")
+    return lines
+
+
+def settle_time(plan: Plan) -> float:
+    return SETTLE
+
+
+# ------------------------------------------------------------------------- run metrics
+def rig_of(plan: Plan) -> DualGantryParams:
+    """The rig a plan was made for (the default rig with the plan's limits and T_s)."""
+    p = plan.params
+    return make_rig(float(p.get("a_max_A", 1.0)), float(p.get("a_max_B", p.get("a_max_A", 1.0))),
+                    float(plan.ts))
+
+
+def locus_of(plan: Plan) -> Locus:
+    """Rebuild the plan's locus from ``params["locus"]`` (its primitives)."""
+    d = plan.params.get("locus")
+    if not isinstance(d, dict) or "primitives" not in d:
+        raise FileFormatError(f"plan ({plan.planner}) names no locus primitives in plan.json")
+    prims = tuple(Primitive(start=tuple(q["start"]), heading=q["heading_rad"],
+                            curvature=q["curvature_1_per_m"], length=q["length_m"])
+                  for q in d["primitives"])
+    extra = {k: v for k, v in d.items() if k not in ("name", "length_m", "primitives")}
+    return Locus(prims, name=str(d.get("name", "locus")), params=extra)
+
+
+def _extend(x: np.ndarray, n: int) -> np.ndarray:
+    x = np.asarray(x, float)
+    return x[:n] if x.size >= n else np.concatenate([x, np.full(n - x.size, x[-1])])
+
+
+def gantry_signals(plan: Plan, positions: dict[str, np.ndarray], ts: float | None = None
+                   ) -> dict[str, np.ndarray]:
+    """Achieved relative position and its errors from joint positions, each (N,).
+
+    ``rel_x, rel_y``: P_A − P_B from the joints, relative to the start (eqs 4.1, 4.5, 4.6);
+    ``rel_x.ref, rel_y.ref``: the plan's objective at the same instants (held after its end);
+    ``err_x, err_y``: achieved − objective; ``contour_error``: distance to the locus, m;
+    ``tangential_speed``: |d rel / dt| of the achieved motion, m/s.
+    """
+    rig, loc = rig_of(plan), locus_of(plan)
+    n = positions["A.x"].size
+    ax, ay = rig.a.to_global(positions["A.x"], positions["A.y"])
+    bx, by = rig.b.to_global(positions["B.x"], positions["B.y"])
+    rx, ry = ax - bx, ay - by
+    ox, oy = _extend(plan["rel_x"], n), _extend(plan["rel_y"], n)
+    dt = plan.ts if ts is None else ts
+    speed = np.hypot(np.gradient(rx, dt), np.gradient(ry, dt)) if n > 1 else np.zeros(n)
+    return {"rel_x": rx, "rel_y": ry, "rel_x.ref": ox, "rel_y.ref": oy, "err_x": rx - ox,
+            "err_y": ry - oy, "contour_error": loc.distance(np.stack([rx, ry], axis=1)),
+            "tangential_speed": speed}
+
+
+def run_signals(plan: Plan, run: Run) -> dict[str, np.ndarray]:
+    """Extra columns for run.csv (see :func:`gantry_signals`)."""
+    dt = float(run.t[1] - run.t[0]) if run.n > 1 else plan.ts
+    return gantry_signals(plan, {j: run.position(j) for j in JOINTS}, dt)
+
+
+def run_metrics(plan: Plan, run: Run) -> dict[str, float]:
+    sig = run_signals(plan, run)
+    in_plan = run.t <= plan.duration + 1e-12
+    m = {"max_contour_error": float(np.max(sig["contour_error"])),
+         "rms_contour_error": float(np.sqrt(np.mean(sig["contour_error"][in_plan] ** 2))),
+         "max_err_x": float(np.max(np.abs(sig["err_x"]))),
+         "max_err_y": float(np.max(np.abs(sig["err_y"]))),
+         "final_error": float(math.hypot(sig["err_x"][-1], sig["err_y"][-1])),
+         "plan_duration": plan.duration}
+    rig = rig_of(plan)
+    peak, any_sat = 0.0, np.zeros(run.n, bool)
+    for j in JOINTS:
+        f = run.extra.get(f"{j}.force")
+        if f is None:
+            continue
+        ratio = np.abs(np.asarray(f)) / DualGantryParams().robot(j[0]).force_limit(j[-1])
+        peak = max(peak, float(ratio.max()))
+        any_sat |= ratio >= 1 - 1e-9
+    m["peak_force_ratio"] = peak
+    m["saturated_fraction"] = float(any_sat.mean())
+    m["scene_a_max_A"] = DualGantryParams().a.a_max
+    m["plan_a_max_A"] = rig.a.a_max
+    return m
+
+
+def record(plan: Plan, run: Run | None, path: Path | None, spawn: bool = False) -> None:
+    from sim.recording_gantry import record_gantry
+
+    sig = run_signals(plan, run) if run is not None else None
+    record_gantry(plan, run, path, spawn, rig_of(plan), locus_of(plan), sig)
+
+
+# ------------------------------------------------------------------------- Table 4.3
+CASES = {"s": ("S-locus, 1 m/s² per axis", "s", 1.0), "v": ("V-locus, 0.5 m/s² per axis", "v", 0.5)}
+
+
+def table_4_3(fairness: FairnessBand | None = FairnessBand()) -> dict[str, Any]:
+    """Completion time of every planner on both loci, ratios to the single time and to the
+    optimum, and each planner's wall time."""
+    out: dict[str, Any] = {}
+    for key, (_, loc_name, a) in CASES.items():
+        loc = make_locus(loc_name)
+        rig = make_rig(a)
+        row = {}
+        for planner in ("single", "thesis-single", "thesis", "optimal"):
+            t0 = time.perf_counter()
+            p = make_plan(loc, planner, rig, fairness)
+            row[planner] = {"time": p.duration, "wall": time.perf_counter() - t0,
+                            "fold_backs": p.metrics.get("fold_backs"),
+                            "fairness_min": p.metrics["fairness_min"],
+                            "fairness_max": p.metrics["fairness_max"],
+                            "continuous_time": p.metrics.get("continuous_time")}
+        for planner, r in row.items():
+            r["ratio_to_single"] = r["time"] / row["single"]["time"]
+            r["ratio_to_optimum"] = r["time"] / row["optimal"]["time"]
+        out[key] = row
+    return out
+
+
+def add_compare_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--fairness", default="0.35:0.65", metavar="LO:HI|off",
+                   help="fairness band for the cooperative planners (default 0.35:0.65)")
+    p.add_argument("--json", default=None, metavar="FILE.json", help="also write the table as JSON")
+
+
+def compare(args: argparse.Namespace) -> int:
+    """Table 4.3 (its numbers are lost from the extracted thesis): single-gantry minimum time,
+    the thesis cooperative planner and the exact cooperative optimum on the S (1 m/s²) and the
+    V (0.5 m/s²), each as a ratio to the single-gantry time and to the optimum."""
+    r = table_4_3(FairnessBand.parse(args.fairness))
+    names = {"single": "single gantry, exact optimum", "thesis-single": "single gantry, thesis "
+             "planner (B stopped)", "thesis": "cooperative, thesis planner",
+             "optimal": "cooperative, exact optimum"}
+    print("Table 4.3 — task completion time (the thesis's numbers are not in the extracted text)")
+    for key, (title, _, _) in CASES.items():
+        print(f"\n{title}")
+        print(f"  {'planner':40s}{'time [s]':>10s}{'/ single':>10s}{'/ optimum':>11s}"
+              f"{'wall [s]':>10s}{'fairness':>15s}")
+        for planner, label in names.items():
+            v = r[key][planner]
+            print(f"  {label:40s}{v['time']:>10.3f}{v['ratio_to_single']:>10.3f}"
+                  f"{v['ratio_to_optimum']:>11.3f}{v['wall']:>10.3f}"
+                  f"{v['fairness_min']:>8.2f}–{v['fairness_max']:.2f}")
+    if args.json:
+        Path(args.json).write_text(json.dumps(r, indent=1, default=float))
+    return 0
+
+
+# ------------------------------------------------------------------------- scenarios
+_UNITS = {"completion_time": "s", "peak_acceleration_ratio": "-", "fairness_min": "-",
+          "fairness_max": "-", "max_contour_error": "m", "final_error": "m",
+          "ratio_to_optimum": "-"}
+_TOL = {"completion_time": Tolerance(0.0, 1e-9), "peak_acceleration_ratio": Tolerance(0.0, 1e-6),
+        "fairness_min": Tolerance(0.0, 1e-6), "fairness_max": Tolerance(0.0, 1e-6),
+        "max_contour_error": Tolerance(2e-2, 1e-7), "final_error": Tolerance(0.0, 1e-5),
+        "ratio_to_optimum": Tolerance(0.0, 1e-6)}
+
+
+def _optimum_time(loc_name: str, a: float) -> float:
+    return plan_optimal(make_rig(a), make_locus(loc_name)).duration
+
+
+def _evaluator(loc_name: str, a: float):
+    def evaluate(plan: Plan, run: Run | None) -> dict[str, float]:
+        m = plan.metrics
+        out = {"completion_time": plan.duration,
+               "peak_acceleration_ratio": float(m["peak_acceleration_ratio"]),
+               "fairness_min": float(m["fairness_min"]), "fairness_max": float(m["fairness_max"]),
+               "ratio_to_optimum": plan.duration / _optimum_time(loc_name, a)}
+        if run is not None:
+            rm = run_metrics(plan, run)
+            out["max_contour_error"] = rm["max_contour_error"]
+            out["final_error"] = rm["final_error"]
+        return out
+    return evaluate
+
+
+def scenarios() -> list[Scenario]:
+    out = []
+    for key, (title, loc_name, a) in CASES.items():
+        for planner in PLANNERS:
+            variant = planner.replace("-", "_")
+            out.append(Scenario(
+                name=f"gantry.{key}.{variant}", rig=NAME,
+                description=f"{title} — {planner}", group=f"gantry.{key}", variant=variant,
+                make_plan=(lambda ln=loc_name, aa=a, pl=planner:
+                           make_plan(make_locus(ln), pl, make_rig(aa))),
+                evaluate=_evaluator(loc_name, a), tolerances=_TOL, units=_UNITS, settle=SETTLE))
+    return out
