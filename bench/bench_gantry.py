@@ -1,0 +1,73 @@
+"""Gantry planner benchmarks: wall times and completion times against the exact optimum.
+
+Prints, for the S-locus (1 m/s² per axis) and the V-locus (0.5 m/s² per axis) at T_s = 2 ms:
+- the wall time of the exact cooperative planner (best of ``--repeat`` runs; goal for the S:
+  under 50 ms) and of the thesis planner (one run each; it is much slower by design: it
+  re-plans knots when it folds back);
+- every planner's completion time and its ratio to the exact cooperative optimum (goal for a
+  planner we call good: within 1 %), and to the single-gantry optimum;
+- the phase-plane grid's effect: the optimum's continuous time at grid sizes 1000–12000, so
+  the sampled duration's independence from the grid can be read off.
+
+Run: ``python bench/bench_gantry.py [--repeat N]``. Numbers are measured in this run; nothing
+here is a pass/fail test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from planners.gantry_optimal import plan_optimal, time_optimal
+from planners.gantry_thesis import plan_thesis
+from twinrig.rigs.gantry import make_locus, make_rig
+
+CASES = (("S-locus, 1 m/s²", "s", 1.0), ("V-locus, 0.5 m/s²", "v", 0.5))
+
+
+def best_of(fn, repeat: int) -> tuple[float, object]:
+    best, out = float("inf"), None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - t0)
+    return best, out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=5, help="runs of the exact planner (default 5)")
+    args = ap.parse_args()
+    for title, name, a in CASES:
+        loc, rig = make_locus(name), make_rig(a)
+        w_opt, opt = best_of(lambda: plan_optimal(rig, loc), args.repeat)
+        w_sing, sing = best_of(lambda: plan_optimal(rig, loc, single=True), args.repeat)
+        t0 = time.perf_counter()
+        th = plan_thesis(rig, loc)
+        w_th = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        ths = plan_thesis(rig, loc, single=True)
+        w_ths = time.perf_counter() - t0
+        print(f"\n{title} (T_s = {rig.ts * 1e3:g} ms, locus {loc.length * 1e3:.2f} mm)")
+        print(f"  {'planner':30s}{'time [s]':>10s}{'/ optimum':>11s}{'/ single':>10s}"
+              f"{'wall [ms]':>11s}")
+        for label, p, w in (("exact cooperative optimum", opt, w_opt),
+                            ("thesis planner (cooperative)", th, w_th),
+                            ("exact single-gantry optimum", sing, w_sing),
+                            ("thesis planner, B stopped", ths, w_ths)):
+            print(f"  {label:30s}{p.duration:>10.3f}{p.duration / opt.duration:>11.4f}"
+                  f"{p.duration / sing.duration:>10.4f}{w * 1e3:>11.1f}")
+        print(f"  exact optimum: continuous {opt.metrics['continuous_time']:.5f} s, uniform "
+              f"slow-down {opt.metrics['slowdown']:.6f} to whole samples; thesis planner: "
+              f"{th.metrics['fold_backs']} fold-backs ({th.metrics['end_fold_backs']} at the "
+              f"end), {th.metrics['knots_evaluated']} knot evaluations")
+        grid = []
+        for n in (1000, 3000, 6000, 12000):
+            t0 = time.perf_counter()
+            tp = time_optimal(loc, opt.metrics["a_rel_limit"], n_grid=n)
+            grid.append(f"{n}: {tp.duration:.6f} s ({(time.perf_counter() - t0) * 1e3:.0f} ms)")
+        print("  grid intervals → continuous optimum: " + ", ".join(grid))
+
+
+if __name__ == "__main__":
+    main()
