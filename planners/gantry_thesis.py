@@ -34,21 +34,29 @@ again before passing the pointer) the degree grows by one. The planner steps bac
 ``degree`` knots and re-plans with that robot in fold-back mode until the parameter passes
 its pointer (step s), then returns to progressive mode. Two pointers, two degrees.
 
-End (steps t–w): a plan reaches the end of the locus when the increment ``L − s_i`` is
-feasible (it is preferred in either mode so the end is hit exactly). Then the stoppage
-velocity condition is checked: every axis velocity must be at most ``a·T`` (our reading of
-the "allowable stoppage velocity": the robot can stop in one more sample within its limit).
-If not, the robot with the larger velocity ratio gets its pointer set to the end and the same
-fold-back scenario repeats (with growing degree) until the condition holds (step w).
+End (steps t–w): the end is reached when the increment ``L − s_i`` is feasible (it is
+preferred so the end is hit exactly; while decelerating only if the landing itself meets the
+stoppage condition, since a fast landing cannot be undone). Then the stoppage velocity
+condition is checked: every axis velocity must be at most ``a·T`` (our reading of the
+"allowable stoppage velocity": the robot can stop in one more sample within its limit, so the
+plan's last second difference is within the limit too). A knot from which every feasible
+increment would overshoot the end ("near vicinity of the final position", step u) counts as a
+stoppage failure as well. On failure the end's fold-back scenario runs (steps v–w): the
+pointer is the end; B's rule (smallest ``ds``) always applies there — the relative motion is
+only slowed by a smaller increment — and A's (shortest point) too when A has the larger
+velocity ratio. The degree grows one knot at a time; each degree re-plans from ``knot −
+degree`` decelerating until the end.
 
-Reading that keeps the planner from crawling: when a fold-back has brought both robots to
-their stoppage velocity before the parameter passed the pointer, there is nothing left to
-decelerate (the smallest ``ds`` from there is ~0 and the planner would never pass the
-pointer): that fold-back is finished, its pointer is cleared and planning continues in
-progressive mode; a later no-solution starts a new pointer with degree 1. This is what lets
-the end condition converge: a fold-back that stopped short of the end is followed by a short
-rest-to-rest hop solved the same way. A planner that still does not finish within ``max_steps`` knot evaluations, or
-that fails at the start, raises :class:`InfeasibleError` saying where (arc length, time).
+Reading that makes the end converge (the thesis does not say how the last knot is placed):
+with the deceleration starting on a knot, it generally either overshoots (degree too small)
+or stops short by up to one step (degree one larger), and "smallest ds" from rest would then
+crawl. So at the first degree that stops short, the first trial increment of that knot is
+adjusted (step k) by bisection between its smallest and largest feasible value, each trial
+followed by the same deceleration, until it lands on the end at stoppage velocity. If no
+increment lands (a jump between "short" and "over"), the short one is kept and the remaining
+short rest-to-rest hop is planned afresh from there (pointers cleared). A planner that still
+does not finish within ``max_steps`` knot evaluations, or that fails at the start, raises
+:class:`InfeasibleError` saying where (arc length, time).
 
 Single-gantry baseline ``thesis-single`` ("ceasing the movement of one robot", sec. 4.5):
 B is stopped (``δ_B = 0``, so ``μ = |d|``) and the fairness band is off; A's fold-back then

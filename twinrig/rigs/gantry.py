@@ -260,11 +260,11 @@ def compare(args: argparse.Namespace) -> int:
     print("Table 4.3 — task completion time (the thesis's numbers are not in the extracted text)")
     for key, (title, _, _) in CASES.items():
         print(f"\n{title}")
-        print(f"  {'planner':40s}{'time [s]':>10s}{'/ single':>10s}{'/ optimum':>11s}"
+        print(f"  {'planner':44s}{'time [s]':>10s}{'/ single':>10s}{'/ optimum':>11s}"
               f"{'wall [s]':>10s}{'fairness':>15s}")
         for planner, label in names.items():
             v = r[key][planner]
-            print(f"  {label:40s}{v['time']:>10.3f}{v['ratio_to_single']:>10.3f}"
+            print(f"  {label:44s}{v['time']:>10.3f}{v['ratio_to_single']:>10.3f}"
                   f"{v['ratio_to_optimum']:>11.3f}{v['wall']:>10.3f}"
                   f"{v['fairness_min']:>8.2f}–{v['fairness_max']:.2f}")
     if args.json:
