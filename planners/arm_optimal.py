@@ -29,7 +29,7 @@ import numpy as np
 
 from models.errors import InfeasibleError, ParameterError
 from models.validate import positive_int
-from planners.arm_single import LIMIT_TOL, SingleArmSpec, arm_plan, check_limits
+from planners.arm_single import SingleArmSpec, arm_plan, slow_down_within_limits
 from planners.plan import Plan
 
 try:  # toppra logs at INFO on import and per solve
@@ -156,26 +156,14 @@ def plan_single_optimal(spec: SingleArmSpec, n_grid: int = 2000,
     raw_T = float(t_of_s[-1])
     if progress:
         progress(f"single-optimal: toppra profile {raw_T:.4f} s on {grid.size} grid points")
-    scale = 1.0
-    for _ in range(10):
-        t, s = resample_const_accel(spec, grid, sd, scale)
-        ratio, qa = check_limits(spec, s)
-        if ratio <= 1.0 + LIMIT_TOL:
-            break
-        scale *= math.sqrt(ratio) * (1 + 1e-6)
-    else:
-        raise InfeasibleError(f"time-optimal plan still exceeds a limit by {ratio:.4g}x after slowing down")
-    rig = spec.rig
-    q0 = rig.start_configuration()
-    n = t.size
-    q = {"A.alpha": qa["A.alpha"], "A.beta": qa["A.beta"],
-         "B.alpha": np.full(n, q0["B.alpha"]), "B.beta": np.full(n, q0["B.beta"])}
+    t, s, ratio, q = slow_down_within_limits(
+        spec, lambda scale: resample_const_accel(spec, grid, sd, scale), "time-optimal plan", 10)
     pts = spec.locus.point(s)
     metrics = {"wall_time": time.perf_counter() - t0, "raw_duration": raw_T,
                "slowdown": float(t[-1]) / raw_T, "limit_ratio": ratio, "grid_points": int(grid.size)}
     params = {"locus": spec.locus.describe(), "v_max": spec.v_max, "moving_robot": "A",
               "n_grid": n_grid, "method": "toppra TOPP-RA, analytic path, ConstAccel"}
-    return arm_plan("single-optimal", rig, t, q, (pts[:, 0], pts[:, 1]), spec.ts, params,
+    return arm_plan("single-optimal", spec.rig, t, q, (pts[:, 0], pts[:, 1]), spec.ts, params,
                     metrics, spec.knot_T)
 
 

@@ -494,20 +494,8 @@ def plan_single_appendix_e(spec: SingleArmSpec, progress: Callable[[str], None] 
     grid = np.unique(np.clip(np.concatenate([p_[0] for p_ in passes] + [[0.0, L], extra]), 0, L))
     t_of_s, n_invalid = time_of_arc_length(grid, passes, spec.ts, rule)
     raw_T = float(t_of_s[-1])
-    scale = 1.0
-    for _ in range(8):
-        t, s = resample(spec, t_of_s, grid, scale)
-        ratio, qa = check_limits(spec, s)
-        if ratio <= 1.0 + LIMIT_TOL:
-            break
-        scale *= math.sqrt(ratio) * (1 + 1e-6)
-    else:
-        raise InfeasibleError(f"Appendix E plan still exceeds a limit by {ratio:.4g}x after slowing down")
-    rig = spec.rig
-    q0 = rig.start_configuration()
-    n = t.size
-    q = {"A.alpha": qa["A.alpha"], "A.beta": qa["A.beta"],
-         "B.alpha": np.full(n, q0["B.alpha"]), "B.beta": np.full(n, q0["B.beta"])}
+    t, s, ratio, q = slow_down_within_limits(
+        spec, lambda scale: resample(spec, t_of_s, grid, scale), "Appendix E plan", 8)
     pts = spec.locus.point(s)
     metrics = {"wall_time": time.perf_counter() - t0, "mode": mode,
                "raw_duration": raw_T, "slowdown": t[-1] / raw_T,
@@ -519,8 +507,35 @@ def plan_single_appendix_e(spec: SingleArmSpec, progress: Callable[[str], None] 
                "limit_ratio": ratio}
     params = {"locus": spec.locus.describe(), "v_max": spec.v_max, "delta": spec.delta,
               "mode": mode, "moving_robot": "A", "mvc_cap": spec.mvc_cap}
-    return arm_plan("single-appendix-e", rig, t, q, (pts[:, 0], pts[:, 1]), spec.ts, params,
+    return arm_plan("single-appendix-e", spec.rig, t, q, (pts[:, 0], pts[:, 1]), spec.ts, params,
                     metrics, spec.knot_T)
+
+
+def slow_down_within_limits(spec: SingleArmSpec,
+                            resample_at: Callable[[float], tuple[np.ndarray, np.ndarray]],
+                            what: str, max_tries: int
+                            ) -> tuple[np.ndarray, np.ndarray, float, dict[str, np.ndarray]]:
+    """Resample a single-arm time law, stretching time uniformly until every sample is within
+    the limits, and pose robot A on it with B holding still at the start.
+
+    ``resample_at(scale) -> (t, s)`` gives the samples for a time stretch ``scale``; a limit
+    exceeded by a ratio ρ is cured by stretching √ρ more (accelerations scale as 1/scale²).
+    Returns ``(t, s, ratio, q)`` with ``q`` the four joints' commanded positions by name.
+    """
+    scale = 1.0
+    for _ in range(max_tries):
+        t, s = resample_at(scale)
+        ratio, qa = check_limits(spec, s)
+        if ratio <= 1.0 + LIMIT_TOL:
+            break
+        scale *= math.sqrt(ratio) * (1 + 1e-6)
+    else:
+        raise InfeasibleError(f"{what} still exceeds a limit by {ratio:.4g}x after slowing down")
+    q0 = spec.rig.start_configuration()
+    n = t.size
+    q = {"A.alpha": qa["A.alpha"], "A.beta": qa["A.beta"],
+         "B.alpha": np.full(n, q0["B.alpha"]), "B.beta": np.full(n, q0["B.beta"])}
+    return t, s, ratio, q
 
 
 def plan_single_specified(locus: Locus, rig: DualArmParams | None = None, v_max_c: float = V_MAX,
