@@ -242,3 +242,27 @@ def test_bad_inputs():
         time_optimal(s_locus(), -1.0)
     with pytest.raises(ParameterError, match="a_max must be > 0"):
         DualGantryParams().with_limits(0.0)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_optimal_on_random_polylines(seed):
+    """Random CSV-like loci (tangent-arc corners, some clipped): the same per-sample
+    properties hold, for equal and unequal robots."""
+    rng = np.random.default_rng(seed)
+    pts = np.cumsum(rng.uniform(-0.02, 0.02, (int(rng.integers(2, 6)), 2)), axis=0)
+    locus = polyline_locus(np.vstack([[0, 0], pts]), float(rng.uniform(0.001, 0.01)))
+    a_a, a_b = float(rng.uniform(0.3, 2.0)), float(rng.uniform(0.3, 2.0))
+    rig = DualGantryParams().with_limits(a_a, a_b)
+    plan = plan_optimal(rig, locus)
+    for j in JOINTS:
+        acc = second_differences(plan[j], TS)
+        assert np.max(np.abs(acc)) <= rig.robot(j[0]).a_max * (1 + ACC_TOL)
+        assert plan[j][-1] == plan[j][-2]
+    rel = np.stack([plan["rel_x"], plan["rel_y"]], axis=1)
+    assert np.max(locus.distance(rel)) <= LOCUS_TOL
+    np.testing.assert_allclose(rel[-1], locus.end_point, atol=LOCUS_TOL)
+    w = plan.metrics["split_w"]
+    assert 0.35 <= w <= 0.65
+    # never faster than the Minkowski bound allows: compare with TOPP under a_A + a_B
+    bound = time_optimal(locus, a_a + a_b).duration
+    assert plan.metrics["continuous_time"] >= bound * (1 - 1e-9)
