@@ -58,6 +58,11 @@ short rest-to-rest hop is planned afresh from there (pointers cleared). A planne
 does not finish within ``max_steps`` knot evaluations, or that fails at the start, raises
 :class:`InfeasibleError` saying where (arc length, time).
 
+Reading that keeps a mid-locus fold-back from crawling: when the deceleration has brought both
+robots to their stoppage velocity before the parameter passed the pointer (a tight corner),
+the next step is planned in progressive mode (the smallest ``ds`` from rest is ~0); a new
+no-solution before the pointer then deepens the fold-back as usual.
+
 Single-gantry baseline ``thesis-single`` ("ceasing the movement of one robot", sec. 4.5):
 B is stopped (``δ_B = 0``, so ``μ = |d|``) and the fairness band is off; A's fold-back then
 keeps the smallest feasible ``ds``.
@@ -368,8 +373,12 @@ def plan_thesis(rig: DualGantryParams, locus: Locus,
                 break
             after_finish(finish(i, end_robots(ra, rb)))    # v, w)
             continue
-        fold_a = s <= pointer["A"]
-        fold_b = s <= pointer["B"]
+        # a mid-locus fold-back that has brought both robots to stoppage velocity before
+        # passing its pointer has nothing left to decelerate: plan this step progressively
+        # (the smallest ds from rest is ~0 and would crawl; see the module docstring)
+        slow = i > 0 and is_slow(i)
+        fold_a = s <= pointer["A"] and not (slow and pointer["A"] < L)
+        fold_b = s <= pointer["B"] and not (slow and pointer["B"] < L)
         if single:
             fold_b = fold_b or fold_a
         res, clipped = step(i, fold_a, fold_b)
