@@ -266,3 +266,22 @@ def test_optimal_on_random_polylines(seed):
     # never faster than the Minkowski bound allows: compare with TOPP under a_A + a_B
     bound = time_optimal(locus, a_a + a_b).duration
     assert plan.metrics["continuous_time"] >= bound * (1 - 1e-9)
+
+
+@pytest.mark.parametrize("seed", [0, 7])
+def test_thesis_on_random_polylines(seed):
+    """The thesis planner finishes on random loci (seed 7 has a tight corner on which an
+    earlier reading crawled for 50 000 knots) with every per-sample property intact."""
+    rng = np.random.default_rng(seed)
+    pts = np.cumsum(rng.uniform(-0.02, 0.02, (int(rng.integers(2, 5)), 2)), axis=0)
+    locus = polyline_locus(np.vstack([[0, 0], pts]), float(rng.uniform(0.002, 0.01)))
+    rig = DualGantryParams().with_limits(1.0)
+    plan = plan_thesis(rig, locus)
+    for j in JOINTS:
+        assert np.max(np.abs(second_differences(plan[j], TS))) <= 1.0 * (1 + ACC_TOL)
+        assert plan[j][-1] == plan[j][-2]
+    rel = np.stack([plan["rel_x"], plan["rel_y"]], axis=1)
+    assert np.max(locus.distance(rel)) <= LOCUS_TOL
+    np.testing.assert_allclose(rel[-1], locus.end_point, atol=LOCUS_TOL)
+    assert 0.35 - 1e-9 <= plan.metrics["fairness_min"] <= plan.metrics["fairness_max"] <= 0.65 + 1e-9
+    assert plan.duration >= plan_optimal(rig, locus).duration - 2 * TS
