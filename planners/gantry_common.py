@@ -151,13 +151,19 @@ def axis_metrics(cols: Mapping[str, np.ndarray], rig: DualGantryParams) -> dict[
     return out
 
 
-def step_fairness(d_a: np.ndarray, d_b: np.ndarray, rel_tol: float = 1e-12) -> np.ndarray:
-    """Robot A's share |dP_A| / |dP_A − dP_B| of each step (eq. 4.15), NaN for zero steps."""
+def step_fairness(d_a: np.ndarray, d_b: np.ndarray, rel_tol: float = 1e-12,
+                  abs_tol: float = 1e-9) -> np.ndarray:
+    """Robot A's share |dP_A| / |dP_A − dP_B| of each step (eq. 4.15).
+
+    NaN for steps whose relative displacement is below ``abs_tol`` m (or ``rel_tol`` of the
+    largest): differences of positions of ~0.1 m carry ~1e-17 m of rounding, so the share of a
+    step of a few 1e-14 m (a stop at a tight corner) is not defined to better than 1e-3.
+    """
     sa = np.diff(d_a, axis=0)
     sr = np.diff(d_a - d_b, axis=0)
     na = np.hypot(sa[:, 0], sa[:, 1])
     nr = np.hypot(sr[:, 0], sr[:, 1])
-    big = nr > rel_tol * max(float(nr.max(initial=0.0)), 1e-300)
+    big = nr > max(rel_tol * float(nr.max(initial=0.0)), abs_tol)
     out = np.full(nr.shape, np.nan)
     out[big] = na[big] / nr[big]
     return out
