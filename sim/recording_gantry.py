@@ -48,7 +48,8 @@ def gantry_blueprint() -> rrb.Blueprint:
             rrb.Vertical(
                 rrb.Spatial3DView(origin="/gantry/world", name="gantries (MuJoCo geometry)"),
                 rrb.Spatial2DView(origin="/gantry/locus", name="relative locus P_A − P_B"),
-                row_shares=[3, 2],
+                rrb.Spatial2DView(origin="/camera", name="camera (twinrig sim --video)"),
+                row_shares=[3, 2, 2],
             ),
             rrb.Vertical(
                 rrb.Grid(*axis_views, name="axes"),
