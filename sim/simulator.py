@@ -28,6 +28,31 @@ from sim.scene import Scene, SceneError, check_warnings
 WARNING_CHECK_EVERY = 200
 
 
+def _integrator(model: mujoco.MjModel) -> Callable[[mujoco.MjModel, mujoco.MjData], None]:
+    """The integration half of ``mj_step`` for the model's integrator.
+
+    ``mj_step`` is checkPos, checkVel, forward, checkAcc, then this. The simulator calls the
+    first four itself at every command (it records the accelerations and forces they compute)
+    and then this, so no forward pass is computed twice.
+    """
+    kind = int(model.opt.integrator)
+    if kind == int(mujoco.mjtIntegrator.mjINT_EULER):
+        return mujoco.mj_Euler
+    if kind == int(mujoco.mjtIntegrator.mjINT_RK4):
+        return lambda m, d: mujoco.mj_RungeKutta(m, d, 4)
+    if kind in (int(mujoco.mjtIntegrator.mjINT_IMPLICIT), int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST)):
+        return mujoco.mj_implicit
+    raise SceneError(f"unsupported integrator {mujoco.mjtIntegrator(kind).name}")
+
+
+def _forward_checked(m: mujoco.MjModel, d: mujoco.MjData) -> None:
+    """The first half of ``mj_step``: state checks and the forward pass."""
+    mujoco.mj_checkPos(m, d)
+    mujoco.mj_checkVel(m, d)
+    mujoco.mj_forward(m, d)
+    mujoco.mj_checkAcc(m, d)
+
+
 def substeps_for(control_period: float, physics_dt: float) -> int:
     """Number of physics steps per control period; ParameterError unless it is whole."""
     control_period = positive("control_period", control_period, "s")
@@ -72,7 +97,9 @@ class Simulator:
         self.control_period = positive("control_period", control_period, "s")
         self.substeps = substeps_for(control_period, scene.physics_dt)
         self._act_qadr = scene.qpos_adr[scene.actuator_joint]
+        self._integrate = _integrator(scene.model)
         self._steps = 0
+        self._fresh = False
 
     @property
     def n_actuators(self) -> int:
@@ -102,6 +129,7 @@ class Simulator:
         d.time = 0.0
         self._steps = 0
         mujoco.mj_forward(m, d)
+        self._fresh = False
         return self.state()
 
     def _align_passive(self, c: np.ndarray) -> None:
@@ -140,11 +168,18 @@ class Simulator:
     def apply(self, command: np.ndarray) -> None:
         """Set the command held from now on and refresh accelerations/forces (mj_forward)."""
         self.data.ctrl[:] = self._check_command(command)
-        mujoco.mj_forward(self.model, self.data)
+        _forward_checked(self.model, self.data)
+        self._fresh = True
 
     def advance(self) -> None:
         """Advance one control period with the current command held."""
-        mujoco.mj_step(self.model, self.data, self.substeps)
+        m, d = self.model, self.data
+        if not self._fresh:
+            _forward_checked(m, d)
+        self._integrate(m, d)
+        if self.substeps > 1:
+            mujoco.mj_step(m, d, self.substeps - 1)
+        self._fresh = False
         self._steps += 1
         if self._steps % WARNING_CHECK_EVERY == 0:
             check_warnings(self.data, f"in scene {self.scene.name!r}")
@@ -185,29 +220,46 @@ def simulate(scene: Scene, plan: Plan, settle: float = 0.0,
     sim = Simulator(scene, plan.ts)
     n = cmds.shape[0]
     m = scene.model
-    # Whole rows are copied in the loop (no fancy indexing: it is the hot path); the joints'
-    # columns are picked out afterwards.
-    Q, QD, QDD = np.empty((n, m.nq)), np.empty((n, m.nv)), np.empty((n, m.nv))
+    # The hot loop: whole rows are copied through views bound once (no fancy indexing, no
+    # attribute look-ups), positions and velocities in one mj_getState call; the joints'
+    # columns are picked out afterwards. Each command runs checkAcc + forward (whose
+    # accelerations and forces are recorded) and then the integrator, i.e. exactly mj_step
+    # without computing the forward pass twice. mj_step's checkPos/checkVel of the state at a
+    # command instant are left to the next substep's mj_step (done here directly when a
+    # command has a single substep).
+    nq, nv = m.nq, m.nv
+    S = np.empty((n, nq + nv))
+    QDD = np.empty((n, nv))
     F = np.empty((n, m.nu))
     sim.reset(cmds[0])
     d = sim.data
     sub = sim.substeps
-    forward, step = mujoco.mj_forward, mujoco.mj_step
+    state_spec = int(mujoco.mjtState.mjSTATE_QPOS) | int(mujoco.mjtState.mjSTATE_QVEL)
+    forward, check_acc, get_state = mujoco.mj_forward, mujoco.mj_checkAcc, mujoco.mj_getState
+    integrate, step = sim._integrate, mujoco.mj_step
+    check_pos, check_vel = mujoco.mj_checkPos, mujoco.mj_checkVel
+    ctrl, qacc, force = d.ctrl, d.qacc, d.actuator_force
     t0 = time.perf_counter()
     chunk = max(1, n // 20)
     for k in range(n):
-        d.ctrl = cmds[k]
+        ctrl[:] = cmds[k]
+        if sub == 1:
+            check_pos(m, d)
+            check_vel(m, d)
         forward(m, d)
-        Q[k] = d.qpos
-        QD[k] = d.qvel
-        QDD[k] = d.qacc
-        F[k] = d.actuator_force
-        step(m, d, sub)
+        check_acc(m, d)
+        get_state(m, d, S[k], state_spec)
+        QDD[k] = qacc
+        F[k] = force
+        integrate(m, d)
+        if sub > 1:
+            step(m, d, sub - 1)
         if k % WARNING_CHECK_EVERY == 0:
             check_warnings(d, f"in scene {scene.name!r}")
         if progress is not None and k % chunk == 0:
             progress(k / n)
     check_warnings(d, f"in scene {scene.name!r}")
+    Q, QD = S[:, :nq], S[:, nq:]
     Q, QD, QDD = Q[:, scene.qpos_adr], QD[:, scene.dof_adr], QDD[:, scene.dof_adr]
     wall = time.perf_counter() - t0
     t = np.arange(n) * plan.ts
