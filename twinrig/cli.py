@@ -17,6 +17,7 @@ from pathlib import Path
 
 from models.errors import FileFormatError, TwinrigError
 from twinrig import rigs
+from twinrig.report import Progress, print_metrics
 
 DESCRIPTION = """\
 twinrig — a MuJoCo testbed for the trajectory planners of the thesis "Trajectory Planners
@@ -72,16 +73,9 @@ def simulate_plan(rig: str, plan_dir: str, settle: float | None):
         raise FileFormatError(f"plan folder {plan_dir!r} is a {plan.rig!r} plan, not {rig!r}")
     scene = mod.scene_for(plan) if hasattr(mod, "scene_for") else load_scene(mod.SCENE)
     s = mod.settle_time(plan) if settle is None else settle
-    last = [-1]
-
-    def prog(frac: float) -> None:
-        pct = int(frac * 100) // 10 * 10
-        if pct != last[0]:
-            last[0] = pct
-            print(f"\r  simulating {pct:3d} %", end="", file=sys.stderr, flush=True)
-
+    prog = Progress("simulating")
     run = simulate(scene, plan, settle=s, progress=prog)
-    print("\r  simulating 100 %", file=sys.stderr, flush=True)
+    prog.done()
     if hasattr(mod, "run_signals"):
         run = run.with_extra(mod.run_signals(plan, run))
     run = run.with_metrics(mod.run_metrics(plan, run))
@@ -95,11 +89,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
     print(f"{args.rig} run: {run.n} samples, {run.t[-1]:.6g} s simulated "
           f"({run.meta['substeps']} × {run.meta['physics_dt']:g} s physics steps per command, "
           f"{run.meta['wall_time']:.2f} s wall) -> {out}")
-    for k, v in run.metrics.items():
-        if isinstance(v, float):
-            print(f"  {k:<26} {v:.6g}")
-        elif not isinstance(v, (dict, list)):
-            print(f"  {k:<26} {v}")
+    print_metrics(run.metrics)
     if args.rerun or args.spawn:
         mod.record(plan, run, out / "run.rrd" if args.rerun else None, args.spawn)
         if args.rerun:

@@ -23,6 +23,7 @@ from models.errors import ParameterError, TwinrigError
 from models.signal import ChebyshevLowPass
 from planners.plan import Plan
 from sim.run import RUN_RRD, Run
+from twinrig.report import Progress, print_metrics
 
 RUN_LOG = "run.log.jsonl"
 
@@ -89,8 +90,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     out.mkdir(parents=True, exist_ok=True)
     lowpass = ChebyshevLowPass(args.lowpass) if args.lowpass else None
     opts = RunOptions(settle=settle, lowpass=lowpass)
+    prog = Progress(f"running on {act.backend}")
     with act:
-        run = run_plan(plan, act, opts, log=out / RUN_LOG)
+        run = run_plan(plan, act, opts, log=out / RUN_LOG, progress=prog)
+    prog.done()
     if run.meta.get("measured"):
         run = add_force_estimates(run, mod, plan)
     if mod is not None and hasattr(mod, "run_signals"):
@@ -105,7 +108,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
     run.save(out)
     if not args.no_record and mod is not None and hasattr(mod, "record"):
         mod.record(plan, run, out / RUN_RRD, False)
-    print(f"run of {run.n} samples on {act.backend} written to {out}")
+    print(f"{args.rig} run on {act.backend}: {run.n} samples, {run.t[-1]:.6g} s -> {out} "
+          f"(log {out / RUN_LOG})")
+    print_metrics(run.metrics)
     return 0
 
 
