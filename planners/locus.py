@@ -260,6 +260,25 @@ class Locus:
                                for q in self.primitives]}
 
 
+def locus_from_description(d: dict) -> Locus:
+    """The inverse of :meth:`Locus.describe`: rebuild a locus from its ``plan.json`` entry.
+
+    Raises :class:`FileFormatError` when ``d`` names no primitives.
+    """
+    from models.errors import FileFormatError
+
+    if not isinstance(d, dict) or "primitives" not in d:
+        raise FileFormatError("the locus description names no primitives (plan.json params.locus)")
+    try:
+        prims = tuple(Primitive(start=tuple(q["start"]), heading=q["heading_rad"],
+                                curvature=q["curvature_1_per_m"], length=q["length_m"])
+                      for q in d["primitives"])
+    except (KeyError, TypeError) as e:
+        raise FileFormatError(f"malformed locus primitive in plan.json: missing {e}") from None
+    extra = {k: v for k, v in d.items() if k not in ("name", "length_m", "primitives")}
+    return Locus(prims, name=str(d.get("name", "locus")), params=extra)
+
+
 def arc_chain(start_heading: float, pieces: Sequence[tuple[float, float]], name: str = "locus",
               params: dict | None = None) -> Locus:
     """A tangent-continuous locus from ``(curvature 1/m, length m)`` pieces, starting at (0, 0).

@@ -79,6 +79,45 @@ def decimate(n: int, max_points: int) -> np.ndarray:
     return idx
 
 
+GREY, BLUE, ORANGE, GREEN, RED = (150, 150, 150), (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40)
+
+
+def send_strip2d(rec: rr.RecordingStream, entity: str, x: np.ndarray, y: np.ndarray,
+                 color: Sequence[int], label: str, radius: float = 0.0001,
+                 max_points: int = 4000) -> None:
+    """A static 2-D polyline (x, y in m; drawn with y up, as Rerun's 2-D view has y down)."""
+    idx = decimate(np.asarray(x).size, max_points)
+    pts = np.column_stack([np.asarray(x)[idx], -np.asarray(y)[idx]])
+    rec.log(entity, rr.LineStrips2D([pts], colors=[color], labels=[label], radii=[radius]),
+            static=True)
+
+
+def body_positions(scene: str, q: Mapping[str, np.ndarray], idx: np.ndarray,
+                   bodies: Mapping[str, Sequence[str]]) -> dict[str, np.ndarray]:
+    """World positions of named bodies of ``scene`` posed at the joint positions ``q`` (by
+    joint name, each (N,)) at the samples ``idx`` (F,): ``{group: (F, len(names), 3)}``.
+
+    The arms and gantries are drawn in 3-D from the compiled scene's own kinematics, so the
+    recording shows exactly the geometry MuJoCo simulates.
+    """
+    import mujoco
+
+    from sim.scene import load_scene
+
+    m = load_scene(scene).model
+    d = mujoco.MjData(m)
+    ids = {g: [m.body(b).id for b in names] for g, names in bodies.items()}
+    adr = {j: m.joint(j).qposadr[0] for j in q}
+    out = {g: np.empty((idx.size, len(names), 3)) for g, names in bodies.items()}
+    for f, k in enumerate(idx):
+        for j, a in adr.items():
+            d.qpos[a] = q[j][k]
+        mujoco.mj_kinematics(m, d)
+        for g in bodies:
+            out[g][f] = d.xpos[ids[g]]
+    return out
+
+
 def read_scalars(path: str | Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Read every scalar series of a ``.rrd`` file: ``{entity: (t (N,), values (N,))}``.
 

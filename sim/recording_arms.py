@@ -19,7 +19,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Mapping
 
-import mujoco
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
@@ -27,13 +26,12 @@ import rerun.blueprint as rrb
 from models.arm import DualArmParams
 from planners.locus import Locus
 from planners.plan import Plan
-from sim.recording import (decimate, open_recording, send_limit, send_scalars, send_text,
+from sim.recording import (BLUE, GREEN, GREY, ORANGE, RED, body_positions, decimate,
+                           open_recording, send_limit, send_scalars, send_strip2d, send_text,
                            time_column)
 from sim.run import Run
-from sim.scene import load_scene
 
 JOINTS = ("A.alpha", "A.beta", "B.alpha", "B.beta")
-GREY, BLUE, ORANGE, GREEN, RED = (150, 150, 150), (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40)
 MAX_FRAMES = 800
 
 
@@ -59,35 +57,11 @@ def arms_blueprint() -> rrb.Blueprint:
     )
 
 
-def _strip2(rec: rr.RecordingStream, entity: str, x: np.ndarray, y: np.ndarray,
-            color: tuple[int, int, int], label: str) -> None:
-    idx = decimate(np.asarray(x).size, 4000)
-    pts = np.column_stack([np.asarray(x)[idx], -np.asarray(y)[idx]])  # 2D view: y down
-    rec.log(entity, rr.LineStrips2D([pts], colors=[color], labels=[label], radii=[0.00015]),
-            static=True)
-
-
-def _arm_frames(q: Mapping[str, np.ndarray], idx: np.ndarray) -> dict[str, np.ndarray]:
-    """Per frame, the base, elbow and tip of each arm from the compiled MuJoCo scene: (F, 3, 3)."""
-    scene = load_scene("dual_arm")
-    m = scene.model
-    d = mujoco.MjData(m)
-    bodies = {r: [m.body(f"{r}.{b}").id for b in ("link2", "link3", "tip_body")] for r in "AB"}
-    out = {r: np.empty((idx.size, 3, 3)) for r in "AB"}
-    adr = {j: m.joint(j).qposadr[0] for j in JOINTS}
-    for f, k in enumerate(idx):
-        for j in JOINTS:
-            d.qpos[adr[j]] = q[j][k]
-        mujoco.mj_kinematics(m, d)
-        for r in "AB":
-            out[r][f] = d.xpos[bodies[r]]
-    return out
-
-
 def _send_arms(rec: rr.RecordingStream, t: np.ndarray, q: Mapping[str, np.ndarray],
                rel: tuple[np.ndarray, np.ndarray], locus: Locus) -> None:
     idx = decimate(t.size, MAX_FRAMES)
-    frames = _arm_frames(q, idx)
+    frames = body_positions("dual_arm", {j: q[j] for j in JOINTS}, idx,
+                            {r: [f"{r}.{b}" for b in ("link2", "link3", "tip_body")] for r in "AB"})
     tc = [time_column(t[idx])]
     for r, color in (("A", BLUE), ("B", ORANGE)):
         strips = [frames[r][f] for f in range(idx.size)]
@@ -126,8 +100,8 @@ def record_arms(plan: Plan, run: Run | None, path: str | Path | None, spawn: boo
     ts, tp = plan.ts, plan.t
     # --- workpiece (2D) and global paths
     lp = locus.sample(800)
-    _strip2(rec, "/arms/workpiece/objective", lp[:, 0], lp[:, 1], GREY, "objective locus")
-    _strip2(rec, "/arms/workpiece/planned", plan["rel_x"], plan["rel_y"], BLUE, "planned P_A − P_B")
+    send_strip2d(rec, "/arms/workpiece/objective", lp[:, 0], lp[:, 1], GREY, "objective locus")
+    send_strip2d(rec, "/arms/workpiece/planned", plan["rel_x"], plan["rel_y"], BLUE, "planned P_A − P_B")
     for r, color in (("A", BLUE), ("B", ORANGE)):
         x, y = plan[f"{r}.ee_x"], plan[f"{r}.ee_y"]
         rec.log(f"/arms/world/paths/{r}.planned",
@@ -161,9 +135,9 @@ def record_arms(plan: Plan, run: Run | None, path: str | Path | None, spawn: boo
             send_scalars(rec, f"/arms/joints/{j}/acceleration/measured", t, tr.acceleration,
                          f"{j}", BLUE)
         if signals is not None:
-            _strip2(rec, "/arms/workpiece/achieved", signals["rel_x"], signals["rel_y"], RED,
+            send_strip2d(rec, "/arms/workpiece/achieved", signals["rel_x"], signals["rel_y"], RED,
                     "achieved P_A − P_B (MuJoCo)")
-            _strip2(rec, "/arms/workpiece/rigid_plate", signals["rigid_plate.rel_x"],
+            send_strip2d(rec, "/arms/workpiece/rigid_plate", signals["rigid_plate.rel_x"],
                     signals["rigid_plate.rel_y"], GREEN, "on a plate fixed to B's last link")
             send_scalars(rec, "/arms/error/x", t, signals["err_x"], "error in X", BLUE)
             send_scalars(rec, "/arms/error/y", t, signals["err_y"], "error in Y", ORANGE)

@@ -23,7 +23,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Mapping
 
-import mujoco
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
@@ -31,13 +30,12 @@ import rerun.blueprint as rrb
 from models.gantry import DualGantryParams
 from planners.locus import Locus
 from planners.plan import Plan
-from sim.recording import (decimate, open_recording, send_limit, send_scalars, send_text,
+from sim.recording import (BLUE, GREEN, GREY, ORANGE, RED, body_positions, decimate,
+                           open_recording, send_limit, send_scalars, send_strip2d, send_text,
                            time_column)
 from sim.run import Run
-from sim.scene import load_scene
 
 JOINTS = ("A.x", "A.y", "B.x", "B.y")
-GREY, BLUE, ORANGE, GREEN, RED = (150, 150, 150), (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40)
 MAX_FRAMES = 800
 
 
@@ -70,14 +68,6 @@ def gantry_blueprint() -> rrb.Blueprint:
     )
 
 
-def _strip2(rec: rr.RecordingStream, entity: str, x: np.ndarray, y: np.ndarray,
-            color: tuple[int, int, int], label: str) -> None:
-    idx = decimate(np.asarray(x).size, 4000)
-    pts = np.column_stack([np.asarray(x)[idx], -np.asarray(y)[idx]])  # 2D view: y down
-    rec.log(entity, rr.LineStrips2D([pts], colors=[color], labels=[label], radii=[0.00008]),
-            static=True)
-
-
 def contribution(x_a: np.ndarray, y_a: np.ndarray, x_b: np.ndarray, y_b: np.ndarray
                  ) -> tuple[np.ndarray, np.ndarray]:
     """Robot A's cumulative contribution (N,) and its share per step (N−1,) (Fig. 4.11)."""
@@ -90,26 +80,11 @@ def contribution(x_a: np.ndarray, y_a: np.ndarray, x_b: np.ndarray, y_b: np.ndar
     return cum, step
 
 
-def _frames(q: Mapping[str, np.ndarray], idx: np.ndarray) -> dict[str, np.ndarray]:
-    """Per frame, the world position of each gantry's carriage and stage: (F, 2, 3)."""
-    m = load_scene("dual_gantry").model
-    d = mujoco.MjData(m)
-    bodies = {r: [m.body(f"{r}.carriage").id, m.body(f"{r}.stage").id] for r in "AB"}
-    adr = {j: m.joint(j).qposadr[0] for j in JOINTS}
-    out = {r: np.empty((idx.size, 2, 3)) for r in "AB"}
-    for f, k in enumerate(idx):
-        for j in JOINTS:
-            d.qpos[adr[j]] = q[j][k]
-        mujoco.mj_kinematics(m, d)
-        for r in "AB":
-            out[r][f] = d.xpos[bodies[r]]
-    return out
-
-
 def _send_gantries(rec: rr.RecordingStream, t: np.ndarray, q: Mapping[str, np.ndarray],
                    rig: DualGantryParams, locus: Locus) -> None:
     idx = decimate(t.size, MAX_FRAMES)
-    fr = _frames(q, idx)
+    fr = body_positions("dual_gantry", {j: q[j] for j in JOINTS}, idx,
+                            {r: [f"{r}.carriage", f"{r}.stage"] for r in "AB"})
     tc = [time_column(t[idx])]
     for r, color in (("A", BLUE), ("B", ORANGE)):
         g = rig.robot(r)
@@ -156,8 +131,8 @@ def record_gantry(plan: Plan, run: Run | None, path: str | Path | None, spawn: b
     rec = open_recording("twinrig_gantry", path, spawn, gantry_blueprint())
     ts, tp = plan.ts, plan.t
     lp = locus.sample(800)
-    _strip2(rec, "/gantry/locus/objective", lp[:, 0], lp[:, 1], GREY, "objective locus")
-    _strip2(rec, "/gantry/locus/planned", plan["rel_x"], plan["rel_y"], BLUE, "planned P_A − P_B")
+    send_strip2d(rec, "/gantry/locus/objective", lp[:, 0], lp[:, 1], GREY, "objective locus")
+    send_strip2d(rec, "/gantry/locus/planned", plan["rel_x"], plan["rel_y"], BLUE, "planned P_A − P_B")
     for r, color in (("A", BLUE), ("B", ORANGE)):
         x, y = plan[f"{r}.ee_x"], plan[f"{r}.ee_y"]
         rec.log(f"/gantry/world/paths/{r}.planned",
@@ -208,7 +183,7 @@ def record_gantry(plan: Plan, run: Run | None, path: str | Path | None, spawn: b
             send_scalars(rec, f"/gantry/axes/{j}/acceleration/measured", t, tr.acceleration, j,
                          BLUE)
         if signals is not None:
-            _strip2(rec, "/gantry/locus/achieved", signals["rel_x"], signals["rel_y"], RED,
+            send_strip2d(rec, "/gantry/locus/achieved", signals["rel_x"], signals["rel_y"], RED,
                     "achieved P_A − P_B (MuJoCo)")
             send_scalars(rec, "/gantry/speed/achieved", t, signals["tangential_speed"],
                          "achieved tangential speed", RED)

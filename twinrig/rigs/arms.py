@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import time
 from pathlib import Path
 from typing import Any
@@ -25,14 +24,15 @@ from typing import Any
 import numpy as np
 
 from models.arm import DualArmParams
-from models.arm_servo import relative_position, simulate_second_order, tracking_errors
-from models.errors import FileFormatError, InfeasibleError, ParameterError
+from models.arm_servo import relative_position, simulate_second_order
+from models.errors import InfeasibleError, ParameterError
 from planners.arm_optimal import plan_single_optimal
 from planners.arm_single import SingleArmSpec, plan_single_appendix_e, plan_single_specified
 from planners.coop_trajectory import A_MAX_C, V_MAX_C, CoopTrajectory
-from planners.locus import Locus, Primitive, csv_locus, s_locus, v_locus
+from planners.locus import Locus, s_locus
 from planners.plan import Plan
 from sim.run import Run
+from twinrig.rigs.coop import error_figures, locus_of, make_locus, relative_signals
 from twinrig.scenario import Scenario, Tolerance
 
 NAME = "arms"
@@ -49,15 +49,6 @@ THESIS = {"mono_time": 2.67, "coop_time": 2.38, "mono_err_x": 6.1e-3, "mono_err_
 
 
 # ------------------------------------------------------------------------- planning
-def make_locus(name: str, radius: float = 0.01, corner_radius: float = 0.005) -> Locus:
-    """``"s"``, ``"v"`` or a CSV file path (header ``x,y``) → the locus."""
-    if name == "s":
-        return s_locus(radius)
-    if name == "v":
-        return v_locus()
-    return csv_locus(name, corner_radius)
-
-
 def add_plan_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--locus", default="s", metavar="{s,v,FILE.csv}",
                    help="objective locus: the S (SPEC §1.4), the V (§1.3) or a CSV of points "
@@ -161,49 +152,19 @@ def rig_of(plan: Plan) -> DualArmParams:
     return rig_with_limit(float(a_max))
 
 
-def locus_of(plan: Plan) -> Locus:
-    """Rebuild the plan's locus from ``params["locus"]`` (its primitives)."""
-    d = plan.params.get("locus")
-    if not isinstance(d, dict) or "primitives" not in d:
-        raise FileFormatError(f"plan ({plan.planner}) names no locus primitives in plan.json")
-    prims = tuple(Primitive(start=tuple(q["start"]), heading=q["heading_rad"],
-                            curvature=q["curvature_1_per_m"], length=q["length_m"])
-                  for q in d["primitives"])
-    extra = {k: v for k, v in d.items() if k not in ("name", "length_m", "primitives")}
-    return Locus(prims, name=str(d.get("name", "locus")), params=extra)
-
-
-def _extend(x: np.ndarray, n: int) -> np.ndarray:
-    x = np.asarray(x, float)
-    return x[:n] if x.size >= n else np.concatenate([x, np.full(n - x.size, x[-1])])
-
-
 def arm_run_signals(plan: Plan, positions: dict[str, np.ndarray], rig: DualArmParams,
                     locus: Locus) -> dict[str, np.ndarray]:
     """Achieved relative position, objective, errors and the rigid-plate locus, each (N,)."""
-    n = positions["A.alpha"].size
     rx, ry = relative_position(rig, positions)
-    ox, oy = _extend(plan["rel_x"], n), _extend(plan["rel_y"], n)
-    ex, ey = tracking_errors((rx, ry), (ox, oy))
-    contour = locus.distance(np.stack([rx, ry], axis=1))
+    sig = relative_signals(plan, rx, ry, locus)
     # a plate rigidly fixed to B's last link turns (CCW in the global frame) by Δ(α_B + β_B)
     q0 = rig.start_configuration()
     dphi = positions["B.alpha"] + positions["B.beta"] - (q0["B.alpha"] + q0["B.beta"])
     c, s = np.cos(-dphi), np.sin(-dphi)
     px, py = c * rx - s * ry, s * rx + c * ry
-    return {"rel_x": rx, "rel_y": ry, "rel_x.ref": ox, "rel_y.ref": oy, "err_x": ex,
-            "err_y": ey, "contour_error": contour, "rigid_plate.rel_x": px,
-            "rigid_plate.rel_y": py,
+    return {**sig, "rigid_plate.rel_x": px, "rigid_plate.rel_y": py,
             "rigid_plate.contour_error": locus.distance(np.stack([px, py], axis=1)),
             "rigid_plate.angle": dphi}
-
-
-def _error_figures(sig: dict[str, np.ndarray], prefix: str = "") -> dict[str, float]:
-    return {f"{prefix}max_err_x": float(np.max(np.abs(sig["err_x"]))),
-            f"{prefix}max_err_y": float(np.max(np.abs(sig["err_y"]))),
-            f"{prefix}max_contour_error": float(np.max(sig["contour_error"])),
-            f"{prefix}rms_contour_error": float(np.sqrt(np.mean(sig["contour_error"] ** 2))),
-            f"{prefix}final_error": float(math.hypot(sig["err_x"][-1], sig["err_y"][-1]))}
 
 
 def model2_positions(plan: Plan, settle: float) -> dict[str, np.ndarray]:
@@ -225,7 +186,7 @@ def run_metrics(plan: Plan, run: Run) -> dict[str, float]:
     rig, loc = rig_of(plan), locus_of(plan)
     pos = {j: run.position(j) for j in JOINTS}
     sig = arm_run_signals(plan, pos, rig, loc)
-    m = _error_figures(sig)
+    m = error_figures(sig)
     m["rigid_plate.max_contour_error"] = float(np.max(sig["rigid_plate.contour_error"]))
     m["rigid_plate.max_angle_deg"] = float(np.degrees(np.max(np.abs(sig["rigid_plate.angle"]))))
     # torque use: fraction of samples with any actuator at its force range
@@ -245,7 +206,7 @@ def run_metrics(plan: Plan, run: Run) -> dict[str, float]:
     pm = model2_positions(plan, settle)
     n = min(run.n, pm["A.alpha"].size)
     sig2 = arm_run_signals(plan, {j: pm[j][:n] for j in JOINTS}, rig, loc)
-    m.update(_error_figures(sig2, "model2."))
+    m.update(error_figures(sig2, "model2."))
     m["plan_duration"] = plan.duration
     return m
 

@@ -19,21 +19,21 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import math
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from models.errors import FileFormatError, ParameterError
+from models.errors import ParameterError
 from models.gantry import DualGantryParams
 from planners.gantry_common import JOINTS, FairnessBand
 from planners.gantry_optimal import plan_optimal
 from planners.gantry_thesis import plan_thesis
-from planners.locus import Locus, Primitive, csv_locus, s_locus, v_locus
+from planners.locus import Locus
 from planners.plan import Plan
 from sim.run import Run
+from twinrig.rigs.coop import error_figures, locus_of, make_locus, relative_signals
 from twinrig.scenario import Scenario, Tolerance
 
 NAME = "gantry"
@@ -48,15 +48,6 @@ DEFAULT_AMAX = {"s": 1.0, "v": 0.5}
 
 
 # ------------------------------------------------------------------------- planning
-def make_locus(name: str, radius: float = 0.01, corner_radius: float = 0.005) -> Locus:
-    """``"s"``, ``"v"`` or a CSV file path (header ``x,y``) → the locus."""
-    if name == "s":
-        return s_locus(radius)
-    if name == "v":
-        return v_locus()
-    return csv_locus(name, corner_radius)
-
-
 def add_plan_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--locus", default="s", metavar="{s,v,FILE.csv}",
                    help="objective relative locus: the S (SPEC §1.4), the V (§1.3) or a CSV of "
@@ -139,23 +130,6 @@ def rig_of(plan: Plan) -> DualGantryParams:
                     float(plan.ts))
 
 
-def locus_of(plan: Plan) -> Locus:
-    """Rebuild the plan's locus from ``params["locus"]`` (its primitives)."""
-    d = plan.params.get("locus")
-    if not isinstance(d, dict) or "primitives" not in d:
-        raise FileFormatError(f"plan ({plan.planner}) names no locus primitives in plan.json")
-    prims = tuple(Primitive(start=tuple(q["start"]), heading=q["heading_rad"],
-                            curvature=q["curvature_1_per_m"], length=q["length_m"])
-                  for q in d["primitives"])
-    extra = {k: v for k, v in d.items() if k not in ("name", "length_m", "primitives")}
-    return Locus(prims, name=str(d.get("name", "locus")), params=extra)
-
-
-def _extend(x: np.ndarray, n: int) -> np.ndarray:
-    x = np.asarray(x, float)
-    return x[:n] if x.size >= n else np.concatenate([x, np.full(n - x.size, x[-1])])
-
-
 def gantry_signals(plan: Plan, positions: dict[str, np.ndarray], ts: float | None = None
                    ) -> dict[str, np.ndarray]:
     """Achieved relative position and its errors from joint positions, each (N,).
@@ -170,12 +144,9 @@ def gantry_signals(plan: Plan, positions: dict[str, np.ndarray], ts: float | Non
     ax, ay = rig.a.to_global(positions["A.x"], positions["A.y"])
     bx, by = rig.b.to_global(positions["B.x"], positions["B.y"])
     rx, ry = ax - bx, ay - by
-    ox, oy = _extend(plan["rel_x"], n), _extend(plan["rel_y"], n)
     dt = plan.ts if ts is None else ts
     speed = np.hypot(np.gradient(rx, dt), np.gradient(ry, dt)) if n > 1 else np.zeros(n)
-    return {"rel_x": rx, "rel_y": ry, "rel_x.ref": ox, "rel_y.ref": oy, "err_x": rx - ox,
-            "err_y": ry - oy, "contour_error": loc.distance(np.stack([rx, ry], axis=1)),
-            "tangential_speed": speed}
+    return {**relative_signals(plan, rx, ry, loc), "tangential_speed": speed}
 
 
 def run_signals(plan: Plan, run: Run) -> dict[str, np.ndarray]:
@@ -187,12 +158,7 @@ def run_signals(plan: Plan, run: Run) -> dict[str, np.ndarray]:
 def run_metrics(plan: Plan, run: Run) -> dict[str, float]:
     sig = run_signals(plan, run)
     in_plan = run.t <= plan.duration + 1e-12
-    m = {"max_contour_error": float(np.max(sig["contour_error"])),
-         "rms_contour_error": float(np.sqrt(np.mean(sig["contour_error"][in_plan] ** 2))),
-         "max_err_x": float(np.max(np.abs(sig["err_x"]))),
-         "max_err_y": float(np.max(np.abs(sig["err_y"]))),
-         "final_error": float(math.hypot(sig["err_x"][-1], sig["err_y"][-1])),
-         "plan_duration": plan.duration}
+    m = {**error_figures(sig, rms_mask=in_plan), "plan_duration": plan.duration}
     rig = rig_of(plan)
     peak, any_sat = 0.0, np.zeros(run.n, bool)
     for j in JOINTS:
