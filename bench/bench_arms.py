@@ -16,26 +16,19 @@ here is a pass/fail test.
 from __future__ import annotations
 
 import argparse
-import math
+import sys
 import time
+from pathlib import Path
 
-import mujoco
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from common import best_of, simulator_throughput  # noqa: E402
 
 from planners.arm_optimal import plan_single_optimal
 from planners.arm_single import SingleArmSpec, plan_single_appendix_e, plan_single_specified
 from planners.locus import s_locus
 from sim.scene import load_scene
-from sim.simulator import Simulator, simulate
 from twinrig.rigs.arms import SETTLE, fastest_cooperative, two_stage_plan
-
-
-def best_of(fn, repeat: int) -> float:
-    best = math.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def main() -> None:
@@ -44,33 +37,8 @@ def main() -> None:
     args = ap.parse_args()
     scene = load_scene("dual_arm")
     plan = two_stage_plan(1.0).plan
-    nstep = Simulator(scene, plan.ts).substeps
-    n_cmd = plan.n + int(math.ceil(SETTLE / plan.ts))
-    steps = n_cmd * nstep
-
-    t_sim = best_of(lambda: simulate(scene, plan, settle=SETTLE), args.repeat)
-    m = scene.model
-    d = mujoco.MjData(m)
-
-    def raw_loop() -> None:
-        mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
-        for _ in range(n_cmd):
-            mujoco.mj_step(m, d, nstep)
-
-    def raw_one() -> None:
-        mujoco.mj_resetDataKeyframe(m, d, m.key("home").id)
-        mujoco.mj_step(m, d, steps)
-
-    t_loop = best_of(raw_loop, args.repeat)
-    t_one = best_of(raw_one, args.repeat)
-    print(f"dual_arm scene: {steps} physics steps ({n_cmd} commands × {nstep} substeps of "
-          f"{scene.physics_dt:g} s)")
-    print(f"  simulate()              {steps / t_sim:12.0f} steps/s")
-    print(f"  raw mj_step(nstep) loop {steps / t_loop:12.0f} steps/s   ratio simulate/raw = "
-          f"{t_loop / t_sim:.3f}")
-    print(f"  one mj_step(N·nstep)    {steps / t_one:12.0f} steps/s   ratio simulate/raw = "
-          f"{t_one / t_sim:.3f}")
-    print(f"  real-time factor of simulate(): {n_cmd * plan.ts / t_sim:.0f}×")
+    tp = simulator_throughput(scene, plan, settle=SETTLE, repeat=args.repeat)
+    print(tp.report("dual_arm scene", scene.physics_dt, plan.ts))
 
     loc = s_locus()
     spec = SingleArmSpec(loc)

@@ -15,23 +15,14 @@ from __future__ import annotations
 
 import argparse
 import math
-import time
+import sys
+from pathlib import Path
 
-import mujoco
-import numpy as np
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from common import best_of, simulator_throughput  # noqa: E402
 from planners.belt import BeltMoveSpec, plan_belt
 from sim.belt_scene import load_belt_scene
-from sim.simulator import Simulator, simulate
-
-
-def best_of(fn, repeat: int) -> float:
-    best = math.inf
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - t0)
-    return best
 
 
 def main() -> None:
@@ -45,33 +36,8 @@ def main() -> None:
     t_plan_u = best_of(lambda: plan_belt(spec_u), args.repeat)
     plan = plan_belt(spec)
     scene = load_belt_scene()
-    nsub = Simulator(scene, plan.ts).substeps
-    u = plan["belt.motor"]
-    n = u.size
-    m = scene.model
-    d = mujoco.MjData(m)
-
-    def raw_loop() -> None:
-        mujoco.mj_resetData(m, d)
-        for k in range(n):
-            d.ctrl[0] = u[k]
-            mujoco.mj_step(m, d, nsub)
-
-    def raw_single() -> None:
-        mujoco.mj_resetData(m, d)
-        mujoco.mj_step(m, d, n * nsub)
-
-    t_sim = best_of(lambda: simulate(scene, plan), args.repeat)
-    t_raw = best_of(raw_loop, args.repeat)
-    t_one = best_of(raw_single, args.repeat)
-    steps = n * nsub
-    print(f"belt scene: {n} commands at {plan.ts * 1e6:g} µs, {nsub} RK4 substeps of "
-          f"{scene.physics_dt * 1e6:g} µs each ({steps} physics steps)")
-    print(f"  simulate()                       {steps / t_sim:12.0f} steps/s  ({t_sim * 1e3:.1f} ms)")
-    print(f"  raw mj_step(m, d, {nsub}) loop       {steps / t_raw:12.0f} steps/s  ({t_raw * 1e3:.1f} ms)")
-    print(f"  raw mj_step(m, d, {steps}) once   {steps / t_one:12.0f} steps/s  ({t_one * 1e3:.1f} ms)")
-    print(f"  ratio simulate / raw loop        {t_raw / t_sim:12.2f}   (goal >= 0.8)")
-    print(f"  ratio simulate / single call     {t_one / t_sim:12.2f}   (information)")
+    tp = simulator_throughput(scene, plan, settle=0.0, repeat=args.repeat)
+    print(tp.report("belt scene", scene.physics_dt, plan.ts))
     print(f"planner, 2π rad thesis move: trapezoid + compensator {t_plan * 1e3:.1f} ms, "
           f"trapezoid alone {t_plan_u * 1e3:.1f} ms (best of {args.repeat})")
 
