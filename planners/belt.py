@@ -21,7 +21,7 @@ from models.belt import BeltDriveParams
 from models.errors import InfeasibleError, ParameterError
 from models.validate import as_float, positive
 from planners.compensator import check_gamma, check_sampling, compensate, input_demand
-from planners.plan import Plan
+from planners.plan import Plan, check_sample_count
 from planners.trapezoid import trapezoid
 
 PROFILES = ("trapezoid", "step")
@@ -92,6 +92,8 @@ def _settle_tail(spec: BeltMoveSpec, r: np.ndarray) -> tuple[np.ndarray, np.ndar
     n_tail = int(math.ceil(30.0 / abs(spec.gamma) / spec.ts))
     dist = abs(spec.q_to - spec.q_from)
     for _ in range(6):
+        check_sample_count("the compensated plan with its settling tail",
+                           (r.size + n_tail) * spec.ts, spec.ts)
         r_ext = np.concatenate([r, np.full(n_tail, r[-1])])
         u = compensate(spec.params, spec.gamma, r_ext, spec.ts)
         tail = u[r.size:]
@@ -115,6 +117,7 @@ def plan_belt(spec: BeltMoveSpec) -> Plan:
                  "v_peak": prof.v_peak}
     else:
         # The rig rests at q_from at t = 0; r jumps to q_to at t = ts (one sample in).
+        check_sample_count("the step", spec.step_duration, spec.ts)
         n = int(math.ceil(spec.step_duration / spec.ts))
         r = np.concatenate([[spec.q_from], np.full(n, spec.q_to)])
         move_time = spec.ts

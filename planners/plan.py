@@ -25,6 +25,21 @@ from models.errors import FileFormatError, ParameterError
 PLAN_CSV = "plan.csv"
 PLAN_JSON = "plan.json"
 
+#: The most samples a plan or a run may have: 2 million (250 s at the belt's 125 µs, 67 min at
+#: the arms' 2 ms). A request beyond it is refused before anything is allocated, instead of
+#: exhausting memory (a 1 ns sampling time, a 1e9 rad move, a settle time of years).
+MAX_SAMPLES = 2_000_000
+
+
+def check_sample_count(what: str, duration: float, ts: float) -> int:
+    """Number of samples ``⌈duration/ts⌉ + 1``; ParameterError above :data:`MAX_SAMPLES`."""
+    n = math.ceil(duration / ts - 1e-9) + 1 if duration > 0 else 1
+    if not math.isfinite(n) or n > MAX_SAMPLES:
+        raise ParameterError(
+            f"{what} of {duration:.6g} s at ts = {ts:.6g} s needs {n:.3g} samples, more than the "
+            f"{MAX_SAMPLES:,} allowed: shorten it or use a coarser sampling time")
+    return int(n)
+
 
 @dataclass(frozen=True)
 class Plan:

@@ -23,6 +23,7 @@ import numpy as np
 
 from models.errors import ParameterError
 from models.validate import as_float, positive
+from planners.plan import check_sample_count
 
 
 @dataclass(frozen=True)
@@ -93,6 +94,7 @@ class TrapezoidProfile:
     def sample(self, T: float) -> tuple[np.ndarray, np.ndarray]:
         """Times t = iT, i = 0..⌈duration/T⌉, and positions there (eq. 2.5)."""
         T = positive("T", T, "s")
+        check_sample_count("the move", self.duration, T)
         n = max(1, math.ceil(self.duration / T - 1e-9))
         t = np.arange(n + 1) * T
         r = self.position(t)

@@ -20,7 +20,7 @@ import numpy as np
 
 from models.errors import ParameterError
 from models.validate import finite_array, non_negative, positive
-from planners.plan import Plan
+from planners.plan import Plan, check_sample_count
 from sim.run import JointTrace, Run
 from sim.scene import Scene, SceneError, check_warnings
 
@@ -214,6 +214,7 @@ def simulate(scene: Scene, plan: Plan, settle: float = 0.0,
                          f"{scene.name!r}")
     cmds = np.empty((plan.n, len(order)))
     cmds[:, order] = plan.commands()
+    check_sample_count("the run (plan + settle)", plan.duration + settle, plan.ts)
     n_settle = int(math.ceil(settle / plan.ts - 1e-9))
     if n_settle:
         cmds = np.vstack([cmds, np.repeat(cmds[-1:], n_settle, axis=0)])

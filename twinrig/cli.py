@@ -220,17 +220,32 @@ def _safe(name: str):
     return _MODS[name]
 
 
+def _fresh_line() -> str:
+    """A newline if a progress line (written with ``\\r``) is still open on stderr."""
+    from twinrig import report
+
+    return "\n" if report.line_open() else ""
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
         ap = build_parser()
         args = ap.parse_args(argv)
         return int(args.func(args) or 0)
     except TwinrigError as e:
-        print(f"twinrig: error: {e}", file=sys.stderr)
+        print(f"{_fresh_line()}twinrig: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("twinrig: interrupted", file=sys.stderr)
+        print("\ntwinrig: interrupted", file=sys.stderr)
         return 130
+    except OSError as e:  # a file or socket the user named: say which and why
+        where = f" {e.filename!r}" if getattr(e, "filename", None) else ""
+        print(f"\ntwinrig: error:{where} {e.strerror or e}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print("\ntwinrig: error: out of memory — the request is too large for this machine",
+              file=sys.stderr)
+        return 2
     except BrokenPipeError:
         return 0
     except Exception as e:  # a bug: say so plainly, keep the traceback for TWINRIG_DEBUG

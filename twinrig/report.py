@@ -16,6 +16,28 @@ def print_metrics(metrics: Mapping[str, Any], stream: TextIO | None = None, inde
             out.write(f"{indent}{k:<26} {v}\n")
 
 
+_LINE_OPEN = False
+
+
+def line_open() -> bool:
+    """Whether a progress line is still open (no newline after it yet) on stderr."""
+    return _LINE_OPEN
+
+
+def progress_line(text: str) -> None:
+    """Overwrite the current stderr line with ``text`` (a progress report)."""
+    global _LINE_OPEN
+    print(f"\r{text}", end="", file=sys.stderr, flush=True)
+    _LINE_OPEN = True
+
+
+def end_line() -> None:
+    global _LINE_OPEN
+    if _LINE_OPEN:
+        print(file=sys.stderr, flush=True)
+    _LINE_OPEN = False
+
+
 class Progress:
     """``progress(fraction)`` callback printing ``label  NN %`` in 10 % steps on stderr."""
 
@@ -27,7 +49,8 @@ class Progress:
         pct = min(100, int(frac * 100) // 10 * 10)
         if pct != self._last:
             self._last = pct
-            print(f"\r  {self.label} {pct:3d} %", end="", file=sys.stderr, flush=True)
+            progress_line(f"  {self.label} {pct:3d} %")
 
     def done(self) -> None:
-        print(f"\r  {self.label} 100 %", file=sys.stderr, flush=True)
+        progress_line(f"  {self.label} 100 %")
+        end_line()

@@ -32,6 +32,7 @@ from planners.coop_trajectory import A_MAX_C, V_MAX_C, CoopTrajectory
 from planners.locus import Locus, s_locus
 from planners.plan import Plan
 from sim.run import Run
+from twinrig.report import end_line, progress_line
 from twinrig.rigs.coop import error_figures, locus_of, make_locus, relative_signals
 from twinrig.scenario import Scenario, Tolerance
 
@@ -122,9 +123,9 @@ def plan_from_args(args: argparse.Namespace) -> Plan:
 
 
 def _print_progress(seg: int, n: int, nodes: int) -> None:
-    print(f"\r  two-stage: segment {seg}/{n}, {nodes} nodes expanded", end="", flush=True)
+    progress_line(f"  two-stage: segment {seg}/{n}, {nodes} nodes expanded")
     if seg >= n:
-        print()
+        end_line()
 
 
 def summary(plan: Plan) -> list[str]:
