@@ -22,7 +22,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from models.errors import ParameterError
+from models.errors import InfeasibleError, ParameterError
 from models.gantry import DualGantryParams
 from models.validate import as_float
 from planners.locus import Locus
@@ -105,6 +105,15 @@ def build_plan(rig: DualGantryParams, locus: Locus, planner: str, s: np.ndarray,
         gp = rig.robot(g)
         ex, ey = X0 + d[:, 0], Y0 + d[:, 1]
         jx, jy = gp.to_local(ex, ey)
+        for ax, q in (("x", jx), ("y", jy)):
+            lo, hi = gp.joint_range(ax)
+            bad = np.flatnonzero((q < lo - 1e-12) | (q > hi + 1e-12))
+            if bad.size:
+                k = int(bad[0])
+                raise InfeasibleError(
+                    f"robot {g}'s {ax} axis would leave its travel [{lo:g}, {hi:g}] m: "
+                    f"{q[k]:.6g} m at t = {k * rig.ts:.6g} s (s = {s[k]:.6g} m along the "
+                    f"{locus.length:.6g} m locus); the locus does not fit the two gantries")
         cols[f"{g}.x"], cols[f"{g}.y"] = jx, jy
         ee[g] = (ex, ey)
     for g in ("A", "B"):

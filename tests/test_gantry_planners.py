@@ -285,3 +285,12 @@ def test_thesis_on_random_polylines(seed):
     np.testing.assert_allclose(rel[-1], locus.end_point, atol=LOCUS_TOL)
     assert 0.35 - 1e-9 <= plan.metrics["fairness_min"] <= plan.metrics["fairness_max"] <= 0.65 + 1e-9
     assert plan.duration >= plan_optimal(rig, locus).duration - 2 * TS
+
+
+@pytest.mark.parametrize("planner", [plan_optimal, plan_thesis])
+def test_a_locus_beyond_the_travel_is_infeasible_with_where(planner):
+    # a 1 m straight line cannot fit gantries with 0.4 m of travel: refused, naming the robot,
+    # the axis, its travel and the time, never a plan whose axes would sit at their stops
+    loc = polyline_locus(np.array([[0.0, 0.0], [1.0, 0.0]]), corner_radius=0.005)
+    with pytest.raises(InfeasibleError, match=r"robot A's x axis would leave its travel \[0, 0.4\] m.*t = "):
+        planner(DualGantryParams(), loc)

@@ -72,6 +72,8 @@ def simulate_plan(rig: str, plan_dir: str, settle: float | None):
     if plan.rig != rig:
         raise FileFormatError(f"plan folder {plan_dir!r} is a {plan.rig!r} plan, not {rig!r}")
     scene = mod.scene_for(plan) if hasattr(mod, "scene_for") else load_scene(mod.SCENE)
+    for line in commands_beyond_joint_ranges(scene, plan):
+        print(f"twinrig: warning: {line}", file=sys.stderr)
     s = mod.settle_time(plan) if settle is None else settle
     prog = Progress("simulating")
     run = simulate(scene, plan, settle=s, progress=prog)
@@ -80,6 +82,28 @@ def simulate_plan(rig: str, plan_dir: str, settle: float | None):
         run = run.with_extra(mod.run_signals(plan, run))
     run = run.with_metrics(mod.run_metrics(plan, run))
     return mod, plan, run, scene, s
+
+
+def commands_beyond_joint_ranges(scene, plan) -> list[str]:
+    """One line per commanded joint whose plan leaves the scene's joint range (the joint will
+    stop at its limit in MuJoCo: the run is then not the plan's)."""
+    import numpy as np
+
+    m = scene.model
+    out = []
+    for j in plan.joints:
+        jid = m.joint(j).id
+        if not m.jnt_limited[jid]:
+            continue
+        lo, hi = m.jnt_range[jid]
+        q = plan[j]
+        bad = np.flatnonzero((q < lo) | (q > hi))
+        if bad.size:
+            k = int(bad[0])
+            out.append(f"plan command {j} = {q[k]:.6g} at sample {k} (t = {plan.t[k]:.6g} s) is "
+                       f"outside the joint's range [{lo:g}, {hi:g}] in scene {scene.name!r} "
+                       f"({bad.size} samples): the joint will stop at its limit")
+    return out
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
@@ -154,7 +178,7 @@ def build_parser() -> argparse.ArgumentParser:
         mod = _safe(name)
         if mod is None:
             continue
-        sp = ssub.add_parser(name, help=f"simulate a {name} plan", formatter_class=_Formatter,
+        sp = ssub.add_parser(name, help=f"simulate a plan for the {name} rig", formatter_class=_Formatter,
                              description=f"Simulate a plan for the {mod.HELP}.")
         sp.add_argument("--plan", required=True, metavar="DIR", help="plan folder (from twinrig plan)")
         sp.add_argument("--out", required=True, metavar="DIR", help="run folder to write")

@@ -125,9 +125,11 @@ _TOL = {
     "peak_motor_acc_filtered": Tolerance(1e-2, 1e-3),
     "peak_tracking_error": Tolerance(1e-3, 1e-7),
     "error_at_move_end": Tolerance(1e-3, 1e-7),
-    "final_error": Tolerance(0.0, 1e-6),
-    "residual_vibration": Tolerance(0.1, 1e-6),
-    "overshoot": Tolerance(0.0, 1e-6),
+    # the thesis's claims live in these three: tolerances well below the compensated values
+    # (1e-11 … 3e-6 rad), so a compensator that starts to leave vibration or error fails
+    "final_error": Tolerance(0.05, 1e-9),
+    "residual_vibration": Tolerance(0.05, 1e-9),
+    "overshoot": Tolerance(0.05, 1e-9),
     "settling_time": Tolerance(0.0, 2e-3),
     "peak_motor_torque": Tolerance(1e-3, 1e-7),
 }
