@@ -55,6 +55,12 @@ def cmd_plan(args: argparse.Namespace) -> int:
           f"duration {plan.duration:.6g} s -> {folder}")
     for line in getattr(mod, "summary", lambda p: [])(plan):
         print("  " + line)
+    loc = plan.params.get("locus")
+    if isinstance(loc, dict):
+        for c in loc.get("clipped_corners") or []:
+            print(f"twinrig: warning: corner {c['vertex']} of the polyline got radius "
+                  f"{c['radius_m']:.3g} m instead of {loc.get('corner_radius_m', 0):.3g} m "
+                  "(its neighbouring segments are too short for the full arc)", file=sys.stderr)
     if args.rerun:
         mod.record(plan, None, Path(folder) / "plan.rrd", args.spawn)
         print(f"  recording: {Path(folder) / 'plan.rrd'}")
