@@ -104,16 +104,16 @@ def _send_gantries(rec: rr.RecordingStream, t: np.ndarray, q: Mapping[str, np.nd
         rec.log(f"/gantry/world/{r}/stage/box",
                 rr.Boxes3D(centers=[[0, 0, 0.06 * sgn]], half_sizes=[[0.02, 0.02, 0.015]],
                            colors=[color]), static=True)
-    # the workpiece plate translates with B's stage; the objective locus is drawn on it
+    # the workpiece plate translates with B's stage (a world-aligned translation, so the plate's
+    # frame has world axes); the tool's mark on it is P_A − P_B, which lies on the locus
     rec.log("/gantry/world/B/stage/plate",
             rr.Boxes3D(centers=[[0.0, -0.01, 0.004]], half_sizes=[[0.06, 0.06, 0.002]],
                        colors=[(230, 220, 190, 120)], fill_mode="solid"), static=True)
     pts = locus.sample(600)
     rec.log("/gantry/world/B/stage/objective",
-            rr.LineStrips3D([np.column_stack([-pts[:, 0], pts[:, 1], np.full(len(pts), -0.0065)])],
+            rr.LineStrips3D([np.column_stack([pts[:, 0], pts[:, 1], np.full(len(pts), -0.0065)])],
                             colors=[GREY], radii=[0.0003]), static=True)
     tool = fr["A"][:, 1, :] - fr["B"][:, 1, :]
-    tool[:, 0] *= -1.0  # into B's (mirrored) stage frame
     tool[:, 2] = -0.007
     rr.send_columns("/gantry/world/B/stage/tool", indexes=tc,
                     columns=rr.Points3D.columns(positions=tool), recording=rec)

@@ -113,3 +113,31 @@ def test_scenarios_are_named_and_planners_all_present():
     assert names == {f"gantry.{c}.{p}" for c in ("s", "v")
                      for p in ("thesis", "optimal", "single", "thesis_single")}
     assert all(s.rig == "gantry" for s in scs)
+
+
+def _tool_marks(path) -> np.ndarray:
+    from rerun.chunk import RrdReader
+
+    pos = []
+    for ch in RrdReader(path).stream():
+        if ch.entity_path == "/gantry/world/B/stage/tool" and not ch.is_static:
+            pos += [p[0] for p in ch.to_record_batch().column("Points3D:positions").to_pylist()]
+    return np.asarray(pos)[:, :2]
+
+
+def test_the_tool_mark_on_the_plate_lies_on_the_locus(tmp_path, optimal_run):
+    # the 3-D view draws the workpiece plate translating with B's stage (world axes) and the
+    # tool's mark on it, P_A − P_B from MuJoCo's own body frames: for the plan it lies on the
+    # objective locus drawn on the plate (not on its mirror image); for the run it is off by
+    # the run's contour error
+    plan, run = optimal_run
+    loc = gantry.locus_of(plan)
+    gantry.record(plan, None, tmp_path / "plan.rrd", spawn=False)
+    pts = _tool_marks(tmp_path / "plan.rrd")
+    assert pts.shape[0] > 10
+    assert loc.distance(pts).max() < 1e-7                     # Rerun stores float32 points
+    assert loc.distance(pts * [-1.0, 1.0]).max() > 1e-3       # the mirror image is far off
+    gantry.record(plan, run, tmp_path / "run.rrd", spawn=False)
+    d = loc.distance(_tool_marks(tmp_path / "run.rrd")).max()
+    assert d <= run.metrics["max_contour_error"] + 1e-9
+    assert d > 0.5 * run.metrics["max_contour_error"]
