@@ -118,6 +118,88 @@ def body_positions(scene: str, q: Mapping[str, np.ndarray], idx: np.ndarray,
     return out
 
 
+def _xyzw(wxyz: np.ndarray) -> np.ndarray:
+    """MuJoCo's (w, x, y, z) quaternions → Rerun's (x, y, z, w), shape (..., 4)."""
+    q = np.asarray(wxyz, float)
+    return np.concatenate([q[..., 1:], q[..., :1]], axis=-1)
+
+
+def _rotate(wxyz: np.ndarray, v: np.ndarray) -> np.ndarray:
+    w, x, y, z = wxyz
+    r = np.array([x, y, z])
+    return v + 2.0 * np.cross(r, np.cross(r, v) + w * v)
+
+
+def send_mujoco_geometry(rec: rr.RecordingStream, root: str, scene: str,
+                         q: Mapping[str, np.ndarray], t: np.ndarray, idx: np.ndarray) -> int:
+    """The scene's own geometry (boxes, capsules, cylinders, spheres/ellipsoids), posed by
+    MuJoCo's kinematics at the joint positions ``q`` (by name, each (N,)) at samples ``idx``.
+
+    Each moving body is an entity ``{root}/{body}`` whose world pose is sent in one
+    ``Transform3D`` column; its geoms are logged once, statically, in the body's frame, with the
+    scene's sizes and colours. Planes and meshes are skipped. Returns the number of geoms drawn.
+    """
+    import mujoco
+
+    from sim.scene import load_scene
+
+    m = load_scene(scene).model
+    d = mujoco.MjData(m)
+    adr = {j: m.joint(j).qposadr[0] for j in q}
+    F = idx.size
+    xpos = np.empty((F, m.nbody, 3))
+    xquat = np.empty((F, m.nbody, 4))
+    for f, k in enumerate(idx):
+        for j, a in adr.items():
+            d.qpos[a] = q[j][k]
+        mujoco.mj_kinematics(m, d)
+        xpos[f], xquat[f] = d.xpos, d.xquat
+    T = mujoco.mjtGeom
+    drawn = 0
+    for b in range(1, m.nbody):
+        geoms = [g for g in range(m.ngeom) if m.geom_bodyid[g] == b
+                 and int(m.geom_type[g]) not in (int(T.mjGEOM_PLANE), int(T.mjGEOM_MESH),
+                                                  int(T.mjGEOM_HFIELD), int(T.mjGEOM_SDF))]
+        if not geoms:
+            continue
+        name = m.body(b).name or f"body{b}"
+        ent = f"{root}/{name}"
+        moving = np.ptp(xpos[:, b], axis=0).max() > 0 or np.ptp(xquat[:, b], axis=0).max() > 0
+        if moving:
+            rr.send_columns(ent, indexes=[time_column(t[idx])],
+                            columns=rr.Transform3D.columns(translation=xpos[:, b],
+                                                           quaternion=_xyzw(xquat[:, b])),
+                            recording=rec)
+        else:
+            rec.log(ent, rr.Transform3D(translation=xpos[0, b], quaternion=_xyzw(xquat[0, b])),
+                    static=True)
+        for g in geoms:
+            kind, size = int(m.geom_type[g]), m.geom_size[g]
+            pos, quat = m.geom_pos[g], m.geom_quat[g]
+            rgba = m.mat_rgba[m.geom_matid[g]] if m.geom_matid[g] >= 0 else m.geom_rgba[g]
+            color = [tuple(int(255 * c) for c in rgba)]
+            gname = m.geom(g).name or f"geom{g}"
+            if kind == int(T.mjGEOM_BOX):
+                arch = rr.Boxes3D(centers=[pos], half_sizes=[size], quaternions=[_xyzw(quat)],
+                                  colors=color, fill_mode="solid")
+            elif kind == int(T.mjGEOM_CAPSULE):
+                base = pos + _rotate(quat, np.array([0.0, 0.0, -size[1]]))
+                arch = rr.Capsules3D(lengths=[2 * size[1]], radii=[size[0]], translations=[base],
+                                     quaternions=[_xyzw(quat)], colors=color)
+            elif kind == int(T.mjGEOM_CYLINDER):
+                arch = rr.Cylinders3D(lengths=[2 * size[1]], radii=[size[0]], centers=[pos],
+                                      quaternions=[_xyzw(quat)], colors=color, fill_mode="solid")
+            elif kind in (int(T.mjGEOM_SPHERE), int(T.mjGEOM_ELLIPSOID)):
+                radii = [size[0]] * 3 if kind == int(T.mjGEOM_SPHERE) else size
+                arch = rr.Ellipsoids3D(centers=[pos], half_sizes=[radii],
+                                       quaternions=[_xyzw(quat)], colors=color, fill_mode="solid")
+            else:
+                continue
+            rec.log(f"{ent}/{gname}", arch, static=True)
+            drawn += 1
+    return drawn
+
+
 def read_scalars(path: str | Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Read every scalar series of a ``.rrd`` file: ``{entity: (t (N,), values (N,))}``.
 

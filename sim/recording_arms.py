@@ -27,7 +27,8 @@ from models.arm import DualArmParams
 from planners.locus import Locus
 from planners.plan import Plan
 from sim.recording import (BLUE, GREEN, GREY, ORANGE, RED, body_positions, decimate,
-                           open_recording, send_limit, send_scalars, send_strip2d, send_text,
+                           open_recording, send_limit, send_mujoco_geometry, send_scalars,
+                           send_strip2d, send_text,
                            time_column)
 from sim.run import Run
 
@@ -60,6 +61,7 @@ def arms_blueprint() -> rrb.Blueprint:
 def _send_arms(rec: rr.RecordingStream, t: np.ndarray, q: Mapping[str, np.ndarray],
                rel: tuple[np.ndarray, np.ndarray], locus: Locus) -> None:
     idx = decimate(t.size, MAX_FRAMES)
+    send_mujoco_geometry(rec, "/arms/world/mujoco", "dual_arm", {j: q[j] for j in JOINTS}, t, idx)
     frames = body_positions("dual_arm", {j: q[j] for j in JOINTS}, idx,
                             {r: [f"{r}.{b}" for b in ("link2", "link3", "tip_body")] for r in "AB"})
     tc = [time_column(t[idx])]

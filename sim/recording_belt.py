@@ -4,7 +4,7 @@ Entities (time series on the ``time`` timeline, s):
 ``/belt/position/{reference,command,motor,load}`` (rad), ``/belt/velocity/{reference,motor,
 motor_derived,motor_rigid,load,limit}`` (rad/s), ``/belt/acceleration/{reference,motor,
 motor_filtered,load,limit}`` (rad/s²), ``/belt/load_error`` (rad), ``/belt/torque/motor``
-(N·m), and ``/belt/world/...``: the pulleys turning in 3D.
+(N·m), and ``/belt/world/...``: the scene's own MuJoCo geometry, the pulleys turning in 3D.
 """
 
 from __future__ import annotations
@@ -12,13 +12,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import rerun as rr
 import rerun.blueprint as rrb
 
 from models.belt import BeltDriveParams
 from planners.plan import Plan
 from sim.belt_metrics import belt_run_signals
-from sim.recording import decimate, open_recording, send_limit, send_scalars, send_text
+from sim.recording import (decimate, open_recording, send_limit, send_mujoco_geometry,
+                           send_scalars, send_text)
 from sim.run import Run
 
 BLUE, ORANGE, GREEN, GREY, PURPLE = (31, 119, 180), (255, 127, 14), (44, 160, 44), (127, 127, 127), (148, 103, 189)
@@ -87,30 +87,8 @@ def record_belt(plan: Plan, run: Run | None, path: str | Path | None, spawn: boo
         send_scalars(rec, "/belt/acceleration/load", t, ld.acceleration, "load θ̈_L", ORANGE)
         send_scalars(rec, "/belt/load_error", t, sig["belt.load_error"], "θ_L − target", ORANGE)
         send_scalars(rec, "/belt/torque/motor", t, run.extra["belt.motor.force"], "τ_M", BLUE)
-        _send_pulleys(rec, t, m.position, ld.position)
+        send_mujoco_geometry(rec, "/belt/world", "belt_drive",
+                             {"belt.motor": m.position, "belt.load": ld.position}, t,
+                             decimate(t.size, 2000))
     rec.flush()
     rec.disconnect()
-
-
-def _z_quaternions(angle: np.ndarray) -> np.ndarray:
-    """Rotations about z by ``angle`` (N,) rad as xyzw quaternions (N, 4)."""
-    h = 0.5 * np.asarray(angle, float)
-    return np.column_stack([np.zeros_like(h), np.zeros_like(h), np.sin(h), np.cos(h)])
-
-
-def _send_pulleys(rec: rr.RecordingStream, t: np.ndarray, qm: np.ndarray, ql: np.ndarray) -> None:
-    """Two pulleys with a spoke each, turning with θ_M and θ_L (at most 2000 frames)."""
-    idx = decimate(t.size, 2000)
-    for name, x, q, color in (("motor", 0.0, qm, (31, 119, 180)), ("load", 0.3, ql, (255, 127, 14))):
-        ent = f"/belt/world/{name}"
-        rec.log(ent, rr.Transform3D(translation=[x, 0.0, 0.0]), static=True)
-        rec.log(f"{ent}/pulley", rr.Cylinders3D(lengths=[0.02], radii=[0.04], colors=[(160, 160, 160)]),
-                static=True)
-        rec.log(f"{ent}/pulley/spoke", rr.Boxes3D(half_sizes=[[0.035, 0.004, 0.011]], colors=[color]),
-                static=True)
-        rr.send_columns(f"{ent}/pulley", indexes=[rr.TimeColumn("time", duration=t[idx])],
-                        columns=rr.Transform3D.columns(quaternion=_z_quaternions(q[idx])),
-                        recording=rec)
-    rec.log("/belt/world/belt", rr.LineStrips3D([[[0, 0.041, 0], [0.3, 0.041, 0]],
-                                                 [[0, -0.041, 0], [0.3, -0.041, 0]]],
-                                                colors=[(30, 30, 30)]), static=True)

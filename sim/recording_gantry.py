@@ -31,7 +31,8 @@ from models.gantry import DualGantryParams
 from planners.locus import Locus
 from planners.plan import Plan
 from sim.recording import (BLUE, GREEN, GREY, ORANGE, RED, body_positions, decimate,
-                           open_recording, send_limit, send_scalars, send_strip2d, send_text,
+                           open_recording, send_limit, send_mujoco_geometry, send_scalars,
+                           send_strip2d, send_text,
                            time_column)
 from sim.run import Run
 
@@ -83,6 +84,8 @@ def contribution(x_a: np.ndarray, y_a: np.ndarray, x_b: np.ndarray, y_b: np.ndar
 def _send_gantries(rec: rr.RecordingStream, t: np.ndarray, q: Mapping[str, np.ndarray],
                    rig: DualGantryParams, locus: Locus) -> None:
     idx = decimate(t.size, MAX_FRAMES)
+    send_mujoco_geometry(rec, "/gantry/world/mujoco", "dual_gantry", {j: q[j] for j in JOINTS},
+                         t, idx)
     fr = body_positions("dual_gantry", {j: q[j] for j in JOINTS}, idx,
                             {r: [f"{r}.carriage", f"{r}.stage"] for r in "AB"})
     tc = [time_column(t[idx])]

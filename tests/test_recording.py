@@ -75,7 +75,8 @@ def test_every_expected_entity_is_present(recorded):
     expected |= {f"/belt/acceleration/{k}" for k in ("reference", "motor", "motor_filtered",
                                                      "load", "limit")}
     expected |= {"/belt/load_error", "/belt/torque/motor", "/belt/info",
-                 "/belt/world/motor/pulley", "/belt/world/load/pulley", "/belt/world/belt"}
+                 "/belt/world/belt.motor_pulley/belt.motor_pulley",
+                 "/belt/world/belt.load_pulley/belt.load_marker", "/belt/world/belt.frame"}
     assert expected <= ents, sorted(expected - ents)
 
 
