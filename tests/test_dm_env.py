@@ -233,13 +233,20 @@ def test_every_scene_replay_matches_simulate(scene_name):
     assert np.all(ep["reward"][1:] <= 0.0) and np.all(np.isfinite(ep["reward"][1:]))
 
 
-def test_dual_gantry_when_present():
-    if not (ROOT / "scenes" / "dual_gantry.xml").is_file():
-        pytest.skip("scenes/dual_gantry.xml is not written yet (another engineer's task); the "
-                    "generic every-scene test covers it once it exists")
-    plan = _synthetic_plan("dual_gantry")
-    env = make_env(plan, "dual_gantry")
+def test_dual_gantry_reward_is_minus_the_relative_tracking_error_of_the_run():
+    # a real gantry plan (the exact optimum on the S): replaying it reproduces simulate, and
+    # the reward is minus the distance of the achieved P_A − P_B from the plan objective at the same instant,
+    # computed independently from the run's joints by the gantry rig's own kinematics
+    from twinrig.rigs import gantry
+
+    plan = gantry.make_plan(gantry.make_locus("s"), "optimal", gantry.make_rig(1.0))
+    env, ep, run = _replay_and_simulate(plan, "dual_gantry")
     assert env.task.kind == "cooperative", "dual_gantry: end-effector sites of A and B not found"
+    for i, j in enumerate(env.task.actuator_names):
+        np.testing.assert_allclose(ep["position"][:, i], run.position(j), atol=TIGHT, rtol=0)
+    sig = gantry.run_signals(plan, run)
+    err = np.hypot(sig["err_x"], sig["err_y"])
+    np.testing.assert_allclose(-ep["reward"][1:], err[1:], atol=1e-9)
 
 
 # --------------------------------------------------------------------------- video
