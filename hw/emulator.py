@@ -41,8 +41,8 @@ from hw.limits import LimitViolation, check_feedback, check_setpoint
 from hw.rigs import RigSpec, rig_spec
 from hw.runlog import RunLogWriter
 from hw.servo import ServoLoop, StopRamp
-from models.errors import ParameterError
-from models.validate import positive
+from models.errors import ParameterError, TwinrigError
+from models.validate import positive, positive_int
 from sim.scene import SimulationError
 
 
@@ -113,10 +113,11 @@ class Emulator:
         self.capacity = int(cap) if cap else max(256, int(round(0.5 / spec.period)))
         self.loop = ServoLoop(spec, measure=True)
         self.log_path = Path(log) if log else None
+        port = check_port("port", port)
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
             self.sock.bind((host, port))
-        except OSError as e:
+        except (OSError, OverflowError) as e:
             self.sock.close()
             raise ParameterError(f"emulator cannot bind {host}:{port}: {e}") from None
         self.sock.setblocking(False)
@@ -367,9 +368,13 @@ class Emulator:
                 for j, lim in enumerate(self.spec.limits):
                     ch = self.spec.channels[j]
                     vj = qd[j]
-                    if abs(vj) > lim.velocity * self.opt.velocity_margin:
-                        raise LimitViolation(ch.name, k, "velocity", float(vj),
-                                             lim.velocity * self.opt.velocity_margin, what="emulator")
+                    bound = lim.velocity * self.opt.velocity_margin
+                    if abs(vj) > bound:
+                        raise LimitViolation(
+                            ch.name, k, "velocity", float(vj), bound, what="emulator",
+                            ts=self.spec.period, unit=lim.unit,
+                            rule=f"|measured velocity| must be <= {self.opt.velocity_margin:g} × "
+                                 f"{lim.velocity:.6g} {lim.unit}/s = {bound:.6g} {lim.unit}/s")
             except LimitViolation as e:
                 self._begin_stop(P.Reason.LIMIT, str(e))
 
@@ -512,17 +517,29 @@ def add_emulate_arguments(p: argparse.ArgumentParser) -> None:
                         "(default 0.5)")
 
 
+def check_port(name: str, port: object) -> int:
+    """A UDP port to bind: a whole number in 0–65535 (0: any free port); ParameterError."""
+    if isinstance(port, bool) or not isinstance(port, (int, np.integer)) or not 0 <= port <= 65535:
+        raise ParameterError(f"{name} must be a whole number in 0–65535 (0: any free port), "
+                             f"got {port!r}")
+    return int(port)
+
+
 def emulate_from_args(args: argparse.Namespace) -> int:
+    """``twinrig emulate``: every option is checked (naming it, with unit and rule) first."""
     spec = rig_spec(args.rig)
-    emu = Emulator(spec, args.host, args.port, realtime=args.realtime,
-                   options=EmulatorOptions(link_timeout=args.link_timeout,
-                                           dry_timeout=args.dry_timeout),
+    check_port("--port", args.port)
+    sessions = None if args.sessions is None else positive_int("--sessions", args.sessions)
+    max_wall = None if args.max_wall is None else positive("--max-wall", args.max_wall, "s")
+    options = EmulatorOptions(link_timeout=positive("--link-timeout", args.link_timeout, "s"),
+                              dry_timeout=positive("--dry-timeout", args.dry_timeout, "s"))
+    emu = Emulator(spec, args.host, args.port, realtime=args.realtime, options=options,
                    log=args.log)
     host, port = emu.address
     print(f"listening on {host}:{port} (rig {spec.name}, period {spec.period:g} s, "
           f"{'realtime' if args.realtime else 'unpaced'})", flush=True)
     try:
-        emu.serve(max_sessions=args.sessions, max_wall=args.max_wall)
+        emu.serve(max_sessions=sessions, max_wall=max_wall)
     except KeyboardInterrupt:
         emu.close()
     for reason, text in emu.stats.stops:
@@ -534,7 +551,11 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="python -m hw.emulator", description=__doc__.split("\n")[0])
     add_emulate_arguments(p)
     args = p.parse_args(argv)
-    return emulate_from_args(args)
+    try:
+        return emulate_from_args(args)
+    except TwinrigError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

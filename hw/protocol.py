@@ -35,7 +35,7 @@ CRC = struct.Struct("!I")
 MAX_DATAGRAM = 1400
 MAX_PAYLOAD = MAX_DATAGRAM - HEADER.size - CRC.size
 #: Longest reason text, bytes (UTF-8).
-MAX_TEXT = 200
+MAX_TEXT = 480
 MAX_JOINTS = 16
 RIG_NAME_LEN = 16
 

@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from models.errors import ParameterError
-from models.validate import positive
+from models.validate import as_float, positive
 
 RIGS = ("belt", "arms", "gantry")
 
@@ -58,6 +58,8 @@ class JointLimits:
             emulator's margin), unit/s.
         acceleration: largest |acceleration| of the command, unit/s².
         following_error: largest |measured − commanded| position during a run.
+        unit: the joint's position unit, ``rad`` (revolute) or ``m`` (prismatic); limit
+            messages name it.
     """
 
     name: str
@@ -66,18 +68,20 @@ class JointLimits:
     velocity: float
     acceleration: float
     following_error: float
+    unit: str = "rad"
 
     def __post_init__(self) -> None:
+        if self.unit not in ("rad", "m"):
+            raise ParameterError(f"{self.name}.unit must be 'rad' or 'm', got {self.unit!r}")
+        u = self.unit
         for k in ("lower", "upper"):
-            v = float(getattr(self, k))
-            if not math.isfinite(v):
-                raise ParameterError(f"{self.name}.{k} must be finite, got {v}")
-            object.__setattr__(self, k, v)
+            object.__setattr__(self, k, as_float(f"{self.name}.{k}", getattr(self, k), u))
         if not self.lower < self.upper:
-            raise ParameterError(f"{self.name}: lower limit {self.lower:g} must be < upper "
-                                 f"limit {self.upper:g}")
-        for k in ("velocity", "acceleration", "following_error"):
-            object.__setattr__(self, k, positive(f"{self.name}.{k}", getattr(self, k)))
+            raise ParameterError(f"{self.name}: lower limit {self.lower:g} {u} must be < upper "
+                                 f"limit {self.upper:g} {u}")
+        for k, unit in (("velocity", f"{u}/s"), ("acceleration", f"{u}/s²"),
+                        ("following_error", u)):
+            object.__setattr__(self, k, positive(f"{self.name}.{k}", getattr(self, k), unit))
 
 
 @dataclass(frozen=True)
@@ -211,7 +215,8 @@ class RigSpec:
                 "limits": {lim.name: {"lower": lim.lower, "upper": lim.upper,
                                       "velocity": lim.velocity,
                                       "acceleration": lim.acceleration,
-                                      "following_error": lim.following_error}
+                                      "following_error": lim.following_error,
+                                      "unit": lim.unit}
                            for lim in self.limits},
                 "resolution": {c.name: c.resolution for c in self.channels}}
 
@@ -265,7 +270,8 @@ def gantry_rig(period: float = 2e-3, velocity: float = 0.5, acceleration: float 
     for robot, g in (("A", p.a), ("B", p.b)):
         for ax, rng in (("x", g.x_range), ("y", g.y_range)):
             name = f"{robot}.{ax}"
-            limits.append(JointLimits(name, rng[0], rng[1], velocity, acceleration, following_error))
+            limits.append(JointLimits(name, rng[0], rng[1], velocity, acceleration, following_error,
+                                      unit="m"))
             chans.append(Encoder(name, name, cf))
     return RigSpec("gantry", SCENES["gantry"], period, tuple(limits), tuple(chans), lowpass_hz=20.0)
 

@@ -67,8 +67,11 @@ def test_runtime_checks():
         check_setpoint(spec, 5, np.array([1.0]), np.array([1.0 - 100 * spec.period * 1.01]))
     ok = np.array([True, False])
     check_feedback(spec, 3, np.array([0.0]), np.array([4.9, 99.0]), ok)
-    with pytest.raises(LimitViolation, match="following_error"):
+    with pytest.raises(LimitViolation, match="following error") as ei:
         check_feedback(spec, 3, np.array([0.0]), np.array([5.1, 0.0]), ok)
+    assert ei.value.limit == "following_error"
+    with pytest.raises(LimitViolation, match="finite"):
+        check_feedback(spec, 3, np.array([0.0]), np.array([math.nan, 0.0]), ok)
 
 
 def test_encoder_factors_follow_table_c1():
@@ -81,3 +84,49 @@ def test_encoder_factors_follow_table_c1():
     assert gantry.channels[0].counts_per_unit == pytest.approx(819200.0)
     assert arms.joints == ("A.alpha", "A.beta", "B.alpha", "B.beta")
     assert gantry.joints == ("A.x", "A.y", "B.x", "B.y")
+
+
+def _gantry_sample(x: float) -> np.ndarray:
+    g = rig_spec("gantry")
+    mid = np.array([0.5 * (lim.lower + lim.upper) for lim in g.limits])
+    mid[0] = x
+    return mid
+
+
+@pytest.mark.parametrize("rig, call, parts", [
+    # the review's examples: a set-point velocity step on the belt, a gantry position
+    ("belt", lambda s: check_setpoint(s, 7, np.array([1.0]), np.array([0.9])),
+     ["set-point refused", "'belt.motor'", "sample 7", "t = 0.000875 s", "velocity 800 rad/s",
+      "velocity limit", "<= 100 rad/s"]),
+    ("gantry", lambda s: check_feedback(s, 12, _gantry_sample(0.4), _gantry_sample(0.400972),
+                                        np.ones(4, bool)),
+     ["run stopped", "'A.x'", "sample 12", "t = 0.024 s", "position 0.400972 m", "position limit",
+      "[0, 0.4] m", "encoder pulse"]),
+    ("gantry", lambda s: check_feedback(s, 3, _gantry_sample(0.2), _gantry_sample(0.25),
+                                        np.ones(4, bool)),
+     ["'A.x'", "sample 3", "following error (measured − commanded) 0.05 m",
+      "following error limit", "<= 0.02 m"]),
+    ("gantry", lambda s: check_plan(s, s.joints, np.vstack([_gantry_sample(0.2)] * 3 +
+                                                           [_gantry_sample(0.2 + 0.002)] * 3),
+                                    s.period),
+     ["plan refused", "'A.x'", "sample 2", "velocity 1 m/s", "velocity limit", "<= 0.5 m/s",
+      "forward difference"]),
+    ("belt", lambda s: check_plan(s, ("belt.motor",), (np.arange(100) * 0.002)[:, None], s.period),
+     ["plan refused", "sample 0", "acceleration 128000 rad/s²", "acceleration limit",
+      "<= 20000 rad/s²", "from and to rest"]),
+    ("belt", lambda s: check_plan(s, ("belt.motor",), np.array([[0.0], [np.nan], [0.0]]), s.period),
+     ["plan refused", "'belt.motor'", "sample 1", "position nan", "finite"]),
+])
+def test_every_limit_message_names_joint_sample_value_unit_limit_and_rule(rig, call, parts):
+    with pytest.raises(LimitViolation) as ei:
+        call(rig_spec(rig))
+    msg = str(ei.value)
+    for part in parts:
+        assert part in msg, f"{part!r} missing from {msg!r}"
+    assert "/s/s" not in msg and " vs limit " not in msg
+
+
+def test_joint_units_follow_the_rig():
+    assert {lim.unit for lim in rig_spec("gantry").limits} == {"m"}
+    assert {lim.unit for lim in rig_spec("arms").limits} == {"rad"}
+    assert rig_spec("belt").limit("belt.motor").unit == "rad"
