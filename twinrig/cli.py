@@ -153,16 +153,43 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------------- parser
-def build_parser() -> argparse.ArgumentParser:
+#: The lab commands of ``twinrig.commands_hw``, for the top-level help without importing it.
+HW_COMMANDS = {
+    "run": "run a plan on a backend (simulator or a rig over UDP) through the actuator interface",
+    "emulate": "a rig emulator speaking the twinrig protocol (for rehearsing lab runs)",
+    "export": "write a plan as taught data (SI units or encoder pulses)",
+}
+
+
+def _selection(argv: list[str]) -> tuple[str | None, str | None]:
+    """The sub-command and the rig named on the command line (None where absent)."""
+    words = [a for a in argv if not a.startswith("-")]
+    return (words[0] if words else None), (words[1] if len(words) > 1 else None)
+
+
+def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
+    """The full parser for the command in ``argv``.
+
+    Rig modules import the planners, MuJoCo and Rerun, so only the rig (and the lab commands)
+    named on the command line are imported; the others get a one-line entry for the help.
+    """
+    argv = sys.argv[1:] if argv is None else list(argv)
+    cmd, rig_sel = _selection(argv)
     ap = argparse.ArgumentParser(prog="twinrig", description=DESCRIPTION, formatter_class=_Formatter)
     sub = ap.add_subparsers(dest="command", metavar="COMMAND", required=True)
     names = rigs.available()
+
+    def wanted(command: str, name: str) -> bool:
+        return cmd == command and rig_sel == name
 
     p_plan = sub.add_parser("plan", help="plan a motion for a rig and write a plan folder",
                             description="Plan a motion and write a plan folder (plan.csv, "
                                         "plan.json; SPEC.md §3).", formatter_class=_Formatter)
     psub = p_plan.add_subparsers(dest="rig", metavar="RIG", required=True)
     for name in names:
+        if not wanted("plan", name):
+            psub.add_parser(name, help=rigs.RIG_HELP.get(name, name))
+            continue
         mod = _safe(name)
         if mod is None:
             continue
@@ -181,6 +208,9 @@ def build_parser() -> argparse.ArgumentParser:
                            formatter_class=_Formatter)
     ssub = p_sim.add_subparsers(dest="rig", metavar="RIG", required=True)
     for name in names:
+        if not wanted("sim", name):
+            ssub.add_parser(name, help=f"simulate a plan for the {name} rig")
+            continue
         mod = _safe(name)
         if mod is None:
             continue
@@ -212,7 +242,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="only scenarios matching these names or globs (e.g. 'belt.*')")
     p_reg.set_defaults(func=cmd_regress)
 
-    cmp_rigs = [n for n in names if _safe(n) is not None and hasattr(_safe(n), "compare")]
+    cmp_rigs = [n for n in names if n in rigs.RIG_COMPARE]
     if cmp_rigs:
         p_cmp = sub.add_parser("compare", help="reproduce a thesis comparison table",
                                description="Reproduce a thesis comparison (Table 3.2 for the "
@@ -220,16 +250,25 @@ def build_parser() -> argparse.ArgumentParser:
                                            "beside the thesis's.", formatter_class=_Formatter)
         csub = p_cmp.add_subparsers(dest="rig", metavar="RIG", required=True)
         for name in cmp_rigs:
+            if not wanted("compare", name):
+                csub.add_parser(name, help=rigs.RIG_COMPARE[name])
+                continue
             mod = _safe(name)
-            cp = csub.add_parser(name, help=f"the {name} comparison", formatter_class=_Formatter,
+            if mod is None or not hasattr(mod, "compare"):
+                continue
+            cp = csub.add_parser(name, help=rigs.RIG_COMPARE[name], formatter_class=_Formatter,
                                  description=(mod.compare.__doc__ or "").strip() or None)
             if hasattr(mod, "add_compare_arguments"):
                 mod.add_compare_arguments(cp)
             cp.set_defaults(func=cmd_compare)
 
     if importlib.util.find_spec("twinrig.commands_hw") is not None:
-        hwmod = importlib.import_module("twinrig.commands_hw")
-        hwmod.add_commands(sub)
+        if cmd in HW_COMMANDS:
+            hwmod = importlib.import_module("twinrig.commands_hw")
+            hwmod.add_commands(sub)
+        else:
+            for name, text in HW_COMMANDS.items():
+                sub.add_parser(name, help=text)
     return ap
 
 
@@ -259,7 +298,7 @@ def _fresh_line() -> str:
 
 def main(argv: list[str] | None = None) -> int:
     try:
-        ap = build_parser()
+        ap = build_parser(argv)
         args = ap.parse_args(argv)
         return int(args.func(args) or 0)
     except TwinrigError as e:

@@ -15,12 +15,13 @@ import numpy as np
 from hw.adapter import AdapterOptions, UdpActuators, parse_udp_url
 from hw.emulator import add_emulate_arguments, emulate_from_args
 from hw.rigs import RIGS, rig_spec
-from hw.runner import RunOptions, run_plan
+from hw.runner import RunOptions, preflight, run_plan
 from hw.servo import servo_force_estimate
 from hw.sim_backend import SimActuators
 from hw.taught import to_taught, write_taught
 from models.errors import ParameterError, TwinrigError
 from models.signal import ChebyshevLowPass
+from models.validate import non_negative, positive
 from planners.plan import Plan
 from sim.run import RUN_RRD, Run
 from twinrig.report import Progress, print_metrics
@@ -71,25 +72,42 @@ def add_force_estimates(run: Run, mod, plan: Plan) -> Run:
                                                     "measured state (no force sensor)"})
 
 
+def run_options_from_args(args: argparse.Namespace, plan: Plan, mod) -> RunOptions:
+    """The :class:`RunOptions` of ``twinrig run``, every value checked (ParameterError naming
+    the option, the value, the unit and the rule), whatever the backend."""
+    settle = args.settle
+    if settle is None:
+        settle = float(mod.settle_time(plan)) if mod is not None and hasattr(mod, "settle_time") else 0.0
+    else:
+        settle = non_negative("--settle", settle, "s")
+    lowpass = None
+    if args.lowpass is not None:
+        lowpass = ChebyshevLowPass(positive("--lowpass", args.lowpass, "Hz"))
+    return RunOptions(settle=settle, lowpass=lowpass,
+                      filter_velocity=not getattr(args, "no_filter_velocity", False))
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     plan = Plan.load(args.plan)
     if plan.rig != args.rig:
         raise ParameterError(f"plan in {str(args.plan)!r} is for rig {plan.rig!r}, not {args.rig!r}")
     spec = rig_spec(args.rig)
     mod = _rig_module(args.rig)
-    settle = args.settle
-    if settle is None:
-        settle = float(mod.settle_time(plan)) if mod is not None and hasattr(mod, "settle_time") else 0.0
-    if args.backend == "sim":
+    # pre-flight: every option and the plan are checked before anything is built or moves
+    feedback_timeout = positive("--feedback-timeout", args.feedback_timeout, "s")
+    udp = None if args.backend == "sim" else parse_udp_url(args.backend)
+    opts = run_options_from_args(args, plan, mod)
+    pf = preflight(plan, spec, opts, exact_derivatives=udp is None)
+    if pf.lowpass_ignored:
+        print(f"note: --lowpass {opts.lowpass.cutoff_hz:g} is not applied on --backend sim: the "
+              f"simulator gives exact velocities and accelerations", file=sys.stderr)
+    if udp is None:
         scene = mod.scene_for(plan) if mod is not None and hasattr(mod, "scene_for") else None
         act = SimActuators(spec, scene)
     else:
-        host, port = parse_udp_url(args.backend)
-        act = UdpActuators(spec, host, port, AdapterOptions(feedback_timeout=args.feedback_timeout))
+        act = UdpActuators(spec, *udp, AdapterOptions(feedback_timeout=feedback_timeout))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    lowpass = ChebyshevLowPass(args.lowpass) if args.lowpass else None
-    opts = RunOptions(settle=settle, lowpass=lowpass)
     prog = Progress(f"running on {act.backend}")
     with act:
         run = run_plan(plan, act, opts, log=out / RUN_LOG, progress=prog)
@@ -162,10 +180,17 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
                    help="hold the last set-point this long after the plan, s (default: the "
                         "rig's settle time)")
     p.add_argument("--lowpass", type=float, default=None,
-                   help="Chebyshev low-pass cut-off for measured accelerations, Hz (default: "
-                        "100 for the belt, 20 for the arms and gantries)")
+                   help="cut-off of the 4th-order Chebyshev low-pass applied to the velocity and "
+                        "acceleration derived from measured positions, Hz; must be below the "
+                        "Nyquist frequency 1/(2T) (default: 100 for the belt, 20 for the arms "
+                        "and gantries; checked before anything moves; not applied on --backend "
+                        "sim, whose derivatives are exact)")
+    p.add_argument("--no-filter-velocity", action="store_true",
+                   help="low-pass only the derived acceleration, keep the raw differentiated "
+                        "velocity (default: filter both)")
     p.add_argument("--feedback-timeout", type=float, default=1.0,
-                   help="stop when the rig sends no feedback this long, s (default 1.0)")
+                   help="stop when the rig sends no feedback this long, s, > 0 (default 1.0; "
+                        "checked on every backend, used by udp://)")
     p.add_argument("--no-record", action="store_true", help="do not write run.rrd")
     p.set_defaults(func=_cmd_run)
 

@@ -29,6 +29,19 @@ RIG_MODULES: dict[str, str] = {
     "gantry": "twinrig.rigs.gantry",
 }
 
+#: One line per rig, for help texts that must not import the (heavy) rig modules.
+RIG_HELP: dict[str, str] = {
+    "belt": "belt-driven machine (thesis ch. 2): trapezoid + feed-forward compensator",
+    "arms": "two Performer-style arms (thesis ch. 3): two-stage cooperative planner vs one arm",
+    "gantry": "two XY gantries (thesis ch. 4): minimum-time cooperative planning, thesis vs optimum",
+}
+
+#: The rigs with a thesis comparison (``twinrig compare <rig>``) and what it reproduces.
+RIG_COMPARE: dict[str, str] = {
+    "arms": "Table 3.2: one arm vs the pair, minimum time and equal-time accuracy",
+    "gantry": "Table 4.3: single gantry, thesis planner and exact optimum on the S and V",
+}
+
 
 def available() -> list[str]:
     """Names of the rigs whose module exists in this checkout."""

@@ -34,11 +34,12 @@ from planners.plan import Plan
 from sim.run import Run
 from twinrig.report import end_line, progress_line
 from twinrig.rigs.coop import error_figures, locus_of, make_locus, relative_signals
+from twinrig.rigs import RIG_HELP
 from twinrig.scenario import Scenario, Tolerance
 
 NAME = "arms"
 SCENE = "dual_arm"
-HELP = "two Performer-style arms (thesis ch. 3): two-stage cooperative planner vs one arm"
+HELP = RIG_HELP["arms"]
 
 JOINTS = ("A.alpha", "A.beta", "B.alpha", "B.beta")
 PLANNERS = ("two-stage", "single-appendix-e", "single-optimal", "single-specified")

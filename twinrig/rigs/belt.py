@@ -18,11 +18,12 @@ from sim.belt_scene import load_belt_scene
 from sim.recording_belt import record_belt
 from sim.run import Run
 from sim.scene import Scene
+from twinrig.rigs import RIG_HELP
 from twinrig.scenario import Scenario, Tolerance
 
 NAME = "belt"
 SCENE = "belt_drive"
-HELP = "belt-driven machine (thesis ch. 2): trapezoid + feed-forward compensator"
+HELP = RIG_HELP["belt"]
 
 #: Simulated time after every belt plan, s: long enough for the uncompensated load to settle.
 SETTLE = 1.0

@@ -34,11 +34,12 @@ from planners.locus import Locus
 from planners.plan import Plan
 from sim.run import Run
 from twinrig.rigs.coop import error_figures, locus_of, make_locus, relative_signals
+from twinrig.rigs import RIG_HELP
 from twinrig.scenario import Scenario, Tolerance
 
 NAME = "gantry"
 SCENE = "dual_gantry"
-HELP = "two XY gantries (thesis ch. 4): minimum-time cooperative planning, thesis vs optimum"
+HELP = RIG_HELP["gantry"]
 
 PLANNERS = ("thesis", "optimal", "single", "thesis-single")
 #: simulated time after every plan, s (the servo lag 1/K_p ≈ 67 ms decays well within it)
