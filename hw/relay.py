@@ -4,8 +4,10 @@ The adapter talks to the relay's address as if it were the rig; the relay forwar
 datagram to the rig from its own socket, and the rig's answers back to the adapter (the first
 address that sent it anything). On the way, each datagram may be dropped, delayed,
 duplicated, held back to be reordered, or have a byte corrupted, with the probabilities of
-:class:`Faults` and a seeded random generator, so a test is repeatable. Both sockets bind
-loopback.
+:class:`Faults` and a seeded random generator, so a test is repeatable. A deterministic burst
+(``burst_drop`` datagrams in a row after ``burst_after``) makes a sequence gap, and a
+``tamper`` function (a test double of a faulty sensor or rig) may rewrite datagrams in
+flight. Both sockets bind loopback.
 """
 
 from __future__ import annotations
@@ -17,7 +19,9 @@ import socket
 import threading
 import time
 from dataclasses import dataclass, field
+from typing import Callable
 
+from models.errors import ParameterError
 from models.validate import in_range, non_negative
 
 
@@ -32,6 +36,8 @@ class Faults:
             [0, jitter].
         directions: ``"both"``, ``"to_rig"`` or ``"to_adapter"``.
         seed: random seed.
+        burst_drop: lose this many datagrams in a row (in each direction the faults apply
+            to), starting after the first ``burst_after`` datagrams of that direction.
     """
 
     drop: float = 0.0
@@ -43,8 +49,17 @@ class Faults:
     jitter: float = 0.0
     directions: str = "both"
     seed: int = 1
+    burst_drop: int = 0
+    burst_after: int = 0
 
     def __post_init__(self) -> None:
+        if self.directions not in ("both", "to_rig", "to_adapter"):
+            raise ParameterError(f"directions must be 'both', 'to_rig' or 'to_adapter', got "
+                                 f"{self.directions!r}")
+        for k in ("burst_drop", "burst_after"):
+            v = getattr(self, k)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 0:
+                raise ParameterError(f"{k} must be a whole number >= 0 (datagrams), got {v!r}")
         for k in ("drop", "duplicate", "corrupt", "reorder"):
             object.__setattr__(self, k, in_range(k, getattr(self, k), 0.0, 1.0))
         for k in ("reorder_delay", "delay", "jitter"):
@@ -58,7 +73,13 @@ class RelayStats:
     duplicated: int = 0
     corrupted: int = 0
     reordered: int = 0
+    burst_dropped: int = 0
+    tampered: int = 0
     per_direction: dict = field(default_factory=lambda: {"to_rig": 0, "to_adapter": 0})
+    corrupted_by_direction: dict = field(default_factory=lambda: {"to_rig": 0, "to_adapter": 0})
+    #: wall time (time.monotonic) of the first tampered datagram and of the burst's start
+    first_tampered_at: float | None = None
+    burst_at: float | None = None
 
 
 class Relay:
@@ -69,9 +90,13 @@ class Relay:
     """
 
     def __init__(self, rig_addr: tuple[str, int], faults: Faults | None = None,
-                 host: str = "127.0.0.1") -> None:
+                 host: str = "127.0.0.1",
+                 tamper: Callable[[str, bytes], bytes] | None = None) -> None:
+        """``tamper(direction, datagram) -> datagram`` (when given) sees every datagram
+        before the faults and may return it changed (counted in ``stats.tampered``)."""
         self.rig_addr = rig_addr
         self.faults = faults or Faults()
+        self.tamper = tamper
         self._rng = random.Random(self.faults.seed)
         self.front = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.front.bind((host, 0))
@@ -85,6 +110,7 @@ class Relay:
         self.stats = RelayStats()
         self._queue: list[tuple[float, int, str, bytes]] = []
         self._n = 0
+        self._seen = {"to_rig": 0, "to_adapter": 0}
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self.faults_on = threading.Event()
@@ -96,8 +122,23 @@ class Relay:
     def _enqueue(self, direction: str, data: bytes, now: float) -> None:
         f = self.faults
         self.stats.per_direction[direction] += 1
+        if self.tamper is not None:
+            new = self.tamper(direction, data)
+            if new != data:
+                self.stats.tampered += 1
+                if self.stats.first_tampered_at is None:
+                    self.stats.first_tampered_at = now
+                data = new
         if self._applies(direction):
             r = self._rng
+            if f.burst_drop:
+                self._seen[direction] += 1
+                if f.burst_after < self._seen[direction] <= f.burst_after + f.burst_drop:
+                    if self.stats.burst_at is None:
+                        self.stats.burst_at = now
+                    self.stats.dropped += 1
+                    self.stats.burst_dropped += 1
+                    return
             if r.random() < f.drop:
                 self.stats.dropped += 1
                 return
@@ -107,6 +148,7 @@ class Relay:
                 b[i] ^= 1 << r.randrange(8)
                 data = bytes(b)
                 self.stats.corrupted += 1
+                self.stats.corrupted_by_direction[direction] += 1
             t = now + f.delay + (r.random() * f.jitter if f.jitter else 0.0)
             if r.random() < f.reorder:
                 t += f.reorder_delay

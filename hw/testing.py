@@ -6,14 +6,18 @@ Everything binds 127.0.0.1 and every wait is bounded.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import os
 import subprocess
 import sys
 import threading
 import time
 from pathlib import Path
-from typing import Iterator
+from typing import Callable, Iterator
 
+import numpy as np
+
+from hw import protocol as P
 from hw.emulator import Emulator, EmulatorOptions
 from hw.rigs import RigSpec
 
@@ -76,3 +80,27 @@ def count_lines(path: str | Path, word: str = '"sample"') -> int:
         return 0
     with open(p, "rb") as f:
         return sum(1 for line in f if word.encode() in line)
+
+
+def offset_feedback(channel: int, offset: float, from_sample: int) -> Callable[[str, bytes], bytes]:
+    """A ``tamper`` for :class:`hw.relay.Relay`: the STATE datagrams to the adapter read
+    ``offset`` (rad or m) more on ``channel`` from sample ``from_sample`` on, re-encoded with
+    their session and sequence number. A test double of a sensor fault that the rig itself
+    does not see, so only the adapter's own checks can catch it."""
+    def tamper(direction: str, data: bytes) -> bytes:
+        if direction != "to_adapter":
+            return data
+        try:
+            pkt = P.decode(data)
+        except P.ProtocolError:
+            return data
+        m = pkt.msg
+        if not isinstance(m, P.State):
+            return data
+        hit = np.arange(m.first, m.first + m.values.shape[0]) >= from_sample
+        if not hit.any():
+            return data
+        vals = m.values.copy()
+        vals[hit, channel] += offset
+        return P.encode(dataclasses.replace(m, values=vals), pkt.session, pkt.seq)
+    return tamper

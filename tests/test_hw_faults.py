@@ -4,7 +4,10 @@
   identical to the run without faults (retransmission, RESEND, CRC, sequence numbers);
 - the link going dead mid-run: both sides stop safely within their watchdog times;
 - the emulator killed mid-run: the adapter stops (stale feedback) and its log is intact;
-- the adapter killed mid-run: the emulator stops (link quiet / buffer dry) and both logs read.
+- the adapter killed mid-run: the emulator stops (link quiet / buffer dry) and both logs read;
+- adapter-side safety end to end: a sequence gap in the feedback, a measured position-limit
+  excursion and a following-error excursion each stop the run from the adapter, with the
+  reason in the RunStopped message, the log intact and the rig told to stop.
 Deadlines are generous (noisy shared machine); no speed is asserted.
 """
 
@@ -23,7 +26,9 @@ from hw.relay import Faults, Relay
 from hw.rigs import rig_spec
 from hw.runlog import read_log
 from hw.runner import RunStopped, run_plan
-from hw.testing import count_lines, emulator_thread, spawn, spawn_emulator, wait_for
+from hw.emulator import EmulatorOptions
+from hw.testing import (count_lines, emulator_thread, offset_feedback, spawn, spawn_emulator,
+                        wait_for)
 from planners.belt import BeltMoveSpec, plan_belt
 
 SPEC = rig_spec("belt")
@@ -35,12 +40,12 @@ def _run_via_relay(faults, plan=PLAN, log=None):
     with emulator_thread(SPEC) as emu, Relay(emu.address, faults) as relay:
         with UdpActuators(SPEC, *relay.address) as act:
             run = run_plan(plan, act, log=log)
-        return run, relay.stats, act.stats
+        return run, relay.stats, act.stats, emu.stats
 
 
 @pytest.fixture(scope="module")
 def baseline():
-    run, _, _ = _run_via_relay(Faults())
+    run, _, _, _ = _run_via_relay(Faults())
     return run
 
 
@@ -64,7 +69,7 @@ def _assert_log_intact(path, plan, upto=None):
     ("corrupt", Faults(corrupt=0.15, seed=7)),
 ])
 def test_run_completes_identically_through_faults(name, faults, baseline, tmp_path):
-    run, rstats, astats = _run_via_relay(faults, log=tmp_path / "log.jsonl")
+    run, rstats, astats, estats = _run_via_relay(faults, log=tmp_path / "log.jsonl")
     hits = {"drop": rstats.dropped, "delay": rstats.forwarded, "duplicate": rstats.duplicated,
             "reorder": rstats.reordered, "corrupt": rstats.corrupted}[name]
     assert hits > 0, "the fault was injected"
@@ -73,7 +78,15 @@ def test_run_completes_identically_through_faults(name, faults, baseline, tmp_pa
     log = _assert_log_intact(tmp_path / "log.jsonl", PLAN)
     assert log.event("end") is not None and len(log.k) == PLAN.n
     if name == "corrupt":
-        assert astats["rejected"] > 0 or rstats.corrupted > 0
+        # corrupted datagrams were rejected (CRC) on the side they reached, and nothing else
+        # was (the relay is the only source of bad datagrams here); a datagram corrupted at
+        # the very end may still be in flight when the run is over, hence <= not ==
+        to_adapter = rstats.corrupted_by_direction["to_adapter"]
+        to_rig = rstats.corrupted_by_direction["to_rig"]
+        assert to_adapter > 0 and to_rig > 0
+        assert 0 < astats["rejected"] <= to_adapter
+        assert 0 < estats.rejected_decode <= to_rig
+        assert astats["rejected"] + estats.rejected_decode >= 0.5 * rstats.corrupted
 
 
 def test_dead_link_mid_run_stops_both_sides(tmp_path):
@@ -152,3 +165,87 @@ def test_adapter_killed_mid_run(tmp_path):
     # the adapter's own log reads up to the kill
     alog = _assert_log_intact(out / "run.log.jsonl", LONG)
     assert alog.event("end") is None and len(alog.k) > 0
+
+
+# ---------------------------------------------------------------- adapter-side safety, e2e
+#: The emulator buffers at most this many set-points ahead (unpaced, it cannot run far
+#: ahead of what the adapter has checked, so the adapter's stop finds it still running).
+SMALL_BUFFER = EmulatorOptions(capacity=256)
+#: Sample from which the test double's sensor fault shows (LONG has 5226 samples).
+FAULT_AT = 2000
+
+
+def _adapter_stops(tmp_path, faults=None, tamper=None, spec=SPEC):
+    """Run LONG through the relay until the adapter stops it; returns what the test checks."""
+    log_path, emu_log = tmp_path / "log.jsonl", tmp_path / "emu.jsonl"
+    with emulator_thread(SPEC, options=SMALL_BUFFER, log=emu_log) as emu, \
+            Relay(emu.address, faults, tamper=tamper) as relay:
+        with UdpActuators(spec, *relay.address, AdapterOptions(feedback_timeout=5.0)) as act:
+            with pytest.raises(RunStopped) as ei:
+                run_plan(LONG, act, log=log_path)
+            t_stopped = time.monotonic()
+        assert wait_for(lambda: emu.stats.stops, timeout=10), "the rig was told to stop"
+        stops = list(emu.stats.stops)
+    return ei.value, t_stopped, relay.stats, stops, read_log(log_path), read_log(emu_log)
+
+
+def _assert_adapter_stop(err, stops, log, elog, reason):
+    assert err.reason == reason and reason.name in str(err)
+    assert err.received < LONG.n
+    # the adapter logged every sample it got, in order, then the stop with its reason
+    assert np.array_equal(log.k, np.arange(log.k.size)) and 0 < log.k.size < LONG.n
+    played = np.isfinite(log.cmd[:, 0])           # after the stop: the rig's ramp, no command
+    n = int(played.sum())
+    assert played[:n].all() and n >= err.received - 1
+    assert np.array_equal(log.cmd[:n, 0], LONG["belt.motor"][:n])
+    ev = log.event("stop")
+    assert ev["reason"] == reason.name and ev["text"] == err.status.text
+    assert log.event("end") is None
+    # the rig was told to stop by the adapter, with the adapter's reason, before its end
+    assert stops[0] == ("REQUESTED", f"adapter: {err.status.text}"[:480])
+    assert elog.event("stop")["reason"] == "REQUESTED" and elog.event("done") is None
+    return ev
+
+
+def test_sequence_gap_in_feedback_stops_the_run_from_the_adapter(tmp_path):
+    """40 datagrams from the rig lost in a row (the relay's burst, > max_seq_gap = 16)."""
+    faults = Faults(burst_drop=40, burst_after=30, directions="to_adapter")
+    err, t_stopped, rstats, stops, log, elog = _adapter_stops(tmp_path, faults=faults)
+    assert rstats.burst_dropped == 40
+    _assert_adapter_stop(err, stops, log, elog, Reason.SEQUENCE_GAP)
+    assert "40 datagrams from the rig lost in a row (more than 16)" in str(err)
+    assert t_stopped - rstats.burst_at < 10.0
+
+
+@pytest.mark.parametrize("what, offset, rule", [
+    ("position", 200.0, "position must lie in [-100, 100] rad"),
+    ("following error", -5.5, "|measured − commanded position| must be <= 5 rad"),
+])
+def test_measured_excursion_stops_the_run_from_the_adapter(what, offset, rule, tmp_path):
+    """From sample FAULT_AT on the adapter reads the motor encoder ``offset`` rad off (a
+    sensor fault the emulated rig does not see): +200 rad leaves the ±100 rad range; −5.5 rad
+    is a following error beyond 5 rad (the motor already lags the leading compensated command
+    while it moves forward, and 0 − 5.5 > −100 stays within the range)."""
+    err, t_stopped, rstats, stops, log, elog = _adapter_stops(
+        tmp_path, tamper=offset_feedback(0, offset, FAULT_AT))
+    assert rstats.tampered > 0
+    ev = _assert_adapter_stop(err, stops, log, elog, Reason.LIMIT)
+    msg = str(err)
+    assert f"joint 'belt.motor' at sample {FAULT_AT} " in msg and f"{what} " in msg and rule in msg
+    assert log.k[-1] >= FAULT_AT
+    assert abs(log.meas[FAULT_AT, 0] - LONG["belt.motor"][FAULT_AT]) > 5   # logged as read
+    assert t_stopped - rstats.first_tampered_at < 10.0
+
+
+def test_real_following_error_beyond_a_tighter_adapter_limit_stops_the_run(tmp_path):
+    """No double: the adapter's rig description allows 0.5 rad of following error, the
+    emulated rig 5 rad; the compensated belt command leads the motor by about 2 rad, so the
+    adapter (only) sees a real excursion and stops the run."""
+    from hw.rigs import belt_rig
+    tight = belt_rig(following_error=0.5)
+    err, t_stopped, rstats, stops, log, elog = _adapter_stops(tmp_path, spec=tight)
+    ev = _assert_adapter_stop(err, stops, log, elog, Reason.LIMIT)
+    k = int(str(err).split("at sample ")[1].split()[0])
+    e = log.meas[k, 0] - LONG["belt.motor"][k]
+    assert abs(e) > 0.5 and np.all(np.abs(log.meas[:k, 0] - LONG["belt.motor"][:k]) <= 0.5)
+    assert "following error" in str(err) and "<= 0.5 rad" in str(err)
