@@ -137,6 +137,13 @@ class Actuators(ABC):
     def backend(self) -> str:
         return type(self).__name__
 
+    @property
+    def exact_derivatives(self) -> bool:
+        """Whether :meth:`read` returns exact velocities and accelerations (a simulator).
+        False for a measuring rig: the run derives them from the positions afterwards, with
+        the low-pass filter checked before anything moves (:func:`hw.runner.preflight`)."""
+        return False
+
     def _require(self, *states: Lifecycle, what: str) -> None:
         if self._life not in states:
             raise LifecycleError(f"{what} needs the actuators {' or '.join(s.value for s in states)}, "

@@ -32,7 +32,7 @@ from hw.actuators import ActuatorStatus, Actuators, FeedbackBatch, LifecycleErro
 from hw.limits import check_setpoint
 from hw.rigs import RigSpec
 from models.errors import ParameterError, TwinrigError
-from models.validate import positive
+from models.validate import positive, positive_int
 
 
 class ConnectionFailed(TwinrigError):
@@ -66,6 +66,7 @@ class AdapterOptions:
         for k in ("connect_timeout", "feedback_timeout", "retransmit_after", "resend_after",
                   "heartbeat_interval"):
             object.__setattr__(self, k, positive(k, getattr(self, k), "s"))
+        object.__setattr__(self, "max_seq_gap", positive_int("max_seq_gap", self.max_seq_gap))
 
 
 def parse_udp_url(url: str) -> tuple[str, int]:
@@ -92,10 +93,21 @@ class UdpActuators(Actuators):
                  options: AdapterOptions | None = None) -> None:
         super().__init__(spec)
         self.opt = options or AdapterOptions()
-        self.peer = (socket.gethostbyname(host), int(port))
+        if isinstance(port, bool) or not isinstance(port, (int, np.integer)) or \
+                not 1 <= port <= 65535:
+            raise ParameterError(f"rig port must be a whole number in 1–65535, got {port!r}")
+        try:
+            self.peer = (socket.gethostbyname(host), int(port))
+        except (OSError, UnicodeError) as e:
+            raise ParameterError(f"rig host {host!r} cannot be resolved: {e}") from None
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind((self.opt.bind_host, 0))
-        self.sock.connect(self.peer)
+        try:
+            self.sock.bind((self.opt.bind_host, 0))
+            self.sock.connect(self.peer)
+        except OSError as e:
+            self.sock.close()
+            raise ParameterError(f"adapter cannot bind {self.opt.bind_host!r} and reach "
+                                 f"{self.peer[0]}:{self.peer[1]}: {e}") from None
         self.sock.setblocking(False)
         self.session = secrets.randbits(32) | 1
         self._tx_seq = 0

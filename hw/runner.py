@@ -11,8 +11,20 @@
 4. a stop (requested, by the rig's watchdog, or by a check here) ends the run with
    :class:`RunStopped`, which carries the reason and the log path;
 5. the Run: the measured positions; velocities and accelerations exact when the backend
-   has them (the simulator), else derived the thesis's way (numerical differentiation, then
-   a 4th-order Chebyshev low-pass: ``lowpass``, default the rig's 100 Hz belt / 20 Hz arms).
+   has them (the simulator), else derived the thesis's way: velocity and acceleration by
+   numerical differentiation, then the 4th-order Chebyshev low-pass (``lowpass``, default the
+   rig's 100 Hz belt / 20 Hz arms and gantries) on both (``filter_velocity``).
+
+Pre-flight (:func:`preflight`, before anything is configured) also checks the derivative
+filter: a cut-off at or above the Nyquist frequency 1/(2T), or a run too short for the
+zero-phase filter, is refused then, not after the rig moved. The rig's default cut-off is
+refused the same way (never clipped). On a backend with exact derivatives (the simulator) a
+given ``lowpass`` is still checked but not applied; the Run's meta says so.
+
+Reading (issue 5 says "velocity and acceleration ... numerical differentiation, then a
+4th-order Chebyshev low-pass"; the thesis filtered the acceleration, sec. 2.5): the velocity
+is filtered too by default, since one encoder pulse per sample is 2π/8192/125 µs ≈ 6.1 rad/s
+of velocity on the belt, so unfiltered derived velocities are quantisation noise.
 
 A channel that is not a commanded joint (the belt's laser on ``belt.load``) is a measured
 joint of the Run; where the laser is out of range the column holds the motor encoder's
@@ -31,11 +43,11 @@ from typing import Callable
 import numpy as np
 
 from hw.actuators import ActuatorStatus, Actuators
-from hw.limits import LimitViolation, check_feedback, check_plan, command_matrix
+from hw.limits import LimitViolation, PlanCheck, check_feedback, check_plan, command_matrix
 from hw.protocol import Reason, RigState
-from hw.rigs import Encoder
+from hw.rigs import Encoder, RigSpec
 from hw.runlog import RunLogWriter
-from models.errors import TwinrigError
+from models.errors import ParameterError, TwinrigError
 from models.signal import ChebyshevLowPass, differentiate
 from models.validate import non_negative, positive
 from planners.plan import Plan
@@ -67,7 +79,10 @@ class RunOptions:
         deadline: give up (controlled stop) after this much wall time, s (None: from the
             plan duration: 30 s + 20 × duration; a bound so nothing hangs).
         drain: after a stop, keep reading feedback this long, s (to log the stop ramp).
-        lowpass: filter for derived accelerations (None: the rig's Chebyshev cut-off).
+        lowpass: filter of the derived velocities and accelerations of a measured run
+            (None: the rig's Chebyshev cut-off ``spec.lowpass_hz``). Checked before the run.
+        filter_velocity: low-pass the derived velocity as well as the acceleration (default
+            True; False keeps the raw central-difference velocity).
         read_timeout: longest wait in one read, s.
         check_feedback: check every measured sample against position range and following
             error (a violation stops the run).
@@ -79,8 +94,12 @@ class RunOptions:
     lowpass: ChebyshevLowPass | None = None
     read_timeout: float = 0.005
     check_feedback: bool = True
+    filter_velocity: bool = True
 
     def __post_init__(self) -> None:
+        if self.lowpass is not None and not isinstance(self.lowpass, ChebyshevLowPass):
+            raise ParameterError(f"lowpass must be a ChebyshevLowPass or None, got "
+                                 f"{type(self.lowpass).__name__}")
         object.__setattr__(self, "settle", non_negative("settle", self.settle, "s"))
         object.__setattr__(self, "drain", non_negative("drain", self.drain, "s"))
         object.__setattr__(self, "read_timeout", positive("read_timeout", self.read_timeout, "s"))
@@ -88,13 +107,85 @@ class RunOptions:
             object.__setattr__(self, "deadline", positive("deadline", self.deadline, "s"))
 
 
-def plan_commands(act: Actuators, plan: Plan, settle: float = 0.0) -> np.ndarray:
-    """The plan's commands in the rig's joint order, held for ``settle`` s more: (N, n_joints)."""
-    u = command_matrix(act.spec, plan.joints, plan.commands())
+@dataclass(frozen=True)
+class Preflight:
+    """What :func:`preflight` established before anything moves.
+
+    Attributes:
+        commands: (N, n_joints) the set-points in the rig's joint order, settle included.
+        check: the plan's peak commanded velocity and acceleration per joint.
+        lowpass: the filter a measured run's derivatives get (None: the backend's
+            derivatives are exact).
+        lowpass_ignored: a ``lowpass`` was given but the backend's derivatives are exact, so
+            it is not applied (the CLI says so).
+    """
+
+    commands: np.ndarray
+    check: PlanCheck
+    lowpass: ChebyshevLowPass | None
+    lowpass_ignored: bool
+
+
+def check_cutoff(spec: RigSpec, ts: float, lowpass: ChebyshevLowPass | None) -> ChebyshevLowPass:
+    """``lowpass`` (default: the rig's ``lowpass_hz``) if its cut-off is below the Nyquist
+    frequency 1/(2·ts); ParameterError otherwise (never clipped)."""
+    lp = lowpass if lowpass is not None else ChebyshevLowPass(spec.lowpass_hz)
+    nyq = 0.5 / ts
+    if not lp.cutoff_hz < nyq:
+        what = ("lowpass cut-off" if lowpass is not None else
+                f"the {spec.name} rig's default low-pass cut-off (RigSpec.lowpass_hz)")
+        raise ParameterError(f"{what} must be < the Nyquist frequency {nyq:g} Hz of the "
+                             f"sampling time {ts:g} s, got {lp.cutoff_hz:g} Hz")
+    return lp
+
+
+def derivative_filter(spec: RigSpec, ts: float, n: int, lowpass: ChebyshevLowPass | None = None,
+                      filter_velocity: bool = True) -> ChebyshevLowPass:
+    """The low-pass a measured run of ``n`` samples at ``ts`` s gets, checked now: the
+    cut-off (:func:`check_cutoff`) and that the filter applies to ``n`` samples (a dry run
+    on zeros, so every rule of :func:`models.signal.differentiate` is checked)."""
+    lp = check_cutoff(spec, ts, lowpass)
+    try:
+        differentiate(np.zeros(n), ts, lp, filter_velocity=filter_velocity)
+    except ParameterError as e:
+        raise ParameterError(f"the derivatives of a measured run of {n} samples cannot be "
+                             f"filtered by the {lp.cutoff_hz:g} Hz low-pass: {e}") from None
+    return lp
+
+
+def preflight(plan: Plan, spec: RigSpec, options: "RunOptions | None" = None,
+              exact_derivatives: bool = False) -> Preflight:
+    """Everything :func:`run_plan` checks before anything moves (no actuator needed):
+    the plan against the rig's limits (:func:`hw.limits.check_plan`) and the derivative
+    filter (:func:`derivative_filter`; on a backend with ``exact_derivatives`` a given
+    ``lowpass`` is checked against Nyquist only, since it is not applied).
+
+    Raises:
+        LimitViolation: the plan breaks a limit (joint, sample, value, limit, rule).
+        ParameterError: bad sampling time, joints, or derivative filter.
+    """
+    opt = options or RunOptions()
+    u = _commands(spec, plan, opt.settle)
+    chk = check_plan(spec, spec.joints, u, plan.ts)
+    if exact_derivatives:
+        if opt.lowpass is not None:
+            check_cutoff(spec, plan.ts, opt.lowpass)
+        return Preflight(u, chk, None, opt.lowpass is not None)
+    lp = derivative_filter(spec, plan.ts, u.shape[0], opt.lowpass, opt.filter_velocity)
+    return Preflight(u, chk, lp, False)
+
+
+def _commands(spec: RigSpec, plan: Plan, settle: float) -> np.ndarray:
+    u = command_matrix(spec, plan.joints, plan.commands())
     n_settle = int(math.ceil(settle / plan.ts - 1e-9)) if settle > 0 else 0
     if n_settle:
         u = np.vstack([u, np.repeat(u[-1:], n_settle, axis=0)])
     return u
+
+
+def plan_commands(act: Actuators, plan: Plan, settle: float = 0.0) -> np.ndarray:
+    """The plan's commands in the rig's joint order, held for ``settle`` s more: (N, n_joints)."""
+    return _commands(act.spec, plan, settle)
 
 
 def run_plan(plan: Plan, act: Actuators, options: RunOptions | None = None,
@@ -104,12 +195,13 @@ def run_plan(plan: Plan, act: Actuators, options: RunOptions | None = None,
 
     Raises:
         LimitViolation: pre-flight refusal (nothing moved) or a set-point beyond a limit.
+        ParameterError: pre-flight refusal of the derivative filter (nothing moved).
         RunStopped: the run stopped early (reason in the message; log readable).
     """
     opt = options or RunOptions()
     spec = act.spec
-    u = plan_commands(act, plan, opt.settle)
-    check_plan(spec, spec.joints, u, plan.ts)
+    pf = preflight(plan, spec, opt, act.exact_derivatives)
+    u = pf.commands
     N = u.shape[0]
     nc = spec.n_channels
     vals = np.full((N, nc), np.nan)
@@ -208,7 +300,7 @@ def run_plan(plan: Plan, act: Actuators, options: RunOptions | None = None,
     if writer:
         writer.event("end", received=int(got.sum()), wall_time=wall)
         writer.close()
-    return _build_run(plan, act, u, vals, valid, exact_v, exact_a, extras, opt, wall)
+    return _build_run(plan, act, u, vals, valid, exact_v, exact_a, extras, opt, wall, pf)
 
 
 def _drain(act: Actuators, writer: RunLogWriter | None, drain: float, u: np.ndarray, N: int) -> None:
@@ -226,11 +318,15 @@ def _drain(act: Actuators, writer: RunLogWriter | None, drain: float, u: np.ndar
 
 def _build_run(plan: Plan, act: Actuators, u: np.ndarray, vals: np.ndarray, valid: np.ndarray,
                exact_v: np.ndarray | None, exact_a: np.ndarray | None,
-               extras: dict[str, np.ndarray], opt: RunOptions, wall: float) -> Run:
+               extras: dict[str, np.ndarray], opt: RunOptions, wall: float,
+               pf: Preflight) -> Run:
     spec = act.spec
     N = u.shape[0]
     t = np.arange(N) * plan.ts
-    lowpass = opt.lowpass or ChebyshevLowPass(min(spec.lowpass_hz, 0.45 / plan.ts))
+    measured = exact_v is None
+    lowpass = pf.lowpass
+    if measured and lowpass is None:  # a backend that promised exact derivatives sent none
+        lowpass = derivative_filter(spec, plan.ts, N, opt.lowpass, opt.filter_velocity)
     joints: dict[str, JointTrace] = {}
     extra: dict[str, np.ndarray] = {}
     first_encoder = next(i for i, c in enumerate(spec.channels) if isinstance(c, Encoder))
@@ -242,18 +338,27 @@ def _build_run(plan: Plan, act: Actuators, u: np.ndarray, vals: np.ndarray, vali
         if exact_v is not None:
             v, a = exact_v[:, i].copy(), exact_a[:, i].copy()
         else:
-            der = differentiate(x, plan.ts, lowpass if N > 3 * (2 * 2 + 1) + 1 else None)
+            der = differentiate(x, plan.ts, lowpass, filter_velocity=opt.filter_velocity)
             v, a = der.velocity, der.acceleration
         cmd = u[:, spec.joints.index(ch.joint)].copy() if ch.joint in spec.joints else None
         joints[ch.joint] = JointTrace(x, v, a, cmd)
     for k, v in extras.items():
         extra[k] = v
-    measured = exact_v is None
+    if measured:
+        derivatives = (f"velocity and acceleration by numerical differentiation (central "
+                       f"differences), then a Chebyshev type-I low-pass {lowpass.cutoff_hz:g} Hz "
+                       f"(order {lowpass.order}, {lowpass.ripple_db:g} dB, "
+                       f"{'zero phase' if lowpass.zero_phase else 'causal'}) on "
+                       f"{'both' if opt.filter_velocity else 'the acceleration only'}")
+    else:
+        derivatives = "exact (simulator)"
+        if opt.lowpass is not None:
+            derivatives += (f"; the requested {opt.lowpass.cutoff_hz:g} Hz low-pass was not "
+                            f"applied")
     meta = {"backend": act.backend, "scene": spec.scene, "control_period": plan.ts,
             "settle": opt.settle, "wall_time": wall, "plan_planner": plan.planner,
-            "measured": measured,
-            "derivatives": (f"numerical differentiation + Chebyshev low-pass "
-                            f"{lowpass.cutoff_hz:g} Hz (order {lowpass.order}, "
-                            f"{lowpass.ripple_db:g} dB)") if measured else "exact (simulator)",
+            "measured": measured, "derivatives": derivatives,
+            "lowpass_hz": lowpass.cutoff_hz if measured else None,
+            "filter_velocity": bool(opt.filter_velocity) if measured else None,
             "resolution": {c.name: c.resolution for c in spec.channels} if measured else {}}
     return Run(plan.rig, t, joints, spec.joints, extra, {}, meta)

@@ -51,6 +51,10 @@ class SimActuators(Actuators):
     def backend(self) -> str:
         return "sim"
 
+    @property
+    def exact_derivatives(self) -> bool:
+        return True
+
     def _configure(self) -> None:
         if self._loop is None:
             self._loop = ServoLoop(self.spec, self._scene, measure=False)

@@ -24,7 +24,6 @@ File layout (CSV with ``#`` comment lines first)::
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -33,6 +32,7 @@ import numpy as np
 from hw.limits import command_matrix
 from hw.rigs import RigSpec
 from models.errors import FileFormatError, ParameterError
+from models.validate import positive
 from planners.plan import Plan
 
 UNITS = ("si", "pulses")
@@ -64,10 +64,9 @@ def conversion_factors(spec: RigSpec, overrides: dict[str, float] | None = None)
                              f"rig {spec.name!r} joints: {list(spec.joints)}")
     out = []
     for j in spec.joints:
+        unit = "m" if _is_linear(spec, j) else "rad"
         cf = overrides.get(j, spec.encoder(j).counts_per_unit)
-        if not (cf > 0 and math.isfinite(cf)):
-            raise ParameterError(f"conversion factor of {j} must be > 0 pulse/unit, got {cf}")
-        out.append(float(cf))
+        out.append(positive(f"conversion factor of {j}", cf, f"pulse/{unit}"))
     return tuple(out)
 
 
@@ -115,7 +114,7 @@ def write_taught(data: TaughtData, path: str | Path, plan: Plan | None = None,
 
 
 def _is_linear(spec: RigSpec, joint: str) -> bool:
-    return spec.name == "gantry"
+    return spec.limit(joint).unit == "m"
 
 
 def read_taught(path: str | Path) -> tuple[dict[str, str], list[str], np.ndarray]:

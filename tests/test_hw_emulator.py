@@ -12,7 +12,7 @@ from hw import protocol as P
 from hw.adapter import UdpActuators
 from hw.emulator import EmulatorOptions
 from hw.rigs import rig_spec
-from hw.runner import run_plan
+from hw.runner import RunOptions, run_plan
 from hw.testing import emulator_thread, wait_for
 from planners.belt import BeltMoveSpec, plan_belt
 from sim.scene import load_scene
@@ -177,12 +177,8 @@ def test_sequence_gap_stops_the_rig():
 
 @pytest.mark.parametrize("rig", ["arms", "gantry"])
 def test_other_rigs_agree_with_the_simulator_within_half_a_pulse(rig):
-    from hw.rigs import SCENES
     from planners.plan import Plan
-    from sim.scene import scene_path
-    if not scene_path(SCENES[rig]).is_file():
-        pytest.skip(f"scene {SCENES[rig]} not in scenes/ yet")
-    spec = rig_spec(rig)
+    spec = rig_spec(rig)   # scenes/dual_arm.xml and scenes/dual_gantry.xml both exist: no skip
     if rig == "arms":
         from models.arm import DualArmParams
         p = DualArmParams()
@@ -200,3 +196,28 @@ def test_other_rigs_agree_with_the_simulator_within_half_a_pulse(rig):
     for ch in spec.channels:
         err = np.abs(run.position(ch.joint) - ref.position(ch.joint)).max()
         assert err <= 0.5 / ch.counts_per_unit + 1e-12, ch.name
+
+
+def test_measured_velocity_is_low_pass_filtered_like_the_acceleration():
+    """One encoder pulse per sample is 2π/8192/125 µs = 6.1 rad/s of velocity, so the raw
+    central difference of whole-pulse readings is off the true velocity by up to half of
+    that. Filtered (the default), the emulated run's velocity stays within a tenth of a pulse
+    per sample of the simulator's exact velocity at every sample; raw, it does not."""
+    p = plan_belt(BeltMoveSpec(q_to=1.0))
+    exact = simulate(load_scene(SPEC.scene), p).joints["belt.motor"].velocity
+    pulse_per_sample = 1.0 / CF / SPEC.period
+    runs = {}
+    for filt in (True, False):
+        with emulator_thread(SPEC) as emu, UdpActuators(SPEC, *emu.address) as act:
+            runs[filt] = run_plan(p, act, RunOptions(filter_velocity=filt))
+    err = {f: np.abs(r.joints["belt.motor"].velocity - exact).max() for f, r in runs.items()}
+    assert err[True] <= 0.1 * pulse_per_sample
+    assert err[False] >= 0.25 * pulse_per_sample
+    # the thesis's way, by a second route: central differences, then the 100 Hz Chebyshev
+    from models.signal import ChebyshevLowPass
+    x = runs[True].position("belt.motor")
+    v2 = ChebyshevLowPass(100.0).apply(np.gradient(x, SPEC.period), SPEC.period)
+    assert np.allclose(runs[True].joints["belt.motor"].velocity, v2, rtol=0, atol=1e-9)
+    m = runs[True].meta
+    assert m["filter_velocity"] is True and m["lowpass_hz"] == 100.0 and "on both" in m["derivatives"]
+    assert "acceleration only" in runs[False].meta["derivatives"]
