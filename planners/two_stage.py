@@ -44,6 +44,26 @@ Readings where the thesis is open (SPEC.md §2 asks us to choose and state them)
   smallest Z is best (the thesis prints "Max" but means the smallest difference, SPEC.md §2).
   ``fairness="running"`` evaluates it on the running maxima over the path so far instead.
   Ties are broken by grid order (k1 then k2, from −1 to +1), so the search is deterministic.
+- **Motion weight (not in the thesis).** Eq. 3.8 only compares the two robots' speeds, so it
+  is indifferent to a *common-mode* motion: with complementary motion (eq. 3.13) both tips
+  can move together with zero relative velocity, and Z is as small for both robots moving
+  fast as for both moving little. The best-first search therefore drifts: on the S at
+  v_max^c = 0.01 m/s the greedy path turned A's α by 1 rad and drove B's β to its range
+  while the relative speed was 0.01 m/s, and on the V it carried both arms into a
+  configuration where the corner needs more than f; the dead end showed only many segments
+  later, where depth-first backtracking (one level at a time over 441 siblings) cannot undo
+  it. The ranking is therefore Z + ε·(max|q̇_A| + max|q̇_B|) with ε = ``motion_weight``
+  (0.01, dimensionless): among nearly equally fair children the one that moves less, in the
+  sense of the thesis's "an excessive movement of either robot is minimized". At ε = 0.01 the
+  thesis case's plan is unchanged bit for bit; ε = 0 restores eq. 3.8 alone.
+- **Pruning by necessary conditions (not in the thesis).** A child is infeasible, and is
+  dropped at once instead of many levels later, when some joint j (all four) cannot reach
+  rest by the last knot: the knot velocity changes by at most f·T per segment (eq. 3.20) and
+  q̇_N = 0, so |q̇_j,i| ≤ f·T·(N − i); for i = N − 1 this is the stop condition above. Nor may
+  a joint be unable to stop inside its range: moving at q̇ on the segment just planned it
+  still travels at least T·Σ_{m≥1} max(|q̇| − m·f·T, 0) before it can be at rest. Both are
+  necessary for any completion, so no solution is lost and the first solution in the order of
+  Fig. 3.4 is unchanged; they only spare the search the subtrees that cannot finish.
 - **Eq. 3.16 is anchored per joint at the single-robot solution and is one-sided in
   magnitude.** The single-robot solution of a robot is that robot following the whole
   cooperative trajectory alone while the other holds still (the degenerate solution the thesis
@@ -59,7 +79,13 @@ Readings where the thesis is open (SPEC.md §2 asks us to choose and state them)
 
 Failure: no feasible decomposition → :class:`InfeasibleError` naming the deepest segment any
 branch reached and its time span; running out of the node budget → InfeasibleError naming the
-segment being expanded and the deepest reached. A partial plan is never returned.
+segment being expanded and the deepest reached. Both say why the candidates of the deepest
+dead end failed (reach or joint range, joint acceleration > f, rest or braking bound,
+short-listing band, end-effector speed) and the objective's relative acceleration there
+against its peak, and the hint follows: out of reach → the locus; a sharp corner (the
+relative acceleration there at least half its peak) → lower the speed or widen the corner;
+the band → the allowance; otherwise the budget or the grid. Running out of budget is not a
+proof of infeasibility. A partial plan is never returned.
 """
 
 from __future__ import annotations
@@ -107,6 +133,10 @@ class TwoStageSpec:
         ee_speed_max: optional bound on each robot's own end-effector speed at knot level,
             |P_i+1 − P_i|/T, m/s (``None``: no bound). Not in sec. 3.4: SPEC.md §1.2's
             minimum-time comparison asks that each end effector stay within v_max^c.
+        motion_weight: ε of the ranking Z + ε·(max|q̇_A| + max|q̇_B|), dimensionless, ≥ 0
+            (0.01; 0 ranks by eq. 3.8 alone). Not in the thesis: eq. 3.8 is indifferent to a
+            common-mode motion of both robots, which the search otherwise accumulates (see
+            the module docstring).
     """
 
     arms: DualArmParams = field(default_factory=DualArmParams)
@@ -121,6 +151,7 @@ class TwoStageSpec:
     node_budget: int = 20000
     fairness: Literal["knot", "running"] = "knot"
     ee_speed_max: float | None = None
+    motion_weight: float = 0.01
 
     def __post_init__(self) -> None:
         s = object.__setattr__
@@ -148,6 +179,7 @@ class TwoStageSpec:
             raise ParameterError(f"fairness must be 'knot' or 'running', got {self.fairness!r}")
         if self.ee_speed_max is not None:
             s(self, "ee_speed_max", positive("ee_speed_max", self.ee_speed_max, "m/s"))
+        s(self, "motion_weight", non_negative("motion_weight", self.motion_weight))
 
     @property
     def trajectory(self) -> CoopTrajectory:
@@ -162,12 +194,15 @@ class TwoStageSpec:
                 "allowance": None if math.isinf(self.allowance) else self.allowance,
                 "short_listing": not math.isinf(self.allowance),
                 "node_budget": self.node_budget, "fairness": self.fairness,
-                "ee_speed_max": self.ee_speed_max,
+                "ee_speed_max": self.ee_speed_max, "motion_weight": self.motion_weight,
                 "readings": {
                     "boundary": "one rest segment before the specified trajectory; "
                                 "velocity 0 at the last knot (stop condition within f)",
                     "b_knot_velocity": "forward difference (Euler, eq. 3.11)",
-                    "eq_3_8": f"evaluated on the {self.fairness} knot velocities, minimised",
+                    "eq_3_8": f"evaluated on the {self.fairness} knot velocities, minimised, "
+                              f"plus {self.motion_weight:g} x (max|v_A| + max|v_B|)",
+                    "pruning": "necessary conditions at every knot: |v_j,i| <= f T (N - i) "
+                               "(rest reachable by the end) and braking within the joint ranges",
                     "eq_3_16": "per joint |a_dual| <= |a_single-robot| + allowance",
                 }}
 
@@ -373,7 +408,14 @@ def single_robot_accelerations(spec: TwoStageSpec, rel: np.ndarray) -> np.ndarra
 
 
 class _ArmsTree:
-    """The state tree of the two arms: expands a node into its refined, ranked children."""
+    """The state tree of the two arms: expands a node into its refined, ranked children.
+
+    Besides the thesis's feasibility checks it prunes, at every knot, the children that cannot
+    be completed under any continuation (necessary conditions, so no solution is lost and the
+    first solution in Fig. 3.4's order is unchanged): *rest reachability* and *braking within
+    the joint ranges* (see the module docstring). It also records why the candidates of the
+    deepest dead end were rejected, for the error message.
+    """
 
     def __init__(self, spec: TwoStageSpec, rel: np.ndarray, a_single: np.ndarray) -> None:
         self.spec = spec
@@ -387,6 +429,29 @@ class _ArmsTree:
         self.stop_lim = spec.f * spec.T * (1.0 + _LIMIT_SLACK)
         self.ee_lim = (None if spec.ee_speed_max is None
                        else spec.ee_speed_max * spec.T * (1.0 + _LIMIT_SLACK))
+        arms = spec.arms
+        self.lo = np.array([arms.a.alpha_range[0], arms.a.beta_range[0],
+                            arms.b.alpha_range[0], arms.b.beta_range[0]])
+        self.hi = np.array([arms.a.alpha_range[1], arms.a.beta_range[1],
+                            arms.b.alpha_range[1], arms.b.beta_range[1]])
+        #: knot of the deepest node expanded without a refined child, and why its candidates
+        #: were rejected (first failing check per candidate, in the order of ``expand``)
+        self.dead_knot = -1
+        self.dead_reasons: dict[str, int] = {}
+
+    def rest_speed_bound(self, knot: int) -> float:
+        """Largest |q̇| a joint may have on segment ``knot``→``knot+1`` and still be at rest
+        at the last knot N: |q̇_i| ≤ f·T·(N − i), rad/s (eq. 3.20 with q̇_N = 0)."""
+        return self.stop_lim * (self.n - knot)
+
+    def braking_travel(self, v: np.ndarray) -> np.ndarray:
+        """Least further travel, rad, of a joint that moves at ``v`` on the segment just
+        planned and then slows by the most f·T per segment until at rest: T·Σ_{m≥1}
+        max(|v| − m·f·T, 0), signed like ``v`` (shape of ``v``)."""
+        fT, T = self.spec.f * self.spec.T, self.spec.T
+        s = np.abs(v)
+        m = np.floor(s / fT * (1.0 - _LIMIT_SLACK))  # segments with |v| − m·fT > 0
+        return np.sign(v) * T * (m * s - fT * m * (m + 1) / 2.0)
 
     def expand(self, level: int, node: _Node) -> _Children:
         spec, arms, T = self.spec, self.spec.arms, self.spec.T
@@ -395,33 +460,64 @@ class _ArmsTree:
         qa = node.qa + va * T                             # eq. 3.11
         xa, ya = arms.fk_global("A", qa[:, 0], qa[:, 1])  # eq. 3.12
         target = self.rel[i + 1] + self.offset
-        qb, ok = ik_b_masked(arms, xa - target[0], ya - target[1])  # eqs 3.13, 3.14
-        ok &= _within(qa, arms.a.alpha_range, arms.a.beta_range)
+        qb, reach = ik_b_masked(arms, xa - target[0], ya - target[1])  # eqs 3.13, 3.14
+        checks: list[tuple[str, np.ndarray]] = [("reach or joint range", reach & _within(
+            qa, arms.a.alpha_range, arms.a.beta_range))]
         acc_b = (qb - 2.0 * node.qb + node.qb_prev) / T**2  # eq. 3.15
         acc_a = (va - node.va_prev) / T                    # = f·k
-        ok &= np.all(np.abs(acc_b) <= self.lim, axis=1)
+        checks.append(("joint acceleration > f", np.all(np.abs(acc_b) <= self.lim, axis=1)))
         vb = (qb - node.qb) / T
+        v = np.hstack([va, vb])
+        q = np.hstack([qa, qb])
         if self.ee_lim is not None:  # each end effector's own speed (optional)
             pa = np.array(arms.fk_global("A", node.qa[0], node.qa[1]))
             pb = pa - (self.rel[i] + self.offset)
-            ok &= np.hypot(xa - pa[0], ya - pa[1]) <= self.ee_lim
             pbx, pby = xa - target[0], ya - target[1]
-            ok &= np.hypot(pbx - pb[0], pby - pb[1]) <= self.ee_lim
-        if i + 1 == self.n:  # stop condition: velocity 0 at the last knot within f
-            ok &= np.all(np.abs(va) <= self.stop_lim, axis=1)
-            ok &= np.all(np.abs(vb) <= self.stop_lim, axis=1)
+            checks.append(("end-effector speed", (np.hypot(xa - pa[0], ya - pa[1]) <= self.ee_lim)
+                           & (np.hypot(pbx - pb[0], pby - pb[1]) <= self.ee_lim)))
+        # rest reachability (the stop condition at i + 1 = N, a necessary condition before)
+        checks.append(("cannot be at rest by the end",
+                       np.all(np.abs(v) <= self.rest_speed_bound(i), axis=1)))
+        # braking within the joint ranges (necessary: every joint must stop inside its range)
+        stop_at = q + self.braking_travel(v)
+        checks.append(("cannot brake within the joint range",
+                       np.all((stop_at >= self.lo) & (stop_at <= self.hi), axis=1)))
         # short-listing, eq. 3.16
         band = self.band[i]
-        ok &= np.all(np.abs(acc_a) <= band[:2], axis=1) & np.all(np.abs(acc_b) <= band[2:], axis=1)
+        checks.append(("outside the short-listing band (eq. 3.16)",
+                       np.all(np.abs(acc_a) <= band[:2], axis=1)
+                       & np.all(np.abs(acc_b) <= band[2:], axis=1)))
+        ok = np.ones(va.shape[0], bool)
+        for _, c in checks:
+            ok &= c
         idx = np.flatnonzero(ok)
+        if idx.size == 0 and i >= self.dead_knot:
+            self._record_dead_end(i, checks)
         ma = np.max(np.abs(va[idx]), axis=1)
         mb = np.max(np.abs(vb[idx]), axis=1)
         ra, rb = np.maximum(ma, node.run_a), np.maximum(mb, node.run_b)
-        # eq. 3.8, minimised: on this segment's knot velocities, or on the running maxima
+        # eq. 3.8, minimised: on this segment's knot velocities, or on the running maxima;
+        # plus the motion weight on both robots' knot speeds (common-mode drift, see module)
         z = np.abs(ra - rb) if spec.fairness == "running" else np.abs(ma - mb)
-        order = idx[np.argsort(z, kind="stable")]
+        if spec.motion_weight > 0.0:
+            z = z + spec.motion_weight * (ma + mb)
         rank = np.argsort(z, kind="stable")
+        order = idx[rank]
         return _Children(i + 1, qa[order], va[order], qb[order], node.qb, ra[rank], rb[rank])
+
+    def _record_dead_end(self, knot: int, checks: list[tuple[str, np.ndarray]]) -> None:
+        alive = np.ones(checks[0][1].shape[0], bool)
+        reasons: dict[str, int] = {}
+        for name, c in checks:
+            n = int(np.count_nonzero(alive & ~c))
+            if n:
+                reasons[name] = reasons.get(name, 0) + n
+            alive &= c
+        if knot > self.dead_knot:
+            self.dead_knot, self.dead_reasons = knot, reasons
+        else:
+            for k, n in reasons.items():
+                self.dead_reasons[k] = self.dead_reasons.get(k, 0) + n
 
 
 # ======================================================================= result
@@ -498,6 +594,44 @@ def _segment_text(seg: int, T: float) -> str:
     return f"segment {seg} (t = {seg * T:.3g}..{(seg + 1) * T:.3g} s)"
 
 
+def _failure_text(e: SearchFailed, spec: TwoStageSpec, tree: _ArmsTree, rel: np.ndarray,
+                  n: int) -> str:
+    """The error message of a failed search: where, why the candidates there were rejected,
+    how sharp the objective is there, and what to change (the hint follows the reasons)."""
+    T = spec.T
+    stuck = min(e.stats.deepest + 1, n - 1)  # deepest segment a branch tried to plan
+    acc_rel = np.linalg.norm(np.diff(rel, n=2, axis=0), axis=1) / T**2  # at knots 1..N-1
+    lo, hi = max(stuck - 1, 1), min(stuck + 2, n - 1)
+    here = float(np.max(acc_rel[lo - 1:hi]))  # knots stuck-1 .. stuck+1
+    peak_k = int(np.argmax(acc_rel)) + 1
+    reasons = tree.dead_reasons if tree.dead_knot == stuck else {}
+    why = ", ".join(f"{k} ({v} candidates)"
+                    for k, v in sorted(reasons.items(), key=lambda kv: -kv[1]))
+    why = f"; there every candidate failed: {why}" if why else ""
+    sharp = (f"; the objective's relative acceleration |Δ²(P_A − P_B)|/T² there is "
+             f"{here:.3g} m/s² (its peak is {float(acc_rel[peak_k - 1]):.3g} m/s² at "
+             f"t = {peak_k * T:.3g} s)")
+    geometric = {"reach or joint range", "cannot brake within the joint range"}
+    if reasons and set(reasons) <= geometric:
+        hint = ("the arms cannot reach the locus there within their joint ranges from the "
+                "start point: shorten or move the locus")
+    elif reasons and max(reasons, key=reasons.get) == "outside the short-listing band (eq. 3.16)":
+        hint = "raise the allowance (inf switches short-listing off)"
+    elif here >= 0.5 * float(acc_rel[peak_k - 1]) and here > 0.0:
+        hint = ("the objective is sharp there for f at this speed: lower v_max^c and a_max^c, "
+                "widen its corners (corner radius) or raise f")
+    else:
+        hint = "raise node_budget, the grid or the allowance"
+    if e.reason == "budget":
+        return (f"two-stage planner: node budget of {spec.node_budget} expansions exhausted while "
+                f"expanding {_segment_text(e.level + 1, T)}; the deepest segment reached was "
+                f"{_segment_text(stuck, T)} of {n}{why}{sharp} ({hint})")
+    return (f"two-stage planner: no decomposition exists under f = {spec.f:g} rad/s² with grid "
+            f"{spec.grid} and allowance {spec.allowance:g} rad/s²: every branch of the state "
+            f"tree dies, none gets past {_segment_text(stuck, T)} of {n} "
+            f"(after {e.stats.nodes_expanded} expansions){why}{sharp} ({hint})")
+
+
 def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None = None
                    ) -> TwoStageResult:
     """Decompose the cooperative trajectory between the two arms and interpolate it.
@@ -541,18 +675,7 @@ def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None
     try:
         found = backtracking_search(root, n_levels, tree.expand, spec.node_budget, on_progress)
     except SearchFailed as e:
-        stuck = min(e.stats.deepest + 1, n - 1)  # deepest segment a branch tried to plan
-        if e.reason == "budget":
-            raise InfeasibleError(
-                f"two-stage planner: node budget of {spec.node_budget} expansions exhausted while "
-                f"expanding {_segment_text(e.level + 1, T)}; the deepest segment reached was "
-                f"{_segment_text(stuck, T)} of {n} (raise node_budget, the grid or the "
-                f"allowance, or lower the cooperative speed)") from None
-        raise InfeasibleError(
-            f"two-stage planner: no decomposition exists under f = {spec.f:g} rad/s² with grid "
-            f"{spec.grid} and allowance {spec.allowance:g} rad/s²: every branch of the state "
-            f"tree dies, none gets past {_segment_text(stuck, T)} of {n} "
-            f"(after {e.stats.nodes_expanded} expansions)") from None
+        raise InfeasibleError(_failure_text(e, spec, tree, rel, n)) from None
 
     if progress is not None and reported["nodes"] != found.stats.nodes_expanded:
         progress(n - 1, n, found.stats.nodes_expanded)

@@ -16,7 +16,7 @@ import pytest
 from models.arm import DualArmParams
 from models.errors import InfeasibleError, ParameterError
 from planners.coop_trajectory import CoopTrajectory
-from planners.locus import arc_chain, s_locus
+from planners.locus import arc_chain, csv_locus, s_locus, v_locus
 from planners.plan import Plan
 from planners.two_stage import (JOINTS, SearchFailed, TwoStageSpec, backtracking_search, k_grid,
                                 plan_two_stage)
@@ -154,7 +154,7 @@ def test_fairness_statistic_and_progress(thesis):
 
 def test_progress_is_throttled_while_backtracking():
     calls = []
-    spec = TwoStageSpec(v_max=0.035 * 1.08, a_max=0.08 * 1.08, node_budget=1000)
+    spec = TwoStageSpec(locus=v_locus(), node_budget=1000)  # the V's corner at full speed
     with pytest.raises(InfeasibleError):
         plan_two_stage(spec, progress=lambda *a: calls.append(a))
     assert 5 <= len(calls) <= 1000 // 200 + 30
@@ -285,6 +285,7 @@ def _brute_force_arms(spec):
         if i == N:
             found.append((key, path))
             return
+        eps = spec.motion_weight
         for gi, kk in enumerate(grid):
             va = va_prev + f * kk * T
             qa1 = qa + va * T
@@ -300,7 +301,8 @@ def _brute_force_arms(spec):
             vb = (qb1 - qb) / T
             if i + 1 == N and (np.any(np.abs(va) > lim * T) or np.any(np.abs(vb) > lim * T)):
                 continue
-            z = abs(np.max(np.abs(va)) - np.max(np.abs(vb)))
+            ma, mb = np.max(np.abs(va)), np.max(np.abs(vb))
+            z = abs(ma - mb) + eps * (ma + mb)
             rec(i + 1, qa1, va, qb1, qb, key + ((z, gi),), path + (qa1,))
     rec(1, qa0, np.zeros(2), qb0, qb0, (), ())
     return found
@@ -334,9 +336,13 @@ def test_no_solution_names_the_segment_and_time():
 
 
 def test_node_budget_exhausted_is_a_clear_error():
-    spec = TwoStageSpec(v_max=0.035 * 1.08, a_max=0.08 * 1.08, node_budget=200)
-    with pytest.raises(InfeasibleError, match=r"node budget of 200 .*segment \d+ \(t = "):
+    # the V at full speed: its corner (0.235 m/s² relative) is where the search gets stuck,
+    # and the hint says so instead of blaming the speed in general or the stop condition
+    spec = TwoStageSpec(locus=v_locus(), node_budget=200)
+    with pytest.raises(InfeasibleError, match=r"node budget of 200 .*segment 1[4-7] \(t = ") as e:
         plan_two_stage(spec)
+    msg = str(e.value)
+    assert "joint acceleration > f" in msg and "0.235 m/s²" in msg and "corner" in msg
 
 
 @pytest.mark.parametrize("kw, match", [
@@ -369,3 +375,83 @@ def test_end_effector_speed_bound_holds_at_knot_level():
     assert res.stats.peak_ee_speed_knot["rel"] > 0.03
     with pytest.raises(InfeasibleError, match="segment"):
         plan_two_stage(TwoStageSpec(ee_speed_max=0.01, node_budget=500))
+
+
+# ------------------------------------------ beyond the thesis S (review: drift, stop)
+def _check_plan(res, spec):
+    """Every property the thesis-case tests check, against independent computations."""
+    arms, T, f = spec.arms, spec.T, spec.f
+    k = CoopTrajectory(spec.locus, spec.v_max, spec.a_max).knots(T)
+    objective = np.vstack([[0.0, 0.0], k.position])
+    q = res.knot_q
+    assert q.shape == (objective.shape[0], 4)
+    rx, ry = arms.relative((q[:, 0], q[:, 1]), (q[:, 2], q[:, 3]))
+    np.testing.assert_allclose(np.stack([rx, ry], 1), objective, atol=KNOT_TOL, rtol=0)
+    acc = _rest_padded_second_difference(q, T)  # rest before the first and after the last knot
+    assert np.max(np.abs(acc)) <= f * (1 + 1e-9)
+    np.testing.assert_allclose(res.knot_v[[0, -1]], 0.0, atol=0)
+    samples = res.plan.commands()
+    Ts = spec.Ts
+    assert np.max(np.abs(samples[1] - samples[0])) <= 3 * f * Ts**2 / 2 * (1 + 1e-9)
+    assert np.max(np.abs(samples[-1] - samples[-2])) <= 3 * f * Ts**2 / 2 * (1 + 1e-9)
+    sd = np.diff(samples, n=2, axis=0) / Ts**2
+    assert np.max(np.abs(sd)) <= 3 * f * (1 + 1e-6)
+    for j, (lo, hi) in enumerate((arms.a.alpha_range, arms.a.beta_range,
+                                  arms.b.alpha_range, arms.b.beta_range)):
+        assert lo <= q[:, j].min() and q[:, j].max() <= hi
+
+
+@pytest.mark.parametrize("factor", [0.25, 0.4, 0.5, 0.6, 0.75, 0.9, 1.0])
+def test_s_plans_at_every_speed_factor(factor):
+    # 0.6 used to run out of budget at the stop segment (common-mode motion left at the end)
+    spec = TwoStageSpec(v_max=0.035 * factor, a_max=0.08 * factor, node_budget=3000)
+    _check_plan(plan_two_stage(spec), spec)
+
+
+@pytest.mark.parametrize("kw", [
+    {"v_max": 0.01}, {"v_max": 0.005}, {"v_max": 0.02},                   # S, v only
+    {"locus": "v", "v_max": 0.01}, {"locus": "v", "v_max": 0.035 * 0.5, "a_max": 0.04},
+    {"locus": "v", "v_max": 0.035 * 0.75, "a_max": 0.06},
+])
+def test_slow_s_and_v_plan_to_rest(kw):
+    # the review's cases: S and V at v_max^c = 0.01 m/s died at their final stop segment
+    kw = dict(kw)
+    if kw.get("locus") == "v":
+        kw["locus"] = v_locus()
+    spec = TwoStageSpec(node_budget=3000, **kw)
+    res = plan_two_stage(spec)
+    _check_plan(res, spec)
+    # bounded common-mode drift: no joint turns by 0.9 rad or more over the plan (the drifting
+    # search turned A's alpha by ~1 rad on the slow S before it died; measured now: 0.09 rad
+    # on the slow S, up to 0.83 rad on the V at half speed)
+    assert np.max(np.ptp(res.knot_q, axis=0)) < 0.9
+
+
+POLYLINE = "x,y\n0,0\n.01,0\n.01,.01\n.02,.01\n"
+
+
+def test_csv_polyline_plans_where_it_is_feasible_and_says_why_where_not(tmp_path):
+    path = tmp_path / "poly.csv"
+    path.write_text(POLYLINE)
+    spec = TwoStageSpec(locus=csv_locus(str(path), 0.005), v_max=0.02, node_budget=3000)
+    _check_plan(plan_two_stage(spec), spec)
+    # at full speed its 5 mm corners need 0.228 m/s² relative acceleration: the error names
+    # the corner's segment and the cause (not the stop condition, not the budget alone)
+    with pytest.raises(InfeasibleError, match=r"segment [4-7] .*joint acceleration > f.*0\.228 m/s².*corner"):
+        plan_two_stage(TwoStageSpec(locus=csv_locus(str(path), 0.005), node_budget=300))
+
+
+def test_rest_pruning_keeps_the_thesis_plan_and_the_stop_bound_holds_everywhere(thesis):
+    # the pruning is a necessary condition: |v_j,i| <= f T (N - i) at every knot of the plan
+    res, _ = thesis
+    N = res.knot_v.shape[0] - 1
+    i = np.arange(N + 1)[:, None]
+    assert np.all(np.abs(res.knot_v) <= F * 0.1 * (N - i) * (1 + 1e-9))
+    # and with eq. 3.8 alone (motion_weight 0) the thesis case plans the same knots
+    res0 = plan_two_stage(TwoStageSpec(motion_weight=0.0))
+    np.testing.assert_array_equal(res0.knot_q, res.knot_q)
+
+
+def test_motion_weight_validation():
+    with pytest.raises(ParameterError, match="motion_weight"):
+        TwoStageSpec(motion_weight=-0.1)
