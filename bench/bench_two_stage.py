@@ -5,8 +5,9 @@ Prints measured numbers only; nothing here passes or fails.
 
     python bench/bench_two_stage.py [--repeat 5] [--hard]
 
-``--hard`` also runs the cooperative trapezoid scaled by 1.08 (near the fastest one the
-planner can still decompose), where the depth-first search of Fig. 3.4 backtracks a lot.
+``--hard`` also runs the cooperative trapezoid scaled by 1.2 (beyond the fastest one the
+planner can decompose), where the depth-first search of Fig. 3.4 backtracks a lot, and the
+review's cases beyond the thesis S (slow S and V, V at 0.75 of the default speed).
 """
 
 from __future__ import annotations
@@ -61,8 +62,16 @@ def main() -> None:
     print("grid 41:")
     _run(TwoStageSpec(grid=41), args.repeat)
     if args.hard:
-        print("scaled ×1.08 (hard), node budget 200000:")
-        _run(TwoStageSpec(v_max=0.035 * 1.08, a_max=0.08 * 1.08, node_budget=200000), 1)
+        from planners.locus import v_locus
+
+        print("S at v_max^c = 0.01 m/s (used to die at its stop segment):")
+        _run(TwoStageSpec(v_max=0.01), args.repeat)
+        print("V at v_max^c = 0.01 m/s:")
+        _run(TwoStageSpec(locus=v_locus(), v_max=0.01), args.repeat)
+        print("V at 0.75 of v_max^c, a_max^c:")
+        _run(TwoStageSpec(locus=v_locus(), v_max=0.035 * 0.75, a_max=0.08 * 0.75), args.repeat)
+        print("scaled ×1.2 (hard), node budget 20000:")
+        _run(TwoStageSpec(v_max=0.035 * 1.2, a_max=0.08 * 1.2), 1)
 
 
 if __name__ == "__main__":
