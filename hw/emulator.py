@@ -500,7 +500,7 @@ def add_emulate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--host", default="127.0.0.1",
                    help="address to bind (default 127.0.0.1: loopback only)")
     p.add_argument("--port", type=int, default=47800,
-                   help="UDP port to bind (default 47800; 0 = any free port, printed)")
+                   help="UDP port to bind, 0–65535 (default 47800; 0 = any free port, printed)")
     p.add_argument("--realtime", action="store_true",
                    help="pace the servo loop by the wall clock at the rig's period "
                         "(default: unpaced, as fast as set-points arrive)")
