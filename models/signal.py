@@ -64,7 +64,9 @@ class ChebyshevLowPass:
                 raise ParameterError(
                     f"zero-phase filtering needs more than {3 * (2 * sos.shape[0] + 1)} samples, "
                     f"got {x.size}")
-            return scipy.signal.sosfiltfilt(sos, x)
+            # pad with the edge values: runs start and end at rest, so the signal held its first
+            # value before and keeps its last after (odd padding would invent a transient)
+            return scipy.signal.sosfiltfilt(sos, x, padtype="constant")
         zi = scipy.signal.sosfilt_zi(sos) * x[0]
         return scipy.signal.sosfilt(sos, x, zi=zi)[0]
 
