@@ -165,8 +165,8 @@ class TwoStageSpec:
         s(self, "Ts", positive("T_s (sampling time)", self.Ts, "s"))
         samples_per_segment(self.T, self.Ts)
         s(self, "f", positive("f (joint acceleration limit)", self.f, "rad/s²"))
-        g = positive_int("grid", self.grid)
-        if g < 3 or g % 2 == 0:
+        g = self.grid
+        if isinstance(g, bool) or not isinstance(g, (int, np.integer)) or g < 3 or g % 2 == 0:
             raise ParameterError(f"grid must be an odd whole number >= 3 (so that k = 0 is on "
                                  f"the grid), got {g}")
         s(self, "grid", g)
