@@ -15,6 +15,19 @@ P_A − P_B equals the locus point). Appendix E, as read here (SPEC.md §2):
   or else the least-violating one found by a golden-section search) and one that breaks the
   speed limit. If no increment is feasible (the greedy pass cannot brake in time), the
   least-violating increment is taken and counted in ``metrics["stuck_samples"]``.
+- **Two additions of ours, on by default (``mvc_cap=True``), without which Appendix E does not
+  produce a usable plan on these arms.** (1) The speed index of step g is
+  ``|v| / min(v_max, v_mvc(s))`` instead of ``|v|/v_max``, where ``v_mvc`` is the path's
+  maximum-velocity curve (the highest tip speed at which the joints can hold the path at
+  constant speed within θ̈_max, computed analytically from the inverse kinematics); (2) besides
+  the forward and backward passes from the ends, passes start at the local minima of that curve
+  (at 0.98·v_mvc, ``switch_points``) — the switching points of a time-optimal
+  parameterisation. Measured on the S: with both 3.54 s; with neither and the literal split
+  (``mvc_cap=False, mode="sections"``) the greedy passes get stuck for 437 samples and the plan
+  needs a 4.2× slow-down (12.9 s); with neither and the forward/backward minimum, 2186 s. So the
+  "Appendix E" figures we report are Appendix E's per-sample bisection *plus* these two
+  safeguards, which borrow from time-optimal path parameterisation; ``twinrig compare arms``
+  prints the literal variant beside it.
 - The S (two arcs) is planned forward from its start over the first arc and backward from its
   end over the second, both starting at rest, and the two are joined at the arcs' junction
   (step 4). Any other locus is planned forward and backward over its whole length and the
@@ -170,7 +183,8 @@ class SingleArmSpec:
             the second), ``"min"`` (forward and backward over the whole locus, lower speed
             kept) or ``"auto"`` (= ``"min"`` for every locus, see the module doc).
         knot_T: segment time for the knot-level metrics, s (0.1).
-        mvc_cap: bound the speed index by the maximum-velocity curve too (see module doc).
+        mvc_cap: our two additions (see module doc): bound the speed index by the path's
+            maximum-velocity curve, and start extra passes at that curve's local minima.
     """
 
     locus: Locus

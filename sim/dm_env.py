@@ -27,8 +27,10 @@ with dm_env agents and dm_control's viewer:
   ``relative`` (2,): the achieved relative position and ``relative_reference`` (2,): the
   objective at t_k.
 - **Reward** at t_k (k ≥ 1), m or rad, ≤ 0: cooperative rigs −‖p_rel(t_k) − rel(t_k)‖, the
-  contour error; tracking rigs −|θ_L(t_k) − r(t_k)|, the tracking error; any other plan
-  −‖q_act(t_k) − u(t_k)‖ (each actuated joint against its own command).
+  time-synchronous tracking error of the relative position (the distance from the objective
+  *point* at t_k; it bounds from above the contour error, the distance to the locus, which the
+  run metrics report); tracking rigs −|θ_L(t_k) − r(t_k)|, the tracking error; any other plan
+  −‖q_act(t_k) − u(t_{k−1})‖ (each actuated joint against the command held on [t_{k−1}, t_k)).
 
 Readings (stated here, the thesis has no RL interface):
 
@@ -371,7 +373,7 @@ class TrackingTask(control.Task):
         return obs
 
     def error(self, physics: dm_mujoco.Physics) -> float:
-        """The tracking or contour error at the current sample, ≥ 0 (rad or m)."""
+        """The tracking error at the current sample, ≥ 0 (rad or m; see the module docstring)."""
         d = physics.data.ptr
         k = min(self._k, self.n_steps)
         if self.kind == "cooperative":

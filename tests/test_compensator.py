@@ -86,19 +86,20 @@ def test_compensated_input_makes_the_load_follow_H_r(q_to, v_max, a_max):
 
 
 def test_compensate_is_F_applied_to_the_interpolated_reference():
-    # second method: F·r_lin = r[0] + (F/s)·ṙ_lin, evaluated with the residue superposition
-    # of F/s − its direct part, at the sample instants
+    # second method, independent of our LTI code: scipy.signal.lsim with interp=True treats the
+    # input as linear between samples (the first-order hold the compensator claims) and
+    # integrates F itself (biproper, starting at rest at r[0]), at the sample instants
+    import scipy.signal
+
     plan = plan_belt(BeltMoveSpec(q_to=0.1))
     r = np.asarray(plan["belt.reference"])[:200]
     u = compensate(P, GAMMA, r, TS)
     F = compensator_transfer_function(P, GAMMA)
-    # F = d + F_sp (F_sp strictly proper); F·r = d·r + F_sp·r; F_sp·r_lin = r0·F_sp(0) + (F_sp/s)·ṙ
-    d = F.num[0] / F.den[0]
-    num_sp = np.polysub(F.num, d * F.den)[1:]
-    Fsp_over_s = TransferFunction(num_sp, np.concatenate([F.den, [0.0]]))
-    y = simulate_zoh(Fsp_over_s, np.diff(r) / TS, TS).outputs[0]
-    expected = d * r + (1 - d) * r[0] + y[: r.size]
-    np.testing.assert_allclose(u, expected, rtol=0, atol=1e-9 * max(1, np.max(np.abs(u))))
+    t = np.arange(r.size) * TS
+    _, y, _ = scipy.signal.lsim((F.num, F.den), r - r[0], t, interp=True)
+    expected = r[0] + y
+    # (agrees to ~4e-14 rad; a zero-order-hold reading of the same F would be 2e-3 rad off)
+    np.testing.assert_allclose(u, expected, rtol=0, atol=1e-10)
 
 
 def test_demand_report_equals_torque_of_the_simulated_model():

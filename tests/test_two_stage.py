@@ -441,8 +441,11 @@ def test_csv_polyline_plans_where_it_is_feasible_and_says_why_where_not(tmp_path
         plan_two_stage(TwoStageSpec(locus=csv_locus(str(path), 0.005), node_budget=300))
 
 
-def test_rest_pruning_keeps_the_thesis_plan_and_the_stop_bound_holds_everywhere(thesis):
-    # the pruning is a necessary condition: |v_j,i| <= f T (N - i) at every knot of the plan
+def test_the_stop_bound_holds_at_every_knot_and_eq_3_8_alone_plans_the_thesis_case_alike(thesis):
+    # the rest bound the pruning enforces, |v_j,i| <= f T (N - i), holds at every knot of the
+    # plan; and ranking by eq. 3.8 alone (motion_weight 0) gives the same thesis knots. (The
+    # search never backtracks on the thesis case, so the pruning cannot change it there; the
+    # slow-speed, V and polyline cases above are where it acts.)
     res, _ = thesis
     N = res.knot_v.shape[0] - 1
     i = np.arange(N + 1)[:, None]

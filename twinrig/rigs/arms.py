@@ -315,6 +315,10 @@ def table_3_2(iterations: int = 8, node_budget: int = 4000, cache: Path | None =
     plans = {"equal.single": mono_eq, "equal.coop": coop}
     spec1 = SingleArmSpec(loc)
     plans["min.single_appendix_e"] = plan_single_appendix_e(spec1)
+    # Appendix E literally: no maximum-velocity-curve cap, forward on one arc, backward on the
+    # other (see planners/arm_single.py): far slower, printed so the additions are visible
+    plans["min.single_appendix_e_literal"] = plan_single_appendix_e(
+        SingleArmSpec(loc, mvc_cap=False, mode="sections"))
     plans["min.single_optimal"] = plan_single_optimal(spec1)
     fc = fastest_cooperative(iterations=iterations, node_budget=node_budget, cache=cache)
     plans["min.coop"] = two_stage_plan(fc["factor"], ee_speed_max=V_MAX_C,
@@ -359,6 +363,8 @@ def compare(args: argparse.Namespace) -> int:
     print(f"{'min. time: completion [s]':34s}{ms['duration']:>14.3f} ({THESIS['mono_time']:.2f})"
           f"{mc['spec_duration']:>14.3f} ({THESIS['coop_time']:.2f})")
     print(f"{'   exact single-arm optimum [s]':34s}{mo['duration']:>14.3f}")
+    print(f"{'   App. E literally (no MVC cap) [s]':34s}"
+          f"{r['min.single_appendix_e_literal']['duration']:>14.3f}")
     print(f"{'   cooperative plan incl. lead-in [s]':34s}{'':>22s}{mc['duration']:>14.3f}")
     print(f"{'   fastest factor on v,a':34s}{'':>22s}{r['fastest_coop']['factor']:>14.4f}")
     print(f"{'equal time: max err X [mm] MuJoCo':34s}{eqs['max_err_x'] * mm:>14.2f} ({THESIS['mono_err_x'] * mm:.1f})"
