@@ -54,9 +54,15 @@ crawl. So at the first degree that stops short, the first trial increment of tha
 adjusted (step k) by bisection between its smallest and largest feasible value, each trial
 followed by the same deceleration, until it lands on the end at stoppage velocity. If no
 increment lands (a jump between "short" and "over"), the short one is kept and the remaining
-short rest-to-rest hop is planned afresh from there (pointers cleared). A planner that still
-does not finish within ``max_steps`` knot evaluations, or that fails at the start, raises
-:class:`InfeasibleError` saying where (arc length, time).
+short rest-to-rest hop is planned afresh from there (pointers cleared). If that hop cannot
+stop at the end either — its end fold-back would have to go back past the hop's restart point
+(the S with the band off did, and failed) — the hop is re-planned once from its restart point
+with every step capped at stoppage velocity (each axis step ``≤ a·T²``, so μ is limited for
+A and B alike); it then reaches the end at stoppage velocity by construction. A fold-back
+that cannot step back at all (already at the restart point) would repeat the same
+no-solution and raises at once. A planner that still does not finish within ``max_steps``
+knot evaluations, or that fails at the start, raises :class:`InfeasibleError` saying where
+(arc length, time).
 
 Reading that keeps a mid-locus fold-back from crawling: when the deceleration has brought both
 robots to their stoppage velocity before the parameter passed the pointer (a tight corner),
@@ -127,9 +133,13 @@ class _Search:
         return np.stack([sx[k] + u * fac * np.cos(mid), sy[k] + u * fac * np.sin(mid)], axis=1)
 
     def evaluate(self, s: float, rel: np.ndarray, va: np.ndarray, vb: np.ndarray,
-                 ds: np.ndarray, fold_a: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray,
-                                                        np.ndarray]:
-        """For each trial ``ds``: (A feasible, both feasible, δ_A (K,2), δ_B (K,2))."""
+                 ds: np.ndarray, fold_a: bool, capped: bool = False
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """For each trial ``ds``: (A feasible, both feasible, δ_A (K,2), δ_B (K,2)).
+
+        ``capped``: both robots must end the step within their stoppage velocity (every axis
+        step ``≤ a·T²``), which bounds μ for A (``|μ d̂_j| ≤ a_A T²``) and for B
+        (``|(μ − |d|) d̂_j| ≤ a_B T²``)."""
         T, aa, ab = self.T, self.a_a, self.a_b
         q = self._point(s + ds)                            # c) trial point, eq. 4.4
         d = q - rel                                       # d) direction vector, eq. 4.8
@@ -147,6 +157,10 @@ class _Search:
         hi_j = np.where(big, np.maximum(m1, m2), np.inf)
         mu_lo = lo_j.max(axis=1)
         mu_hi = hi_j.min(axis=1)
+        if capped:
+            amax = np.max(np.abs(dh), axis=1)
+            mu_lo = np.maximum(mu_lo, np.maximum(-aa * T * T / amax, n - ab * T * T / amax))
+            mu_hi = np.minimum(mu_hi, np.minimum(aa * T * T / amax, n + ab * T * T / amax))
         slack = _TOL * (np.abs(mu_lo) + np.abs(mu_hi) + n)
         if self.single:
             feas_a = (mu_lo <= n + slack) & (n <= mu_hi + slack)
@@ -179,7 +193,8 @@ def plan_thesis(rig: DualGantryParams, locus: Locus,
             :class:`InfeasibleError`).
     Returns:
         the plan; metrics include ``completion_time``, ``fold_backs``, ``max_fold_back_degree``,
-        ``end_fold_backs``, ``knots_evaluated`` and ``wall_time_s``; column ``mode`` is 0 in
+        ``end_fold_backs``, ``short_landings``, ``stoppage_velocity_hops``,
+        ``knots_evaluated`` and ``wall_time_s``; column ``mode`` is 0 in
         progressive mode and 1/2/3 when A/B/both are folding back.
     """
     t_start = time.perf_counter()
@@ -202,7 +217,7 @@ def plan_thesis(rig: DualGantryParams, locus: Locus,
     pointer = {"A": -math.inf, "B": -math.inf}
     degree = {"A": 0, "B": 0}
     events: list[FoldBackEvent] = []
-    counter = {"evaluated": 0, "landing_rollouts": 0}
+    counter = {"evaluated": 0, "landing_rollouts": 0, "short_landings": 0, "creeps": 0}
     i = 0
 
     def vel(lst: list[np.ndarray], k: int) -> np.ndarray:
@@ -232,6 +247,11 @@ def plan_thesis(rig: DualGantryParams, locus: Locus,
                 degree[robot] += 1
             events.append(FoldBackEvent(robot, s_fail, i, degree[robot], at_end))
         back = max(anchor[0], i - max(degree[r] for r in robots))  # p) step back
+        if back == i:
+            # nothing to step back to: re-planning would repeat the same no-solution
+            raise InfeasibleError(
+                f"the thesis planner finds no solution at s = {s_fail:.6g} m, t = {i * T:.6g} "
+                f"s, and cannot fold back past its restart point at t = {anchor[0] * T:.6g} s")
         i = back
         del s_l[i + 1:], pa_l[i + 1:], pb_l[i + 1:], mode_l[i + 1:]
         return i
@@ -243,8 +263,8 @@ def plan_thesis(rig: DualGantryParams, locus: Locus,
             return ["A"]
         return ["A", "B"] if ra >= rb else ["B"]
 
-    def step(k: int, fold_a: bool, fold_b: bool, forced: float | None = None
-             ) -> tuple[tuple[float, np.ndarray, np.ndarray] | None, bool]:
+    def step(k: int, fold_a: bool, fold_b: bool, forced: float | None = None,
+             capped: bool = False) -> tuple[tuple[float, np.ndarray, np.ndarray] | None, bool]:
         """Plan knot k -> k+1 (steps b-l); ``forced``: take this ds if feasible."""
         tick()
         s = s_l[k]
@@ -255,7 +275,7 @@ def plan_thesis(rig: DualGantryParams, locus: Locus,
             fe = search.evaluate(s, rel, va, vb, np.array([forced]), fold_a)
             return ((forced, fe[2][0], fe[3][0]) if fe[1][0] else None), False
         return _choose(search, s, rel, va, vb, fold_a, fold_b, n_prev, W, L,
-                       (v_stop["A"], v_stop["B"]))
+                       (v_stop["A"], v_stop["B"]), capped)
 
     def push(res: tuple[float, np.ndarray, np.ndarray], mode: int) -> None:
         ds, da, db = res
@@ -322,9 +342,17 @@ def plan_thesis(rig: DualGantryParams, locus: Locus,
                 events.append(FoldBackEvent(r, L, ref, d, True))
             start = ref - d
             if start < anchor[0]:
-                raise InfeasibleError(
-                    f"the thesis planner cannot stop at the end of the locus (s = {L:.6g} m): "
-                    f"folding back to t = {anchor[0] * T:.6g} s does not help")
+                if anchor[0] == 0 or creep[0]:
+                    raise InfeasibleError(
+                        f"the thesis planner cannot stop at the end of the locus (s = {L:.6g} "
+                        f"m): folding back to t = {anchor[0] * T:.6g} s does not help")
+                # the hop after a short landing cannot stop at the end either: re-plan it
+                # from its restart point at no more than stoppage velocity (module docstring)
+                del s_l[anchor[0] + 1:], pa_l[anchor[0] + 1:], pb_l[anchor[0] + 1:]
+                del mode_l[anchor[0] + 1:]
+                creep[0] = True
+                counter["creeps"] += 1
+                return "creep"
             out = end_rollout(start, fold_a, None)
             if out == "landed":
                 return out
@@ -355,15 +383,18 @@ def plan_thesis(rig: DualGantryParams, locus: Locus,
             return end_rollout(start, fold_a, short_ds)
 
     anchor = [0]
+    creep = [False]     # the hop after a short landing is planned at stoppage velocity
 
     def after_finish(out: str) -> None:
         nonlocal i
         i = len(s_l) - 1
-        if out == "short":
+        if out in ("short", "creep"):
             # the remaining hop is planned afresh from here (pointers cleared)
             anchor[0] = i
             for k in ("A", "B"):
                 pointer[k], degree[k] = -math.inf, 0
+        if out == "short":
+            counter["short_landings"] += 1
 
     while True:
         s = s_l[i]
@@ -381,7 +412,7 @@ def plan_thesis(rig: DualGantryParams, locus: Locus,
         fold_b = s <= pointer["B"] and not (slow and pointer["B"] < L)
         if single:
             fold_b = fold_b or fold_a
-        res, clipped = step(i, fold_a, fold_b)
+        res, clipped = step(i, fold_a, fold_b, capped=creep[0])
         if res is None:
             if i == anchor[0] and i == 0:
                 raise InfeasibleError(f"the thesis planner finds no feasible first step at "
@@ -427,6 +458,8 @@ def plan_thesis(rig: DualGantryParams, locus: Locus,
                "fold_backs_B": sum(e.robot == "B" for e in events),
                "knots_evaluated": evaluated, "wall_time_s": wall,
                "landing_rollouts": counter["landing_rollouts"],
+               "short_landings": counter["short_landings"],
+               "stoppage_velocity_hops": counter["creeps"],
                "fold_back_events": [[e.robot, e.s, e.knot, e.degree, e.at_end]
                                     for e in events[:200]]}
     mode = np.array(mode_l, dtype=float)
@@ -436,19 +469,28 @@ def plan_thesis(rig: DualGantryParams, locus: Locus,
 
 def _choose(search: _Search, s: float, rel: np.ndarray, va: np.ndarray, vb: np.ndarray,
             fold_a: bool, fold_b: bool, n_prev: float, W: float, L: float,
-            v_stop: tuple[float, float] | None = None) -> tuple[tuple[float, np.ndarray, np.ndarray] | None, bool]:
+            v_stop: tuple[float, float] | None = None, capped: bool = False
+            ) -> tuple[tuple[float, np.ndarray, np.ndarray] | None, bool]:
     """Steps k–l: the largest (or, folding back B, the smallest) feasible ``ds`` (None if
-    there is none), and whether the trial window was cut by the end of the locus."""
+    there is none), and whether the trial window was cut by the end of the locus.
+
+    ``capped``: only increments after which both robots are within their stoppage velocity
+    (every axis step ``≤ a·T²``) are feasible (the hop after a short landing)."""
+    T = search.T
+
+    def slow(da: np.ndarray, db: np.ndarray) -> np.ndarray:
+        return ((np.max(np.abs(da), axis=-1) <= v_stop[0] * T * (1 + 1e-9))
+                & (np.max(np.abs(db), axis=-1) <= v_stop[1] * T * (1 + 1e-9)))
+
     rest = L - s
     lo = max(n_prev - W, 0.0)
     hi = (n_prev + W) * 1.001 + 1e-15   # chord ≤ arc: a small margin for the arc length
     clipped = hi >= rest
     if clipped:
         # the end is within reach: hitting it exactly is preferred in either mode
-        fe = search.evaluate(s, rel, va, vb, np.array([rest]), fold_a)
-        if fe[1][0] and (not fold_b or v_stop is None or (
-                np.max(np.abs(fe[2][0])) <= v_stop[0] * search.T * (1 + 1e-9)
-                and np.max(np.abs(fe[3][0])) <= v_stop[1] * search.T * (1 + 1e-9))):
+        fe = search.evaluate(s, rel, va, vb, np.array([rest]), fold_a, capped)
+        if fe[1][0] and ((not fold_b and not capped) or v_stop is None
+                         or bool(slow(fe[2][0], fe[3][0]))):
             # decelerating, land only at stoppage velocity: a faster landing cannot be undone
             return (rest, fe[2][0], fe[3][0]), True
         hi = rest
@@ -456,7 +498,9 @@ def _choose(search: _Search, s: float, rel: np.ndarray, va: np.ndarray, vb: np.n
     if hi <= lo:
         return None, clipped
     grid = np.linspace(lo, hi, _SCAN)
-    _, ok, da, db = search.evaluate(s, rel, va, vb, grid, fold_a)
+    _, ok, da, db = search.evaluate(s, rel, va, vb, grid, fold_a, capped)
+    if capped:
+        ok = ok & slow(da, db)
     if not ok.any():
         return None, clipped
     idx = np.flatnonzero(ok)
@@ -471,7 +515,9 @@ def _choose(search: _Search, s: float, rel: np.ndarray, va: np.ndarray, vb: np.n
         return best, clipped
     for _ in range(_REFINE_LEVELS):
         sub = np.linspace(a_in, b_out, _REFINE + 1)[1:-1]
-        _, ok, da, db = search.evaluate(s, rel, va, vb, sub, fold_a)
+        _, ok, da, db = search.evaluate(s, rel, va, vb, sub, fold_a, capped)
+        if capped:
+            ok = ok & slow(da, db)
         if not ok.any():
             b_out = sub[0]
             continue

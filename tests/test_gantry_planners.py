@@ -294,3 +294,25 @@ def test_a_locus_beyond_the_travel_is_infeasible_with_where(planner):
     loc = polyline_locus(np.array([[0.0, 0.0], [1.0, 0.0]]), corner_radius=0.005)
     with pytest.raises(InfeasibleError, match=r"robot A's x axis would leave its travel \[0, 0.4\] m.*t = "):
         planner(DualGantryParams(), loc)
+
+
+def _assert_thesis_plan_valid(rig, locus, plan, band=(0.35, 0.65)):
+    for j in JOINTS:
+        acc = second_differences(plan[j], TS)
+        assert np.max(np.abs(acc)) <= rig.robot(j[0]).a_max * (1 + ACC_TOL), j
+        assert plan[j][-1] == plan[j][-2]
+    rel = np.stack([plan["rel_x"], plan["rel_y"]], axis=1)
+    assert np.max(locus.distance(rel)) <= LOCUS_TOL
+    np.testing.assert_allclose(rel[-1], locus.end_point, atol=LOCUS_TOL)
+    assert band[0] - 1e-9 <= plan.metrics["fairness_min"]
+    assert plan.metrics["fairness_max"] <= band[1] + 1e-9
+
+
+def test_thesis_stops_at_the_end_of_the_s_with_the_band_off():
+    # review: the end's fold-back could not go back past the restart point of a short
+    # landing and failed ("folding back to t = 0.612 s does not help"); the optimum plans it
+    rig = DualGantryParams().with_limits(1.0)
+    locus = s_locus()
+    plan = plan_thesis(rig, locus, fairness=None)
+    _assert_thesis_plan_valid(rig, locus, plan, band=(0.0, 1.0))
+    assert plan.duration >= plan_optimal(rig, locus, fairness=None).duration - 2 * TS
