@@ -12,7 +12,10 @@ e) robot A may move along ``d`` only (eq. 4.18): ``δ_A = μ d̂``. Its per-axis
    ``(δ_A − v_A T)/T²`` (eq. 4.17; this "acceleration" is exactly the second difference of
    the sampled positions) must be within ``a_A`` (eqs 4.20–4.22), which bounds μ to an
    interval (empty: the no-solution condition of eqs 4.23–4.24 for A). With the fairness band
-   on, also ``lo·|d| ≤ μ ≤ hi·|d|`` (eq. 4.15; B's share is then in the band too);
+   on, also ``lo·|d| ≤ μ ≤ hi·|d|`` (eq. 4.15; B's share is then in the band too). With the
+   band off, ``0 ≤ μ ≤ |d|`` (the band [0, 1]): sec. 4.4.2 has the end effectors move along
+   the inter-knot vector "but opposite in direction", so neither robot moves with the other
+   (an unlimited μ let B follow A, A's share per step reaching 2.9 on the V);
 f) progressive mode takes the furthest point (largest μ); A's fold-back mode the shortest
    (smallest μ) — sec. 4.4.3;
 g, h) B makes the complementary motion ``δ_B = δ_A − d`` so that ``rel_{i+1} = Q_{i+1}``
@@ -166,9 +169,10 @@ class _Search:
             feas_a = (mu_lo <= n + slack) & (n <= mu_hi + slack)
             mu = n
         else:
-            if self.fair is not None:                      # eq. 4.15
-                mu_lo = np.maximum(mu_lo, self.fair.lo * n)
-                mu_hi = np.minimum(mu_hi, self.fair.hi * n)
+            # eq. 4.15; band off = [0, 1]: the robots move along d in opposite directions
+            lo_f, hi_f = (0.0, 1.0) if self.fair is None else (self.fair.lo, self.fair.hi)
+            mu_lo = np.maximum(mu_lo, lo_f * n)
+            mu_hi = np.minimum(mu_hi, hi_f * n)
             feas_a = mu_lo <= mu_hi + slack
             mu = np.where(fold_a, mu_lo, mu_hi)            # f) furthest / q) shortest
             mu = np.minimum(np.maximum(mu, mu_lo), np.maximum(mu_hi, mu_lo))

@@ -316,3 +316,23 @@ def test_thesis_stops_at_the_end_of_the_s_with_the_band_off():
     plan = plan_thesis(rig, locus, fairness=None)
     _assert_thesis_plan_valid(rig, locus, plan, band=(0.0, 1.0))
     assert plan.duration >= plan_optimal(rig, locus, fairness=None).duration - 2 * TS
+
+
+def test_thesis_band_off_keeps_the_robots_moving_opposite():
+    # sec. 4.4.2: the end effectors move along the inter-knot vector "but opposite in
+    # direction"; with the band off the share is limited to [0, 1] (before: up to 2.9 on the V,
+    # B following A)
+    rig = DualGantryParams().with_limits(0.5)
+    locus = v_locus()
+    plan = plan_thesis(rig, locus, fairness=None)
+    _assert_thesis_plan_valid(rig, locus, plan, band=(0.0, 1.0))
+    d_a = np.stack([plan["A.ee_x"], plan["A.ee_y"]], axis=1)
+    d_b = np.stack([plan["B.ee_x"], plan["B.ee_y"]], axis=1)
+    f = step_fairness(d_a, d_b)
+    f = f[np.isfinite(f)]
+    assert f.min() >= -1e-9 and f.max() <= 1.0 + 1e-9
+    sa, sb = np.diff(d_a, axis=0), np.diff(d_b, axis=0)
+    dot = np.sum(sa * sb, axis=1)
+    scale = np.hypot(sa[:, 0], sa[:, 1]) * np.hypot(sb[:, 0], sb[:, 1])
+    assert np.all(dot <= 1e-9 * scale + 1e-18)   # never the same way
+    assert plan.params["fairness"] is None
