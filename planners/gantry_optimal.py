@@ -21,6 +21,17 @@ so TOPP under ``a_A + a_B`` *is* the cooperative optimum. For equal robots the r
 doubles and, since a TOPP time scales as ``1/√a``, the optimum is ``1/√2`` of the
 single-robot time (robot B stopped, limit ``a_A``).
 
+*Travel* (not a thesis constraint, but a plan must fit the gantries): with a constant split
+every joint is affine in ``w`` and in one axis of ``rel``, so both robots stay within their
+travel along the whole locus iff ``w`` lies in an interval ``[w_lo, w_hi]`` computed from the
+locus's per-axis extremes (:func:`travel_split_range`). The split is chosen in that interval
+(intersected with the band below); ``a_eff(w)`` is unimodal, so the best split is the
+proportional one clipped to it. If the interval is empty no constant split fits and the locus
+is refused as not fitting the gantries (a split varying along the locus might still fit; it is
+not explored). So the plan is *optimal among the constant splits that respect the travel* —
+and the true cooperative optimum whenever the proportional split is in that interval (and in
+the band), as on the default S and V.
+
 *Fairness band* (eq. 4.15, on by default): A's share of every step must lie in
 ``[lo, hi]`` (default [0.35, 0.65]). With a constant split the share is exactly ``w``, so the
 band is ``w ∈ [lo, hi]``; ``a_eff(w)`` rises up to the proportional split and falls after it,
@@ -29,7 +40,9 @@ band costs time only when ``a_A/(a_A + a_B)`` lies outside it (``a_A/a_B`` outsi
 [0.54, 1.86] for the default band); then ``a_eff < a_A + a_B`` and the time grows by
 ``√((a_A + a_B)/a_eff)``. That the constant split is optimal *under the band* is claimed
 only among constant splits: a share varying along the locus is not explored (SPEC.md §2 asks
-for the best constant split).
+for the best constant split). The band and the travel interval together: the best split is the
+proportional split clipped to their intersection; if they do not meet the locus is refused,
+saying the range the travel allows.
 
 The TOPP itself (written here, numpy only)
 ------------------------------------------
@@ -255,14 +268,89 @@ class SplitChoice:
 
 
 def choose_split(a_a: float, a_b: float, fairness: FairnessBand | None,
-                 single: bool = False) -> SplitChoice:
-    """The best constant split (see the module docstring); ``single``: B stopped, w = 1."""
+                 single: bool = False,
+                 w_range: tuple[float, float] | None = None) -> SplitChoice:
+    """The best constant split (see the module docstring); ``single``: B stopped, w = 1.
+
+    ``w_range``: the splits whose motions stay within both robots' travel (see
+    :func:`travel_split_range`), intersected with the band; None: no travel restriction.
+    Raises :class:`InfeasibleError` if the band and the travel range do not meet.
+    """
     if single:
         return SplitChoice(1.0, a_a, a_a)
-    w = a_a / (a_a + a_b)
-    if fairness is not None:
-        w = min(max(w, fairness.lo), fairness.hi)
-    return SplitChoice(w, min(a_a / w, a_b / (1.0 - w)), a_a + a_b)
+    lo, hi = (0.0, 1.0) if fairness is None else (fairness.lo, fairness.hi)
+    if w_range is not None:
+        if max(lo, w_range[0]) > min(hi, w_range[1]):
+            raise InfeasibleError(
+                f"the locus does not fit the two gantries with a split in the fairness band "
+                f"[{lo:g}, {hi:g}]: their travel allows A's share w only in "
+                f"[{w_range[0]:.6g}, {w_range[1]:.6g}] (try --fairness off)")
+        lo, hi = max(lo, w_range[0]), min(hi, w_range[1])
+    w = min(max(a_a / (a_a + a_b), lo), hi)        # a_eff(w) peaks at the proportional split
+    a_eff = min(a_a / w if w > 0 else math.inf, a_b / (1.0 - w) if w < 1 else math.inf)
+    return SplitChoice(w, a_eff, a_a + a_b)
+
+
+def _axis_extremes(locus: Locus) -> np.ndarray:
+    """Exact per-axis minimum and maximum of the locus points, ``[[min_x, min_y], [max_x,
+    max_y]]``, m: primitive ends plus the points of arcs whose heading is axis-aligned."""
+    starts, heads, kap = locus._arrays()
+    cand = [locus.breaks]
+    for k in range(len(locus.primitives)):
+        a, b = locus.breaks[k], locus.breaks[k + 1]
+        if abs(kap[k]) <= 0.0:
+            continue
+        th0, th1 = sorted((heads[k], heads[k] + kap[k] * (b - a)))
+        m = np.arange(math.ceil(th0 / (math.pi / 2)), math.floor(th1 / (math.pi / 2)) + 1)
+        cand.append(np.clip(a + (m * math.pi / 2 - heads[k]) / kap[k], a, b))
+    pts = locus.point(np.concatenate(cand))
+    return np.stack([pts.min(axis=0), pts.max(axis=0)])
+
+
+def travel_split_range(rig: DualGantryParams, locus: Locus) -> tuple[float, float]:
+    """The constant splits ``w`` (A's share) for which both robots stay within their travel.
+
+    With ``dP_A = w·rel`` and ``dP_B = −(1 − w)·rel`` every joint is affine in ``w`` and in one
+    axis of ``rel``, so the travel holds along the whole locus iff it holds at the locus's
+    per-axis extremes (:func:`_axis_extremes`): each gives an interval of ``w``. Returns
+    ``(w_lo, w_hi)`` within [0, 1]; raises :class:`InfeasibleError` (naming the robots and the
+    bounds) if no split fits.
+    """
+    ext = _axis_extremes(locus)
+    X0, Y0 = rig.start
+    w_lo, w_hi = 0.0, 1.0
+    why_lo, why_hi = "", ""
+    for g in ("A", "B"):
+        gp = rig.robot(g)
+        for j, ax in enumerate(("x", "y")):
+            lo, hi = gp.joint_range(ax)
+            for r in ext[:, j]:
+                q = []
+                for w in (0.0, 1.0):
+                    share = w if g == "A" else -(1.0 - w)
+                    pt = [X0, Y0]
+                    pt[j] += share * r
+                    q.append(float(gp.to_local(*pt)[j]))
+                q0, slope = q[0], q[1] - q[0]      # q(w) = q0 + slope·w
+                for bound, sign in ((lo, -1.0), (hi, 1.0)):
+                    # sign·(q0 + slope·w) <= sign·bound
+                    a, c = sign * slope, sign * (bound - q0)
+                    if abs(a) <= 1e-300:
+                        if c < -1e-12:
+                            w_lo, w_hi = 1.0, 0.0
+                        continue
+                    v = c / a
+                    if a > 0 and v < w_hi:
+                        w_hi, why_hi = v, f"robot {g}'s {ax} axis travel [{lo:g}, {hi:g}] m"
+                    elif a < 0 and v > w_lo:
+                        w_lo, why_lo = v, f"robot {g}'s {ax} axis travel [{lo:g}, {hi:g}] m"
+    if w_lo > w_hi:
+        raise InfeasibleError(
+            f"the locus does not fit the two gantries with any constant split: "
+            f"{why_lo or 'the travel'} needs A's share w >= {w_lo:.6g} and "
+            f"{why_hi or 'the travel'} needs w <= {w_hi:.6g} (locus extent x "
+            f"[{ext[0, 0]:.6g}, {ext[1, 0]:.6g}] m, y [{ext[0, 1]:.6g}, {ext[1, 1]:.6g}] m)")
+    return w_lo, w_hi
 
 
 def sample_profile(topp: TimeParameterization, ts: float, locus: Locus,
@@ -306,7 +394,9 @@ def plan_optimal(rig: DualGantryParams, locus: Locus,
         n_grid: TOPP grid intervals (see :func:`time_optimal`).
     """
     t0 = time.perf_counter()
-    split = choose_split(rig.a.a_max, rig.b.a_max, None if single else fairness, single)
+    w_range = None if single else travel_split_range(rig, locus)
+    split = choose_split(rig.a.a_max, rig.b.a_max, None if single else fairness, single,
+                         w_range)
     topp = time_optimal(locus, split.a_eff, n_grid=n_grid)
     s, rel, c = sample_profile(topp, rig.ts, locus)
     d_a = split.w * rel
@@ -316,6 +406,7 @@ def plan_optimal(rig: DualGantryParams, locus: Locus,
     params = {"planner": name, "fairness": None if (single or fairness is None)
               else fairness.as_list(), "split_w": split.w, "a_max_A": rig.a.a_max,
               "a_max_B": rig.b.a_max, "a_rel_limit": split.a_eff, "n_grid": n_grid,
+              "travel_split_range": None if w_range is None else list(w_range),
               "robot_B_stopped": single}
     metrics = {"completion_time": (s.size - 1) * rig.ts,
                "continuous_time": topp.duration, "slowdown": c,

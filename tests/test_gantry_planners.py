@@ -287,13 +287,52 @@ def test_thesis_on_random_polylines(seed):
     assert plan.duration >= plan_optimal(rig, locus).duration - 2 * TS
 
 
-@pytest.mark.parametrize("planner", [plan_optimal, plan_thesis])
-def test_a_locus_beyond_the_travel_is_infeasible_with_where(planner):
+def test_a_locus_beyond_the_travel_is_infeasible_with_where():
     # a 1 m straight line cannot fit gantries with 0.4 m of travel: refused, naming the robot,
-    # the axis, its travel and the time, never a plan whose axes would sit at their stops
+    # the axis, its travel and the time (or, for the optimum, the splits the travel allows),
+    # never a plan whose axes would sit at their stops
     loc = polyline_locus(np.array([[0.0, 0.0], [1.0, 0.0]]), corner_radius=0.005)
     with pytest.raises(InfeasibleError, match=r"robot A's x axis would leave its travel \[0, 0.4\] m.*t = "):
-        planner(DualGantryParams(), loc)
+        plan_thesis(DualGantryParams(), loc)
+    with pytest.raises(InfeasibleError, match=r"any constant split: robot B's x axis travel "
+                       r"\[0, 0.4\] m needs A's share w >= 0.8 and robot A's x axis travel "
+                       r"\[0, 0.4\] m needs w <= 0.2"):
+        plan_optimal(DualGantryParams(), loc)
+
+
+def test_optimal_split_respects_the_travel():
+    # review: robots at 1.0 and 0.5 m/s², band off, a 0.35 m line in x: the proportional
+    # split 2/3 takes A to 0.2 + 0.233 m > 0.4 m, but other splits fit:
+    # A needs 0.35 w <= 0.2, B needs 0.35 (1 - w) <= 0.2, so w in [3/7, 4/7]
+    rig = DualGantryParams().with_limits(1.0, 0.5)
+    line = polyline_locus(np.array([[0.0, 0.0], [0.35, 0.0]]), 0.005)
+    plan = plan_optimal(rig, line, fairness=None)
+    w = plan.metrics["split_w"]
+    assert w == pytest.approx(4 / 7, rel=1e-12)          # the best a_eff in [3/7, 4/7]
+    assert plan.params["travel_split_range"] == pytest.approx([3 / 7, 4 / 7], rel=1e-12)
+    a_eff = min(1.0 / w, 0.5 / (1 - w))
+    assert plan.metrics["a_rel_limit"] == pytest.approx(a_eff, rel=1e-12)
+    # closed form on an axis-aligned line under the relative limit a_eff
+    assert plan.metrics["continuous_time"] == pytest.approx(2 * math.sqrt(0.35 / a_eff),
+                                                            rel=1e-6)
+    for g in ("A", "B"):
+        for ax in ("x", "y"):
+            lo, hi = rig.robot(g).joint_range(ax)
+            q = plan[f"{g}.{ax}"]
+            assert q.min() >= lo - 1e-12 and q.max() <= hi + 1e-12
+    for j in JOINTS:
+        assert np.max(np.abs(second_differences(plan[j], TS))) <= rig.robot(j[0]).a_max * (1 + ACC_TOL)
+    # the travel range and a band that do not meet: said so
+    band = FairnessBand(0.05, 0.95)
+    assert plan_optimal(rig, line, fairness=band).metrics["split_w"] == pytest.approx(4 / 7)
+    long_line = polyline_locus(np.array([[0.0, 0.0], [0.39, 0.0]]), 0.005)  # w in [0.487, 0.513]
+    # start near the top of the y travel, 0.35 m down: B's y needs 0.35 (1 - w) <= 0.01
+    with pytest.raises(InfeasibleError, match=r"fairness band \[0.4, 0.6\].*w only in"):
+        plan_optimal(DualGantryParams(start=(0.2, 0.39)).with_limits(1.0, 0.5),
+                     polyline_locus(np.array([[0.0, 0.0], [0.0, -0.35]]), 0.005),
+                     fairness=FairnessBand(0.4, 0.6))
+    assert plan_optimal(rig, long_line, fairness=None).metrics["split_w"] == pytest.approx(
+        0.2 / 0.39, rel=1e-12)
 
 
 def _assert_thesis_plan_valid(rig, locus, plan, band=(0.35, 0.65)):
