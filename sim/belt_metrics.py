@@ -10,9 +10,12 @@
   double differentiation and the 4th-order Chebyshev low-pass at 100 Hz, as the thesis did).
 - Load position error e = θ_L − θ_target (Fig. 2.11): ``peak_tracking_error`` max |θ_L − r|
   during the run, ``final_error`` |e| at the end of the run, ``error_at_move_end``.
-- ``residual_vibration``: after the move, the largest amplitude, rad, of the belt mode in the
-  load position: the measured state minus the equilibrium of the held command, projected on
-  the lightly damped eigenvector pair of the 4th-order model (:func:`belt_mode_amplitude`).
+- ``residual_vibration``: once the command has come to rest (after the plan's last sample:
+  the end of the move, or of the compensated command's settling tail), the largest amplitude,
+  rad, of the belt mode in the load position — the measured state minus the equilibrium of the
+  held command, projected on the lightly damped eigenvector pair of the 4th-order model
+  (:func:`belt_mode_amplitude`). ``belt_mode_peak``: the same amplitude's peak over the whole
+  run, i.e. how much the motion excites the belt mode while the command still moves.
 - ``overshoot``: how far the load passes the target after the move, rad (0 when it never does).
 - ``settling_time``: time after the move's end until |e| stays within ``band`` (default
   0.1 mrad), s; None if it never does within the run.
@@ -52,6 +55,7 @@ class BeltRunMetrics:
     error_at_move_end: float
     final_error: float
     residual_vibration: float
+    belt_mode_peak: float
     overshoot: float
     settling_time: float | None
     peak_motor_torque: float
@@ -127,7 +131,8 @@ def belt_metrics(plan: Plan, run: Run, params: BeltDriveParams,
         peak_tracking_error=float(np.max(np.abs(load.position - r))),
         error_at_move_end=float(abs(e[k_end])),
         final_error=float(abs(e[-1])),
-        residual_vibration=float(np.max(mode_amp[k_end:])),
+        residual_vibration=float(np.max(mode_amp[min(n_plan, run.n - 1):])),
+        belt_mode_peak=float(np.max(mode_amp)),
         overshoot=float(max(0.0, np.max(over))),
         settling_time=settling,
         peak_motor_torque=float(np.max(np.abs(run.extra["belt.motor.force"]))),

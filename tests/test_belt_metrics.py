@@ -182,3 +182,32 @@ def test_run_signals_have_the_run_length_and_meaning(thesis_runs):
     # the derived velocity (central differences) matches the exact one to O(ω² T²)
     v = run.joints["belt.motor"].velocity
     assert np.max(np.abs(sig["belt.motor.vel_derived"][1:-1] - v[1:-1])) < 0.05
+
+
+def test_residual_vibration_is_the_free_belt_oscillation_once_the_command_rests(thesis_runs):
+    # independent of the metric's eigenvector projection: once the command rests the load's
+    # position is a sum of the model's free modes, so a least-squares fit of
+    #   c0 + c1 e^{p1 t} + c2 e^{p2 t} + e^{σt}(a cos ωt + b sin ωt)
+    # (p1, p2, σ ± iω the model's poles) to the *measured positions alone* gives the belt
+    # mode's amplitude √(a² + b²) at the instant the command came to rest
+    from models.belt import load_transfer_function
+
+    poles = load_transfer_function(DEFAULT).poles()
+    real = np.sort(poles[np.abs(poles.imag) < 1e-9].real)
+    cplx = poles[poles.imag > 1e-9][0]
+    for plan, run, m in (thesis_runs[True], thesis_runs[False]):
+        k = plan.n
+        t = run.t[k:k + 400] - run.t[k]
+        y = run.position("belt.load")[k:k + 400]
+        env = np.exp(cplx.real * t)
+        A = np.column_stack([np.ones_like(t), np.exp(real[0] * t), np.exp(real[1] * t),
+                             env * np.cos(cplx.imag * t), env * np.sin(cplx.imag * t)])
+        coef = np.linalg.lstsq(A, y, rcond=None)[0]
+        amp = math.hypot(coef[3], coef[4])
+        assert m.residual_vibration == pytest.approx(amp, rel=0.05, abs=1e-12)
+    mc, mu = thesis_runs[True][2], thesis_runs[False][2]
+    assert mu.residual_vibration > 1e-8                  # the raw trapezoid leaves the mode ringing
+    assert mc.residual_vibration < 1e-3 * mu.residual_vibration
+    # while the command still moves, the compensated one excites the mode a little (its fast
+    # ZOH staircase), as the README says: that peak is reported separately
+    assert mc.belt_mode_peak > 1e3 * mc.residual_vibration

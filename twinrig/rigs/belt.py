@@ -129,7 +129,8 @@ _TOL = {
     # the thesis's claims live in these three: tolerances well below the compensated values
     # (1e-11 … 3e-6 rad), so a compensator that starts to leave vibration or error fails
     "final_error": Tolerance(0.05, 1e-9),
-    "residual_vibration": Tolerance(0.05, 1e-9),
+    "residual_vibration": Tolerance(0.05, 1e-12),
+    "belt_mode_peak": Tolerance(0.05, 1e-9),
     "overshoot": Tolerance(0.05, 1e-9),
     "settling_time": Tolerance(0.0, 2e-3),
     "peak_motor_torque": Tolerance(1e-3, 1e-7),
@@ -139,6 +140,7 @@ _UNITS = {
     "velocity_spike_derived": "rad/s", "peak_motor_velocity": "rad/s",
     "peak_motor_acc_filtered": "rad/s²", "peak_tracking_error": "rad",
     "error_at_move_end": "rad", "final_error": "rad", "residual_vibration": "rad",
+    "belt_mode_peak": "rad",
     "overshoot": "rad", "settling_time": "s", "peak_motor_torque": "N·m",
 }
 _MOVES = (
