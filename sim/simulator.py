@@ -136,7 +136,6 @@ class Simulator:
         """Joints not driven by an actuator but tied to one by a fixed tendon (the belt)
         start at the tendon's rest length relative to the driven joint."""
         m, d = self.model, self.data
-        sc = self.scene
         for t in range(m.ntendon):
             adr, num = m.tendon_adr[t], m.tendon_num[t]
             if num != 2 or int(m.wrap_type[adr]) != int(mujoco.mjtWrap.mjWRAP_JOINT):
@@ -149,7 +148,6 @@ class Simulator:
                 d.qpos[q1] = (rest - c0 * d.qpos[q0]) / c1
             elif q1 in self._act_qadr and q0 not in self._act_qadr:
                 d.qpos[q0] = (rest - c1 * d.qpos[q1]) / c0
-        del sc
 
     def _check_command(self, command: np.ndarray) -> np.ndarray:
         c = np.asarray(command, dtype=float).reshape(-1)

@@ -21,6 +21,7 @@ Modules are imported lazily so that a broken or slow rig never slows another one
 from __future__ import annotations
 
 import importlib
+import importlib.util
 from types import ModuleType
 
 RIG_MODULES: dict[str, str] = {
