@@ -144,6 +144,11 @@ class Actuators(ABC):
         the low-pass filter checked before anything moves (:func:`hw.runner.preflight`)."""
         return False
 
+    def timing(self) -> dict[str, float]:
+        """The rig's own servo-loop timing as it last reported it (a realtime rig: ticks late
+        by more than one period, p99 and worst lateness in s); empty when not applicable."""
+        return {}
+
     def _require(self, *states: Lifecycle, what: str) -> None:
         if self._life not in states:
             raise LifecycleError(f"{what} needs the actuators {' or '.join(s.value for s in states)}, "

@@ -1,34 +1,47 @@
-"""The rig emulator: speaks the protocol (``hw/PROTOCOL.md``) and plays set-points into the
-MuJoCo scene at the rig's period, measuring like the real rig.
+"""The rig emulator: the rig side of the protocol (``hw/PROTOCOL.md``), playing set-points
+into the MuJoCo scene at the rig's period and measuring like the real rig.
 
-- One peer at a time: the first valid HELLO makes its sender the peer; datagrams from any
-  other address, with another session id, an old sequence number or that do not decode are
-  dropped and counted (:attr:`Emulator.stats`).
-- Set-points are buffered in order (a batch that would leave a gap is dropped; the adapter
-  retransmits from the acknowledged end); every new set-point is checked against the rig's
-  position range and velocity limit before it is buffered.
-- ``realtime=False`` (default): unpaced, the servo loop plays buffered samples as fast as it
-  can (virtual time); ``realtime=True`` paces it by the wall clock at the rig's period.
-- Watchdog: the buffer running dry before the last set-point (realtime: at the tick it is
-  needed; unpaced: nothing new for ``dry_timeout`` s), no valid datagram from the peer for
-  ``link_timeout`` s, a sequence gap of more than ``max_seq_gap`` datagrams, a measured
-  excursion (position range, velocity above ``velocity_margin`` × limit, following error),
-  or a set-point beyond a limit: a controlled stop (:class:`hw.servo.StopRamp`), then
-  STOPPED with the reason sent in STATUS messages.
+It behaves as a drive that must protect itself, whatever its adapter does:
+
+- **It is somewhere.** The emulated rig starts at rest in the scene's ``home`` keyframe (or
+  at ``initial``) and stays where each run leaves it, across sessions; HELLO_ACK reports the
+  set-point it holds and what its encoders read. A run whose first set-point is farther than
+  a joint's start tolerance from where it stands is refused (POSITION); nothing teleports.
+- **Authenticated sessions.** HELLO and HELLO_ACK carry a nonce from each side and are
+  tagged with the pre-shared key; every other datagram with the session key derived from
+  both nonces, so captured datagrams are worthless in another session. A sliding window
+  refuses replays. A session counts only once the adapter proved it holds the key (its first
+  session-keyed datagram); until then a newer HELLO replaces it. Unauthenticated mode
+  (``key = b""``) exists for loopback only (:func:`hw.protocol.authentication`).
+- **Limits on every set-point** (:class:`hw.guard.SetpointGuard`): range, velocity and
+  acceleration at the period, across batches, from the held set-point, to rest at the end.
+  A violation is a controlled stop with the reason, never a played sample.
+- **Stops.** Supervision: nothing authentic from the adapter for ``supervision_timeout`` s
+  (measured on kernel arrival times, :mod:`hw.udp`) stops the rig whatever its buffer holds.
+  Buffer dry, a sequence gap past the reordering window, a measured excursion, a simulator
+  failure, a realtime lateness beyond ``max_lateness`` (OVERRUN), a log that cannot be
+  written (LOG): controlled stop (:class:`hw.servo.StopRamp`). ESTOP holds at once.
+- **Latch** (:class:`hw.guard.Latch`): an ESTOP, or any fault while moving, is latched; the
+  rig then refuses every run (LATCHED) until a RESET in an authenticated session
+  (``twinrig reset``), which names what was latched. A requested STOP is not a fault.
+- **Bounded work.** Datagrams over a per-peer rate are dropped unread; a RESEND is answered
+  with at most one STATE datagram; history for RESEND, the set-point buffer and the lateness
+  statistics have fixed sizes, and the run log streams to disk, so memory is flat with run
+  length. Sessions (and so log files) per minute are bounded.
+- ``realtime=False`` (default): unpaced, playing buffered samples as fast as it can (virtual
+  time); ``realtime=True`` paces by the wall clock and counts every late tick.
 - Sensors: encoders round to whole pulses, the belt's laser reads only near its aim point
   (the final set-point, sent in START: in the lab the sensor is placed at the target).
-- On START the emulated rig is put at rest on set-point 0 (a real rig would have been homed
-  there before the run).
 
-Run ``python -m hw.emulator belt --port 0`` (or ``twinrig emulate belt``); it prints
+Run ``python -m hw.emulator belt --port 0 --key FILE`` (or ``twinrig emulate``); it prints
 ``listening on 127.0.0.1:PORT`` once bound.
 """
 
 from __future__ import annotations
 
 import argparse
+import collections
 import select
-import socket
 import sys
 import time
 from dataclasses import dataclass, field
@@ -37,45 +50,88 @@ from pathlib import Path
 import numpy as np
 
 from hw import protocol as P
-from hw.limits import LimitViolation, check_feedback, check_setpoint
+from hw.guard import Latch, Lateness, SetpointGuard, StartMismatch, TokenBucket, check_start
+from hw.limits import LimitViolation, check_feedback
 from hw.rigs import RigSpec, rig_spec
-from hw.runlog import RunLogWriter
+from hw.runlog import LogBudget, LogWriteError, RunLogWriter, check_log_path
 from hw.servo import ServoLoop, StopRamp
+from hw.udp import open_socket, receive, session_socket
 from models.errors import ParameterError, TwinrigError
-from models.validate import positive, positive_int
+from models.validate import in_range, positive, positive_int
 from sim.scene import SimulationError
+
+#: Faults that latch when they happen while the rig moves (a requested STOP does not).
+_LATCHING = frozenset({P.Reason.ESTOP, P.Reason.BUFFER_DRY, P.Reason.LINK_QUIET,
+                       P.Reason.SEQUENCE_GAP, P.Reason.LIMIT, P.Reason.INTERNAL,
+                       P.Reason.OVERRUN, P.Reason.LOG, P.Reason.PROTOCOL})
+_ACTIVE = (P.RigState.READY, P.RigState.RUNNING, P.RigState.STOPPING)
 
 
 @dataclass(frozen=True)
 class EmulatorOptions:
-    """Watchdog and buffer settings (s unless stated).
+    """Watchdog, buffer and rate settings (s unless stated); each bounded to a sane range.
 
     Attributes:
         capacity: set-points buffered ahead of the servo loop (default: 0.5 s of samples,
             at least 256).
-        link_timeout: stop when nothing valid came from the peer for this long.
-        dry_timeout: (unpaced) stop when the buffer stayed empty this long before the end.
-        max_seq_gap: stop when this many datagrams in a row were lost.
+        supervision_timeout: stop when nothing authentic came from the adapter for this
+            long, whatever the buffer holds; [0.005, 2] s.
+        dry_timeout: (unpaced) stop when the buffer stayed empty this long before the end;
+            [0.01, 10] s.
+        max_seq_gap: stop when more than this many datagrams in a row were lost.
+        reorder_timeout: a missing datagram counts as lost only after this long; [1 ms, 1 s].
         velocity_margin: measured |velocity| may exceed the limit by this factor.
         status_interval: STATUS heartbeat period to the peer.
         state_interval: (realtime) longest wait before a partial STATE batch is sent.
         linger: after a stop or the end, forget the session if the peer stays quiet this long.
+        max_lateness: (realtime) a servo tick played later than this is an OVERRUN stop;
+            [1 ms, 1 s].
+        history: samples kept for RESEND.
+        peer_rate, peer_burst: datagrams/s (and burst) accepted from the session's peer.
+        hello_rate: HELLO datagrams/s accepted from everyone else together.
+        sessions_per_minute: most sessions (and so log files) begun in any 60 s.
+        idle_settle: after a session that moved, virtual time the rig holds still before the
+            next (the servos settle onto the held set-point), s; [0, 10].
     """
 
     capacity: int | None = None
-    link_timeout: float = 0.5
+    supervision_timeout: float = 0.1
     dry_timeout: float = 0.5
     max_seq_gap: int = 16
+    reorder_timeout: float = 0.05
     velocity_margin: float = 1.25
     status_interval: float = 0.05
     state_interval: float = 0.002
     linger: float = 2.0
+    max_lateness: float = 0.05
+    history: int = 65536
+    peer_rate: float = 50_000.0
+    peer_burst: float = 5_000.0
+    hello_rate: float = 50.0
+    sessions_per_minute: int = 30
+    idle_settle: float = 0.5
 
     def __post_init__(self) -> None:
-        for k in ("link_timeout", "dry_timeout", "status_interval", "state_interval", "linger"):
-            object.__setattr__(self, k, positive(k, getattr(self, k), "s"))
-        object.__setattr__(self, "velocity_margin",
-                           positive("velocity_margin", self.velocity_margin))
+        b = object.__setattr__
+        b(self, "supervision_timeout",
+          in_range("supervision_timeout", self.supervision_timeout, 0.005, 2.0, "s"))
+        b(self, "dry_timeout", in_range("dry_timeout", self.dry_timeout, 0.01, 10.0, "s"))
+        b(self, "reorder_timeout",
+          in_range("reorder_timeout", self.reorder_timeout, 0.001, 1.0, "s"))
+        b(self, "max_lateness", in_range("max_lateness", self.max_lateness, 0.001, 1.0, "s"))
+        b(self, "linger", in_range("linger", self.linger, 0.01, 60.0, "s"))
+        b(self, "idle_settle", in_range("idle_settle", self.idle_settle, 0.0, 10.0, "s"))
+        for k in ("status_interval", "state_interval"):
+            b(self, k, in_range(k, getattr(self, k), 1e-4, 1.0, "s"))
+        b(self, "velocity_margin", in_range("velocity_margin", self.velocity_margin, 1.0, 10.0))
+        b(self, "max_seq_gap", positive_int("max_seq_gap", self.max_seq_gap))
+        b(self, "history", positive_int("history", self.history))
+        b(self, "sessions_per_minute", positive_int("sessions_per_minute",
+                                                    self.sessions_per_minute))
+        for k in ("peer_rate", "peer_burst", "hello_rate"):
+            b(self, k, positive(k, getattr(self, k), "1/s" if "rate" in k else ""))
+        if self.capacity is not None:
+            b(self, "capacity", positive_int("capacity", self.capacity))
 
 
 @dataclass
@@ -84,13 +140,52 @@ class EmulatorStats:
 
     received: int = 0
     rejected_decode: int = 0
+    rejected_auth: int = 0
     rejected_foreign: int = 0
+    rejected_busy: int = 0
     rejected_session: int = 0
     rejected_old_seq: int = 0
     rejected_batch: int = 0
+    rate_limited: int = 0
     sessions: int = 0
+    sessions_refused: int = 0
     samples_played: int = 0
+    resends_answered: int = 0
+    resend_bytes_in: int = 0
+    resend_bytes_out: int = 0
     stops: list[tuple[str, str]] = field(default_factory=list)
+
+
+class _Session:
+    """What one adapter session holds (everything the rig forgets at its end)."""
+
+    def __init__(self, spec: RigSpec, peer: tuple[str, int], sid: int, nonce: bytes,
+                 key: bytes, first_seq: int, opt: EmulatorOptions, capacity: int) -> None:
+        self.peer, self.id, self.nonce = peer, sid, nonce
+        self.rig_nonce = P.new_nonce()
+        self.key = P.session_key(key, nonce, self.rig_nonce, sid)
+        self.confirmed = False
+        self.window = P.SeqWindow(first_seq, reorder_timeout=opt.reorder_timeout)
+        self.tx_seq = 0
+        nj, nc = spec.n_joints, spec.n_channels
+        self.ring = np.empty((capacity + 2, nj))     # set-points [played, end)
+        self.end = 0
+        self.stash: dict[int, np.ndarray] = {}        # early batches, by first sample
+        self.guard: SetpointGuard | None = None
+        self.total: int | None = None
+        self.played = 0
+        self.hv = np.empty((opt.history, nc))         # measurements, ring (for RESEND)
+        self.hok = np.empty((opt.history, nc), bool)
+        self.hn = 0                                   # measurements produced
+        self.pending_first = 0                        # first measurement not yet sent
+        self.last_rx = time.monotonic()
+        self.last_state_tx = time.monotonic()
+        self.dry_since: float | None = None
+        self.t0 = 0.0
+        self.ended_at: float | None = None
+        self.log: RunLogWriter | None = None
+        self.bucket = TokenBucket(opt.peer_rate, opt.peer_burst, t=time.monotonic())
+        self.sock = None                              # connected to the peer once confirmed
 
 
 class Emulator:
@@ -98,182 +193,302 @@ class Emulator:
 
     Args:
         spec: the rig. host, port: address to bind (loopback by default; port 0 = any free).
+        key: the pre-shared key (16–64 bytes); None only with ``insecure_loopback``.
+        insecure_loopback: no authentication (integrity only); refused unless ``host`` is
+            a loopback address.
         realtime: pace the servo loop by the wall clock. options: watchdog settings.
-        log: path of a run log (JSON lines) the emulator writes per session (suffix
-            ``.<n>`` added from the second session on).
+        log: path of a run log (JSON lines) written per session (suffix ``.<n>`` from the
+            second session on); checked writable now.
+        initial: (n_joints,) where the rig stands at rest at start-up (default: the scene's
+            ``home`` keyframe).
     """
 
     def __init__(self, spec: RigSpec, host: str = "127.0.0.1", port: int = 0,
                  realtime: bool = False, options: EmulatorOptions | None = None,
-                 log: str | Path | None = None) -> None:
+                 log: str | Path | None = None, key: bytes | None = None,
+                 insecure_loopback: bool = False, initial: np.ndarray | None = None) -> None:
         self.spec = spec
         self.realtime = realtime
         self.opt = options or EmulatorOptions()
+        self._psk = P.authentication(key, insecure_loopback, (host,), "emulator")
         cap = self.opt.capacity
         self.capacity = int(cap) if cap else max(256, int(round(0.5 / spec.period)))
+        self.log_path = check_log_path(log) if log else None
+        self._log_budget = LogBudget(self.opt.sessions_per_minute, 60.0)
         self.loop = ServoLoop(spec, measure=True)
-        self.log_path = Path(log) if log else None
+        if initial is None:
+            self.held = self.loop.reset_home()
+        else:
+            u0 = np.asarray(initial, float).reshape(-1)
+            if u0.shape != (spec.n_joints,):
+                raise ParameterError(f"initial position must have {spec.n_joints} values "
+                                     f"({', '.join(spec.joints)}), got {u0.size}")
+            SetpointGuard(spec, u0)  # finite
+            for j, lim in enumerate(spec.limits):
+                if not lim.lower <= u0[j] <= lim.upper:
+                    raise ParameterError(f"initial {lim.name} = {u0[j]:.6g} {lim.unit} must lie "
+                                         f"in [{lim.lower:.6g}, {lim.upper:.6g}] {lim.unit}")
+            self.loop.reset(u0)
+            self.held = u0.copy()
         port = check_port("port", port)
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
-            self.sock.bind((host, port))
+            self.sock = open_socket(host, port, reuse_port=True)
         except (OSError, OverflowError) as e:
-            self.sock.close()
             raise ParameterError(f"emulator cannot bind {host}:{port}: {e}") from None
-        self.sock.setblocking(False)
         self.address: tuple[str, int] = self.sock.getsockname()
         self.stats = EmulatorStats()
         self._nc, self._nj = spec.n_channels, spec.n_joints
         self._batch_max = P.max_states(self._nc)
         self._closed = False
-        self.jitter: list[float] = []   # realtime: tick lateness, s (for the benchmark)
-        self._new_session_state()
-        self.peer: tuple[str, int] | None = None
-
-    # ------------------------------------------------------------------ session state
-    def _new_session_state(self) -> None:
+        self.latch = Latch()
+        self.lateness = Lateness(spec.period)
+        self._hello_bucket = TokenBucket(self.opt.hello_rate, self.opt.hello_rate,
+                                         t=time.monotonic())
         self.state = P.RigState.IDLE
         self.reason, self.text = P.Reason.NONE, ""
-        self.session = 0
-        self._tx_seq = 0
-        self._rx_seq: int | None = None
-        self._buf: list[np.ndarray] = []
-        self._total: int | None = None
-        self._played = 0
-        self._hist_v: list[np.ndarray] = []
-        self._hist_ok: list[np.ndarray] = []
-        self._pending_first = 0
-        self._last_rx = time.monotonic()
-        self._last_status = 0.0
-        self._last_state_tx = time.monotonic()
-        self._dry_since: float | None = None
+        self.s: _Session | None = None
         self._ramp: StopRamp | None = None
-        self._t0 = 0.0
-        self._ended_at: float | None = None
-        self._log: RunLogWriter | None = None
         self._u_prev: np.ndarray | None = None
         self._u_last: np.ndarray | None = None
+        self._last_status = 0.0
+        self._log_n = 0
+
+    # ------------------------------------------------------------------ compatibility
+    @property
+    def peer(self) -> tuple[str, int] | None:
+        return self.s.peer if self.s is not None else None
+
+    @property
+    def jitter(self) -> Lateness:
+        return self.lateness
 
     # ------------------------------------------------------------------ sending
-    def _send(self, msg: P.Message) -> None:
-        if self.peer is None:
+    def _send(self, msg: P.Message, to: tuple[str, int] | None = None, key: bytes | None = None,
+              session: int | None = None) -> None:
+        s = self.s
+        if to is None:
+            if s is None:
+                return
+            to = s.peer
+        if s is not None and to == s.peer:
+            s.tx_seq = (s.tx_seq + 1) & 0xFFFFFFFF
+            seq = s.tx_seq
+        else:
+            seq = 1
+        k = key if key is not None else (s.key if s is not None else None)
+        if k is None:
             return
-        self._tx_seq = (self._tx_seq + 1) & 0xFFFFFFFF
         try:
-            self.sock.sendto(P.encode(msg, self.session, self._tx_seq), self.peer)
+            data = P.encode(msg, session if session is not None else s.id, seq, k)
+            if s is not None and s.sock is not None and to == s.peer:
+                s.sock.send(data)
+            else:
+                self.sock.sendto(data, to)
         except OSError:
             pass  # a dead peer (ICMP unreachable) must not kill the rig
 
+    def _status_msg(self) -> P.Status:
+        s = self.s
+        lt = self.lateness
+        return P.Status(self.state, self.reason, s.end if s else 0, s.played if s else 0,
+                        self.text, P.Reason(self.latch.reason), self.realtime,
+                        min(lt.late_ticks, 0xFFFFFFFF),
+                        min(int(lt.quantile(0.99) * 1e6), 0xFFFFFFFF) if lt.count else 0,
+                        min(int(lt.worst * 1e6), 0xFFFFFFFF))
+
     def _send_status(self) -> None:
-        self._send(P.Status(self.state, self.reason, len(self._buf), self._played, self.text))
+        if self.s is not None and self.s.confirmed:
+            self._send(self._status_msg())
         self._last_status = time.monotonic()
 
     def _flush_states(self) -> None:
         """Send the samples not yet sent (in as many STATE datagrams as needed)."""
-        end = len(self._hist_v)
-        while self._pending_first < end:
-            n = min(self._batch_max, end - self._pending_first)
-            self._send_state_range(self._pending_first, n)
-            self._pending_first += n
-        self._last_state_tx = time.monotonic()
+        s = self.s
+        if s is None:
+            return
+        while s.pending_first < s.hn:
+            n = min(self._batch_max, s.hn - s.pending_first)
+            self._send_state_range(s.pending_first, n)
+            s.pending_first += n
+        s.last_state_tx = time.monotonic()
 
-    def _send_state_range(self, first: int, n: int) -> None:
-        v = np.array(self._hist_v[first:first + n])
-        ok = np.array(self._hist_ok[first:first + n])
-        self._send(P.State(self.state, self.reason, len(self._buf), first, v, ok))
+    def _send_state_range(self, first: int, n: int) -> int:
+        """One STATE datagram for samples ``first ..`` (at most ``n``, still in history);
+        returns its size in bytes (0 if nothing was sent)."""
+        s = self.s
+        H = self.opt.history
+        first = max(first, s.hn - H)
+        n = min(n, s.hn - first, self._batch_max)
+        if n <= 0:
+            return 0
+        idx = np.arange(first, first + n) % H
+        msg = P.State(self.state, self.reason, s.end, first, s.hv[idx], s.hok[idx])
+        self._send(msg)
+        return P.HEADER.size + P.TAG_LEN + 14 + n * (8 * self._nc + 2)
 
     # ------------------------------------------------------------------ stopping
     def _begin_stop(self, reason: P.Reason, text: str, emergency: bool = False) -> None:
         if self.state not in (P.RigState.READY, P.RigState.RUNNING):
+            if emergency and self.state == P.RigState.STOPPING:
+                self._ramp = None
+                self.state = P.RigState.ESTOPPED
+                self.latch.trip(P.Reason.ESTOP, text)
+                self._send_status()
             return
+        moving = self.state == P.RigState.RUNNING
         self._flush_states()
         self.reason, self.text = reason, text
         self.stats.stops.append((reason.name, text))
-        if self._log:
-            self._log.event("stop", reason=reason.name, text=text, sample=self._played,
-                            emergency=emergency)
-        if emergency or self.state == P.RigState.READY or self._u_last is None:
+        self._log_event("stop", reason=reason.name, text=text,
+                        sample=self.s.played if self.s else 0, emergency=emergency)
+        if emergency or (moving and reason in _LATCHING):
+            self.latch.trip(reason, text)
+            self._log_event("latched", reason=reason.name, text=text)
+        if emergency or not moving or self._u_last is None:
             self.state = P.RigState.ESTOPPED if emergency else P.RigState.STOPPED
-            self._ended_at = time.monotonic()
+            if self.s:
+                self.s.ended_at = time.monotonic()
         else:
             self._ramp = StopRamp(self.spec, self._u_last, self._u_prev)
             self.state = P.RigState.STOPPING
         self._send_status()
 
+    def _settle_idle(self) -> None:
+        """Between sessions a real rig goes on holding its set-point; the emulated one is
+        stepped for ``idle_settle`` s of virtual time so that the next session finds it at
+        rest where it holds (not frozen mid-transient)."""
+        n = int(round(self.opt.idle_settle / self.spec.period))
+        try:
+            for _ in range(n):
+                self.loop.tick(self.held)
+        except SimulationError:
+            pass
+
     def _end_session(self) -> None:
-        if self._log:
-            self._log.event("end", state=self.state.name, reason=self.reason.name, text=self.text,
-                            played=self._played)
-            self._log.close()
-        self._new_session_state()
-        self.peer = None
+        s = self.s
+        if s is None:
+            return
+        if s.hn:
+            self._settle_idle()
+        if s.confirmed:
+            self.stats.sessions += 1
+        self._log_event("end", state=self.state.name, reason=self.reason.name, text=self.text,
+                        played=s.played, **self.lateness.as_dict())
+        if s.log:
+            try:
+                s.log.close()
+            except LogWriteError:
+                pass
+        if s.sock is not None:
+            s.sock.close()
+        self.s = None
+        self.state = P.RigState.IDLE
+        self.reason, self.text = P.Reason.NONE, ""
+        self._ramp = None
+
+    # ------------------------------------------------------------------ log
+    def _log_event(self, what: str, **fields) -> None:
+        s = self.s
+        if s is None or s.log is None:
+            return
+        try:
+            s.log.event(what, **fields)
+        except LogWriteError as e:
+            self._log_failed(e)
+
+    def _log_failed(self, e: LogWriteError) -> None:
+        s = self.s
+        if s is not None:
+            s.log = None
+        self._begin_stop(P.Reason.LOG, f"run log cannot be written: {e}")
 
     # ------------------------------------------------------------------ receiving
-    def _handle(self, data: bytes, addr: tuple[str, int]) -> None:
+    def _handle(self, data: bytes, addr: tuple[str, int], arrival: float | None = None) -> None:
+        now = time.monotonic()
+        arrival = now if arrival is None else arrival
         self.stats.received += 1
         try:
-            pkt = P.decode(data)
+            h = P.peek(data)
         except P.ProtocolError:
             self.stats.rejected_decode += 1
             return
-        if isinstance(pkt.msg, P.Hello):
-            self._hello(pkt, addr)
+        s = self.s
+        if h.type == P.MsgType.HELLO:
+            if s is not None and addr == s.peer and h.session == s.id:
+                if not s.bucket.take(now):
+                    self.stats.rate_limited += 1
+                    return
+            elif not self._hello_bucket.take(now):
+                self.stats.rate_limited += 1
+                return
+            try:
+                pkt = P.decode(data, self._psk)
+            except P.ProtocolError:
+                self.stats.rejected_auth += 1
+                return
+            self._hello(pkt, addr, arrival)
             return
-        if addr != self.peer:
+        if s is None or addr != s.peer:
             self.stats.rejected_foreign += 1
             return
-        if pkt.session != self.session:
+        if h.session != s.id:
             self.stats.rejected_session += 1
             return
-        if self._rx_seq is not None:
-            if not P.seq_after(pkt.seq, self._rx_seq):
-                self.stats.rejected_old_seq += 1
-                return
-            gap = P.seq_distance(pkt.seq, self._rx_seq) - 1
-            self._rx_seq = pkt.seq
-            self._last_rx = time.monotonic()
-            if gap > self.opt.max_seq_gap:
-                self._begin_stop(P.Reason.SEQUENCE_GAP, f"{gap} datagrams from the adapter lost "
-                                 f"in a row (more than {self.opt.max_seq_gap})")
-        else:
-            self._rx_seq = pkt.seq
-            self._last_rx = time.monotonic()
+        if not s.bucket.take(now):
+            self.stats.rate_limited += 1
+            return
+        try:
+            pkt = P.decode(data, s.key)
+        except P.ProtocolError:
+            self.stats.rejected_auth += 1
+            return
+        if not s.window.accept(pkt.seq, now):
+            self.stats.rejected_old_seq += 1
+            return
+        s.last_rx = max(s.last_rx, arrival)
+        if not s.confirmed and not self._confirm():
+            return
         m = pkt.msg
         if isinstance(m, P.Setpoints):
             self._setpoints(m)
         elif isinstance(m, P.Start):
             self._start(m)
         elif isinstance(m, P.Stop):
-            self._begin_stop(P.Reason.REQUESTED, f"adapter: {m.text}")
+            if self.state in (P.RigState.READY, P.RigState.RUNNING):
+                self._begin_stop(P.Reason.REQUESTED, f"adapter: {m.text}")
+            else:
+                self._send_status()   # acknowledge a retransmitted STOP
         elif isinstance(m, P.EStop):
-            self._begin_stop(P.Reason.ESTOP, f"adapter: {m.text}", emergency=True)
+            if self.state in _ACTIVE:
+                self._begin_stop(P.Reason.ESTOP, f"adapter: {m.text}", emergency=True)
+            elif not self.latch.latched:
+                self.latch.trip(P.Reason.ESTOP, f"adapter: {m.text}")
+                self._log_event("latched", reason="ESTOP", text=m.text)
+                if self.state in (P.RigState.DONE, P.RigState.STOPPED):
+                    self.state, self.reason, self.text = (P.RigState.ESTOPPED, P.Reason.ESTOP,
+                                                          f"adapter: {m.text}")
+            self._send_status()
         elif isinstance(m, P.Resend):
-            end = min(len(self._hist_v), m.first + m.count)
-            k = m.first
-            while k < end:
-                n = min(self._batch_max, end - k)
-                self._send_state_range(k, n)
-                k += n
+            self._resend(m)
+        elif isinstance(m, P.Reset):
+            self._reset(m)
         elif isinstance(m, P.Bye):
             if self.state in (P.RigState.RUNNING, P.RigState.STOPPING):
                 self._begin_stop(P.Reason.REQUESTED, "adapter said bye while running")
-            self._finish_pending_stop()
+                self._finish_ramp()
             self._send_status()
-            self.stats.sessions += 1
             self._end_session()
 
-    def _hello(self, pkt: P.Packet, addr: tuple[str, int]) -> None:
+    def _hello(self, pkt: P.Packet, addr: tuple[str, int], arrival: float) -> None:
         h: P.Hello = pkt.msg
-        busy = self.peer is not None and self.state in (P.RigState.READY, P.RigState.RUNNING,
-                                                        P.RigState.STOPPING)
-        if busy and (addr != self.peer or pkt.session != self.session):
-            self.stats.rejected_foreign += 1
-            return
-        if self.peer is not None and pkt.session == self.session and addr == self.peer:
+        s = self.s
+        if s is not None and (addr, pkt.session, h.nonce) == (s.peer, s.id, s.nonce):
             self._send_hello_ack()  # a retransmitted HELLO
             return
-        if self.peer is not None:
-            self.stats.sessions += 1
+        if s is not None and s.confirmed and self.state in _ACTIVE:
+            self.stats.rejected_busy += 1
+            return
+        if s is not None:
             self._end_session()
         mismatch = None
         if h.rig != self.spec.name:
@@ -284,72 +499,191 @@ class Emulator:
         elif h.period_ns != P.period_ns(self.spec.period):
             mismatch = (f"rig period is {P.period_ns(self.spec.period)} ns, HELLO says "
                         f"{h.period_ns} ns")
-        self.peer, self.session = addr, pkt.session
-        self._rx_seq, self._last_rx = pkt.seq, time.monotonic()
+        self.s = _Session(self.spec, addr, pkt.session, h.nonce, self._psk, pkt.seq, self.opt,
+                          self.capacity)
+        self.s.last_rx = arrival
         if mismatch:
-            self.state, self.reason, self.text = P.RigState.STOPPED, P.Reason.PROTOCOL, mismatch
-            self._ended_at = time.monotonic()
-            self._send_status()
+            self._send_hello_ack(refusal=mismatch)
+            self.s = None
             return
-        self.state = P.RigState.READY
-        if self.log_path:
-            n = self.stats.sessions
-            path = self.log_path if n == 0 else self.log_path.with_name(f"{self.log_path.name}.{n}")
-            self._log = RunLogWriter(path, {"role": "emulator", **self.spec.as_dict(),
-                                            "session": self.session,
-                                            "realtime": self.realtime, "peer": list(addr)})
+        if self.latch.latched:
+            self.state = (P.RigState.ESTOPPED if self.latch.reason == P.Reason.ESTOP
+                          else P.RigState.STOPPED)
+            self.reason, self.text = P.Reason.LATCHED, self._latched_text()
+        else:
+            self.state, self.reason, self.text = P.RigState.READY, P.Reason.NONE, ""
         self._send_hello_ack()
 
-    def _send_hello_ack(self) -> None:
-        pos = self.loop.true_position()
-        self._send(P.HelloAck(self.spec.name, self._nj, self._nc, P.period_ns(self.spec.period),
-                              self.capacity, self.state, tuple(float(x) for x in pos)))
+    def _latched_text(self) -> str:
+        return (f"latched {P.Reason(self.latch.reason).name}: {self.latch.text} — the rig "
+                f"refuses every run until `twinrig reset {self.spec.name}`")
+
+    def _send_hello_ack(self, refusal: str | None = None) -> None:
+        s = self.s
+        vals, valid = self.loop.read_now()
+        state = P.RigState.STOPPED if refusal else self.state
+        text = refusal if refusal else (self.latch.text if self.latch.latched else "")
+        msg = P.HelloAck(self.spec.name, self._nj, self._nc, P.period_ns(self.spec.period),
+                         self.capacity, state, P.Reason(self.latch.reason),
+                         P.period_ns(self.opt.supervision_timeout), s.nonce, s.rig_nonce,
+                         tuple(float(x) for x in self.held), tuple(float(x) for x in vals),
+                         tuple(bool(x) for x in valid), text)
+        self._send(msg, to=s.peer, key=self._psk, session=s.id)
+
+    def _confirm(self) -> bool:
+        """The adapter proved it holds the session key: the session begins (and its log)."""
+        s = self.s
+        now = time.monotonic()
+        if not self._log_budget.allow(now):
+            self.stats.sessions_refused += 1
+            s.confirmed = True
+            self.state, self.reason = P.RigState.STOPPED, P.Reason.RATE
+            self.text = (f"more than {self.opt.sessions_per_minute} sessions in 60 s: refused "
+                         f"(try again later)")
+            self._send_status()
+            self._end_session()
+            return False
+        s.confirmed = True
+        s.sock = session_socket(self.sock, s.peer)
+        if self.log_path:
+            n = self._log_n
+            self._log_n += 1
+            path = self.log_path if n == 0 else self.log_path.with_name(f"{self.log_path.name}.{n}")
+            try:
+                s.log = RunLogWriter(path, {"role": "emulator", **self.spec.as_dict(),
+                                            "session": s.id, "realtime": self.realtime,
+                                            "peer": list(s.peer),
+                                            "held": [float(x) for x in self.held],
+                                            "latched": P.Reason(self.latch.reason).name})
+            except (LogWriteError, ParameterError) as e:
+                s.log = None
+                self.state, self.reason = P.RigState.STOPPED, P.Reason.LOG
+                self.text = f"run log cannot be written: {e}"
+                self.stats.stops.append((self.reason.name, self.text))
+        self._send_status()
+        return True
+
+    def _reset(self, m: P.Reset) -> None:
+        if self.state in (P.RigState.RUNNING, P.RigState.STOPPING):
+            self._send_status()
+            return
+        if self.latch.latched:
+            reason, text = self.latch.reset()
+            self._log_event("reset", cleared=P.Reason(reason).name, text=text, by=m.text)
+            self.text = f"reset: cleared latched {P.Reason(reason).name}: {text}"
+        else:
+            self.text = "reset: nothing was latched"
+        self.state, self.reason = P.RigState.READY, P.Reason.NONE
+        self._send_status()
+
+    def _resend(self, m: P.Resend) -> None:
+        s = self.s
+        self.stats.resend_bytes_in += P.HEADER.size + P.TAG_LEN + P.RESEND_PAYLOAD
+        if m.first >= s.hn:
+            return
+        sent = self._send_state_range(m.first, min(m.count, self._batch_max))
+        if sent:
+            self.stats.resends_answered += 1
+            self.stats.resend_bytes_out += sent
 
     def _setpoints(self, m: P.Setpoints) -> None:
+        s = self.s
         if m.values.shape[1] != self._nj:
             self.stats.rejected_batch += 1
             return
         if self.state not in (P.RigState.READY, P.RigState.RUNNING):
             return
-        end = len(self._buf)
-        if m.first > end:
-            self.stats.rejected_batch += 1  # would leave a gap: wait for the retransmission
+        if m.first > s.end:
+            # early (reordered): keep it for when the gap is filled, within the window
+            if m.first < s.played + self.capacity and len(s.stash) < 64:
+                s.stash[m.first] = m.values
+            else:
+                self.stats.rejected_batch += 1
             return
-        vals = m.values[end - m.first:]
-        room = self._played + self.capacity - end
-        if self._total is not None:
-            room = min(room, self._total - end)
+        self._append(m.first, m.values)
+        while s.stash and self.state in (P.RigState.READY, P.RigState.RUNNING):
+            ready = [k for k in s.stash if k <= s.end]
+            if not ready:
+                break
+            for k in sorted(ready):
+                v = s.stash.pop(k)
+                if k + v.shape[0] > s.end:
+                    self._append(k, v)
+
+    def _append(self, first: int, values: np.ndarray) -> None:
+        s = self.s
+        vals = values[s.end - first:]
+        room = s.played + self.capacity - s.end
+        if s.total is not None:
+            room = min(room, s.total - s.end)
         vals = vals[:max(0, room)]
-        prev = self._buf[-1] if self._buf else None
-        for i, u in enumerate(vals):
-            try:
-                check_setpoint(self.spec, end + i, u, prev)
-            except LimitViolation as e:
-                self._begin_stop(P.Reason.LIMIT, str(e))
-                return
-            self._buf.append(np.array(u, float))
-            prev = u
-        self._dry_since = None
+        if vals.shape[0] == 0:
+            return
+        try:
+            if s.end == 0:
+                if self.latch.latched:
+                    return
+                meas, valid = self.loop.read_now()
+                check_start(self.spec, meas, valid, vals[0], what="emulator")
+                s.guard = SetpointGuard(self.spec, self.held, what="emulator")
+            s.guard.check(s.end, vals, last=None if s.total is None else s.total - 1)
+        except StartMismatch as e:
+            self._begin_stop(P.Reason.POSITION, str(e))
+            return
+        except LimitViolation as e:
+            self._begin_stop(P.Reason.LIMIT, str(e))
+            return
+        R = s.ring.shape[0]
+        idx = np.arange(s.end, s.end + vals.shape[0]) % R
+        s.ring[idx] = vals
+        s.end += vals.shape[0]
+        s.dry_since = None
 
     def _start(self, m: P.Start) -> None:
+        s = self.s
         if self.state != P.RigState.READY:
-            if self.state in (P.RigState.RUNNING, P.RigState.DONE):
-                self._send_status()  # a retransmitted START
+            self._send_status()  # a retransmitted START, or refused (state and reason say)
             return
-        if len(m.aim) != self._nj or not self._buf or m.total < len(self._buf):
+        if self.latch.latched:
+            self.reason, self.text = P.Reason.LATCHED, self._latched_text()
+            self.state = P.RigState.STOPPED
+            self._send_status()
+            return
+        if len(m.aim) != self._nj or s.end == 0 or m.total < s.end or \
+                m.total > P.MAX_INDEX // 2:
             self.stats.rejected_batch += 1
             self._send_status()
             return
-        self._total = m.total
-        self.loop.reset(self._buf[0], np.array(m.aim))
+        s.total = m.total
+        if s.end == s.total:
+            try:
+                s.guard.check(s.end, np.zeros((0, self._nj)))
+                self._check_hold(s)
+            except LimitViolation as e:
+                self._begin_stop(P.Reason.LIMIT, str(e))
+                return
+        self.loop.set_aim(np.array(m.aim))
+        self.lateness = Lateness(self.spec.period)
         self.state = P.RigState.RUNNING
-        self._t0 = time.monotonic()
-        if self._log:
-            self._log.event("start", total=m.total, aim=list(m.aim))
+        s.t0 = time.monotonic()
+        self._u_prev = self._u_last = None
+        self._log_event("start", total=m.total, aim=list(m.aim))
         self._send_status()
 
+    def _check_hold(self, s: _Session) -> None:
+        g = s.guard
+        v = (g.last_accepted - g._p2) / self.spec.period
+        for j, lim in enumerate(self.spec.limits):
+            if abs(v[j]) / self.spec.period > lim.acceleration * (1 + 1e-9):
+                raise LimitViolation(lim.name, s.end - 1, "acceleration",
+                                     float(v[j] / self.spec.period), lim.acceleration,
+                                     what="emulator", ts=self.spec.period, unit=lim.unit,
+                                     rule="holding the last set-point must be possible")
+
     # ------------------------------------------------------------------ servo loop
-    def _tick(self, u: np.ndarray, k: int) -> None:
+    def _tick(self, u: np.ndarray) -> None:
+        s = self.s
+        k = s.hn
         try:
             vals, valid, qd, _, _ = self.loop.tick(u)
         except SimulationError as e:
@@ -357,11 +691,18 @@ class Emulator:
             self._begin_stop(P.Reason.INTERNAL, str(e))
             return
         self._u_prev, self._u_last = self._u_last, u
-        self._hist_v.append(vals)
-        self._hist_ok.append(valid)
+        self.held = np.array(u, float)
+        H = self.opt.history
+        s.hv[k % H], s.hok[k % H] = vals, valid
+        s.hn += 1
         self.stats.samples_played += 1
-        if self._log:
-            self._log.samples_batch(k, u[None, :], vals[None, :], valid[None, :], self.state.name)
+        if s.log is not None:
+            try:
+                s.log.samples_batch(k, u[None, :], vals[None, :], valid[None, :],
+                                    self.state.name)
+            except LogWriteError as e:
+                self._log_failed(e)
+                return
         if self.state == P.RigState.RUNNING:
             try:
                 check_feedback(self.spec, k, u, vals, valid, what="emulator")
@@ -379,95 +720,135 @@ class Emulator:
                 self._begin_stop(P.Reason.LIMIT, str(e))
 
     def _run_ticks(self, now: float) -> None:
+        s = self.s
         if self.state == P.RigState.RUNNING:
+            T = self.spec.period
             if self.realtime:
-                due = int((now - self._t0) / self.spec.period) + 1 - self._played
+                due = int((now - s.t0) / T) + 1 - s.played
                 due = min(due, 64)
             else:
                 due = 256
             for _ in range(max(0, due)):
                 if self.state != P.RigState.RUNNING:
                     break
-                k = self._played
-                if k >= self._total:
+                k = s.played
+                if k >= s.total:
                     self.state = P.RigState.DONE
-                    self._ended_at = now
+                    s.ended_at = now
                     self._flush_states()
-                    if self._log:
-                        self._log.event("done", played=k)
+                    self._log_event("done", played=k, **self.lateness.as_dict())
                     self._send_status()
                     break
-                if k >= len(self._buf):
+                if k >= s.end:
                     if self.realtime:
                         self._begin_stop(P.Reason.BUFFER_DRY,
-                                         f"set-point buffer ran dry at sample {k} of {self._total}")
-                    elif self._dry_since is None:
-                        self._dry_since = now
-                    elif now - self._dry_since > self.opt.dry_timeout:
+                                         f"set-point buffer ran dry at sample {k} of {s.total}")
+                    elif s.dry_since is None:
+                        s.dry_since = now
+                    elif now - s.dry_since > self.opt.dry_timeout:
                         self._begin_stop(P.Reason.BUFFER_DRY,
-                                         f"set-point buffer ran dry at sample {k} of {self._total} "
+                                         f"set-point buffer ran dry at sample {k} of {s.total} "
                                          f"(nothing new for {self.opt.dry_timeout:g} s)")
                     break
                 if self.realtime:
-                    self.jitter.append(now - (self._t0 + k * self.spec.period))
-                self._tick(self._buf[k], k)
-                self._played += 1
+                    late = now - (s.t0 + k * T)
+                    self.lateness.add(late)
+                    if late > self.opt.max_lateness:
+                        self._begin_stop(
+                            P.Reason.OVERRUN,
+                            f"servo tick {k} played {late * 1e3:.3g} ms late, more than the "
+                            f"{self.opt.max_lateness * 1e3:g} ms the rig tolerates (the "
+                            f"emulator's loop stalled; {self.lateness.late_ticks} ticks late "
+                            f"by more than one period so far)")
+                        break
+                self._tick(s.ring[k % s.ring.shape[0]])
+                s.played += 1
         if self.state == P.RigState.STOPPING:
             n = 64 if self.realtime else StopRamp.max_length(self.spec)
             for _ in range(n):
-                u = self._ramp.next()
-                self._tick(u, len(self._hist_v))
+                self._tick(self._ramp.next())
+                if self.state != P.RigState.STOPPING:
+                    break
                 if self._ramp.done:
-                    self._finish_pending_stop()
+                    self._finish_ramp()
                     break
 
-    def _finish_pending_stop(self) -> None:
-        if self.state == P.RigState.STOPPING:
-            self.state = P.RigState.STOPPED
-            self._ended_at = time.monotonic()
-            self._flush_states()
-            self._send_status()
+    def _finish_ramp(self) -> None:
+        """Play what is left of a stop ramp at once (the adapter is leaving) and hold."""
+        if self.state != P.RigState.STOPPING:
+            return
+        for _ in range(StopRamp.max_length(self.spec)):
+            if self._ramp.done:
+                break
+            self._tick(self._ramp.next())
+            if self.state != P.RigState.STOPPING:
+                return
+        self.state = P.RigState.STOPPED
+        if self.s:
+            self.s.ended_at = time.monotonic()
+        self._flush_states()
+        self._send_status()
 
     def _watchdog(self, now: float) -> None:
-        if self.peer is None:
+        s = self.s
+        if s is None:
             return
-        quiet = now - self._last_rx
-        if self.state in (P.RigState.READY, P.RigState.RUNNING) and quiet > self.opt.link_timeout:
-            self._begin_stop(P.Reason.LINK_QUIET, f"nothing from the adapter for {quiet:.3g} s "
-                             f"(link timeout {self.opt.link_timeout:g} s)")
+        quiet = now - s.last_rx
+        if not s.confirmed:
+            if quiet > self.opt.linger:
+                self.s = None
+                self.state = P.RigState.IDLE
+            return
+        if self.state in (P.RigState.READY, P.RigState.RUNNING):
+            if quiet > self.opt.supervision_timeout:
+                self._begin_stop(P.Reason.LINK_QUIET,
+                                 f"nothing authentic from the adapter for {quiet:.3g} s "
+                                 f"(supervision timeout {self.opt.supervision_timeout:g} s)")
+            else:
+                gap = s.window.lost_run(now)
+                if gap > self.opt.max_seq_gap:
+                    self._begin_stop(P.Reason.SEQUENCE_GAP,
+                                     f"{gap} datagrams from the adapter lost in a row (more "
+                                     f"than {self.opt.max_seq_gap}, none arrived within the "
+                                     f"{self.opt.reorder_timeout:g} s reordering window)")
         if (self.state in (P.RigState.STOPPED, P.RigState.ESTOPPED, P.RigState.DONE)
                 and quiet > self.opt.linger):
-            self.stats.sessions += 1
             self._end_session()
 
     # ------------------------------------------------------------------ main loop
     def poll(self, wait: float = 0.0) -> None:
-        """One loop iteration: receive, run due ticks, send, watchdog."""
-        busy = self.state in (P.RigState.RUNNING, P.RigState.STOPPING) and (
-            self.realtime or self._played < len(self._buf) or self.state == P.RigState.STOPPING)
+        """One loop iteration: receive, watchdog, run due ticks, send."""
+        s = self.s
+        busy = s is not None and self.state in (P.RigState.RUNNING, P.RigState.STOPPING) and (
+            self.realtime or s.played < s.end or self.state == P.RigState.STOPPING)
         timeout = 0.0 if busy else wait
-        if self.realtime and self.state == P.RigState.RUNNING:
-            timeout = min(wait, max(0.0, self._t0 + self._played * self.spec.period
-                                    - time.monotonic()))
-        r, _, _ = select.select([self.sock], [], [], timeout)
-        for _ in range(256):
-            try:
-                data, addr = self.sock.recvfrom(65536)
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError:
-                break
-            self._handle(data, addr)
+        if self.realtime and self.state == P.RigState.RUNNING and s is not None:
+            timeout = min(wait, max(0.0, s.t0 + s.played * self.spec.period - time.monotonic()))
+        socks = [self.sock] if s is None or s.sock is None else [s.sock, self.sock]
+        select.select(socks, [], [], timeout)
+        if s is not None and s.sock is not None:
+            for data, addr, arrival in receive(s.sock, 1024):   # the peer first, all of it
+                self._handle(data, addr, arrival)
+        for data, addr, arrival in receive(self.sock, 64):     # everyone else, bounded
+            self._handle(data, addr, arrival)
         now = time.monotonic()
-        self._run_ticks(now)
-        if self.state in (P.RigState.RUNNING, P.RigState.STOPPING):
-            backlog = len(self._hist_v) - self._pending_first
-            if backlog >= self._batch_max or not self.realtime or \
-                    now - self._last_state_tx >= self.opt.state_interval:
-                self._flush_states()
-        if self.peer is not None and now - self._last_status >= self.opt.status_interval:
-            self._send_status()
         self._watchdog(now)
+        s = self.s
+        if s is None:
+            return
+        self._run_ticks(now)
+        s = self.s
+        if s is None:
+            return
+        if self.state in (P.RigState.RUNNING, P.RigState.STOPPING):
+            backlog = s.hn - s.pending_first
+            if backlog >= self._batch_max or not self.realtime or \
+                    now - s.last_state_tx >= self.opt.state_interval:
+                self._flush_states()
+        starving = self.state == P.RigState.RUNNING and s.played >= s.end
+        if now - self._last_status >= (min(self.opt.status_interval, 0.005) if starving
+                                       else self.opt.status_interval):
+            self._send_status()   # more often while the buffer is dry: the adapter must know
 
     def serve(self, stop=None, max_sessions: int | None = None,
               max_wall: float | None = None) -> None:
@@ -485,11 +866,11 @@ class Emulator:
         self.close()
 
     def close(self) -> None:
-        if self._log:
-            self._log.event("end", state=self.state.name, reason=self.reason.name,
-                            text=self.text or "emulator closed", played=self._played)
-            self._log.close()
-            self._log = None
+        if self.s is not None:
+            if self.state in (P.RigState.RUNNING, P.RigState.READY):
+                self._begin_stop(P.Reason.REQUESTED, "emulator closed")
+            self._finish_ramp()
+            self._end_session()
         if not self._closed:
             self._closed = True
             self.sock.close()
@@ -498,23 +879,39 @@ class Emulator:
 def add_emulate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("rig", choices=["belt", "arms", "gantry"], help="the rig to emulate")
     p.add_argument("--host", default="127.0.0.1",
-                   help="address to bind (default 127.0.0.1: loopback only)")
+                   help="address to bind (default 127.0.0.1: loopback only; any other address "
+                        "needs --key)")
     p.add_argument("--port", type=int, default=47800,
                    help="UDP port to bind, 0–65535 (default 47800; 0 = any free port, printed)")
+    p.add_argument("--key", type=Path, default=None,
+                   help="pre-shared key file (hex, mode 0600; `twinrig keygen FILE` makes one); "
+                        "the adapter needs the same file")
+    p.add_argument("--insecure-loopback", action="store_true",
+                   help="no authentication (integrity check only): allowed on a loopback "
+                        "address only")
     p.add_argument("--realtime", action="store_true",
                    help="pace the servo loop by the wall clock at the rig's period "
                         "(default: unpaced, as fast as set-points arrive)")
+    p.add_argument("--initial", default=None, metavar="home|PLAN_DIR|V1,V2,...",
+                   help="where the emulated rig stands at start-up: 'home' (the scene's home "
+                        "keyframe, default), a plan folder (its first set-point), or one value "
+                        "per joint (rad or m)")
     p.add_argument("--log", type=Path, default=None,
-                   help="write the emulator's run log (JSON lines) to this file")
+                   help="write the emulator's run log (JSON lines) to this file (checked "
+                        "writable at start; one file per session, at most 30 a minute)")
     p.add_argument("--sessions", type=int, default=None,
                    help="exit after this many sessions (default: serve until interrupted)")
     p.add_argument("--max-wall", type=float, default=None,
                    help="exit after this many seconds (default: no limit)")
-    p.add_argument("--link-timeout", type=float, default=0.5,
-                   help="watchdog: stop when the adapter is quiet this long, s (default 0.5)")
+    p.add_argument("--supervision-timeout", type=float, default=0.1,
+                   help="stop the rig when nothing authentic came from the adapter this long, "
+                        "whatever its buffer holds, s, in [0.005, 2] (default 0.1)")
     p.add_argument("--dry-timeout", type=float, default=0.5,
-                   help="watchdog (unpaced): stop when the buffer stays empty this long, s "
-                        "(default 0.5)")
+                   help="watchdog (unpaced): stop when the buffer stays empty this long, s, "
+                        "in [0.01, 10] (default 0.5)")
+    p.add_argument("--max-lateness", type=float, default=0.05,
+                   help="(--realtime) a servo tick later than this is an OVERRUN stop, s, in "
+                        "[0.001, 1] (default 0.05)")
 
 
 def check_port(name: str, port: object) -> int:
@@ -525,25 +922,57 @@ def check_port(name: str, port: object) -> int:
     return int(port)
 
 
+def parse_initial(spec: RigSpec, text: str | None) -> np.ndarray | None:
+    """``--initial``: None/'home' → None; a plan folder → its first set-point; else one
+    comma-separated value per joint."""
+    if text is None or text == "home":
+        return None
+    p = Path(text)
+    if p.is_dir():
+        from planners.plan import Plan
+        from hw.limits import command_matrix
+        plan = Plan.load(p)
+        return command_matrix(spec, plan.joints, plan.commands())[0]
+    try:
+        vals = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise ParameterError(f"--initial must be 'home', a plan folder or {spec.n_joints} "
+                             f"comma-separated numbers ({', '.join(spec.joints)}), got "
+                             f"{text!r}") from None
+    if len(vals) != spec.n_joints:
+        raise ParameterError(f"--initial needs {spec.n_joints} values ({', '.join(spec.joints)}),"
+                             f" got {len(vals)}")
+    return np.array(vals)
+
+
 def emulate_from_args(args: argparse.Namespace) -> int:
     """``twinrig emulate``: every option is checked (naming it, with unit and rule) first."""
     spec = rig_spec(args.rig)
     check_port("--port", args.port)
     sessions = None if args.sessions is None else positive_int("--sessions", args.sessions)
     max_wall = None if args.max_wall is None else positive("--max-wall", args.max_wall, "s")
-    options = EmulatorOptions(link_timeout=positive("--link-timeout", args.link_timeout, "s"),
-                              dry_timeout=positive("--dry-timeout", args.dry_timeout, "s"))
+    options = EmulatorOptions(
+        supervision_timeout=in_range("--supervision-timeout", args.supervision_timeout,
+                                     0.005, 2.0, "s"),
+        dry_timeout=in_range("--dry-timeout", args.dry_timeout, 0.01, 10.0, "s"),
+        max_lateness=in_range("--max-lateness", args.max_lateness, 0.001, 1.0, "s"))
+    key = P.load_key(args.key) if args.key is not None else None
     emu = Emulator(spec, args.host, args.port, realtime=args.realtime, options=options,
-                   log=args.log)
+                   log=args.log, key=key, insecure_loopback=args.insecure_loopback,
+                   initial=parse_initial(spec, args.initial))
     host, port = emu.address
+    auth = "authenticated" if key is not None else "UNAUTHENTICATED (loopback only)"
     print(f"listening on {host}:{port} (rig {spec.name}, period {spec.period:g} s, "
-          f"{'realtime' if args.realtime else 'unpaced'})", flush=True)
+          f"{'realtime' if args.realtime else 'unpaced'}, {auth}; holding "
+          f"{', '.join(f'{j} = {v:.6g}' for j, v in zip(spec.joints, emu.held))})", flush=True)
     try:
         emu.serve(max_sessions=sessions, max_wall=max_wall)
     except KeyboardInterrupt:
         emu.close()
     for reason, text in emu.stats.stops:
         print(f"stop: {reason}: {text}", flush=True)
+    if emu.latch.latched:
+        print(f"latched: {P.Reason(emu.latch.reason).name}: {emu.latch.text}", flush=True)
     return 0
 
 

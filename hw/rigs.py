@@ -16,15 +16,15 @@ Readings and defaults not in the thesis (stated, all parameters):
   ±2 mm at a 40 mm pulley) with a resolution of 1e-5 rad. Command limits: ±100 rad,
   100 rad/s, 2e4 rad/s² (the compensated command of a 24 rad/s, 4314 rad/s² trapezoid peaks
   near 75 rad/s and 8.4e3 rad/s²: the compensator leads), following error 5 rad (the
-  compensated command leads the motor by about 2 rad).
+  compensated command leads the motor by about 2 rad), start tolerance 0.01 rad (13 pulses).
 - Arms: encoders 8192 pulse/rev through gear 160 on joints 2 and 3 of both robots
   (Table C.1, MK3; the MK2's gears are not given and default to the same); joint ranges
   from :class:`models.arm.ArmParams`; velocity 2 rad/s, acceleration 5 rad/s² (servo
   capability, our default, well above the planners' 0.3 rad/s² knot-level limit and the
-  ±3f sample-level peaks of the quartic), following error 0.2 rad.
+  ±3f sample-level peaks of the quartic), following error 0.2 rad, start tolerance 0.005 rad.
 - Gantries: a rotary encoder of 8192 pulse/rev on a ball screw of 10 mm lead per axis
   (819 200 pulse/m); axis ranges from :class:`models.gantry.GantryParams`; velocity
-  0.5 m/s, acceleration 10 m/s², following error 0.02 m.
+  0.5 m/s, acceleration 10 m/s², following error 0.02 m, start tolerance 1 mm.
 """
 
 from __future__ import annotations
@@ -60,6 +60,9 @@ class JointLimits:
         following_error: largest |measured − commanded| position during a run.
         unit: the joint's position unit, ``rad`` (revolute) or ``m`` (prismatic); limit
             messages name it.
+        start_tolerance: largest |measured position − first set-point| at which a run may
+            start (both the rig and the adapter refuse beyond it; ``twinrig run --approach``
+            moves the rig to the plan's start first).
     """
 
     name: str
@@ -69,6 +72,7 @@ class JointLimits:
     acceleration: float
     following_error: float
     unit: str = "rad"
+    start_tolerance: float = 0.01
 
     def __post_init__(self) -> None:
         if self.unit not in ("rad", "m"):
@@ -80,7 +84,7 @@ class JointLimits:
             raise ParameterError(f"{self.name}: lower limit {self.lower:g} {u} must be < upper "
                                  f"limit {self.upper:g} {u}")
         for k, unit in (("velocity", f"{u}/s"), ("acceleration", f"{u}/s²"),
-                        ("following_error", u)):
+                        ("following_error", u), ("start_tolerance", u)):
             object.__setattr__(self, k, positive(f"{self.name}.{k}", getattr(self, k), unit))
 
 
@@ -216,6 +220,7 @@ class RigSpec:
                                       "velocity": lim.velocity,
                                       "acceleration": lim.acceleration,
                                       "following_error": lim.following_error,
+                                      "start_tolerance": lim.start_tolerance,
                                       "unit": lim.unit}
                            for lim in self.limits},
                 "resolution": {c.name: c.resolution for c in self.channels}}
@@ -234,10 +239,11 @@ def screw_counts_per_m(pulses_per_rev: float = ENCODER_PULSES_PER_REV, lead: flo
 
 def belt_rig(period: float = 125e-6, position_range: float = 100.0, velocity: float = 100.0,
              acceleration: float = 2e4, following_error: float = 5.0,
-             laser_half_range: float = 0.05, laser_resolution: float = 1e-5) -> RigSpec:
+             laser_half_range: float = 0.05, laser_resolution: float = 1e-5,
+             start_tolerance: float = 0.01) -> RigSpec:
     """The belt-driven machine (ch. 2); defaults in the module docstring."""
     lim = JointLimits("belt.motor", -position_range, position_range, velocity, acceleration,
-                      following_error)
+                      following_error, start_tolerance=start_tolerance)
     return RigSpec("belt", SCENES["belt"], period, (lim,),
                    (Encoder("belt.motor", "belt.motor", rotary_counts_per_rad()),
                     LaserSensor("belt.load", "belt.load", laser_half_range, laser_resolution)),
@@ -245,7 +251,8 @@ def belt_rig(period: float = 125e-6, position_range: float = 100.0, velocity: fl
 
 
 def arms_rig(period: float = 2e-3, velocity: float = 2.0, acceleration: float = 5.0,
-             following_error: float = 0.2, params: Any = None) -> RigSpec:
+             following_error: float = 0.2, params: Any = None,
+             start_tolerance: float = 0.005) -> RigSpec:
     """The two Performer arms (ch. 3); joint ranges and encoders from ``models.arm``."""
     from models.arm import DualArmParams
     p = params if params is not None else DualArmParams()
@@ -254,14 +261,15 @@ def arms_rig(period: float = 2e-3, velocity: float = 2.0, acceleration: float = 
         cf = arm.counts_per_rad
         for i, (j, rng) in enumerate((("alpha", arm.alpha_range), ("beta", arm.beta_range))):
             name = f"{robot}.{j}"
-            limits.append(JointLimits(name, rng[0], rng[1], velocity, acceleration, following_error))
+            limits.append(JointLimits(name, rng[0], rng[1], velocity, acceleration, following_error,
+                                      start_tolerance=start_tolerance))
             chans.append(Encoder(name, name, cf[i]))
     return RigSpec("arms", SCENES["arms"], period, tuple(limits), tuple(chans), lowpass_hz=20.0)
 
 
 def gantry_rig(period: float = 2e-3, velocity: float = 0.5, acceleration: float = 10.0,
                following_error: float = 0.02, screw_lead: float = 0.01,
-               params: Any = None) -> RigSpec:
+               params: Any = None, start_tolerance: float = 0.001) -> RigSpec:
     """The two XY gantries (ch. 4); axis ranges from ``models.gantry``."""
     from models.gantry import DualGantryParams
     p = params if params is not None else DualGantryParams()
@@ -271,7 +279,7 @@ def gantry_rig(period: float = 2e-3, velocity: float = 0.5, acceleration: float 
         for ax, rng in (("x", g.x_range), ("y", g.y_range)):
             name = f"{robot}.{ax}"
             limits.append(JointLimits(name, rng[0], rng[1], velocity, acceleration, following_error,
-                                      unit="m"))
+                                      unit="m", start_tolerance=start_tolerance))
             chans.append(Encoder(name, name, cf))
     return RigSpec("gantry", SCENES["gantry"], period, tuple(limits), tuple(chans), lowpass_hz=20.0)
 

@@ -46,11 +46,11 @@ from hw.actuators import ActuatorStatus, Actuators
 from hw.limits import LimitViolation, PlanCheck, check_feedback, check_plan, command_matrix
 from hw.protocol import Reason, RigState
 from hw.rigs import Encoder, RigSpec
-from hw.runlog import RunLogWriter
+from hw.runlog import LogWriteError, RunLogWriter, check_log_path
 from models.errors import ParameterError, TwinrigError
 from models.signal import ChebyshevLowPass, differentiate
 from models.validate import non_negative, positive
-from planners.plan import Plan
+from planners.plan import Plan, check_sample_count
 from sim.run import JointTrace, Run
 
 
@@ -165,6 +165,8 @@ def preflight(plan: Plan, spec: RigSpec, options: "RunOptions | None" = None,
         ParameterError: bad sampling time, joints, or derivative filter.
     """
     opt = options or RunOptions()
+    n_settle = int(math.ceil(opt.settle / plan.ts - 1e-9)) if opt.settle > 0 else 0
+    check_sample_count("run (plan + settle)", (plan.n - 1 + n_settle) * plan.ts, plan.ts)
     u = _commands(spec, plan, opt.settle)
     chk = check_plan(spec, spec.joints, u, plan.ts)
     if exact_derivatives:
@@ -209,14 +211,14 @@ def run_plan(plan: Plan, act: Actuators, options: RunOptions | None = None,
     got = np.zeros(N, bool)
     exact_v = exact_a = None
     extras: dict[str, np.ndarray] = {}
+    log_path = check_log_path(log) if log else None
     if act.lifecycle.value == "unconfigured":
         act.configure()
     writer = None
-    log_path = Path(log) if log else None
     if log_path:
-        writer = RunLogWriter(log_path, {"role": "adapter", **spec.as_dict(),
-                                         "backend": act.backend, "samples": N,
-                                         "plan_rig": plan.rig, "planner": plan.planner})
+        writer = _Log(RunLogWriter(log_path, {"role": "adapter", **spec.as_dict(),
+                                              "backend": act.backend, "samples": N,
+                                              "plan_rig": plan.rig, "planner": plan.planner}))
     deadline = opt.deadline if opt.deadline is not None else 30.0 + 20.0 * N * plan.ts
     t_wall0 = time.perf_counter()
     t_end = time.monotonic() + deadline
@@ -263,6 +265,9 @@ def run_plan(plan: Plan, act: Actuators, options: RunOptions | None = None,
                         act.stop(str(e), Reason.LIMIT)
                 if progress is not None and received % chunk == 0:
                     progress(received / N)
+            if writer is not None and writer.failed is not None and stop_reason is None:
+                stop_reason = (Reason.LOG, f"the run log cannot be written: {writer.failed}")
+                act.stop(stop_reason[1], Reason.LOG)
             status = act.status()
             if stop_reason is None and status.stopped:
                 stop_reason = (status.reason, status.text)
@@ -303,7 +308,30 @@ def run_plan(plan: Plan, act: Actuators, options: RunOptions | None = None,
     return _build_run(plan, act, u, vals, valid, exact_v, exact_a, extras, opt, wall, pf)
 
 
-def _drain(act: Actuators, writer: RunLogWriter | None, drain: float, u: np.ndarray, N: int) -> None:
+class _Log:
+    """The run log as the runner uses it: a write that fails (disk full) does not raise here;
+    the writer keeps the error (``failed``) and the run loop turns it into a controlled stop
+    naming the file."""
+
+    def __init__(self, w: RunLogWriter) -> None:
+        self._w = w
+
+    @property
+    def failed(self) -> LogWriteError | None:
+        return self._w.failed
+
+    def __getattr__(self, name: str):
+        fn = getattr(self._w, name)
+
+        def call(*a, **kw):
+            try:
+                return fn(*a, **kw)
+            except LogWriteError:
+                return None
+        return call
+
+
+def _drain(act: Actuators, writer: "_Log | None", drain: float, u: np.ndarray, N: int) -> None:
     """Log what the rig still reports after a stop (its stop ramp), for up to ``drain`` s."""
     t_end = time.monotonic() + drain
     while time.monotonic() < t_end:
@@ -361,4 +389,7 @@ def _build_run(plan: Plan, act: Actuators, u: np.ndarray, vals: np.ndarray, vali
             "lowpass_hz": lowpass.cutoff_hz if measured else None,
             "filter_velocity": bool(opt.filter_velocity) if measured else None,
             "resolution": {c.name: c.resolution for c in spec.channels} if measured else {}}
+    timing = act.timing()
+    if timing:
+        meta["rig_timing"] = timing
     return Run(plan.rig, t, joints, spec.joints, extra, {}, meta)

@@ -88,6 +88,36 @@ class ServoLoop:
         self.aim = None if aim is None else np.asarray(aim, float)
         self.ticks = 0
 
+    def reset_home(self) -> np.ndarray:
+        """At rest in the scene's ``home`` keyframe, holding it; returns the held set-point
+        (n_joints,) in ``spec.joints`` order, rad or m."""
+        self.sim.reset(None)
+        sc = self.scene
+        held = np.array([self.sim.data.qpos[sc.qpos_adr[sc.joint_index(j)]]
+                         for j in self.spec.joints], float)
+        self.reset(held)
+        return held
+
+    def set_aim(self, aim: np.ndarray | None) -> None:
+        """Aim the limited-range sensors at ``aim`` (n_joints,) without moving anything."""
+        self.aim = None if aim is None else np.asarray(aim, float)
+
+    def _read(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        if not self.measure:
+            return q, np.ones(q.shape, bool)
+        vals = np.empty_like(q)
+        valid = np.empty(q.shape, bool)
+        for i, ch in enumerate(self.spec.channels):
+            aim = None
+            if isinstance(ch, LaserSensor) and self.aim is not None:
+                aim = float(self.aim[self.spec.laser_aim.get(ch.name, 0)])
+            vals[i], valid[i] = ch.measure(float(q[i]), aim)
+        return vals, valid
+
+    def read_now(self) -> tuple[np.ndarray, np.ndarray]:
+        """The channels' readings now, without stepping: (values, valid), (n_channels,)."""
+        return self._read(self.sim.data.qpos[self._qadr].copy())
+
     def tick(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Apply set-point ``u`` (n_joints,), measure at this instant, advance one period.
 
@@ -107,16 +137,7 @@ class ServoLoop:
         self.ticks += 1
         if self.ticks % WARNING_CHECK_EVERY == 0:
             check_warnings(d, f"in scene {self.scene.name!r}")
-        if self.measure:
-            vals = np.empty_like(q)
-            valid = np.empty(q.shape, bool)
-            for i, ch in enumerate(self.spec.channels):
-                aim = None
-                if isinstance(ch, LaserSensor) and self.aim is not None:
-                    aim = float(self.aim[self.spec.laser_aim.get(ch.name, 0)])
-                vals[i], valid[i] = ch.measure(float(q[i]), aim)
-        else:
-            vals, valid = q, np.ones(q.shape, bool)
+        vals, valid = self._read(q)
         return vals, valid, qd, qdd, force
 
     def true_position(self) -> np.ndarray:

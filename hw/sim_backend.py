@@ -5,7 +5,10 @@ set-point (at most ``capacity`` per call) through :class:`hw.servo.ServoLoop` an
 their exact measurements (positions, velocities, accelerations and actuator forces), so a
 plan run through it gives the same samples as :func:`sim.simulator.simulate`.
 A controlled stop plays the :class:`hw.servo.StopRamp` to rest (its samples are not
-reported); an emergency stop just stops.
+reported); an emergency stop just stops. Every set-point passes the rig-side
+:class:`hw.guard.SetpointGuard` (range, velocity, acceleration, from rest on the first one),
+as on a rig. The simulated rig is a fresh one per run, at rest on the plan's first set-point
+(as ``twinrig sim``), so it has no "where it stands" of its own and no latch to reset.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from hw.actuators import ActuatorStatus, Actuators, FeedbackBatch, LifecycleError
-from hw.limits import check_setpoint
+from hw.guard import SetpointGuard
 from hw.protocol import Reason, RigState
 from hw.rigs import RigSpec
 from hw.servo import ServoLoop, StopRamp
@@ -63,6 +66,7 @@ class SimActuators(Actuators):
     def _activate(self, total: int, prefill: np.ndarray, final: np.ndarray) -> None:
         self._reset_run()
         self._total = total
+        self._guard = SetpointGuard(self.spec, prefill[0])
         self._state = RigState.RUNNING
         self._loop.reset(prefill[0])
         self._write(0, prefill)
@@ -77,10 +81,7 @@ class SimActuators(Actuators):
         if first != len(self._buf):
             raise LifecycleError(f"write() must continue at sample {len(self._buf)}, got {first}")
         n = min(values.shape[0], self._space()) if self._state == RigState.RUNNING else 0
-        prev = self._buf[-1] if self._buf else None
-        for i in range(n):
-            check_setpoint(self.spec, first + i, values[i], prev)
-            prev = values[i]
+        self._guard.check(first, values[:n], last=self._total - 1)
         self._buf.extend(np.array(values[:n], float))
         return n
 

@@ -24,11 +24,36 @@ from hw.rigs import RigSpec
 ROOT = Path(__file__).resolve().parent.parent
 
 
+#: The pre-shared key of the tests (never use a known key on a real rig).
+TEST_KEY = bytes(range(32))
+
+
+def write_test_key(folder: str | Path) -> Path:
+    """Write :data:`TEST_KEY` as a key file (mode 0600) in ``folder``; returns its path."""
+    p = Path(folder) / "test.key"
+    if not p.exists():
+        p.write_text(TEST_KEY.hex() + "\n")
+    os.chmod(p, 0o600)
+    return p
+
+
+def adapter(spec: RigSpec, address: tuple[str, int], options=None, insecure: bool = False):
+    """A :class:`hw.adapter.UdpActuators` for ``address`` with the test key (or none)."""
+    from hw.adapter import UdpActuators
+    return UdpActuators(spec, *address, options, key=None if insecure else TEST_KEY,
+                        insecure_loopback=insecure)
+
+
 @contextlib.contextmanager
 def emulator_thread(spec: RigSpec, realtime: bool = False, options: EmulatorOptions | None = None,
-                    log: str | Path | None = None, max_wall: float = 120.0) -> Iterator[Emulator]:
-    """An :class:`Emulator` serving on 127.0.0.1 in a daemon thread for the ``with`` body."""
-    emu = Emulator(spec, "127.0.0.1", 0, realtime=realtime, options=options, log=log)
+                    log: str | Path | None = None, max_wall: float = 120.0,
+                    insecure: bool = False, initial: np.ndarray | None = None,
+                    key: bytes | None = None) -> Iterator[Emulator]:
+    """An :class:`Emulator` serving on 127.0.0.1 in a daemon thread for the ``with`` body
+    (with :data:`TEST_KEY`, or ``key``, or unauthenticated with ``insecure``)."""
+    emu = Emulator(spec, "127.0.0.1", 0, realtime=realtime, options=options, log=log,
+                   key=None if insecure else (key or TEST_KEY), insecure_loopback=insecure,
+                   initial=initial)
     stop = threading.Event()
     th = threading.Thread(target=emu.serve, kwargs=dict(stop=stop, max_wall=max_wall), daemon=True)
     th.start()
@@ -47,16 +72,23 @@ def spawn(args: list[str], **kw) -> subprocess.Popen:
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
 
 
-def spawn_emulator(rig: str, *extra: str, timeout: float = 30.0) -> tuple[subprocess.Popen, int]:
-    """Start ``python -m hw.emulator RIG --port 0 ...`` and return (process, port)."""
-    proc = spawn(["-m", "hw.emulator", rig, "--host", "127.0.0.1", "--port", "0", *extra])
+def spawn_emulator(rig: str, *extra: str, timeout: float = 30.0,
+                   key_file: str | Path | None = None) -> tuple[subprocess.Popen, int]:
+    """Start ``python -m hw.emulator RIG --port 0 ...`` and return (process, port); with
+    ``key_file`` authenticated, else ``--insecure-loopback`` (unless ``extra`` says)."""
+    auth = [] if ("--key" in extra or "--insecure-loopback" in extra) else (
+        ["--key", str(key_file)] if key_file is not None else ["--insecure-loopback"])
+    proc = spawn(["-m", "hw.emulator", rig, "--host", "127.0.0.1", "--port", "0", *auth, *extra])
     t_end = time.monotonic() + timeout
     line = ""
+    import select as _select
     while time.monotonic() < t_end:
-        line = proc.stdout.readline()
-        if line.startswith("listening on "):
-            port = int(line.split()[2].rsplit(":", 1)[1])
-            return proc, port
+        r, _, _ = _select.select([proc.stdout], [], [], 0.1)
+        if r:
+            line = proc.stdout.readline()
+            if line.startswith("listening on "):
+                port = int(line.split()[2].rsplit(":", 1)[1])
+                return proc, port
         if proc.poll() is not None:
             break
     proc.kill()
@@ -82,16 +114,29 @@ def count_lines(path: str | Path, word: str = '"sample"') -> int:
         return sum(1 for line in f if word.encode() in line)
 
 
-def offset_feedback(channel: int, offset: float, from_sample: int) -> Callable[[str, bytes], bytes]:
+def offset_feedback(channel: int, offset: float, from_sample: int,
+                    psk: bytes = b"") -> Callable[[str, bytes], bytes]:
     """A ``tamper`` for :class:`hw.relay.Relay`: the STATE datagrams to the adapter read
-    ``offset`` (rad or m) more on ``channel`` from sample ``from_sample`` on, re-encoded with
+    ``offset`` (rad or m) more on ``channel`` from sample ``from_sample`` on, re-tagged with
     their session and sequence number. A test double of a sensor fault that the rig itself
-    does not see, so only the adapter's own checks can catch it."""
+    does not see, so only the adapter's own checks can catch it. It holds the pre-shared
+    key ``psk`` (default: none, an insecure-loopback session) and derives the session key
+    from the handshake it sees, as the rig itself would."""
+    seen: dict[str, object] = {}
+
     def tamper(direction: str, data: bytes) -> bytes:
-        if direction != "to_adapter":
-            return data
         try:
-            pkt = P.decode(data)
+            h = P.peek(data)
+            if h.type in P.HANDSHAKE_TYPES:
+                m = P.decode(data, psk).msg
+                if isinstance(m, P.Hello):
+                    seen.update(session=h.session, nonce=m.nonce)
+                elif "nonce" in seen and m.nonce == seen["nonce"]:
+                    seen["key"] = P.session_key(psk, m.nonce, m.rig_nonce, h.session)
+                return data
+            if direction != "to_adapter" or "key" not in seen:
+                return data
+            pkt = P.decode(data, seen["key"])
         except P.ProtocolError:
             return data
         m = pkt.msg
@@ -102,5 +147,97 @@ def offset_feedback(channel: int, offset: float, from_sample: int) -> Callable[[
             return data
         vals = m.values.copy()
         vals[hit, channel] += offset
-        return P.encode(dataclasses.replace(m, values=vals), pkt.session, pkt.seq)
+        return P.encode(dataclasses.replace(m, values=vals), pkt.session, pkt.seq, seen["key"])
     return tamper
+
+
+class RawPeer:
+    """A hand-driven adapter that speaks the protocol exactly as a test tells it: the
+    handshake with a key (or a wrong one), datagrams with chosen session ids and sequence
+    numbers, and a record of every authentic answer. Loopback only, every wait bounded."""
+
+    def __init__(self, addr: tuple[str, int], key: bytes = TEST_KEY, session: int = 1234,
+                 spec: RigSpec | None = None) -> None:
+        import socket
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(0.02)
+        self.addr, self.psk, self.session, self.seq = addr, key, session, 0
+        self.spec = spec
+        self.nonce = P.new_nonce()
+        self.skey: bytes | None = None
+        self.ack: P.HelloAck | None = None
+        self.got: list[P.Packet] = []
+        self.sent: list[bytes] = []
+
+    def raw(self, data: bytes) -> None:
+        self.sock.sendto(data, self.addr)
+
+    def datagram(self, msg, session: int | None = None, seq: int | None = None,
+                 key: bytes | None = None) -> bytes:
+        if seq is None:
+            self.seq += 1
+            seq = self.seq
+        if key is None:
+            key = self.psk if isinstance(msg, P.Hello) else self.skey
+        return P.encode(msg, self.session if session is None else session, seq, key)
+
+    def send(self, msg, **kw) -> bytes:
+        data = self.datagram(msg, **kw)
+        self.sent.append(data)
+        self.raw(data)
+        return data
+
+    def hello(self, rig: str | None = None, n_joints: int | None = None,
+              n_channels: int | None = None, period_ns: int | None = None,
+              wait: float = 0.5) -> P.HelloAck | None:
+        """HELLO, then wait for the HELLO_ACK; derives the session key and proves it."""
+        s = self.spec
+        self.send(P.Hello(rig or s.name, n_joints or s.n_joints, n_channels or s.n_channels,
+                          period_ns or P.period_ns(s.period), self.nonce))
+        t_end = time.monotonic() + wait
+        while time.monotonic() < t_end and self.ack is None:
+            self.pump(0.02)
+        if self.ack is not None and self.skey is not None:
+            self.send(P.Heartbeat())
+            self.pump(0.05)
+        return self.ack
+
+    def pump(self, seconds: float) -> None:
+        import socket
+        t_end = time.monotonic() + seconds
+        while True:
+            try:
+                data, _ = self.sock.recvfrom(65536)
+            except (socket.timeout, BlockingIOError):
+                if time.monotonic() >= t_end:
+                    return
+                continue
+            try:
+                h = P.peek(data)
+                if h.type == P.MsgType.HELLO_ACK:
+                    pkt = P.decode(data, self.psk)
+                    if pkt.msg.nonce == self.nonce and self.ack is None:
+                        self.ack = pkt.msg
+                        if pkt.msg.state != P.RigState.STOPPED or pkt.msg.latched:
+                            self.skey = P.session_key(self.psk, self.nonce, pkt.msg.rig_nonce,
+                                                      self.session)
+                elif self.skey is not None:
+                    pkt = P.decode(data, self.skey)
+                else:
+                    continue
+            except P.ProtocolError:
+                continue
+            self.got.append(pkt)
+            if time.monotonic() >= t_end:
+                return
+
+    def statuses(self) -> list[P.Status]:
+        return [p.msg for p in self.got if isinstance(p.msg, P.Status)]
+
+    def last_status(self) -> P.Status | None:
+        st = self.statuses()
+        return st[-1] if st else None
+
+    def close(self) -> None:
+        self.sock.close()

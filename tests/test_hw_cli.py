@@ -7,7 +7,8 @@ import pytest
 
 from hw.rigs import rig_spec
 from hw.runner import preflight, RunOptions
-from hw.testing import emulator_thread
+from hw import protocol as P
+from hw.testing import emulator_thread, write_test_key
 from models.errors import ParameterError
 from models.signal import ChebyshevLowPass
 from planners.belt import BeltMoveSpec, plan_belt
@@ -20,10 +21,12 @@ def test_run_on_sim_and_emulator_gives_the_same_folder(tmp_path):
     plan.save(tmp_path / "plan")
     assert main(["run", "belt", "--plan", str(tmp_path / "plan"), "--backend", "sim",
                  "--out", str(tmp_path / "sim")]) == 0
+    key = write_test_key(tmp_path)
     with emulator_thread(rig_spec("belt")) as emu:
         host, port = emu.address
         assert main(["run", "belt", "--plan", str(tmp_path / "plan"), "--backend",
-                     f"udp://{host}:{port}", "--out", str(tmp_path / "udp")]) == 0
+                     f"udp://{host}:{port}", "--out", str(tmp_path / "udp"),
+                     "--key", str(key)]) == 0
     a, b = Run.load(tmp_path / "sim"), Run.load(tmp_path / "udp")
     for f in ("run.csv", "metrics.json", "run.rrd", "run.log.jsonl"):
         assert (tmp_path / "sim" / f).is_file() and (tmp_path / "udp" / f).is_file()
@@ -61,8 +64,11 @@ def belt_plan_dir(tmp_path):
     ("--lowpass", "nan", "--lowpass must be finite"),
     ("--settle", "-1", "--settle must be >= 0 s"),
     ("--settle", "inf", "--settle must be finite"),
-    ("--feedback-timeout", "0", "--feedback-timeout must be > 0 s"),
+    ("--feedback-timeout", "0", "--feedback-timeout must lie in [0.01, 60] s, got 0"),
+    ("--feedback-timeout", "1e9", "--feedback-timeout must lie in [0.01, 60] s"),
     ("--feedback-timeout", "nan", "--feedback-timeout must be finite"),
+    ("--approach-speed", "0", "--approach-speed must lie in (0, 1]"),
+    ("--key", "/nonexistent/key", "key file '/nonexistent/key' cannot be read"),
 ])
 @pytest.mark.parametrize("backend", ["sim", "udp"])
 def test_bad_run_options_are_refused_before_anything_moves(option, value, message, backend,
@@ -70,10 +76,13 @@ def test_bad_run_options_are_refused_before_anything_moves(option, value, messag
     """Same refusal on both backends; on UDP the rig never hears a datagram and no run
     folder is made (the review: --lowpass 5000 used to play the whole plan first)."""
     out = tmp_path / "out"
+    if option == "--key" and backend == "sim":
+        value, message = str(write_test_key(tmp_path)), "apply to udp:// backends"
+    key = [] if option == "--key" or backend == "sim" else ["--key", str(write_test_key(tmp_path))]
     with emulator_thread(rig_spec("belt")) as emu:
         url = "sim" if backend == "sim" else f"udp://{emu.address[0]}:{emu.address[1]}"
         rc = main(["run", "belt", "--plan", str(belt_plan_dir), "--backend", url,
-                   "--out", str(out), option, value, "--no-record"])
+                   "--out", str(out), option, value, "--no-record", *key])
         assert emu.stats.received == 0
     assert rc == 2
     err = capsys.readouterr().err
@@ -126,8 +135,12 @@ def test_emulate_bad_port_is_a_clear_error(port, capsys):
 @pytest.mark.parametrize("option, value, message", [
     ("--max-wall", "0", "--max-wall must be > 0 s"),
     ("--sessions", "0", "--sessions must be a whole number >= 1"),
-    ("--link-timeout", "nan", "--link-timeout must be finite"),
-    ("--dry-timeout", "-1", "--dry-timeout must be > 0 s"),
+    ("--supervision-timeout", "nan", "--supervision-timeout must be finite"),
+    ("--supervision-timeout", "1e9", "--supervision-timeout must lie in [0.005, 2] s"),
+    ("--supervision-timeout", "1e-9", "--supervision-timeout must lie in [0.005, 2] s"),
+    ("--dry-timeout", "-1", "--dry-timeout must lie in [0.01, 10] s"),
+    ("--max-lateness", "5", "--max-lateness must lie in [0.001, 1] s"),
+    ("--initial", "1,2", "--initial needs 1 values"),
 ])
 def test_emulate_bad_options_are_clear_errors(option, value, message, capsys):
     assert main(["emulate", "belt", "--port", "0", option, value]) == 2
@@ -145,3 +158,73 @@ def test_export_bad_conversion_factor(value, message, belt_plan_dir, tmp_path, c
     err = capsys.readouterr().err
     assert "conversion factor of belt.motor" in err and message in err
 
+
+
+def test_emulate_needs_a_key_unless_told_and_never_insecure_off_loopback(tmp_path, capsys):
+    assert main(["emulate", "belt", "--port", "0", "--max-wall", "0.1"]) == 2
+    assert "no key" in capsys.readouterr().err
+    assert main(["emulate", "belt", "--host", "0.0.0.0", "--port", "0", "--insecure-loopback",
+                 "--max-wall", "0.1"]) == 2
+    assert "only allowed on loopback" in capsys.readouterr().err
+    loose = tmp_path / "loose.key"
+    loose.write_text("00" * 32)
+    loose.chmod(0o644)
+    assert main(["emulate", "belt", "--port", "0", "--key", str(loose), "--max-wall", "0.1"]) == 2
+    assert "must not be readable or writable by group or others" in capsys.readouterr().err
+
+
+def test_keygen_writes_a_private_key_and_never_overwrites(tmp_path, capsys):
+    k = tmp_path / "rig.key"
+    assert main(["keygen", str(k)]) == 0
+    assert (k.stat().st_mode & 0o777) == 0o600 and len(P.load_key(k)) == 32
+    assert main(["keygen", str(k)]) == 2
+    assert "exists" in capsys.readouterr().err
+
+
+def test_run_refuses_a_plan_away_from_the_rig_and_approach_moves_it_there(tmp_path, capsys):
+    """The emulated arms stand away from the plan's start: refused by the adapter
+    (nothing sent beyond the handshake, nothing played); with --approach the rig is moved
+    there first (shown, logged in approach/), then the plan runs."""
+    from planners.plan import Plan
+    from twinrig.cli import main as twinrig
+    spec = rig_spec("arms")
+    key = write_test_key(tmp_path)
+    assert twinrig(["plan", "arms", "--planner", "two-stage", "--out", str(tmp_path / "plan")]) == 0
+    p = Plan.load(tmp_path / "plan")
+    start = p.commands()[0]
+    elsewhere = start + np.array([0.05, -0.04, 0.03, 0.02])
+    with emulator_thread(spec, initial=elsewhere) as emu:
+        home = emu.held.copy()
+        url = f"udp://{emu.address[0]}:{emu.address[1]}"
+        args = ["run", "arms", "--plan", str(tmp_path / "plan"), "--backend", url,
+                "--key", str(key), "--no-record", "--settle", "0.1"]
+        assert main([*args, "--out", str(tmp_path / "refused")]) == 2
+        err = capsys.readouterr().err
+        assert "A.alpha" in err and "stands at" in err and "--approach" in err
+        assert emu.stats.samples_played == 0
+        assert main([*args, "--out", str(tmp_path / "ok"), "--approach", "--yes"]) == 0
+        err = capsys.readouterr().err
+        assert "approach:" in err and "A.alpha" in err
+        assert np.abs(emu.held - p.commands()[-1]).max() < 1e-12
+    assert (tmp_path / "ok" / "approach" / "run.log.jsonl").is_file()
+    ap = Plan.load(tmp_path / "ok" / "approach")
+    assert np.array_equal(ap.commands()[0], home) and np.array_equal(ap.commands()[-1], start)
+    run = Run.load(tmp_path / "ok")
+    assert run.n > p.n
+
+
+def test_reset_clears_a_latched_rig_and_says_what_it_was(tmp_path, capsys):
+    key = write_test_key(tmp_path)
+    with emulator_thread(rig_spec("belt")) as emu:
+        emu.latch.trip(P.Reason.ESTOP, "adapter: operator e-stop")
+        url = f"udp://{emu.address[0]}:{emu.address[1]}"
+        plan_belt(BeltMoveSpec(q_to=0.2)).save(tmp_path / "plan")
+        assert main(["run", "belt", "--plan", str(tmp_path / "plan"), "--backend", url,
+                     "--key", str(key), "--out", str(tmp_path / "o"), "--no-record"]) == 2
+        err = capsys.readouterr().err
+        assert "latched ESTOP" in err and "twinrig reset belt" in err
+        assert main(["reset", "belt", "--backend", url, "--key", str(key)]) == 0
+        assert "cleared latched ESTOP: adapter: operator e-stop" in capsys.readouterr().out
+        assert not emu.latch.latched
+        assert main(["run", "belt", "--plan", str(tmp_path / "plan"), "--backend", url,
+                     "--key", str(key), "--out", str(tmp_path / "o"), "--no-record"]) == 0

@@ -16,7 +16,7 @@ from hw.protocol import Reason, RigState
 from hw.rigs import rig_spec
 from hw.runner import run_plan
 from hw.sim_backend import SimActuators
-from hw.testing import emulator_thread
+from hw.testing import adapter, emulator_thread
 from planners.belt import BeltMoveSpec, plan_belt
 from sim.scene import load_scene
 from sim.simulator import simulate
@@ -33,7 +33,7 @@ def make(kind: str):
             yield act
     else:
         with emulator_thread(SPEC, max_wall=60) as emu:
-            with UdpActuators(SPEC, *emu.address) as act:
+            with adapter(SPEC, emu.address) as act:
                 yield act
 
 
@@ -112,6 +112,25 @@ def test_setpoint_beyond_a_limit_is_refused_before_it_is_sent(kind):
         act.stop("test over")
         st = act.deactivate()
         assert st.state in (RigState.STOPPED, RigState.DONE)
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_an_acceleration_beyond_the_limit_is_refused_across_writes(kind):
+    """Each write alone is smooth; together they reverse a 50 rad/s velocity in one period
+    (8e5 rad/s², 40× the 2e4 limit): refused by the interface, on every backend."""
+    T = SPEC.period
+    v = 50.0
+    a = 1.9e4
+    n_acc = int(v / (a * T))
+    up = 0.5 * a * (np.arange(n_acc + 1) * T) ** 2
+    with make(kind) as act:
+        act.configure()
+        act.activate(5000, up[:, None])
+        back = up[-1] - (up[-1] - up[-2]) * np.arange(1, 6)
+        with pytest.raises(LimitViolation, match=rf"sample {n_acc + 1}\b.*acceleration"):
+            act.write(n_acc + 1, back[:, None])
+        act.stop("test over")
+        act.deactivate()
 
 
 @pytest.mark.parametrize("kind", KINDS)

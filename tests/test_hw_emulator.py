@@ -1,4 +1,6 @@
-"""The rig emulator: measures like the rig, its watchdog, and hostile peers (loopback only)."""
+"""The rig emulator: it measures like the rig, and it protects itself as a drive does —
+where it stands, limits on every set-point, its supervision, its latch — against a careless
+or hostile peer (loopback only; deadlines generous, no speed asserted)."""
 
 from __future__ import annotations
 
@@ -9,55 +11,33 @@ import numpy as np
 import pytest
 
 from hw import protocol as P
-from hw.adapter import UdpActuators
-from hw.emulator import EmulatorOptions
+from hw.emulator import Emulator, EmulatorOptions
 from hw.rigs import rig_spec
 from hw.runner import RunOptions, run_plan
-from hw.testing import emulator_thread, wait_for
+from hw.testing import TEST_KEY, RawPeer, adapter, emulator_thread, wait_for
 from planners.belt import BeltMoveSpec, plan_belt
+from planners.plan import Plan
 from sim.scene import load_scene
 from sim.simulator import simulate
 
 SPEC = rig_spec("belt")
 CF = SPEC.encoder("belt.motor").counts_per_unit
+T = SPEC.period
 
 
-class RawClient:
-    """A hand-driven peer, to send exactly what a test needs."""
-
-    def __init__(self, addr, session=1234):
-        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
-        self.sock.settimeout(0.05)
-        self.addr, self.session, self.seq = addr, session, 0
-        self.got: list[P.Packet] = []
-
-    def send(self, msg, session=None, seq=None):
-        self.seq += 1
-        self.sock.sendto(P.encode(msg, self.session if session is None else session,
-                                  self.seq if seq is None else seq), self.addr)
-
-    def pump(self, seconds):
-        t_end = time.monotonic() + seconds
-        while time.monotonic() < t_end:
-            try:
-                data, _ = self.sock.recvfrom(65536)
-            except socket.timeout:
-                continue
-            self.got.append(P.decode(data))
-
-    def last_status(self):
-        st = [p.msg for p in self.got if isinstance(p.msg, P.Status)]
-        return st[-1] if st else None
-
-    def close(self):
-        self.sock.close()
+#: For tests that drive the rig by hand (a RawPeer sends no heartbeats of its own).
+PATIENT = EmulatorOptions(supervision_timeout=2.0)
 
 
-def hello(c):
-    c.send(P.Hello("belt", 1, 2, P.period_ns(SPEC.period)))
-    c.pump(0.1)
-    return [p.msg for p in c.got if isinstance(p.msg, P.HelloAck)]
+def peer(emu, **kw) -> RawPeer:
+    return RawPeer(emu.address, spec=SPEC, **kw)
+
+
+def _ramp(n: int, to: float) -> np.ndarray:
+    """n set-points from 0 to ``to`` with a smooth (cosine) profile: within every limit for a
+    small ``to``."""
+    s = 0.5 * (1 - np.cos(np.pi * np.arange(n) / (n - 1)))
+    return (to * s)[:, None]
 
 
 def test_emulator_and_simulator_agree_within_half_a_pulse():
@@ -65,11 +45,10 @@ def test_emulator_and_simulator_agree_within_half_a_pulse():
     so |emulated − simulated| <= 1/(2·CF) = 3.8e-4 rad at every sample."""
     p = plan_belt(BeltMoveSpec(q_to=2.0))
     ref = simulate(load_scene(SPEC.scene), p)
-    with emulator_thread(SPEC) as emu, UdpActuators(SPEC, *emu.address) as act:
+    with emulator_thread(SPEC) as emu, adapter(SPEC, emu.address) as act:
         run = run_plan(p, act)
     err = np.abs(run.position("belt.motor") - ref.position("belt.motor"))
     assert err.max() <= 0.5 / CF + 1e-12
-    # readings are whole pulses
     pulses = run.position("belt.motor") * CF
     assert np.allclose(pulses, np.round(pulses), atol=1e-6)
 
@@ -77,7 +56,7 @@ def test_emulator_and_simulator_agree_within_half_a_pulse():
 def test_laser_sees_the_load_only_near_the_target():
     p = plan_belt(BeltMoveSpec(q_to=2.0))
     ref = simulate(load_scene(SPEC.scene), p)
-    with emulator_thread(SPEC) as emu, UdpActuators(SPEC, *emu.address) as act:
+    with emulator_thread(SPEC) as emu, adapter(SPEC, emu.address) as act:
         run = run_plan(p, act)
     valid = run.extra["belt.load.valid"].astype(bool)
     true_load = ref.position("belt.load")
@@ -87,115 +66,391 @@ def test_laser_sees_the_load_only_near_the_target():
     assert np.abs(run.position("belt.load")[valid] - true_load[valid]).max() <= 0.5e-5 + 1e-12
 
 
-def test_realtime_mode_completes():
+def test_realtime_mode_completes_and_counts_every_tick():
     """Paced by the wall clock (Python cannot hold 125 µs; the emulator catches up in bursts);
-    a short plan still completes, and the loop lateness is recorded for the benchmark."""
+    every tick's lateness is recorded and the adapter gets the rig's figures."""
     p = plan_belt(BeltMoveSpec(q_to=0.2))
-    with emulator_thread(SPEC, realtime=True) as emu, UdpActuators(SPEC, *emu.address) as act:
+    opts = EmulatorOptions(max_lateness=1.0)
+    with emulator_thread(SPEC, realtime=True, options=opts) as emu, \
+            adapter(SPEC, emu.address) as act:
         run = run_plan(p, act)
-        assert len(emu.jitter) == p.n
+        assert emu.lateness.count == p.n
     assert run.n == p.n
+    timing = run.meta["rig_timing"]
+    assert set(timing) == {"late_ticks", "late_p99_s", "late_worst_s"}
+    assert 0 <= timing["late_ticks"] <= p.n and timing["late_worst_s"] >= timing["late_p99_s"]
 
 
-def test_watchdog_stops_when_the_adapter_goes_quiet():
-    opts = EmulatorOptions(link_timeout=0.3, dry_timeout=0.2)
-    with emulator_thread(SPEC, options=opts) as emu:
-        c = RawClient(emu.address)
-        assert hello(c)
-        c.send(P.Setpoints(0, np.zeros((50, 1))))
-        c.send(P.Start(1000, (0.0,)))
+def test_the_rig_stays_where_a_run_leaves_it_and_refuses_a_plan_that_starts_elsewhere():
+    """The 2π move twice: the second starts at 0 but the rig stands at 2π, so both the adapter
+    (before sending anything) and the rig (when a raw peer sends it anyway) refuse it."""
+    p = plan_belt(BeltMoveSpec(q_to=1.0))
+    with emulator_thread(SPEC, options=PATIENT) as emu:
+        with adapter(SPEC, emu.address) as act:
+            run_plan(p, act)
+        end = p["belt.motor"][-1]
+        assert emu.held[0] == end
+        with adapter(SPEC, emu.address) as act:
+            act.configure()
+            held, meas, valid = act.rig_position()
+            assert held[0] == end and abs(meas[0] - end) <= 0.5 / CF + 1e-6
+            from hw.guard import StartMismatch
+            with pytest.raises(StartMismatch, match=r"belt.motor.*stands at 1(\.000\d*)? rad.*--approach"):
+                run_plan(p, act)
+        played = emu.stats.samples_played
+        c = peer(emu)
+        assert c.hello() is not None
+        c.send(P.Setpoints(0, _ramp(50, 0.001)))
+        c.pump(0.2)
+        st = c.last_status()
+        c.close()
+        assert st.state == P.RigState.STOPPED and st.reason == P.Reason.POSITION
+        assert "stands at 1.000" in st.text
+        assert emu.stats.samples_played == played and not emu.latch.latched
+
+
+def test_a_plan_starting_at_50_rad_never_jumps_the_rig():
+    plan50 = Plan("belt", "test", np.arange(100) * T, {"belt.motor": np.full(100, 50.0)},
+                  ("belt.motor",), T)
+    with emulator_thread(SPEC) as emu:
+        with adapter(SPEC, emu.address) as act, pytest.raises(Exception, match="start"):
+            run_plan(plan50, act)
+        assert emu.stats.samples_played == 0 and emu.held[0] == 0.0
+
+
+@pytest.mark.parametrize("what,values,sample,limit", [
+    ("range", np.array([[0.0], [0.0], [150.0]]), 2, "position"),
+    # a velocity reversal at 76 rad/s after a legal start: 1.5e6 rad/s², 76× the limit
+    ("acceleration", np.concatenate([0.5 * 1.9e4 * (np.arange(41) * T) ** 2,
+                                     [0.5 * 1.9e4 * (39 * T) ** 2]])[:, None], 41,
+     "acceleration"),
+    # from the held set-point at rest: the very first sample already accelerates too hard
+    ("from rest", np.array([[3e4 * T * T], [2 * 3e4 * T * T]]), 0, "acceleration"),
+])
+def test_every_setpoint_is_checked_before_it_is_played(what, values, sample, limit):
+    with emulator_thread(SPEC, options=PATIENT) as emu:
+        c = peer(emu)
+        assert c.hello() is not None
+        c.send(P.Setpoints(0, values))
+        c.send(P.Start(len(values), (0.0,)))
+        c.pump(0.3)
+        st = c.last_status()
+        c.close()
+        assert st.state == P.RigState.STOPPED and st.reason == P.Reason.LIMIT, st
+        assert f"sample {sample}" in st.text and limit in st.text and "belt.motor" in st.text
+        assert emu.stats.samples_played == 0
+
+
+def test_acceleration_is_checked_across_batch_boundaries():
+    """Each batch alone is smooth; the jump is between the last set-point of one batch and
+    the first of the next."""
+    ok = _ramp(100, 0.0005)
+    bad = ok[-1] + 2e4 * 5 * T * T * (np.arange(1, 11)[:, None] ** 1)  # a velocity step
+    with emulator_thread(SPEC, options=PATIENT) as emu:
+        c = peer(emu)
+        c.hello()
+        c.send(P.Setpoints(0, ok))
+        c.send(P.Setpoints(100, bad))
+        c.pump(0.3)
+        st = c.last_status()
+        c.close()
+    assert st.reason == P.Reason.LIMIT and "sample 100" in st.text and "acceleration" in st.text
+
+
+def test_the_supervision_timeout_stops_the_rig_whatever_its_buffer_holds():
+    """Half a second of set-points buffered (4 000 on the belt), then the adapter falls
+    silent: the realtime rig stops at its 0.1 s supervision timeout, not after the buffer."""
+    opts = EmulatorOptions(supervision_timeout=0.1, max_lateness=1.0)
+    n = 4000
+    with emulator_thread(SPEC, realtime=True, options=opts) as emu:
+        c = peer(emu)
+        c.hello()
+        u = _ramp(n, 0.5)
+        for k in range(0, n, 150):
+            c.send(P.Setpoints(k, u[k:k + 150]))
+        c.send(P.Start(n, (0.5,)))
         t0 = time.monotonic()
-        assert wait_for(lambda: emu.state == P.RigState.STOPPED, timeout=10.0)
+        assert wait_for(lambda: emu.state in (P.RigState.STOPPING, P.RigState.STOPPED),
+                        timeout=5.0)
         elapsed = time.monotonic() - t0
         c.pump(0.1)
-        st = c.last_status()
         c.close()
-    assert st is not None and st.reason in (P.Reason.BUFFER_DRY, P.Reason.LINK_QUIET)
-    assert "sample 50" in st.text or "adapter" in st.text
-    assert emu.stats.samples_played >= 50
-    assert elapsed < 10.0
+        assert emu.reason == P.Reason.LINK_QUIET and "supervision timeout 0.1 s" in emu.text
+        assert elapsed < 2.0                       # generous: 0.1 s nominal (figure in bench)
+        assert emu.stats.samples_played < n / 2    # the buffered tail was not played
+        assert emu.latch.latched and emu.latch.reason == P.Reason.LINK_QUIET
 
 
-def test_setpoint_beyond_limit_stops_the_rig():
-    with emulator_thread(SPEC) as emu:
-        c = RawClient(emu.address)
-        assert hello(c)
-        c.send(P.Setpoints(0, np.array([[0.0], [0.0], [150.0]])))
+def test_estop_is_latched_until_an_explicit_reset_that_names_it():
+    with emulator_thread(SPEC, options=PATIENT) as emu:
+        c = peer(emu)
+        c.hello()
+        c.send(P.Setpoints(0, np.zeros((50, 1))))
+        c.send(P.Start(5000, (0.0,)))
+        c.send(P.EStop(P.Reason.ESTOP, "big red button"))
         c.pump(0.2)
-        st = c.last_status()
+        c.send(P.Bye())
         c.close()
-    assert st.state == P.RigState.STOPPED and st.reason == P.Reason.LIMIT
-    assert "belt.motor" in st.text and "sample 2" in st.text
+        assert emu.latch.latched
+        # the adapter's own refusal names the latch and the way out
+        with adapter(SPEC, emu.address) as act:
+            from hw.adapter import RigLatched
+            with pytest.raises(RigLatched, match=r"latched ESTOP.*twinrig reset belt"):
+                run_plan(plan_belt(BeltMoveSpec(q_to=0.1)), act)
+        # a new client: told it is latched, and START is refused, nothing moves
+        played = emu.stats.samples_played
+        c2 = peer(emu, session=777)
+        ack = c2.hello()
+        assert ack.latched == P.Reason.ESTOP and "big red button" in ack.text
+        c2.send(P.Setpoints(0, np.zeros((50, 1))))
+        c2.send(P.Start(50, (0.0,)))
+        c2.pump(0.3)
+        assert emu.stats.samples_played == played
+        assert c2.last_status().reason == P.Reason.LATCHED
+        c2.send(P.Reset("operator checked the rig"))
+        c2.pump(0.2)
+        assert "cleared latched ESTOP" in c2.last_status().text
+        c2.send(P.Bye())
+        c2.close()
+        assert not emu.latch.latched
+        with adapter(SPEC, emu.address) as act:
+            run = run_plan(plan_belt(BeltMoveSpec(q_to=0.1)), act)
+        assert run.n > 0
 
 
-def test_hostile_and_foreign_datagrams_are_dropped_without_a_crash():
+def test_adapter_reset_latch_clears_it():
     with emulator_thread(SPEC) as emu:
-        c = RawClient(emu.address)
-        assert hello(c)
-        other = RawClient(emu.address, session=999)
-        other.send(P.Stop(P.Reason.REQUESTED, "not your rig"))          # foreign address
-        other.send(P.Hello("belt", 1, 2, P.period_ns(SPEC.period)))      # takeover attempt
+        emu.latch.trip(P.Reason.LIMIT, "following error 6 rad")
+        with adapter(SPEC, emu.address) as act:
+            said = act.reset_latch("test")
+        assert "cleared latched LIMIT: following error 6 rad" in said
+        assert not emu.latch.latched
+
+
+def test_forged_spoofed_and_replayed_datagrams_are_refused():
+    with emulator_thread(SPEC, options=PATIENT) as emu:
+        c = peer(emu)
+        assert c.hello() is not None
+        # the right session id from another address (a spoofed source that guessed it)
+        other = RawPeer(emu.address, spec=SPEC, session=c.session)
+        other.skey = c.skey
+        other.send(P.Stop(P.Reason.REQUESTED, "not your rig"), seq=1000)
+        # the right address and session, but no key: forged tags
+        c.send(P.Stop(P.Reason.REQUESTED, "forged"), key=b"\x01" * 32)
+        c.send(P.Stop(P.Reason.REQUESTED, "forged with the psk"), key=TEST_KEY)
+        # wrong session id
         c.send(P.Stop(P.Reason.REQUESTED, "wrong session"), session=4321)
-        c.sock.sendto(b"garbage" * 10, emu.address)
-        c.sock.sendto(P.encode(P.Heartbeat(), c.session, 99)[:-1], emu.address)  # truncated
-        c.sock.sendto(b"\0" * 2000, emu.address)                          # oversized
-        c.send(P.Heartbeat(), seq=1)                                      # old sequence
+        # garbage, truncated, oversized, version 1
+        c.raw(b"garbage" * 10)
+        c.raw(c.datagram(P.Heartbeat())[:-1])
+        c.raw(b"\0" * 2000)
+        v1 = bytearray(c.datagram(P.Heartbeat()))
+        v1[2] = 1
+        c.raw(bytes(v1))
+        # a replay of an authentic datagram
+        c.raw(c.sent[1])
         c.pump(0.2)
-        assert emu.state == P.RigState.READY
+        assert emu.state == P.RigState.READY, emu.text
         s = emu.stats
-        assert s.rejected_foreign >= 2 and s.rejected_session >= 1
-        assert s.rejected_decode >= 3 and s.rejected_old_seq >= 1
+        assert s.rejected_foreign >= 1 and s.rejected_session >= 1
+        assert s.rejected_auth >= 2 and s.rejected_decode >= 3 and s.rejected_old_seq >= 1
+        # a takeover attempt while the session is active is refused
+        thief = RawPeer(emu.address, spec=SPEC, session=999)
+        assert thief.hello(wait=0.2) is None and s.rejected_busy >= 1
+        # a HELLO with a wrong key gets no answer at all
+        wrong = RawPeer(emu.address, key=b"\x02" * 32, spec=SPEC, session=555)
+        assert wrong.hello(wait=0.2) is None
         # still serves its peer
         c.send(P.Setpoints(0, np.zeros((20, 1))))
         c.send(P.Start(20, (0.0,)))
         c.pump(0.3)
         assert emu.state == P.RigState.DONE
+        for x in (c, other, thief, wrong):
+            x.close()
+
+
+def test_a_captured_session_replayed_from_another_port_moves_nothing():
+    """Record a whole run's datagrams, then replay them all from a new socket: the HELLO is
+    answered with a fresh rig nonce, so every replayed datagram after it fails the tag."""
+    with emulator_thread(SPEC, options=PATIENT) as emu:
+        c = peer(emu)
+        c.hello()
+        u = _ramp(200, 0.001)
+        c.send(P.Setpoints(0, u[:150]))
+        c.send(P.Setpoints(150, u[150:]))
+        c.send(P.Start(200, (0.001,)))
+        c.pump(0.3)
+        assert emu.state == P.RigState.DONE
+        c.send(P.Bye())
+        c.pump(0.05)
+        captured = list(c.sent)
         c.close()
-        other.close()
+        played = emu.stats.samples_played
+        auth0 = emu.stats.rejected_auth
+        replay = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        replay.bind(("127.0.0.1", 0))
+        for d in captured:
+            replay.sendto(d, emu.address)
+        time.sleep(0.3)
+        replay.close()
+        assert emu.stats.samples_played == played
+        assert emu.stats.rejected_auth - auth0 >= len(captured) - 2
 
 
 def test_wrong_rig_is_refused_with_a_reason():
-    with emulator_thread(SPEC) as emu:
-        c = RawClient(emu.address)
-        c.send(P.Hello("arms", 4, 4, 2_000_000))
-        c.pump(0.2)
-        st = c.last_status()
+    with emulator_thread(SPEC, options=PATIENT) as emu:
+        c = peer(emu)
+        ack = c.hello(rig="arms", n_joints=4, n_channels=4, period_ns=2_000_000)
         c.close()
-    assert st.reason == P.Reason.PROTOCOL and "arms" in st.text
+    assert ack.state == P.RigState.STOPPED and "arms" in ack.text and ack.rig == "belt"
 
 
-def test_sequence_gap_stops_the_rig():
-    with emulator_thread(SPEC, options=EmulatorOptions(max_seq_gap=4)) as emu:
-        c = RawClient(emu.address)
-        assert hello(c)
+def test_a_burst_of_lost_datagrams_past_the_reordering_window_stops_the_rig():
+    with emulator_thread(SPEC, options=EmulatorOptions(max_seq_gap=4,
+                                                       reorder_timeout=0.05)) as emu:
+        c = peer(emu)
+        c.hello()
         c.send(P.Heartbeat(), seq=c.seq + 10)
-        c.pump(0.2)
+        c.seq += 10
+        for _ in range(10):
+            c.send(P.Heartbeat())
+            c.pump(0.02)
         st = c.last_status()
         c.close()
-    assert st.reason == P.Reason.SEQUENCE_GAP
+    assert st.reason == P.Reason.SEQUENCE_GAP and "reordering window" in st.text
+
+
+def test_reordered_datagrams_are_not_loss():
+    """Datagrams 20 ahead arrive first, the missing ones 10 ms later: within the 50 ms
+    window, so no stop, and the set-point batches sent out of order are all used."""
+    with emulator_thread(SPEC, options=EmulatorOptions(max_seq_gap=4)) as emu:
+        c = peer(emu)
+        c.hello()
+        u = _ramp(400, 0.002)
+        batches = [c.datagram(P.Setpoints(k, u[k:k + 20])) for k in range(0, 400, 20)]
+        for d in reversed(batches):
+            c.raw(d)
+            time.sleep(0.0005)
+        c.send(P.Start(400, (0.002,)))
+        c.pump(0.4)
+        st = c.last_status()
+        c.close()
+    assert st.state == P.RigState.DONE, st
+    assert emu.stats.samples_played == 400
+
+
+def test_resend_answers_are_bounded():
+    """A RESEND for 60 000 samples is answered with one STATE datagram, at most 4× the
+    request's size."""
+    with emulator_thread(SPEC, options=PATIENT) as emu:
+        c = peer(emu)
+        c.hello()
+        c.send(P.Setpoints(0, np.zeros((150, 1))))
+        c.send(P.Setpoints(150, np.zeros((150, 1))))
+        c.send(P.Start(300, (0.0,)))
+        c.pump(0.3)
+        n0 = len(c.got)
+        c.send(P.Resend(0, 60_000))
+        c.pump(0.2)
+        c.close()
+    new = [p.msg for p in c.got[n0:] if isinstance(p.msg, P.State)]
+    assert len(new) == 1
+    s = emu.stats
+    assert s.resend_bytes_out <= 4 * s.resend_bytes_in
+
+
+def test_a_datagram_flood_from_another_address_costs_no_motion():
+    """Flood the rig port from another local socket during a run: the peer's run still
+    completes identically (the flood is dropped unread or as foreign)."""
+    p = plan_belt(BeltMoveSpec(q_to=0.5))
+    with emulator_thread(SPEC) as emu:
+        with adapter(SPEC, emu.address) as act:
+            ref = run_plan(p, act)
+        held = emu.held.copy()
+        back = Plan("belt", "back", p.t, {"belt.motor": p["belt.motor"][::-1].copy()},
+                    ("belt.motor",), T)
+        flood = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        flood.bind(("127.0.0.1", 0))
+        junk = RawPeer(emu.address, spec=SPEC).datagram(P.Hello("belt", 1, 2, 125_000,
+                                                                 b"\0" * 16))
+        import threading
+        stop = threading.Event()
+
+        def spray():
+            t_end = time.monotonic() + 20
+            while not stop.is_set() and time.monotonic() < t_end:
+                for _ in range(200):
+                    try:
+                        flood.sendto(junk, emu.address)
+                    except OSError:
+                        pass
+        th = threading.Thread(target=spray, daemon=True)
+        th.start()
+        try:
+            with adapter(SPEC, emu.address) as act:
+                run = run_plan(back, act)
+        finally:
+            stop.set()
+            th.join(5)
+            flood.close()
+        assert emu.stats.rate_limited + emu.stats.rejected_busy > 0
+    assert held[0] == p["belt.motor"][-1]
+    assert run.n == ref.n
 
 
 @pytest.mark.parametrize("rig", ["arms", "gantry"])
 def test_other_rigs_agree_with_the_simulator_within_half_a_pulse(rig):
-    from planners.plan import Plan
-    spec = rig_spec(rig)   # scenes/dual_arm.xml and scenes/dual_gantry.xml both exist: no skip
+    spec = rig_spec(rig)
     if rig == "arms":
         from models.arm import DualArmParams
         p = DualArmParams()
-        start = [*p.a.home_configuration(), *p.b.home_configuration()]
+        start = np.array([*p.a.home_configuration(), *p.b.home_configuration()])
     else:
-        start = [0.5 * (lim.lower + lim.upper) for lim in spec.limits]
+        start = np.array([0.5 * (lim.lower + lim.upper) for lim in spec.limits])
     ts, n = spec.period, 400
     t = np.arange(n) * ts
     s = 0.5 * (1 - np.cos(np.pi * t / t[-1])) * 0.02
     cols = {j: start[i] + (s if i % 2 == 0 else -s) for i, j in enumerate(spec.joints)}
     plan = Plan(rig, "test", t, cols, tuple(cols), ts)
     ref = simulate(load_scene(spec.scene), plan)
-    with emulator_thread(spec) as emu, UdpActuators(spec, *emu.address) as act:
+    with emulator_thread(spec, initial=start) as emu, adapter(spec, emu.address) as act:
         run = run_plan(plan, act)
     for ch in spec.channels:
         err = np.abs(run.position(ch.joint) - ref.position(ch.joint)).max()
         assert err <= 0.5 / ch.counts_per_unit + 1e-12, ch.name
+
+
+def test_the_emulator_starts_at_home_unless_told():
+    for rig in ("belt", "arms", "gantry"):
+        spec = rig_spec(rig)
+        emu = Emulator(spec, key=TEST_KEY)
+        try:
+            for j, lim in enumerate(spec.limits):
+                assert lim.lower <= emu.held[j] <= lim.upper
+        finally:
+            emu.close()
+    with pytest.raises(Exception, match=r"initial belt.motor = 500 rad must lie in"):
+        Emulator(SPEC, key=TEST_KEY, initial=np.array([500.0]))
+
+
+@pytest.mark.parametrize("kw,match", [
+    (dict(supervision_timeout=1e9), "supervision_timeout must lie in"),
+    (dict(supervision_timeout=1e-9), "supervision_timeout must lie in"),
+    (dict(dry_timeout=0.0), "dry_timeout must lie in"),
+    (dict(max_lateness=100.0), "max_lateness must lie in"),
+])
+def test_watchdog_timeouts_outside_a_sane_range_are_refused(kw, match):
+    with pytest.raises(Exception, match=match):
+        EmulatorOptions(**kw)
+
+
+def test_no_key_is_refused_and_insecure_mode_is_loopback_only():
+    with pytest.raises(Exception, match="no key"):
+        Emulator(SPEC)
+    with pytest.raises(Exception, match="only allowed on loopback"):
+        Emulator(SPEC, "0.0.0.0", insecure_loopback=True)
+    emu = Emulator(SPEC, insecure_loopback=True)
+    emu.close()
 
 
 def test_measured_velocity_is_low_pass_filtered_like_the_acceleration():
@@ -208,12 +463,11 @@ def test_measured_velocity_is_low_pass_filtered_like_the_acceleration():
     pulse_per_sample = 1.0 / CF / SPEC.period
     runs = {}
     for filt in (True, False):
-        with emulator_thread(SPEC) as emu, UdpActuators(SPEC, *emu.address) as act:
+        with emulator_thread(SPEC) as emu, adapter(SPEC, emu.address) as act:
             runs[filt] = run_plan(p, act, RunOptions(filter_velocity=filt))
     err = {f: np.abs(r.joints["belt.motor"].velocity - exact).max() for f, r in runs.items()}
     assert err[True] <= 0.1 * pulse_per_sample
     assert err[False] >= 0.25 * pulse_per_sample
-    # the thesis's way, by a second route: central differences, then the 100 Hz Chebyshev
     from models.signal import ChebyshevLowPass
     x = runs[True].position("belt.motor")
     v2 = ChebyshevLowPass(100.0).apply(np.gradient(x, SPEC.period), SPEC.period)

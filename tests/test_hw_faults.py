@@ -27,18 +27,20 @@ from hw.rigs import rig_spec
 from hw.runlog import read_log
 from hw.runner import RunStopped, run_plan
 from hw.emulator import EmulatorOptions
-from hw.testing import (count_lines, emulator_thread, offset_feedback, spawn, spawn_emulator,
-                        wait_for)
+from hw.testing import (adapter, count_lines, emulator_thread, offset_feedback, spawn,
+                        spawn_emulator, wait_for)
 from planners.belt import BeltMoveSpec, plan_belt
 
 SPEC = rig_spec("belt")
 PLAN = plan_belt(BeltMoveSpec(q_to=1.0))
 LONG = plan_belt(BeltMoveSpec(q_to=10.0))
+#: In-process rigs share the GIL with the adapter: give the watchdogs not under test room.
+ROOMY = EmulatorOptions(supervision_timeout=0.5, max_lateness=1.0)
 
 
 def _run_via_relay(faults, plan=PLAN, log=None):
-    with emulator_thread(SPEC) as emu, Relay(emu.address, faults) as relay:
-        with UdpActuators(SPEC, *relay.address) as act:
+    with emulator_thread(SPEC, options=ROOMY) as emu, Relay(emu.address, faults) as relay:
+        with adapter(SPEC, relay.address) as act:
             run = run_plan(plan, act, log=log)
         return run, relay.stats, act.stats, emu.stats
 
@@ -78,15 +80,18 @@ def test_run_completes_identically_through_faults(name, faults, baseline, tmp_pa
     log = _assert_log_intact(tmp_path / "log.jsonl", PLAN)
     assert log.event("end") is not None and len(log.k) == PLAN.n
     if name == "corrupt":
-        # corrupted datagrams were rejected (CRC) on the side they reached, and nothing else
+        # corrupted datagrams were rejected (framing or tag) on the side they reached, and
+        # nothing else
         # was (the relay is the only source of bad datagrams here); a datagram corrupted at
         # the very end may still be in flight when the run is over, hence <= not ==
         to_adapter = rstats.corrupted_by_direction["to_adapter"]
         to_rig = rstats.corrupted_by_direction["to_rig"]
         assert to_adapter > 0 and to_rig > 0
-        assert 0 < astats["rejected"] <= to_adapter
-        assert 0 < estats.rejected_decode <= to_rig
-        assert astats["rejected"] + estats.rejected_decode >= 0.5 * rstats.corrupted
+        a_rej = astats["rejected"] + astats["rejected_auth"]
+        e_rej = estats.rejected_decode + estats.rejected_auth
+        assert 0 < a_rej <= to_adapter
+        assert 0 < e_rej <= to_rig
+        assert a_rej + e_rej >= 0.5 * rstats.corrupted
 
 
 def test_dead_link_mid_run_stops_both_sides(tmp_path):
@@ -94,13 +99,14 @@ def test_dead_link_mid_run_stops_both_sides(tmp_path):
     the adapter on stale feedback (timeout 1 s); the log is intact up to the cut."""
     faults = Faults(drop=1.0)
     log_path = tmp_path / "log.jsonl"
-    with emulator_thread(SPEC, realtime=True) as emu, Relay(emu.address, faults) as relay:
+    with emulator_thread(SPEC, realtime=True, options=ROOMY) as emu, \
+            Relay(emu.address, faults) as relay:
         relay.faults_on.clear()
         cut = threading.Thread(target=lambda: wait_for(
             lambda: count_lines(log_path) > 800, timeout=30) and relay.faults_on.set(), daemon=True)
         cut.start()
         t0 = time.monotonic()
-        with UdpActuators(SPEC, *relay.address, AdapterOptions(feedback_timeout=1.0)) as act:
+        with adapter(SPEC, relay.address, AdapterOptions(feedback_timeout=1.0)) as act:
             with pytest.raises(RunStopped) as ei:
                 run_plan(LONG, act, log=log_path)
         elapsed = time.monotonic() - t0
@@ -114,7 +120,7 @@ def test_dead_link_mid_run_stops_both_sides(tmp_path):
 
 
 def test_emulator_killed_mid_run(tmp_path):
-    proc, port = spawn_emulator("belt", "--realtime", "--max-wall", "60")
+    proc, port = spawn_emulator("belt", "--realtime", "--max-wall", "60", "--max-lateness", "1")
     log_path = tmp_path / "log.jsonl"
     killer = threading.Thread(target=lambda: wait_for(
         lambda: count_lines(log_path) > 1000, timeout=30) and proc.send_signal(signal.SIGKILL),
@@ -122,14 +128,15 @@ def test_emulator_killed_mid_run(tmp_path):
     try:
         killer.start()
         t0 = time.monotonic()
-        with UdpActuators(SPEC, "127.0.0.1", port, AdapterOptions(feedback_timeout=1.0)) as act:
+        with adapter(SPEC, ("127.0.0.1", port), AdapterOptions(feedback_timeout=1.0),
+                     insecure=True) as act:
             with pytest.raises(RunStopped) as ei:
                 run_plan(LONG, act, log=log_path)
         elapsed = time.monotonic() - t0
     finally:
         proc.kill()
         proc.wait(timeout=10)
-    assert ei.value.reason == Reason.FEEDBACK and "no feedback" in str(ei.value)
+    assert ei.value.reason == Reason.FEEDBACK and "feedback" in str(ei.value)
     assert elapsed < 30
     log = _assert_log_intact(log_path, LONG)
     assert 1000 <= len(log.k) < LONG.n
@@ -140,18 +147,18 @@ def test_adapter_killed_mid_run(tmp_path):
     LONG.save(plan_dir)
     emu_log = tmp_path / "emu.jsonl"
     emu, port = spawn_emulator("belt", "--realtime", "--log", str(emu_log), "--sessions", "1",
-                               "--max-wall", "60")
+                               "--max-wall", "60", "--max-lateness", "1")
     out = tmp_path / "run"
-    adapter = spawn(["-m", "twinrig.commands_hw", "run", "belt", "--plan", str(plan_dir),
-                     "--backend", f"udp://127.0.0.1:{port}", "--out", str(out), "--no-record",
-                     "--settle", "0"])
+    adp = spawn(["-m", "twinrig.commands_hw", "run", "belt", "--plan", str(plan_dir),
+                 "--backend", f"udp://127.0.0.1:{port}", "--out", str(out), "--no-record",
+                 "--settle", "0", "--insecure-loopback"])
     try:
-        assert wait_for(lambda: count_lines(emu_log) > 1000, timeout=60), adapter.stderr.read() if adapter.poll() is not None else "no samples"
-        adapter.send_signal(signal.SIGKILL)
-        adapter.wait(timeout=10)
+        assert wait_for(lambda: count_lines(emu_log) > 1000, timeout=60), adp.stderr.read() if adp.poll() is not None else "no samples"
+        adp.send_signal(signal.SIGKILL)
+        adp.wait(timeout=10)
         emu.wait(timeout=30)  # one session: it ends after the stop and exits
     finally:
-        for p in (adapter, emu):
+        for p in (adp, emu):
             if p.poll() is None:
                 p.kill()
                 p.wait(timeout=10)
@@ -170,7 +177,7 @@ def test_adapter_killed_mid_run(tmp_path):
 # ---------------------------------------------------------------- adapter-side safety, e2e
 #: The emulator buffers at most this many set-points ahead (unpaced, it cannot run far
 #: ahead of what the adapter has checked, so the adapter's stop finds it still running).
-SMALL_BUFFER = EmulatorOptions(capacity=256)
+SMALL_BUFFER = EmulatorOptions(capacity=256, supervision_timeout=0.5)
 #: Sample from which the test double's sensor fault shows (LONG has 5226 samples).
 FAULT_AT = 2000
 
@@ -178,9 +185,10 @@ FAULT_AT = 2000
 def _adapter_stops(tmp_path, faults=None, tamper=None, spec=SPEC):
     """Run LONG through the relay until the adapter stops it; returns what the test checks."""
     log_path, emu_log = tmp_path / "log.jsonl", tmp_path / "emu.jsonl"
-    with emulator_thread(SPEC, options=SMALL_BUFFER, log=emu_log) as emu, \
+    with emulator_thread(SPEC, options=SMALL_BUFFER, log=emu_log, insecure=True) as emu, \
             Relay(emu.address, faults, tamper=tamper) as relay:
-        with UdpActuators(spec, *relay.address, AdapterOptions(feedback_timeout=5.0)) as act:
+        with adapter(spec, relay.address, AdapterOptions(feedback_timeout=5.0),
+                     insecure=True) as act:
             with pytest.raises(RunStopped) as ei:
                 run_plan(LONG, act, log=log_path)
             t_stopped = time.monotonic()
@@ -213,7 +221,7 @@ def test_sequence_gap_in_feedback_stops_the_run_from_the_adapter(tmp_path):
     err, t_stopped, rstats, stops, log, elog = _adapter_stops(tmp_path, faults=faults)
     assert rstats.burst_dropped == 40
     _assert_adapter_stop(err, stops, log, elog, Reason.SEQUENCE_GAP)
-    assert "40 datagrams from the rig lost in a row (more than 16)" in str(err)
+    assert "40 datagrams from the rig lost in a row (more than 16" in str(err)
     assert t_stopped - rstats.burst_at < 10.0
 
 

@@ -159,6 +159,8 @@ HW_COMMANDS = {
     "run": "run a plan on a backend (simulator or a rig over UDP) through the actuator interface",
     "emulate": "a rig emulator speaking the twinrig protocol (for rehearsing lab runs)",
     "export": "write a plan as taught data (SI units or encoder pulses)",
+    "reset": "clear a rig's latched fault (after an e-stop or a fault while moving)",
+    "keygen": "write a new pre-shared key file for the rig link",
 }
 
 

@@ -1,4 +1,5 @@
-"""The hardware sub-commands of ``twinrig``: ``run``, ``emulate`` and ``export``.
+"""The hardware sub-commands of ``twinrig``: ``run``, ``emulate``, ``reset``, ``keygen`` and
+``export``.
 
 ``twinrig/cli.py`` calls :func:`add_commands`; each sub-command sets ``func(args) -> int``.
 Standalone: ``python -m twinrig.commands_hw run belt --plan DIR --backend sim --out DIR``.
@@ -13,7 +14,11 @@ from pathlib import Path
 import numpy as np
 
 from hw.adapter import AdapterOptions, UdpActuators, parse_udp_url
+from hw.approach import describe_approach, plan_approach
 from hw.emulator import add_emulate_arguments, emulate_from_args
+from hw.limits import command_matrix
+from hw.protocol import load_key, write_key
+from hw.runlog import check_log_path
 from hw.rigs import RIGS, rig_spec
 from hw.runner import RunOptions, preflight, run_plan
 from hw.servo import servo_force_estimate
@@ -21,7 +26,7 @@ from hw.sim_backend import SimActuators
 from hw.taught import to_taught, write_taught
 from models.errors import ParameterError, TwinrigError
 from models.signal import ChebyshevLowPass
-from models.validate import non_negative, positive
+from models.validate import in_range, non_negative, positive
 from planners.plan import Plan
 from sim.run import RUN_RRD, Run
 from twinrig.report import Progress, print_metrics
@@ -87,6 +92,59 @@ def run_options_from_args(args: argparse.Namespace, plan: Plan, mod) -> RunOptio
                       filter_velocity=not getattr(args, "no_filter_velocity", False))
 
 
+def _udp_actuators(args: argparse.Namespace, spec, udp: tuple[str, int],
+                   feedback_timeout: float = 1.0) -> UdpActuators:
+    """The network adapter from ``--key``/``--insecure-loopback``/``--bind`` (checked)."""
+    key = load_key(args.key) if args.key is not None else None
+    bind = args.bind
+    return UdpActuators(spec, *udp, AdapterOptions(feedback_timeout=feedback_timeout,
+                                                   bind_host=bind),
+                        key=key, insecure_loopback=args.insecure_loopback)
+
+
+def _confirm(question: str, assume_yes: bool) -> bool:
+    """Ask on a terminal; without one (scripts, CI) the answer is ``assume_yes``."""
+    if assume_yes or not sys.stdin.isatty():
+        return assume_yes
+    try:
+        return input(f"{question} [y/N] ").strip().lower() in ("y", "yes")
+    except EOFError:
+        return False
+
+
+def _approach(args: argparse.Namespace, spec, plan: Plan, act, out: Path) -> bool:
+    """``--approach``: move the rig from the set-point it holds to the plan's first, at
+    ``--approach-speed`` × its limits, shown before it runs. Returns whether it moved."""
+    act.configure()
+    pos = act.rig_position()
+    if pos is None:
+        return False
+    held = pos[0]
+    u0 = command_matrix(spec, plan.joints, plan.commands()[:1])[0]
+    ap = plan_approach(spec, held, u0, fraction=args.approach_speed)
+    if ap is None:
+        print("approach: the rig already holds the plan's first set-point", file=sys.stderr)
+        return False
+    print("approach:", describe_approach(ap, spec), sep="\n", file=sys.stderr)
+    if not _confirm("run the approach move now?", args.yes or not sys.stdin.isatty()):
+        raise ParameterError("approach not confirmed: nothing moved")
+    sub = out / "approach"
+    sub.mkdir(parents=True, exist_ok=True)
+    ap.save(sub)
+    mod = _rig_module(spec.name)
+    settle = max(APPROACH_SETTLE, float(mod.settle_time(ap)) if mod is not None and
+                 hasattr(mod, "settle_time") else 0.0)
+    prog = Progress("approach")
+    run_plan(ap, act, RunOptions(settle=settle), log=sub / RUN_LOG, progress=prog)
+    prog.done()
+    return True
+
+
+#: Least hold at the plan's start after an approach, s (the servos settle there before the
+#: run; the rig's own settle time when longer).
+APPROACH_SETTLE = 1.5
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     plan = Plan.load(args.plan)
     if plan.rig != args.rig:
@@ -94,22 +152,38 @@ def _cmd_run(args: argparse.Namespace) -> int:
     spec = rig_spec(args.rig)
     mod = _rig_module(args.rig)
     # pre-flight: every option and the plan are checked before anything is built or moves
-    feedback_timeout = positive("--feedback-timeout", args.feedback_timeout, "s")
+    feedback_timeout = in_range("--feedback-timeout", args.feedback_timeout, 0.01, 60.0, "s")
+    in_range("--approach-speed", args.approach_speed, 0.0, 1.0, lo_open=True)
     udp = None if args.backend == "sim" else parse_udp_url(args.backend)
+    if udp is None and (args.key is not None or args.insecure_loopback or args.bind):
+        raise ParameterError("--key, --insecure-loopback and --bind apply to udp:// backends, "
+                             "not to --backend sim")
     opts = run_options_from_args(args, plan, mod)
     pf = preflight(plan, spec, opts, exact_derivatives=udp is None)
     if pf.lowpass_ignored:
         print(f"note: --lowpass {opts.lowpass.cutoff_hz:g} is not applied on --backend sim: the "
               f"simulator gives exact velocities and accelerations", file=sys.stderr)
     if udp is None:
+        if args.approach:
+            print("note: --approach does nothing on --backend sim: the simulated rig starts at "
+                  "rest on the plan's first set-point", file=sys.stderr)
         scene = mod.scene_for(plan) if mod is not None and hasattr(mod, "scene_for") else None
         act = SimActuators(spec, scene)
     else:
-        act = UdpActuators(spec, *udp, AdapterOptions(feedback_timeout=feedback_timeout))
+        act = _udp_actuators(args, spec, udp, feedback_timeout)   # key checked; nothing sent
+        if not act.authenticated:
+            print("warning: unauthenticated session (--insecure-loopback): anyone on this "
+                  "machine can send this rig datagrams", file=sys.stderr)
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        check_log_path(out / RUN_LOG)
+    except TwinrigError:
+        act.close()
+        raise
     prog = Progress(f"running on {act.backend}")
     with act:
+        if udp is not None and args.approach and _approach(args, spec, plan, act, out):
+            act.configure()   # a new session from where the approach left the rig
         run = run_plan(plan, act, opts, log=out / RUN_LOG, progress=prog)
     prog.done()
     if run.meta.get("measured"):
@@ -122,6 +196,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     metrics = {}
     if mod is not None and hasattr(mod, "run_metrics"):
         metrics = dict(mod.run_metrics(plan, run))
+    metrics.update(timing_metrics(run))
     run = run.with_metrics(metrics)
     run.save(out)
     if not args.no_record and mod is not None and hasattr(mod, "record"):
@@ -130,6 +205,42 @@ def _cmd_run(args: argparse.Namespace) -> int:
           f"(log {out / RUN_LOG})")
     print_metrics(run.metrics)
     return 0
+
+
+def timing_metrics(run: Run) -> dict[str, float]:
+    """The rig's servo-loop timing of a realtime run, as metrics (``rig_late_ticks``: ticks
+    played more than one period late; p99 and worst lateness in s)."""
+    t = run.meta.get("rig_timing") or {}
+    return {f"rig_{k}": v for k, v in t.items()}
+
+
+def _cmd_reset(args: argparse.Namespace) -> int:
+    spec = rig_spec(args.rig)
+    udp = parse_udp_url(args.backend)
+    act = _udp_actuators(args, spec, udp)
+    with act:
+        said = act.reset_latch(args.reason)
+    print(f"{args.rig} at {act.backend}: {said}")
+    return 0
+
+
+def _cmd_keygen(args: argparse.Namespace) -> int:
+    path = write_key(args.file)
+    print(f"wrote a new 256-bit key to {path} (mode 0600); copy it to the rig's controller "
+          f"over a trusted channel and give both sides --key {path}")
+    return 0
+
+
+def _add_link_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--key", type=Path, default=None, metavar="FILE",
+                   help="pre-shared key file (hex, mode 0600; `twinrig keygen FILE` makes one) "
+                        "shared with the rig; required unless --insecure-loopback")
+    p.add_argument("--insecure-loopback", action="store_true",
+                   help="no authentication (integrity check only): allowed only when the rig "
+                        "and this end are on a loopback address")
+    p.add_argument("--bind", default=None, metavar="ADDR",
+                   help="local address to send from (default: 127.0.0.1 for a loopback rig, "
+                        "else any interface)")
 
 
 def _cmd_emulate(args: argparse.Namespace) -> int:
@@ -189,10 +300,37 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
                    help="low-pass only the derived acceleration, keep the raw differentiated "
                         "velocity (default: filter both)")
     p.add_argument("--feedback-timeout", type=float, default=1.0,
-                   help="stop when the rig sends no feedback this long, s, > 0 (default 1.0; "
-                        "checked on every backend, used by udp://)")
+                   help="stop when the rig sends no feedback this long, s, in [0.01, 60] "
+                        "(default 1.0; checked on every backend, used by udp://)")
+    _add_link_arguments(p)
+    p.add_argument("--approach", action="store_true",
+                   help="if the rig does not hold the plan's first set-point, first move it "
+                        "there (a synchronised trapezoid per joint from where it holds, shown "
+                        "before it runs; asks on a terminal unless --yes), then run the plan")
+    p.add_argument("--approach-speed", type=float, default=0.2, metavar="FRACTION",
+                   help="the approach's velocity and acceleration as a fraction of the rig's "
+                        "limits, in (0, 1] (default 0.2: the servos lag a fast move by more "
+                        "than the following-error limit)")
+    p.add_argument("--yes", action="store_true", help="do not ask before the approach move")
     p.add_argument("--no-record", action="store_true", help="do not write run.rrd")
     p.set_defaults(func=_cmd_run)
+
+    p = subparsers.add_parser(
+        "reset", help="clear a rig's latched fault (after an e-stop or a fault while moving)",
+        description="A rig that e-stopped, or faulted while moving, refuses every run until it "
+                    "is reset. This connects, prints what was latched and clears it. Make sure "
+                    "the rig is safe first.")
+    p.add_argument("rig", choices=list(RIGS), help="the rig")
+    p.add_argument("--backend", required=True, help="the rig: udp://HOST:PORT")
+    p.add_argument("--reason", default="reset by operator", help="logged by the rig")
+    _add_link_arguments(p)
+    p.set_defaults(func=_cmd_reset)
+
+    p = subparsers.add_parser(
+        "keygen", help="write a new pre-shared key file for the rig link",
+        description="Write 32 random bytes as hex to FILE with mode 0600 (refuses to overwrite).")
+    p.add_argument("file", type=Path, help="key file to create")
+    p.set_defaults(func=_cmd_keygen)
 
     p = subparsers.add_parser(
         "emulate", help="emulate a rig on UDP (plays set-points into the MuJoCo scene)",
