@@ -73,13 +73,17 @@ def name16(s: bytes) -> bytes:
     return s.ljust(16, b"\0")
 
 
-def hello_body(name=b"belt", nj=1, nc=2, period=125_000, nonce=NONCE) -> bytes:
-    return struct.pack("!16sHHQ16s", name16(name), nj, nc, period, nonce)
+HELLO_PAD = 200                           # a HELLO's payload is zero-padded to 200 bytes
+
+
+def hello_body(name=b"belt", nj=1, nc=2, period=125_000, nonce=NONCE, pad=None) -> bytes:
+    body = struct.pack("!16sHHQ16s", name16(name), nj, nc, period, nonce)     # 44 bytes
+    return body + (b"\0" * (HELLO_PAD - len(body)) if pad is None else pad)
 
 
 def hello_ack_body(nj=1, nc=2, held=(0.25,), pos=(0.5, -1.0), mask=0b01, text=b"",
-                   capacity=250, state=1, latched=0) -> bytes:
-    return (struct.pack("!16sHHQIBBQ16s16sH", name16(b"belt"), nj, nc, 125_000, capacity, state,
+                   capacity=250, state=1, latched=0, period=125_000) -> bytes:
+    return (struct.pack("!16sHHQIBBQ16s16sH", name16(b"belt"), nj, nc, period, capacity, state,
                         latched, 500_000_000, NONCE, RIG_NONCE, mask)
             + f64(*held) + f64(*pos) + text)
 
@@ -282,11 +286,14 @@ def test_encode_refuses_what_it_cannot_write(msg, match):
         P.encode(msg, SID, 1, SKEY)
 
 
-@pytest.mark.xfail(strict=True, reason="protocol.py bug: _name() lets UnicodeEncodeError escape "
-                   "encode() (it catches struct.error, KeyError, OverflowError only)")
-def test_encode_refuses_a_non_ascii_rig_name_with_a_protocol_error():
-    with pytest.raises(P.ProtocolError):
-        P.encode(P.Hello("bélt", 1, 1, 1, NONCE), SID, 1, PSK)
+@pytest.mark.parametrize("msg", [
+    P.Hello("bélt", 1, 1, 1, NONCE),
+    P.HelloAck("✋", 1, 1, 1, 1, P.RigState.READY, P.Reason.NONE, 1, NONCE, RIG_NONCE, (0.0,),
+               (0.0,), (True,)),
+], ids=["hello", "hello_ack"])
+def test_encode_refuses_a_non_ascii_rig_name_with_a_protocol_error(msg):
+    with pytest.raises(P.ProtocolError, match=f"cannot encode {type(msg).__name__}.*ascii"):
+        P.encode(msg, SID, 1, PSK)
 
 
 # ---------------------------------------------------------------------- authentication
@@ -449,13 +456,28 @@ def test_malformed_framing_is_refused(data, match):
         P.decode(data, SKEY)
 
 
-@pytest.mark.xfail(strict=True, reason="protocol.py bug: peek() checks the size against a v2 "
-                   "header + 16-byte tag before the version, so a short v1 datagram "
-                   "(HEARTBEAT/BYE, 18 bytes) is reported as too short, not as version 1")
-@pytest.mark.parametrize("typ", [7, 9])
-def test_a_short_version_1_datagram_is_named_as_version_1(typ):
-    with pytest.raises(P.ProtocolError, match="unsupported protocol version 1"):
-        P.decode(v1(typ, b""), SKEY)
+@pytest.mark.parametrize("data", [v1(7, b""), v1(9, b""), v1(7, b"")[:3], b"TW\x01"],
+                         ids=["heartbeat", "bye", "3-bytes", "bare"])
+def test_a_short_version_1_datagram_is_named_as_version_1(data):
+    """Magic and version are checked before the length: an 18-byte v1 HEARTBEAT / BYE is
+    shorter than a v2 header + tag, and is still named as version 1."""
+    assert len(data) < HEAD.size + TAG
+    for f in (P.peek, lambda d: P.decode(d, SKEY)):
+        with pytest.raises(P.ProtocolError, match="unsupported protocol version 1"):
+            f(data)
+
+
+@pytest.mark.parametrize("data, match", [
+    (b"XX\x02\x07", "bad magic b'XX'"),
+    (b"TX\x01", "bad magic b'TX'"),                 # magic before version
+    (b"TW\x03" + b"\0" * 15, "unsupported protocol version 3"),
+    (b"TW\x02", "shorter than a header"),
+    (b"TW", "shorter than a header"),
+])
+def test_a_short_datagram_is_named_by_its_first_fault(data, match):
+    for f in (P.peek, lambda d: P.decode(d, SKEY)):
+        with pytest.raises(P.ProtocolError, match=match):
+            f(data)
 
 
 def test_peek_reads_the_header_without_authenticating():
@@ -502,8 +524,13 @@ MALFORMED_PAYLOADS = [
     (10, state_body(masks=(0b100,)), "STATE valid mask has bits beyond the channel count"),
     (10, state_body(values=((0.0,),) * 2, masks=(1, 0x8000)), "mask has bits beyond"),
     (10, b"\0" * 13, "STATE payload has 13 bytes"),
-    (1, hello_body() + b"\0", "HELLO payload has 45 bytes, expected 44"),
-    (1, hello_body()[:-1], "HELLO payload has 43 bytes"),
+    (1, hello_body(pad=b""), "HELLO payload must be padded to 200 bytes, got 44"),  # unpadded
+    (1, hello_body() + b"\0", "HELLO payload must be padded to 200 bytes, got 201"),
+    (1, hello_body()[:-1], "padded to 200 bytes, got 199"),
+    (1, hello_body()[:43], "padded to 200 bytes, got 43"),
+    (1, hello_body(pad=b"\0" * 155 + b"\x01"), "HELLO padding must be zero bytes"),
+    (1, hello_body(pad=b"\x80" + b"\0" * 155), "HELLO padding must be zero bytes"),
+    (1, hello_body(period=0, pad=b"\xff" * 156), "HELLO padding must be zero"),
     (1, hello_body(period=0), "HELLO period must be > 0"),
     (1, hello_body(nj=0), "joint/channel counts must be in \\[1, 16\\], got 0, 2"),
     (1, hello_body(nc=17), "got 1, 17"),
@@ -511,6 +538,7 @@ MALFORMED_PAYLOADS = [
     (1, hello_body(name=b"be\x07lt"), "rig name has unprintable"),
     (1, hello_body(name=b"be\0lt"), "rig name has unprintable"),
     (2, hello_ack_body()[:70], "HELLO_ACK payload has 70 bytes, expected at least 76"),
+    (2, hello_ack_body(period=0), "HELLO_ACK period must be > 0 ns"),
     (2, hello_ack_body(pos=(0.0,)), "HELLO_ACK: expected 24 bytes of positions, got 16"),
     (2, hello_ack_body(mask=0b100), "HELLO_ACK valid mask has bits beyond"),
     (2, hello_ack_body(state=7), "unknown state 7"),
@@ -574,6 +602,9 @@ def test_malformed_payload_is_refused_for_the_stated_reason(typ, body, match):
     (2, hello_ack_body(capacity=P.MAX_INDEX)),
     (10, state_body(values=((0.0,) * 16,), masks=(0xFFFF,))),
     (1, hello_body(name=b"x" * 16, nj=16, nc=16)),
+    (1, hello_body(period=1)),
+    (1, hello_body(period=2**64 - 1)),
+    (2, hello_ack_body(period=1)),
     (11, status_body(late=BIG, p99=BIG, worst=BIG, paced=1)),
 ])
 def test_boundary_values_are_accepted(typ, body):
@@ -699,6 +730,23 @@ def test_a_resend_is_at_least_a_quarter_of_its_largest_answer():
         assert largest_state <= 4 * len(request)
 
 
+def test_a_hello_is_at_least_a_quarter_of_its_largest_answer():
+    nj = nc = P.MAX_JOINTS
+    largest_ack = P.HelloAck("x" * 16, nj, nc, 1, P.MAX_INDEX, P.RigState.ESTOPPED,
+                             P.Reason.RATE, 2**64 - 1, NONCE, RIG_NONCE, (1.0,) * nj,
+                             (1.0,) * nc, (True,) * nc, "z" * 999)      # text cut to 480
+    answer = enc(largest_ack)
+    # header + fixed part + held + position + text + tag, counted by hand
+    assert len(answer) == 14 + struct.calcsize("!16sHHQIBBQ16s16sH") + 8 * (nj + nc) + 480 + 16
+    assert len(answer) == 842
+    for h in (HELLO, P.Hello("", 1, 1, 1, NONCE),
+              P.Hello("x" * 16, nj, nc, 2**64 - 1, bytes([255]) * 16)):
+        request = enc(h)
+        assert len(request) == 14 + 200 + 16 == 230
+        assert request[14 + 44:-TAG] == bytes(200 - 44)           # the padding is zeros
+        assert len(answer) <= 4 * len(request)
+
+
 # ---------------------------------------------------------------------- SeqWindow
 def test_sequence_comparison_wraps():
     assert P.seq_after(1, 0) and not P.seq_after(0, 1) and not P.seq_after(5, 5)
@@ -801,30 +849,55 @@ def test_more_than_max_holes_declares_the_oldest_lost():
         assert w.accept(s, 0.0)
     assert w.lost == 2 and w.longest_lost_run == 1   # 1 and 3, at once
     assert w.accept(5, 0.01)                         # the others are still open holes
-    assert w.lost_run(0.02) == 0 and w.lost == 2
+    assert w.lost_run(0.02) == 1 and w.lost == 2     # the evicted ones, reported once
+    assert w.lost_run(0.03) == 0 and w.lost == 2
     assert w.lost_run(0.1) == 1 and w.lost == 5
 
 
-@pytest.mark.xfail(strict=True, reason="protocol.py bug: a hole evicted by max_holes in "
-                   "accept() is counted in .lost but never returned by lost_run(), which is "
-                   "what the adapter and the emulator compare with max_seq_gap")
 def test_a_long_run_evicted_by_max_holes_is_still_reported_by_lost_run():
+    """What the adapter and the emulator compare with max_seq_gap is lost_run(): a run evicted
+    by max_holes in accept() must reach it, at the next call, before any timeout."""
     w = P.SeqWindow(0, reorder_timeout=0.05, max_holes=4)
-    assert w.accept(31, 0.0)                         # 1..30 lost: a gap of 30
-    for s in range(33, 42, 2):                       # five single holes evict it
+    assert w.accept(31, 0.0)                         # 1..30 missing: a gap of 30
+    for s in range(33, 42, 2):                       # five single holes evict it (and 32)
         assert w.accept(s, 0.001)
-    assert w.lost_run(1.0) >= 30
+    assert w.lost == 31 and w.longest_lost_run == 30
+    assert w.lost_run(0.002) == 30                   # reported although no hole timed out
+    assert w.lost_run(0.003) == 0                    # once
+    assert w.lost_run(1.0) == 1 and w.lost == 35     # the four single holes left
 
 
-@pytest.mark.xfail(strict=True, reason="protocol.py bug: filling a number inside a hole splits "
-                   "it without checking max_holes, so open holes (and the work per datagram) "
-                   "are not bounded by max_holes")
+def test_a_run_evicted_between_two_calls_is_not_masked_by_a_shorter_one():
+    w = P.SeqWindow(0, reorder_timeout=0.05, max_holes=1)
+    assert w.accept(11, 0.0)                         # 1..10 missing
+    assert w.accept(13, 0.0)                         # 12 missing: evicts 1..10
+    assert w.accept(15, 0.0)                         # 14 missing: evicts 12
+    assert w.lost_run(0.001) == 10 and w.lost == 11
+
+
 def test_holes_made_by_splitting_are_bounded_by_max_holes():
     w = P.SeqWindow(0, reorder_timeout=10.0, max_holes=4)
     assert w.accept(10, 0.0)                         # one hole: 1..9
-    for s in (2, 4, 6, 8):                           # five holes: 1, 3, 5, 7, 9
+    for s in (2, 4, 6):                              # four holes: 1, 3, 5, 7..9
         assert w.accept(s, 0.0)
-    assert w.lost >= 1                               # the oldest should be taken as lost
+    assert w.lost == 0
+    assert w.accept(8, 0.0)                          # five holes: 1, 3, 5, 7, 9
+    assert w.lost == 1 and w.longest_lost_run == 1   # the oldest (1) taken as lost
+    assert w.lost_run(0.0) == 1                      # and reported, long before the timeout
+    assert w.lost_run(0.0) == 0
+    assert w.lost_run(20.0) == 1 and w.lost == 5     # 3, 5, 7, 9: at most max_holes were open
+
+
+def test_splitting_one_wide_hole_never_keeps_more_than_max_holes_open():
+    """Work per datagram stays bounded: a peer filling every other number of a wide gap makes
+    a new hole per datagram, and each one past max_holes evicts the oldest."""
+    w = P.SeqWindow(0, size=1024, reorder_timeout=10.0, max_holes=8)
+    assert w.accept(1001, 0.0)                       # 1..1000 missing
+    for s in range(2, 1000, 2):                      # 499 fills: holes 1, 3, ..., 997, 999..1000
+        assert w.accept(s, 0.0)
+    # 500 holes were made; all but the newest 8 were evicted as lost (492 single numbers)
+    assert w.lost == 492 and w.lost_run(0.0) == 1
+    assert w.lost_run(20.0) == 2 and w.lost == 1000 - 499   # 985, ..., 997 and 999..1000
 
 
 @st.composite
