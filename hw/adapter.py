@@ -164,7 +164,8 @@ class UdpActuators(Actuators):
         self._heartbeat = self.opt.heartbeat_interval
         self._last_rx_any = time.monotonic()
         self.stats = {"sent": 0, "received": 0, "rejected": 0, "rejected_auth": 0, "old_seq": 0,
-                      "retransmits": 0, "resends": 0, "stop_repeats": 0, "protocol": 0}
+                      "retransmits": 0, "resends": 0, "stop_repeats": 0, "protocol": 0,
+                      "reordered": 0}
         self.realtime: dict[str, int] = {}
         self._reset_run()
 
@@ -299,6 +300,7 @@ class UdpActuators(Actuators):
         if not self._window.accept(pkt.seq, now):
             self.stats["old_seq"] += 1
             return 0
+        self.stats["reordered"] = self._window.reordered
         self._last_rx_any = now
         m = pkt.msg
         if isinstance(m, (P.State, P.Status)):

@@ -713,6 +713,7 @@ class SeqWindow:
         self.lost = 0                       # numbers declared lost so far
         self.longest_lost_run = 0
         self.replayed = 0
+        self.reordered = 0                  # accepted after a newer one (overtaken)
         self._unreported = 0                # longest run declared lost since lost_run()
 
     def _ext(self, seq: int) -> int | None:
@@ -740,6 +741,7 @@ class SeqWindow:
             self.replayed += 1
             return False
         self._seen |= 1 << back
+        self.reordered += 1
         for i, (lo, hi, t) in enumerate(self._holes):
             if lo <= x <= hi:
                 parts = [p for p in ([lo, x - 1, t], [x + 1, hi, t]) if p[0] <= p[1]]

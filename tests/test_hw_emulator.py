@@ -475,3 +475,90 @@ def test_measured_velocity_is_low_pass_filtered_like_the_acceleration():
     m = runs[True].meta
     assert m["filter_velocity"] is True and m["lowpass_hz"] == 100.0 and "on both" in m["derivatives"]
     assert "acceleration only" in runs[False].meta["derivatives"]
+
+
+# ---------------------------------------------------------------- authenticated fuzzing
+from hypothesis import HealthCheck, given, settings, strategies as st  # noqa: E402
+
+_small = st.floats(-1e-4, 1e-4, allow_nan=False)
+_any = st.floats(-300.0, 300.0, allow_nan=False)
+
+
+@st.composite
+def _setpoints(draw):
+    n = draw(st.integers(1, 150))
+    first = draw(st.sampled_from([0, 0, 1, 50, 149, 150, 300, 10_000, P.MAX_INDEX]))
+    if draw(st.booleans()):   # a smooth small move: mostly within every limit
+        v = np.cumsum(np.array(draw(st.lists(_small, min_size=n, max_size=n))))
+    else:
+        v = np.array(draw(st.lists(_any, min_size=n, max_size=n)))
+    return P.Setpoints(first, v[:, None])
+
+
+_messages = st.one_of(
+    _setpoints(),
+    st.builds(P.Start, st.sampled_from([1, 20, 150, 300, 2_000_000]),
+              st.tuples(_any)),
+    st.builds(P.Stop, st.sampled_from(list(P.Reason)), st.text(max_size=20)),
+    st.builds(P.Resend, st.integers(0, 10_000), st.integers(1, 65535)),
+    st.just(P.Heartbeat()), st.just(P.Bye()),
+    st.builds(P.Reset, st.text(max_size=10)),
+)
+
+
+@st.composite
+def _a_run(draw):
+    """A well-formed start (so that the hostile messages hit a moving rig too)."""
+    n = draw(st.integers(2, 150))
+    v = np.cumsum(np.array(draw(st.lists(_small, min_size=n, max_size=n))))
+    return [(P.Setpoints(0, v[:, None]), 0), (P.Start(draw(st.sampled_from([n, 5 * n])),
+                                                      (float(v[-1]),)), 2)]
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.one_of(st.just([]), _a_run()),
+       st.lists(st.tuples(_messages, st.integers(0, 3)), min_size=1, max_size=25))
+def test_authentic_but_hostile_messages_never_crash_the_rig_or_break_a_limit(prefix, script):
+    """A peer that holds the key sends any sequence of well-formed messages (wild set-points,
+    impossible totals and indices, stops, resets, byes): the rig never raises, and every
+    set-point it plays keeps the limits at every sample — range, velocity, acceleration —
+    across every session."""
+    emu = Emulator(SPEC, key=TEST_KEY, options=PATIENT)
+    played: list[float] = [float(emu.held[0])] * 2
+    tick = emu.loop.tick
+
+    def recording_tick(u):
+        played.append(float(u[0]))
+        return tick(u)
+    emu.loop.tick = recording_tick
+    c = RawPeer(emu.address, spec=SPEC)
+    try:
+        def handshake():
+            c.nonce = P.new_nonce()
+            c.ack, c.skey = None, None
+            emu._handle(c.datagram(P.Hello("belt", 1, 2, P.period_ns(T), c.nonce)),
+                        c.sock.getsockname())
+            emu.poll(0)
+            c.pump(0.01)
+            if c.ack is not None and c.skey is not None:
+                emu._handle(c.datagram(P.Heartbeat()), c.sock.getsockname())
+        handshake()
+        for msg, polls in prefix + script:
+            if emu.s is None:
+                handshake()
+            if c.skey is not None:
+                emu._handle(c.datagram(msg), c.sock.getsockname())
+            for _ in range(polls):
+                emu.poll(0)
+    finally:
+        emu.close()
+        c.close()
+    lim = SPEC.limits[0]
+    u = np.array(played)
+    from hypothesis import event
+    event(f"played {'nothing' if u.size <= 2 else 'some' if u.size < 500 else 'many'}")
+    assert np.all(np.abs(u) <= lim.upper)
+    v = np.diff(u) / T
+    a = np.diff(u, 2) / T**2
+    assert np.all(np.abs(v) <= lim.velocity * (1 + 1e-9))
+    assert np.all(np.abs(a) <= lim.acceleration * (1 + 1e-6) + 1e-6)
