@@ -145,7 +145,7 @@ def arm_plan(planner: str, rig: DualArmParams, t: np.ndarray, q: Mapping[str, np
     m["duration"] = float(t[-1])
     p = {"rig": rig.as_dict(), "ts": ts, "knot_T": knot_T, **dict(params)}
     return Plan(rig="arms", planner=planner, t=t, columns=cols, joints=JOINTS, ts=ts,
-                params=p, metrics=m)
+                params=p, metrics=m, units={k: "rad" if k in JOINTS else "m" for k in cols})
 
 
 class _FastLocus:

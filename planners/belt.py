@@ -159,4 +159,5 @@ def plan_belt(spec: BeltMoveSpec) -> Plan:
         "+compensator" if spec.compensate else "")
     return Plan(rig="belt", planner=name, t=t,
                 columns={"belt.motor": u, "belt.reference": r},
-                joints=("belt.motor",), ts=spec.ts, params=params, metrics=metrics)
+                joints=("belt.motor",), ts=spec.ts, params=params, metrics=metrics,
+                units={"belt.motor": "rad", "belt.reference": "rad"})

@@ -131,7 +131,8 @@ def build_plan(rig: DualGantryParams, locus: Locus, planner: str, s: np.ndarray,
     m.update(axis_metrics(cols, rig))
     m.update(fairness_metrics(d_a, d_b))
     return Plan(rig="gantry", planner=planner, t=t, columns=cols, joints=JOINTS, ts=rig.ts,
-                params=p, metrics=m)
+                params=p, metrics=m,     # every column but info is a position, m; info: inferred
+                units={k: "m" for k in cols if k not in info})
 
 
 def second_differences(x: np.ndarray, ts: float) -> np.ndarray:

@@ -723,7 +723,8 @@ def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None
         wall_time=time.perf_counter() - t0)
     metrics = _metrics(stats, spec, traj)
     plan = Plan(rig="arms", planner="two-stage", t=t, columns=cols, joints=JOINTS, ts=spec.Ts,
-                params=spec.as_dict(), metrics=metrics)
+                params=spec.as_dict(), metrics=metrics,
+                units={k: "rad" if k in JOINTS else "m" for k in cols})
     for a in (knot_t, knot_q, knot_v, knot_acc, rel):
         a.setflags(write=False)
     return TwoStageResult(plan=plan, knot_t=knot_t, knot_q=knot_q, knot_v=knot_v,
