@@ -11,7 +11,9 @@ It behaves as a drive that must protect itself, whatever its adapter does:
   tagged with the pre-shared key; every other datagram with the session key derived from
   both nonces, so captured datagrams are worthless in another session. A sliding window
   refuses replays. A session counts only once the adapter proved it holds the key (its first
-  session-keyed datagram); until then a newer HELLO replaces it. Unauthenticated mode
+  session-keyed datagram); until then it is pending, one per source (a replayed HELLO cannot
+  push out the real adapter's), each on a socket connected to its source, so that a flood of
+  the rig's port does not crowd the session's datagrams out of their queue. Unauthenticated mode
   (``key = b""``) exists for loopback only (:func:`hw.protocol.authentication`).
 - **Limits on every set-point** (:class:`hw.guard.SetpointGuard`): range, velocity and
   acceleration at the period, across batches, from the held set-point, to rest at the end.
@@ -65,6 +67,8 @@ _LATCHING = frozenset({P.Reason.ESTOP, P.Reason.BUFFER_DRY, P.Reason.LINK_QUIET,
                        P.Reason.SEQUENCE_GAP, P.Reason.LIMIT, P.Reason.INTERNAL,
                        P.Reason.OVERRUN, P.Reason.LOG, P.Reason.PROTOCOL})
 _ACTIVE = (P.RigState.READY, P.RigState.RUNNING, P.RigState.STOPPING)
+#: Answered HELLOs kept at once, waiting for their sender to prove the key.
+MAX_PENDING = 8
 
 
 @dataclass(frozen=True)
@@ -88,7 +92,8 @@ class EmulatorOptions:
             [1 ms, 1 s].
         history: samples kept for RESEND.
         peer_rate, peer_burst: datagrams/s (and burst) accepted from the session's peer.
-        hello_rate: HELLO datagrams/s accepted from everyone else together.
+        hello_rate: HELLO datagrams/s accepted from any one other source (ten times that
+            from all of them together).
         sessions_per_minute: most sessions (and so log files) begun in any 60 s.
         idle_settle: after a session that moved, virtual time the rig holds still before the
             next (the servos settle onto the held set-point), s; [0, 10].
@@ -185,7 +190,7 @@ class _Session:
         self.ended_at: float | None = None
         self.log: RunLogWriter | None = None
         self.bucket = TokenBucket(opt.peer_rate, opt.peer_burst, t=time.monotonic())
-        self.sock = None                              # connected to the peer once confirmed
+        self.sock = None                              # connected to the peer (flood-proof)
 
 
 class Emulator:
@@ -242,11 +247,13 @@ class Emulator:
         self._closed = False
         self.latch = Latch()
         self.lateness = Lateness(spec.period)
-        self._hello_bucket = TokenBucket(self.opt.hello_rate, self.opt.hello_rate,
+        self._hello_bucket = TokenBucket(10 * self.opt.hello_rate, 10 * self.opt.hello_rate,
                                          t=time.monotonic())
+        self._hello_buckets: dict[tuple[str, int], TokenBucket] = {}
         self.state = P.RigState.IDLE
         self.reason, self.text = P.Reason.NONE, ""
-        self.s: _Session | None = None
+        self.s: _Session | None = None                   # the (confirmed) session
+        self.pending: dict[tuple[str, int], _Session] = {}  # answered HELLOs, by source
         self._ramp: StopRamp | None = None
         self._u_prev: np.ndarray | None = None
         self._u_last: np.ndarray | None = None
@@ -263,27 +270,20 @@ class Emulator:
         return self.lateness
 
     # ------------------------------------------------------------------ sending
-    def _send(self, msg: P.Message, to: tuple[str, int] | None = None, key: bytes | None = None,
-              session: int | None = None) -> None:
-        s = self.s
-        if to is None:
-            if s is None:
-                return
-            to = s.peer
-        if s is not None and to == s.peer:
-            s.tx_seq = (s.tx_seq + 1) & 0xFFFFFFFF
-            seq = s.tx_seq
-        else:
-            seq = 1
-        k = key if key is not None else (s.key if s is not None else None)
-        if k is None:
+    def _send(self, msg: P.Message, sess: "_Session | None" = None,
+              key: bytes | None = None) -> None:
+        """Send ``msg`` in session ``sess`` (default: the session), tagged with its key (or
+        ``key``), from its own socket when it has one."""
+        s = sess if sess is not None else self.s
+        if s is None:
             return
+        s.tx_seq = (s.tx_seq + 1) & 0xFFFFFFFF
         try:
-            data = P.encode(msg, session if session is not None else s.id, seq, k)
-            if s is not None and s.sock is not None and to == s.peer:
+            data = P.encode(msg, s.id, s.tx_seq, key if key is not None else s.key)
+            if s.sock is not None:
                 s.sock.send(data)
             else:
-                self.sock.sendto(data, to)
+                self.sock.sendto(data, s.peer)
         except OSError:
             pass  # a dead peer (ICMP unreachable) must not kill the rig
 
@@ -414,11 +414,13 @@ class Emulator:
             return
         s = self.s
         if h.type == P.MsgType.HELLO:
-            if s is not None and addr == s.peer and h.session == s.id:
-                if not s.bucket.take(now):
-                    self.stats.rate_limited += 1
-                    return
-            elif not self._hello_bucket.take(now):
+            known = (s is not None and addr == s.peer and h.session == s.id) or (
+                addr in self.pending and h.session == self.pending[addr].id)
+            if known:
+                ok = (s if s is not None and addr == s.peer else self.pending[addr]).bucket.take(now)
+            else:   # per source, and all sources together
+                ok = self._hello_bucket_of(addr, now).take(now) and self._hello_bucket.take(now)
+            if not ok:
                 self.stats.rate_limited += 1
                 return
             try:
@@ -428,26 +430,43 @@ class Emulator:
                 return
             self._hello(pkt, addr, arrival)
             return
-        if s is None or addr != s.peer:
+        sess = s if s is not None and addr == s.peer else self.pending.get(addr)
+        if sess is None:
             self.stats.rejected_foreign += 1
             return
-        if h.session != s.id:
+        if h.session != sess.id:
             self.stats.rejected_session += 1
             return
-        if not s.bucket.take(now):
+        if not sess.bucket.take(now):
             self.stats.rate_limited += 1
             return
         try:
-            pkt = P.decode(data, s.key)
+            pkt = P.decode(data, sess.key)
         except P.ProtocolError:
             self.stats.rejected_auth += 1
             return
-        if not s.window.accept(pkt.seq, now):
+        if not sess.window.accept(pkt.seq, now):
             self.stats.rejected_old_seq += 1
             return
-        s.last_rx = max(s.last_rx, arrival)
-        if not s.confirmed and not self._confirm():
-            return
+        sess.last_rx = max(sess.last_rx, arrival)
+        if sess is not s:
+            # a pending session proved it holds the key: it becomes the session
+            if s is not None and self.state in _ACTIVE:
+                self.stats.rejected_busy += 1
+                return
+            if s is not None:
+                self._end_session()
+            del self.pending[addr]
+            self._drop_pending()
+            self.s = s = sess
+            if self.latch.latched:
+                self.state = (P.RigState.ESTOPPED if self.latch.reason == P.Reason.ESTOP
+                              else P.RigState.STOPPED)
+                self.reason, self.text = P.Reason.LATCHED, self._latched_text()
+            else:
+                self.state, self.reason, self.text = P.RigState.READY, P.Reason.NONE, ""
+            if not self._confirm():
+                return
         m = pkt.msg
         if isinstance(m, P.Setpoints):
             self._setpoints(m)
@@ -479,17 +498,39 @@ class Emulator:
             self._send_status()
             self._end_session()
 
+    def _hello_bucket_of(self, addr: tuple[str, int], now: float) -> TokenBucket:
+        b = self._hello_buckets.pop(addr, None)
+        if b is None:
+            b = TokenBucket(self.opt.hello_rate, max(2.0, self.opt.hello_rate / 5), t=now)
+            if len(self._hello_buckets) >= 256:     # bounded: forget the oldest source
+                self._hello_buckets.pop(next(iter(self._hello_buckets)))
+        self._hello_buckets[addr] = b
+        return b
+
+    def _drop_pending(self, addr: tuple[str, int] | None = None) -> None:
+        """Forget one pending session (or all of them) and close its socket."""
+        for a in ([addr] if addr is not None else list(self.pending)):
+            p = self.pending.pop(a, None)
+            if p is not None and p.sock is not None:
+                p.sock.close()
+
     def _hello(self, pkt: P.Packet, addr: tuple[str, int], arrival: float) -> None:
+        """An authentic HELLO: answer it with a fresh rig nonce and keep it *pending* until the
+        sender proves it holds the key. Several may be pending at once (one per source, at
+        most :data:`MAX_PENDING`), so a replayed HELLO cannot push out the real adapter's."""
         h: P.Hello = pkt.msg
         s = self.s
         if s is not None and (addr, pkt.session, h.nonce) == (s.peer, s.id, s.nonce):
-            self._send_hello_ack()  # a retransmitted HELLO
+            self._send_hello_ack(s)  # a retransmitted HELLO
             return
-        if s is not None and s.confirmed and self.state in _ACTIVE:
+        p = self.pending.get(addr)
+        if p is not None and (pkt.session, h.nonce) == (p.id, p.nonce):
+            p.last_rx = max(p.last_rx, arrival)
+            self._send_hello_ack(p)
+            return
+        if s is not None and self.state in _ACTIVE:
             self.stats.rejected_busy += 1
             return
-        if s is not None:
-            self._end_session()
         mismatch = None
         if h.rig != self.spec.name:
             mismatch = f"this is the {self.spec.name!r} rig, HELLO asked for {h.rig!r}"
@@ -499,36 +540,42 @@ class Emulator:
         elif h.period_ns != P.period_ns(self.spec.period):
             mismatch = (f"rig period is {P.period_ns(self.spec.period)} ns, HELLO says "
                         f"{h.period_ns} ns")
-        self.s = _Session(self.spec, addr, pkt.session, h.nonce, self._psk, pkt.seq, self.opt,
-                          self.capacity)
-        self.s.last_rx = arrival
+        new = _Session(self.spec, addr, pkt.session, h.nonce, self._psk, pkt.seq, self.opt,
+                       self.capacity)
+        new.last_rx = arrival
         if mismatch:
-            self._send_hello_ack(refusal=mismatch)
-            self.s = None
+            self._send_hello_ack(new, refusal=mismatch)
             return
-        if self.latch.latched:
-            self.state = (P.RigState.ESTOPPED if self.latch.reason == P.Reason.ESTOP
-                          else P.RigState.STOPPED)
-            self.reason, self.text = P.Reason.LATCHED, self._latched_text()
-        else:
-            self.state, self.reason, self.text = P.RigState.READY, P.Reason.NONE, ""
-        self._send_hello_ack()
+        self._drop_pending(addr)
+        while len(self.pending) >= MAX_PENDING:
+            self._drop_pending(next(iter(self.pending)))
+        # the sender's datagrams queue on their own socket from now on (flood-proof)
+        new.sock = session_socket(self.sock, addr)
+        self.pending[addr] = new
+        self._send_hello_ack(new)
 
     def _latched_text(self) -> str:
         return (f"latched {P.Reason(self.latch.reason).name}: {self.latch.text} — the rig "
                 f"refuses every run until `twinrig reset {self.spec.name}`")
 
-    def _send_hello_ack(self, refusal: str | None = None) -> None:
-        s = self.s
+    def _send_hello_ack(self, sess: "_Session", refusal: str | None = None) -> None:
         vals, valid = self.loop.read_now()
-        state = P.RigState.STOPPED if refusal else self.state
+        if refusal:
+            state = P.RigState.STOPPED
+        elif self.latch.latched:
+            state = (P.RigState.ESTOPPED if self.latch.reason == P.Reason.ESTOP
+                     else P.RigState.STOPPED)
+        elif sess is self.s:
+            state = self.state
+        else:
+            state = P.RigState.READY
         text = refusal if refusal else (self.latch.text if self.latch.latched else "")
         msg = P.HelloAck(self.spec.name, self._nj, self._nc, P.period_ns(self.spec.period),
                          self.capacity, state, P.Reason(self.latch.reason),
-                         P.period_ns(self.opt.supervision_timeout), s.nonce, s.rig_nonce,
+                         P.period_ns(self.opt.supervision_timeout), sess.nonce, sess.rig_nonce,
                          tuple(float(x) for x in self.held), tuple(float(x) for x in vals),
                          tuple(bool(x) for x in valid), text)
-        self._send(msg, to=s.peer, key=self._psk, session=s.id)
+        self._send(msg, sess, key=self._psk)
 
     def _confirm(self) -> bool:
         """The adapter proved it holds the session key: the session begins (and its log)."""
@@ -544,7 +591,6 @@ class Emulator:
             self._end_session()
             return False
         s.confirmed = True
-        s.sock = session_socket(self.sock, s.peer)
         if self.log_path:
             n = self._log_n
             self._log_n += 1
@@ -790,15 +836,13 @@ class Emulator:
         self._send_status()
 
     def _watchdog(self, now: float) -> None:
+        for a, p in list(self.pending.items()):
+            if now - p.last_rx > self.opt.linger:
+                self._drop_pending(a)
         s = self.s
         if s is None:
             return
         quiet = now - s.last_rx
-        if not s.confirmed:
-            if quiet > self.opt.linger:
-                self.s = None
-                self.state = P.RigState.IDLE
-            return
         if self.state in (P.RigState.READY, P.RigState.RUNNING):
             if quiet > self.opt.supervision_timeout:
                 self._begin_stop(P.Reason.LINK_QUIET,
@@ -824,12 +868,15 @@ class Emulator:
         timeout = 0.0 if busy else wait
         if self.realtime and self.state == P.RigState.RUNNING and s is not None:
             timeout = min(wait, max(0.0, s.t0 + s.played * self.spec.period - time.monotonic()))
-        socks = [self.sock] if s is None or s.sock is None else [s.sock, self.sock]
-        select.select(socks, [], [], timeout)
-        if s is not None and s.sock is not None:
-            for data, addr, arrival in receive(s.sock, 1024):   # the peer first, all of it
+        own = [x.sock for x in ([s] if s is not None else []) + list(self.pending.values())
+               if x.sock is not None]
+        select.select(own + [self.sock], [], [], timeout)
+        for i, sock in enumerate(own):   # the peer first, all of it; then pending ones
+            for data, addr, arrival in receive(sock, 1024 if i == 0 and s is not None else 16):
                 self._handle(data, addr, arrival)
-        for data, addr, arrival in receive(self.sock, 64):     # everyone else, bounded
+        s = self.s
+        busy = s is not None
+        for data, addr, arrival in receive(self.sock, 64 if busy else 512):  # everyone else
             self._handle(data, addr, arrival)
         now = time.monotonic()
         self._watchdog(now)
@@ -866,6 +913,7 @@ class Emulator:
         self.close()
 
     def close(self) -> None:
+        self._drop_pending()
         if self.s is not None:
             if self.state in (P.RigState.RUNNING, P.RigState.READY):
                 self._begin_stop(P.Reason.REQUESTED, "emulator closed")

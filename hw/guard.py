@@ -31,6 +31,22 @@ from models.validate import positive
 class StartMismatch(LimitViolation):
     """The plan does not start where the rig stands (nothing moved)."""
 
+    def __init__(self, joint: str, stands: float, starts: float, tolerance: float, what: str,
+                 unit: str) -> None:
+        super().__init__(joint, 0, "start_position", starts, tolerance, what=what, unit=unit)
+        self.stands = stands
+        prefix = {"plan": "plan refused", "emulator": "emulator refused the run"}.get(what, what)
+        if not math.isfinite(stands):
+            msg = (f"{prefix}: joint {joint!r}: the rig does not report where it stands, so "
+                   f"no run may start")
+        else:
+            msg = (f"{prefix}: joint {joint!r} stands at {stands:.6g} {unit}, the plan starts "
+                   f"at {starts:.6g} {unit}: {abs(starts - stands):.6g} {unit} apart, more "
+                   f"than its start tolerance {tolerance:.6g} {unit} (`twinrig run --approach` "
+                   f"moves it to the plan's start first)")
+        Exception.__init__(self, msg)
+        self.rule = f"|first set-point − position| must be <= {tolerance:.6g} {unit}"
+
 
 def encoder_channels(spec: RigSpec) -> list[int]:
     """For each commanded joint, the index of the channel of its encoder."""
@@ -52,16 +68,9 @@ def check_start(spec: RigSpec, measured: np.ndarray, valid: np.ndarray, u0: np.n
         lim = spec.limits[j]
         q, u = float(measured[ch]), float(u0[j])
         if not valid[ch] or not math.isfinite(q):
-            raise StartMismatch(lim.name, 0, "start_position", q, lim.start_tolerance, what=what,
-                                unit=lim.unit, rule="the rig must report where the joint stands")
-        if abs(u - q) > lim.start_tolerance:
-            raise StartMismatch(
-                lim.name, 0, "start_position", u, lim.start_tolerance, what=what,
-                unit=lim.unit,
-                rule=f"the joint stands at {q:.6g} {lim.unit}, {abs(u - q):.6g} {lim.unit} from "
-                     f"the first set-point, more than its start tolerance "
-                     f"{lim.start_tolerance:.6g} {lim.unit} (`twinrig run --approach` moves it "
-                     f"to the plan's start first)")
+            raise StartMismatch(lim.name, math.nan, u, lim.start_tolerance, what, lim.unit)
+        if not abs(u - q) <= lim.start_tolerance:
+            raise StartMismatch(lim.name, q, u, lim.start_tolerance, what, lim.unit)
 
 
 class SetpointGuard:

@@ -359,45 +359,6 @@ def test_resend_answers_are_bounded():
     assert s.resend_bytes_out <= 4 * s.resend_bytes_in
 
 
-def test_a_datagram_flood_from_another_address_costs_no_motion():
-    """Flood the rig port from another local socket during a run: the peer's run still
-    completes identically (the flood is dropped unread or as foreign)."""
-    p = plan_belt(BeltMoveSpec(q_to=0.5))
-    with emulator_thread(SPEC) as emu:
-        with adapter(SPEC, emu.address) as act:
-            ref = run_plan(p, act)
-        held = emu.held.copy()
-        back = Plan("belt", "back", p.t, {"belt.motor": p["belt.motor"][::-1].copy()},
-                    ("belt.motor",), T)
-        flood = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        flood.bind(("127.0.0.1", 0))
-        junk = RawPeer(emu.address, spec=SPEC).datagram(P.Hello("belt", 1, 2, 125_000,
-                                                                 b"\0" * 16))
-        import threading
-        stop = threading.Event()
-
-        def spray():
-            t_end = time.monotonic() + 20
-            while not stop.is_set() and time.monotonic() < t_end:
-                for _ in range(200):
-                    try:
-                        flood.sendto(junk, emu.address)
-                    except OSError:
-                        pass
-        th = threading.Thread(target=spray, daemon=True)
-        th.start()
-        try:
-            with adapter(SPEC, emu.address) as act:
-                run = run_plan(back, act)
-        finally:
-            stop.set()
-            th.join(5)
-            flood.close()
-        assert emu.stats.rate_limited + emu.stats.rejected_busy > 0
-    assert held[0] == p["belt.motor"][-1]
-    assert run.n == ref.n
-
-
 @pytest.mark.parametrize("rig", ["arms", "gantry"])
 def test_other_rigs_agree_with_the_simulator_within_half_a_pulse(rig):
     spec = rig_spec(rig)

@@ -188,3 +188,60 @@ def test_a_plan_away_from_the_rig_is_refused_across_processes_and_approach_fixes
     assert abs(a.cmd[0, 0] - plan_belt(BeltMoveSpec(q_to=1.0))["belt.motor"][-1]) < 1e-12
     assert a.cmd[-1, 0] == 0.0
     assert not (tmp_path / "r2" / "run.csv").exists()
+
+
+FLOOD = """
+import signal, socket, sys, time
+stop = []
+signal.signal(signal.SIGTERM, lambda *a: stop.append(1))
+addr = ("127.0.0.1", int(sys.argv[1]))
+junk = bytes.fromhex(sys.argv[2])
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+t_end = time.monotonic() + float(sys.argv[3])
+n = 0
+while time.monotonic() < t_end and not stop:
+    for _ in range(500):
+        try:
+            s.sendto(junk, addr)
+            n += 1
+        except OSError:
+            pass
+print(n, flush=True)
+"""
+
+
+@pytest.mark.parametrize("junk", ["garbage", "hello"])
+def test_a_flood_from_another_process_costs_the_run_nothing(junk, tmp_path):
+    """Another local process floods the rig's port as fast as it can (garbage, or authentic
+    HELLOs replayed from a capture) while a run goes on: the peer's datagrams queue on the
+    session's own socket, so the run completes and is identical to the run without it."""
+    from hw import protocol as P
+    from hw.testing import RawPeer
+    import sys
+    key = write_test_key(tmp_path)
+    emu, port = spawn_emulator("belt", "--max-wall", "120", key_file=key)
+    try:
+        with adapter(SPEC, ("127.0.0.1", port)) as act:
+            ref = run_plan(PLAN, act)
+        back = plan_belt(BeltMoveSpec(q_from=float(PLAN["belt.motor"][-1]), q_to=0.0))
+        with adapter(SPEC, ("127.0.0.1", port)) as act:
+            run_plan(back, act)
+        data = (b"\x00garbage" * 20 if junk == "garbage" else
+                RawPeer(("127.0.0.1", port), spec=SPEC).datagram(
+                    P.Hello("belt", 1, 2, P.period_ns(SPEC.period), b"\x07" * 16)))
+        import subprocess
+        flood = subprocess.Popen([sys.executable, "-c", FLOOD, str(port), data.hex(), "30"],
+                                 stdout=subprocess.PIPE, text=True)
+        try:
+            time.sleep(0.5)
+            with adapter(SPEC, ("127.0.0.1", port)) as act:
+                run = run_plan(PLAN, act)
+        finally:
+            flood.terminate()
+            sent = int(flood.communicate(timeout=10)[0] or 0)
+    finally:
+        _stop(emu)
+    assert sent > 10_000, "the flood really ran"
+    assert run.n == PLAN.n
+    pulse = 1.0 / SPEC.encoder("belt.motor").counts_per_unit
+    assert np.abs(run.position("belt.motor") - ref.position("belt.motor")).max() <= pulse
