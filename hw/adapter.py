@@ -190,6 +190,7 @@ class UdpActuators(Actuators):
         self._rig_reason, self._rig_text = P.Reason.NONE, ""
         self._played = 0
         self._local: tuple[P.Reason, str] | None = None   # adapter-side stop
+        self._violation: str | None = None                 # what the rig said it cannot mean
         self._stop_msg: P.Message | None = None            # a stop not yet acknowledged
         self._stop_since = 0.0
         self._stop_last = 0.0
@@ -259,8 +260,9 @@ class UdpActuators(Actuators):
 
     def _protocol_stop(self, text: str) -> int:
         self.stats["protocol"] += 1
+        self._violation = f"the rig broke the protocol: {text}"
         if self._life.value == "active":
-            self._local_stop(P.Reason.PROTOCOL, f"the rig broke the protocol: {text}")
+            self._local_stop(P.Reason.PROTOCOL, self._violation)
         return 0
 
     def _handle(self, data: bytes) -> int:
@@ -417,6 +419,9 @@ class UdpActuators(Actuators):
                                        f"{self._n_sp} set-points within {self.opt.connect_timeout:g} s")
             self._service()
             self._recv(0.01)
+            if self._violation:
+                self._stop(P.Reason.PROTOCOL, self._violation, emergency=False)
+                raise ConnectionFailed(self._violation)
             if self._rig_state in (P.RigState.STOPPED, P.RigState.ESTOPPED):
                 raise ConnectionFailed(f"rig stopped before the start: {self._rig_reason.name}: "
                                        f"{self._rig_text}")

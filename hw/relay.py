@@ -136,7 +136,8 @@ class Relay:
                  tamper: Callable[[str, bytes], bytes] | None = None,
                  port: int = 0, back_host: str | None = None) -> None:
         """``tamper(direction, datagram) -> datagram`` (when given) sees every datagram
-        before the faults and may return it changed (counted in ``stats.tampered``).
+        before the faults and may return it changed (counted in ``stats.tampered``), or None
+        to drop it.
         ``back_host``: address the socket towards the rig binds (default ``host``)."""
         self.rig_addr = rig_addr
         self.faults = faults or Faults()
@@ -187,6 +188,9 @@ class Relay:
                 if self.stats.first_tampered_at is None:
                     self.stats.first_tampered_at = now
                 data = new
+            if data is None:          # the tamper dropped it
+                self.stats.dropped += 1
+                return
         if self._applies(direction):
             r = self._rng
             if f.burst_drop:

@@ -241,3 +241,33 @@ class RawPeer:
 
     def close(self) -> None:
         self.sock.close()
+
+
+def rewrite_to_adapter(fn: Callable[[P.Message], "P.Message | None"],
+                       psk: bytes = b"") -> Callable[[str, bytes], "bytes | None"]:
+    """A ``tamper`` for :class:`hw.relay.Relay` that plays a misbehaving rig: every message
+    to the adapter goes through ``fn`` (return it changed, or None to drop it) and is
+    re-tagged with the session key it derives from the handshake it sees (``psk``: the
+    pre-shared key; default none, an insecure-loopback session)."""
+    seen: dict[str, object] = {}
+
+    def tamper(direction: str, data: bytes) -> "bytes | None":
+        try:
+            h = P.peek(data)
+            if h.type in P.HANDSHAKE_TYPES:
+                m = P.decode(data, psk).msg
+                if isinstance(m, P.Hello):
+                    seen.update(nonce=m.nonce)
+                elif "nonce" in seen and m.nonce == seen["nonce"]:
+                    seen["key"] = P.session_key(psk, m.nonce, m.rig_nonce, h.session)
+                return data
+            if direction != "to_adapter" or "key" not in seen:
+                return data
+            pkt = P.decode(data, seen["key"])
+        except P.ProtocolError:
+            return data
+        out = fn(pkt.msg)
+        if out is None:
+            return None
+        return P.encode(out, pkt.session, pkt.seq, seen["key"])
+    return tamper
