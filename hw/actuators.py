@@ -8,8 +8,10 @@ Lifecycle::
 - :meth:`Actuators.configure` connects to the rig (or builds the simulator) and checks that
   it is the rig of :attr:`spec` (joints, channels, period).
 - :meth:`Actuators.activate` hands over the first set-points (``prefill``, at least one), the
-  total number of set-points of the run, and starts the servo loop; the rig starts at rest on
-  ``prefill[0]``.
+  total number of set-points of the run, and starts the servo loop. A real (or emulated) rig
+  must already stand at ``prefill[0]``, within each joint's start tolerance: it is never
+  moved there (``twinrig run --approach`` plans that move); the simulator backend is a fresh
+  simulated rig per run, at rest on ``prefill[0]``.
 - The cyclic part is a buffer ahead of the servo loop: :meth:`write` queues set-points for
   future cycles (at most :meth:`space` more now), :meth:`read` returns the measured samples
   of the cycles completed since the last read, in sample order. A simulator runs the cycles
@@ -163,7 +165,8 @@ class Actuators(ABC):
     def activate(self, total: int, prefill: np.ndarray, final: np.ndarray | None = None) -> None:
         """Start a run of ``total`` set-points with the first ones ``prefill`` (m, n_joints);
         ``final`` is the run's last set-point (where sensors are aimed; default: the last of
-        ``prefill``). The rig starts at rest on ``prefill[0]``."""
+        ``prefill``). Raises :class:`hw.guard.StartMismatch` if the rig does not stand at
+        ``prefill[0]``, :class:`hw.limits.LimitViolation` for a set-point beyond a limit."""
         self._require(Lifecycle.INACTIVE, what="activate()")
         prefill = np.asarray(prefill, dtype=float)
         if prefill.ndim != 2 or prefill.shape[1] != self.spec.n_joints or prefill.shape[0] < 1:

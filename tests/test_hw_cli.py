@@ -228,3 +228,45 @@ def test_reset_clears_a_latched_rig_and_says_what_it_was(tmp_path, capsys):
         assert not emu.latch.latched
         assert main(["run", "belt", "--plan", str(tmp_path / "plan"), "--backend", url,
                      "--key", str(key), "--out", str(tmp_path / "o"), "--no-record"]) == 0
+
+
+def test_a_realtime_run_reports_the_rigs_late_ticks(tmp_path, capsys):
+    from hw.emulator import EmulatorOptions
+    import json
+    key = write_test_key(tmp_path)
+    plan_belt(BeltMoveSpec(q_to=0.2)).save(tmp_path / "plan")
+    with emulator_thread(rig_spec("belt"), realtime=True,
+                         options=EmulatorOptions(max_lateness=1.0)) as emu:
+        url = f"udp://{emu.address[0]}:{emu.address[1]}"
+        assert main(["run", "belt", "--plan", str(tmp_path / "plan"), "--backend", url,
+                     "--key", str(key), "--out", str(tmp_path / "o"), "--no-record",
+                     "--settle", "0"]) == 0
+        ticks = emu.lateness.count
+    out = capsys.readouterr().out
+    m = json.loads((tmp_path / "o" / "metrics.json").read_text())["metrics"]
+    for k in ("rig_late_ticks", "rig_late_p99_s", "rig_late_worst_s"):
+        assert k in m and k in out
+    assert 0 <= m["rig_late_ticks"] <= ticks and m["rig_late_worst_s"] >= m["rig_late_p99_s"]
+
+
+def test_a_log_that_fails_mid_run_is_a_controlled_stop_naming_the_file(tmp_path, monkeypatch):
+    """The adapter's own run log fails (disk full) after some samples: the run stops with
+    reason LOG naming the file, and the rig is told to stop."""
+    from hw import runlog
+    from hw.runner import RunStopped, run_plan
+    from hw.testing import adapter
+    real = runlog.RunLogWriter.samples_batch
+    calls = []
+
+    def failing(self, *a, **kw):
+        calls.append(1)
+        if len(calls) > 5:
+            self._fail("write", OSError(28, "No space left on device"))
+        return real(self, *a, **kw)
+    monkeypatch.setattr(runlog.RunLogWriter, "samples_batch", failing)
+    with emulator_thread(rig_spec("belt")) as emu:
+        with adapter(rig_spec("belt"), emu.address) as act, pytest.raises(RunStopped) as ei:
+            run_plan(plan_belt(BeltMoveSpec(q_to=5.0)), act, log=tmp_path / "a.jsonl")
+        assert emu.stats.stops and emu.stats.stops[0][0] == "REQUESTED"
+    assert ei.value.reason.name == "LOG" and "a.jsonl" in str(ei.value)
+    assert "No space left on device" in str(ei.value)
