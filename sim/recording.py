@@ -92,6 +92,68 @@ def send_strip2d(rec: rr.RecordingStream, entity: str, x: np.ndarray, y: np.ndar
             static=True)
 
 
+def planned_derivatives(q: np.ndarray, ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """Velocity and acceleration of planned positions ``q`` (N,) sampled every ``ts`` s, both
+    (N,) at the plan's own instants t_k = k·ts, in q's unit/s and unit/s².
+
+    ``v[k] = (q[k+1] − q[k−1]) / (2 ts)`` and ``a[k] = (q[k+1] − 2 q[k] + q[k−1]) / ts²`` with
+    ``q[−1] = q[0]`` and ``q[N] = q[N−1]``: the rig holds the first command before t = 0 and the
+    last after the end, as the simulator plays a plan. Central differences are the derivative
+    at t_k itself (exact for a parabola), so the planned velocity lines up in time with the
+    planned position, the planned acceleration and the measured velocity (MuJoCo's ``qvel`` at
+    t_k; derived velocities use central differences too, ``models.signal.differentiate``).
+    A one-sided difference drawn at t_k — the forward one of the thesis's eq. 3.11 or the
+    backward one of eqs 4.16–4.17 — is the velocity half a sample later or earlier. The
+    acceleration is the thesis's second difference (eqs 3.15, 4.16–4.17) with rest at both ends
+    (``planners.arm_single.joint_motion_metrics``, ``planners.gantry_common.second_differences``).
+    """
+    q = np.asarray(q, float)
+    qp = np.concatenate([q[:1], q, q[-1:]])
+    return (qp[2:] - qp[:-2]) / (2.0 * ts), (qp[2:] - 2.0 * qp[1:-1] + qp[:-2]) / ts ** 2
+
+
+def send_path3d(rec: rr.RecordingStream, entity: str, x: np.ndarray, y: np.ndarray,
+                color: Sequence[int], radius: float, label: str, max_points: int = 4000) -> None:
+    """A static 3-D polyline in the z = 0 plane (x, y in m), at most ``max_points`` points."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    pts = np.column_stack([x, y, np.zeros_like(x)])[decimate(x.size, max_points)]
+    rec.log(entity, rr.LineStrips3D([pts], colors=[color], radii=[radius], labels=[label]),
+            static=True)
+
+
+def send_strips_over_time(rec: rr.RecordingStream, entity: str, index: Sequence[rr.TimeColumn],
+                          strips: Sequence[np.ndarray], color: Sequence[int],
+                          radius: float) -> None:
+    """One 3-D line strip per frame of ``index`` (each (P, 3), m), in one bulk call, with a
+    static colour and radius."""
+    rr.send_columns(entity, indexes=index,
+                    columns=rr.LineStrips3D.columns(strips=strips).partition([1] * len(strips)),
+                    recording=rec)
+    rec.log(entity, rr.LineStrips3D.from_fields(colors=[color], radii=[radius]), static=True)
+
+
+def send_points_over_time(rec: rr.RecordingStream, entity: str, index: Sequence[rr.TimeColumn],
+                          positions: np.ndarray, color: Sequence[int], radius: float) -> None:
+    """One 3-D point per frame of ``index`` (positions (F, 3), m), in one bulk call."""
+    rr.send_columns(entity, indexes=index, columns=rr.Points3D.columns(positions=positions),
+                    recording=rec)
+    rec.log(entity, rr.Points3D.from_fields(colors=[color], radii=[radius]), static=True)
+
+
+def send_translations(rec: rr.RecordingStream, entity: str, index: Sequence[rr.TimeColumn],
+                      translations: np.ndarray) -> None:
+    """A frame translated (world-aligned) to ``translations`` (F, 3), m, at the frames of
+    ``index``: the children logged under ``entity`` move with it."""
+    rr.send_columns(entity, indexes=index,
+                    columns=rr.Transform3D.columns(translation=translations), recording=rec)
+
+
+def metrics_lines(metrics: Mapping[str, object]) -> list[str]:
+    """A run's metrics as Markdown list items (floats to 6 significant digits)."""
+    return [f"- {k}: {v:.6g}" if isinstance(v, float) else f"- {k}: {v}"
+            for k, v in metrics.items()]
+
+
 def body_positions(scene: str, q: Mapping[str, np.ndarray], idx: np.ndarray,
                    bodies: Mapping[str, Sequence[str]]) -> dict[str, np.ndarray]:
     """World positions of named bodies of ``scene`` posed at the joint positions ``q`` (by

@@ -1,17 +1,21 @@
 """The two-gantry rig's Rerun recording (thesis ch. 4, Figs 4.7–4.14).
 
-Entities (every series in bulk with ``rr.send_columns`` on the ``time`` timeline):
+The shared parts are :class:`sim.recording_coop.CoopRecorder`'s; entities (every series in
+bulk with ``rr.send_columns`` on the ``time`` timeline):
 
 - ``/gantry/locus/{objective,planned,achieved}`` (2D, static): the objective locus, the
   planned and the achieved (MuJoCo) relative locus P_A − P_B.
 - ``/gantry/world``: both gantries animated in 3D from the compiled ``dual_gantry`` scene
-  (carriage beams and stages at every recorded frame), each end effector's planned and
-  achieved path in the global frame, and the workpiece plate moving with B's stage with the
-  objective locus drawn on it and A's tool point over it.
-- ``/gantry/axes/<joint>/{position,velocity,acceleration}``: planned (differences of the
-  commands: the thesis's velocities and accelerations, eqs 4.16–4.17) and measured, with
-  ±a_max lines on the accelerations.
-- ``/gantry/speed/{planned,achieved}``: the tangential cooperative speed (Figs 4.12–4.13).
+  (``world/mujoco``; and carriage beams and stages, ``world/{A,B}/{beam,stage}``, at every
+  recorded frame), each end effector's planned and achieved path in the global frame, and the
+  workpiece plate moving with B's stage with the objective locus drawn on it and A's tool
+  point over it.
+- ``/gantry/axes/<joint>/{position,velocity,acceleration}``: planned (the velocity and
+  acceleration by central and second differences of the commands, m/s and m/s²; see
+  :func:`sim.recording.planned_derivatives`) and measured, with ±a_max lines on the
+  accelerations.
+- ``/gantry/speed/{planned,achieved}``: the tangential cooperative speed (Figs 4.12–4.13),
+  both by central differences.
 - ``/gantry/contribution/A``: robot A's cumulative contribution — its path length over the sum
   of both robots' path lengths so far (Fig. 4.11) — and ``/gantry/share/A`` its share per step.
 - ``/gantry/mode``: 0 progressive, 1/2/3 robot A/B/both folding back (thesis planner only).
@@ -21,7 +25,7 @@ Entities (every series in bulk with ``rr.send_columns`` on the ``time`` timeline
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Mapping
+from typing import Mapping, Sequence
 
 import numpy as np
 import rerun as rr
@@ -30,43 +34,12 @@ import rerun.blueprint as rrb
 from models.gantry import DualGantryParams
 from planners.locus import Locus
 from planners.plan import Plan
-from sim.recording import (BLUE, GREEN, GREY, ORANGE, RED, body_positions, decimate,
-                           open_recording, send_limit, send_mujoco_geometry, send_scalars,
-                           send_strip2d, send_text,
-                           time_column)
+from sim.recording import (BLUE, GREEN, ORANGE, RED, planned_derivatives, send_scalars,
+                           send_strips_over_time, send_translations)
+from sim.recording_coop import ROBOTS, CoopRecorder, Signals
 from sim.run import Run
 
 JOINTS = ("A.x", "A.y", "B.x", "B.y")
-MAX_FRAMES = 800
-
-
-def gantry_blueprint() -> rrb.Blueprint:
-    axis_views = [rrb.TimeSeriesView(origin=f"/gantry/axes/{j}", name=j) for j in JOINTS]
-    return rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.Vertical(
-                rrb.Spatial3DView(origin="/gantry/world", name="gantries (MuJoCo geometry)"),
-                rrb.Spatial2DView(origin="/gantry/locus", name="relative locus P_A − P_B"),
-                rrb.Spatial2DView(origin="/camera", name="camera (twinrig sim --video)"),
-                row_shares=[3, 2, 2],
-            ),
-            rrb.Vertical(
-                rrb.Grid(*axis_views, name="axes"),
-                rrb.Horizontal(
-                    rrb.TimeSeriesView(origin="/gantry/speed", name="tangential speed"),
-                    rrb.TimeSeriesView(origin="/gantry/contribution", name="A's contribution"),
-                    rrb.TimeSeriesView(origin="/gantry/mode", name="mode"),
-                ),
-                rrb.Horizontal(
-                    rrb.TimeSeriesView(origin="/gantry/error", name="contour error"),
-                    rrb.TextDocumentView(origin="/gantry/info", name="info"),
-                ),
-                row_shares=[3, 2, 1],
-            ),
-            column_shares=[1, 1],
-        ),
-        collapse_panels=True,
-    )
 
 
 def contribution(x_a: np.ndarray, y_a: np.ndarray, x_b: np.ndarray, y_b: np.ndarray
@@ -81,47 +54,90 @@ def contribution(x_a: np.ndarray, y_a: np.ndarray, x_b: np.ndarray, y_b: np.ndar
     return cum, step
 
 
-def _send_gantries(rec: rr.RecordingStream, t: np.ndarray, q: Mapping[str, np.ndarray],
-                   rig: DualGantryParams, locus: Locus) -> None:
-    idx = decimate(t.size, MAX_FRAMES)
-    send_mujoco_geometry(rec, "/gantry/world/mujoco", "dual_gantry", {j: q[j] for j in JOINTS},
-                         t, idx)
-    fr = body_positions("dual_gantry", {j: q[j] for j in JOINTS}, idx,
-                            {r: [f"{r}.carriage", f"{r}.stage"] for r in "AB"})
-    tc = [time_column(t[idx])]
-    for r, color in (("A", BLUE), ("B", ORANGE)):
-        g = rig.robot(r)
-        y0, y1 = g.y_range
-        car = fr[r][:, 0, :]
-        # the carriage beam spans the y travel at the carriage's x; the stage is a box on it
-        sgn = 1.0 if r == "A" else -1.0
-        strips = [np.array([[c[0], g.base[1] + y0 - 0.03, c[2] + sgn * 0.05],
-                            [c[0], g.base[1] + y1 + 0.03, c[2] + sgn * 0.05]]) for c in car]
-        rr.send_columns(f"/gantry/world/{r}/beam", indexes=tc,
-                        columns=rr.LineStrips3D.columns(strips=strips).partition([1] * idx.size),
-                        recording=rec)
-        rec.log(f"/gantry/world/{r}/beam", rr.LineStrips3D.from_fields(colors=[color],
-                                                                      radii=[0.006]), static=True)
-        rr.send_columns(f"/gantry/world/{r}/stage", indexes=tc,
-                        columns=rr.Transform3D.columns(translation=fr[r][:, 1, :]), recording=rec)
-        rec.log(f"/gantry/world/{r}/stage/box",
-                rr.Boxes3D(centers=[[0, 0, 0.06 * sgn]], half_sizes=[[0.02, 0.02, 0.015]],
-                           colors=[color]), static=True)
-    # the workpiece plate translates with B's stage (a world-aligned translation, so the plate's
-    # frame has world axes); the tool's mark on it is P_A − P_B, which lies on the locus
-    rec.log("/gantry/world/B/stage/plate",
-            rr.Boxes3D(centers=[[0.0, -0.01, 0.004]], half_sizes=[[0.06, 0.06, 0.002]],
-                       colors=[(230, 220, 190, 120)], fill_mode="solid"), static=True)
-    pts = locus.sample(600)
-    rec.log("/gantry/world/B/stage/objective",
-            rr.LineStrips3D([np.column_stack([pts[:, 0], pts[:, 1], np.full(len(pts), -0.0065)])],
-                            colors=[GREY], radii=[0.0003]), static=True)
-    tool = fr["A"][:, 1, :] - fr["B"][:, 1, :]
-    tool[:, 2] = -0.007
-    rr.send_columns("/gantry/world/B/stage/tool", indexes=tc,
-                    columns=rr.Points3D.columns(positions=tool), recording=rec)
-    rec.log("/gantry/world/B/stage/tool", rr.Points3D.from_fields(colors=[RED], radii=[0.0012]),
-            static=True)
+class GantryRecorder(CoopRecorder[DualGantryParams]):
+    """The two-gantry rig's hooks: beams and stages, the plate on B's stage, and the series of
+    Figs 4.11–4.13 (tangential speed, A's contribution and share) and the planner's mode."""
+
+    name = "gantry"
+    scene = "dual_gantry"
+    joints = JOINTS
+    joint_group = "axes"
+    locus_group = "locus"
+    bodies = ("{r}.carriage", "{r}.stage")
+    path_radius = 0.0002
+    duration_label = "completion time"
+    world_name = "gantries (MuJoCo geometry)"
+
+    def a_max(self, joint: str) -> float:
+        return self.rig.robot(joint[0]).a_max
+
+    def to_global(self, robot: str, q1: np.ndarray, q2: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+        return self.rig.robot(robot).to_global(q1, q2)
+
+    def send_world(self, rec: rr.RecordingStream, index: Sequence[rr.TimeColumn],
+                   frames: Mapping[str, np.ndarray]) -> None:
+        for r, color in ROBOTS:
+            g = self.rig.robot(r)
+            y0, y1 = g.y_range
+            # the carriage beam spans the y travel at the carriage's x; the stage is a box on it
+            sgn = 1.0 if r == "A" else -1.0
+            strips = [np.array([[c[0], g.base[1] + y0 - 0.03, c[2] + sgn * 0.05],
+                                [c[0], g.base[1] + y1 + 0.03, c[2] + sgn * 0.05]])
+                      for c in frames[r][:, 0, :]]
+            send_strips_over_time(rec, f"/gantry/world/{r}/beam", index, strips, color, 0.006)
+            send_translations(rec, f"/gantry/world/{r}/stage", index, frames[r][:, 1, :])
+            rec.log(f"/gantry/world/{r}/stage/box",
+                    rr.Boxes3D(centers=[[0, 0, 0.06 * sgn]], half_sizes=[[0.02, 0.02, 0.015]],
+                               colors=[color]), static=True)
+        # the workpiece plate translates with B's stage (a world-aligned translation, so the
+        # plate's frame has world axes); the tool's mark on it is P_A − P_B, on the locus
+        tool = frames["A"][:, 1, :] - frames["B"][:, 1, :]
+        tool[:, 2] = -0.007
+        self.send_workpiece(rec, "/gantry/world/B/stage", index, tool, board="plate",
+                            center=(0.0, -0.01, 0.004), half_sizes=(0.06, 0.06, 0.002),
+                            z=-0.0065, line_radius=0.0003, tool_radius=0.0012)
+
+    def plan_series(self, rec: rr.RecordingStream, plan: Plan) -> None:
+        tp = plan.t
+        vx, _ = planned_derivatives(plan["rel_x"], plan.ts)
+        vy, _ = planned_derivatives(plan["rel_y"], plan.ts)
+        send_scalars(rec, "/gantry/speed/planned", tp, np.hypot(vx, vy),
+                     "planned tangential speed", BLUE)
+        cum, share = contribution(plan["A.ee_x"], plan["A.ee_y"], plan["B.ee_x"], plan["B.ee_y"])
+        ok = np.isfinite(cum)
+        send_scalars(rec, "/gantry/contribution/A", tp[ok], cum[ok],
+                     "A's cumulative contribution", BLUE)
+        ok = np.isfinite(share)
+        send_scalars(rec, "/gantry/share/A", tp[1:][ok], share[ok], "A's share per step", GREEN)
+        if "mode" in plan.columns:
+            send_scalars(rec, "/gantry/mode", tp, plan["mode"],
+                         "mode: 0 progressive, 1 A / 2 B / 3 both folding back", ORANGE)
+
+    def run_series(self, rec: rr.RecordingStream, t: np.ndarray, signals: Signals) -> None:
+        send_scalars(rec, "/gantry/speed/achieved", t, signals["tangential_speed"],
+                     "achieved tangential speed", RED)
+
+    def info_lines(self, plan: Plan) -> list[str]:
+        m = plan.metrics
+        lines = [f"**limits** A {self.rig.a.a_max:g} m/s², B {self.rig.b.a_max:g} m/s² per axis",
+                 (f"**fairness** {m.get('fairness_min', float('nan')):.3f} … "
+                  f"{m.get('fairness_max', float('nan')):.3f}")]
+        if "fold_backs" in m:
+            lines.append(f"**fold-backs** {m['fold_backs']} (deepest {m['max_fold_back_degree']})")
+        return lines
+
+    @classmethod
+    def side_views(cls) -> tuple[rrb.Container, ...]:
+        return (rrb.Horizontal(
+                    rrb.TimeSeriesView(origin="/gantry/speed", name="tangential speed"),
+                    rrb.TimeSeriesView(origin="/gantry/contribution", name="A's contribution"),
+                    rrb.TimeSeriesView(origin="/gantry/mode", name="mode"),
+                ),
+                rrb.Horizontal(
+                    rrb.TimeSeriesView(origin="/gantry/error", name="contour error"),
+                    rrb.TextDocumentView(origin="/gantry/info", name="info"),
+                ))
 
 
 def record_gantry(plan: Plan, run: Run | None, path: str | Path | None, spawn: bool,
@@ -131,76 +147,7 @@ def record_gantry(plan: Plan, run: Run | None, path: str | Path | None, spawn: b
 
     ``signals``: ``twinrig.rigs.gantry.run_signals(plan, run)`` when ``run`` is given.
     """
-    rec = open_recording("twinrig_gantry", path, spawn, gantry_blueprint())
-    ts, tp = plan.ts, plan.t
-    lp = locus.sample(800)
-    send_strip2d(rec, "/gantry/locus/objective", lp[:, 0], lp[:, 1], GREY, "objective locus")
-    send_strip2d(rec, "/gantry/locus/planned", plan["rel_x"], plan["rel_y"], BLUE, "planned P_A − P_B")
-    for r, color in (("A", BLUE), ("B", ORANGE)):
-        x, y = plan[f"{r}.ee_x"], plan[f"{r}.ee_y"]
-        rec.log(f"/gantry/world/paths/{r}.planned",
-                rr.LineStrips3D([np.column_stack([x, y, np.zeros_like(x)])[decimate(x.size, 4000)]],
-                                colors=[color], radii=[0.0002], labels=[f"{r} planned"]),
-                static=True)
-    t_end = run.t if run is not None else tp
-    for j in JOINTS:
-        q = plan[j]
-        lim = rig.robot(j[0]).a_max
-        qp = np.concatenate([[q[0]], q])          # at rest before t = 0
-        send_scalars(rec, f"/gantry/axes/{j}/position/planned", tp, q, f"{j} command", GREY)
-        send_scalars(rec, f"/gantry/axes/{j}/velocity/planned", tp, np.diff(qp) / ts,
-                     f"{j} planned velocity", GREY)
-        send_scalars(rec, f"/gantry/axes/{j}/acceleration/planned", tp[:-1],
-                     np.diff(qp, 2) / ts ** 2, f"{j} planned acceleration", GREY)
-        send_limit(rec, f"/gantry/axes/{j}/acceleration/limit_hi", t_end, lim, "+a_max")
-        send_limit(rec, f"/gantry/axes/{j}/acceleration/limit_lo", t_end, -lim, "−a_max")
-    v_pl = np.hypot(np.diff(plan["rel_x"]), np.diff(plan["rel_y"])) / ts
-    send_scalars(rec, "/gantry/speed/planned", tp[1:], v_pl, "planned tangential speed", BLUE)
-    cum, share = contribution(plan["A.ee_x"], plan["A.ee_y"], plan["B.ee_x"], plan["B.ee_y"])
-    ok = np.isfinite(cum)
-    send_scalars(rec, "/gantry/contribution/A", tp[ok], cum[ok], "A's cumulative contribution",
-                 BLUE)
-    ok = np.isfinite(share)
-    send_scalars(rec, "/gantry/share/A", tp[1:][ok], share[ok], "A's share per step", GREEN)
-    if "mode" in plan.columns:
-        send_scalars(rec, "/gantry/mode", tp, plan["mode"],
-                     "mode: 0 progressive, 1 A / 2 B / 3 both folding back", ORANGE)
-    m = plan.metrics
-    info = [f"**rig** gantry", f"**planner** {plan.planner}",
-            f"**completion time** {plan.duration:.4f} s",
-            f"**locus** {locus.name} ({locus.length * 1e3:.2f} mm)",
-            f"**limits** A {rig.a.a_max:g} m/s², B {rig.b.a_max:g} m/s² per axis",
-            f"**fairness** {m.get('fairness_min', float('nan')):.3f} … "
-            f"{m.get('fairness_max', float('nan')):.3f}"]
-    if "fold_backs" in m:
-        info.append(f"**fold-backs** {m['fold_backs']} (deepest {m['max_fold_back_degree']})")
-    if run is None:
-        _send_gantries(rec, tp, {j: plan[j] for j in JOINTS}, rig, locus)
-    else:
-        t = run.t
-        q = {j: run.position(j) for j in JOINTS}
-        for j in JOINTS:
-            tr = run.joints[j]
-            send_scalars(rec, f"/gantry/axes/{j}/position/measured", t, tr.position, j, BLUE)
-            send_scalars(rec, f"/gantry/axes/{j}/velocity/measured", t, tr.velocity, j, BLUE)
-            send_scalars(rec, f"/gantry/axes/{j}/acceleration/measured", t, tr.acceleration, j,
-                         BLUE)
-        if signals is not None:
-            send_strip2d(rec, "/gantry/locus/achieved", signals["rel_x"], signals["rel_y"], RED,
-                    "achieved P_A − P_B (MuJoCo)")
-            send_scalars(rec, "/gantry/speed/achieved", t, signals["tangential_speed"],
-                         "achieved tangential speed", RED)
-            send_scalars(rec, "/gantry/error/contour", t, signals["contour_error"],
-                         "contour error", RED)
-        for r in "AB":
-            X, Y = rig.robot(r).to_global(q[f"{r}.x"], q[f"{r}.y"])
-            rec.log(f"/gantry/world/paths/{r}.achieved",
-                    rr.LineStrips3D([np.column_stack([X, Y, np.zeros_like(X)])[decimate(X.size, 4000)]],
-                                    colors=[RED], radii=[0.0002], labels=[f"{r} achieved"]),
-                    static=True)
-        _send_gantries(rec, t, q, rig, locus)
-        info += ["", "**run metrics**"] + [f"- {k}: {v:.6g}" if isinstance(v, float) else
-                                          f"- {k}: {v}" for k, v in run.metrics.items()]
-    send_text(rec, "/gantry/info", "\n\n".join(info))
-    rec.flush()
-    rec.disconnect()
+    GantryRecorder(rig, locus).record(plan, run, path, spawn, signals)
+
+
+__all__ = ["JOINTS", "GantryRecorder", "contribution", "record_gantry"]

@@ -1,4 +1,5 @@
-"""The belt rig's Rerun recording, read back from the .rrd file."""
+"""The belt rig's Rerun recording, read back from the .rrd file, and the planned derivatives
+that the cooperative rigs' recordings draw."""
 
 from __future__ import annotations
 
@@ -10,7 +11,7 @@ from models.belt import BeltDriveParams
 from planners.belt import BeltMoveSpec, plan_belt
 from sim.belt_metrics import belt_run_signals
 from sim.belt_scene import load_belt_scene
-from sim.recording import RecordingError, list_entities, read_scalars
+from sim.recording import RecordingError, list_entities, planned_derivatives, read_scalars
 from sim.recording_belt import record_belt
 from sim.simulator import simulate
 
@@ -117,3 +118,47 @@ def test_reading_a_missing_or_corrupt_recording(tmp_path):
     bad.write_bytes(b"not an rrd file at all")
     with pytest.raises(RecordingError, match="cannot read the recording"):
         read_scalars(bad)
+
+
+def test_planned_derivatives_are_the_derivative_at_the_plan_samples():
+    # independent: an analytic motion. Central differences are exact for a parabola (v = a·t,
+    # a constant) at every interior sample, and second-order on a sine, where a one-sided
+    # difference drawn at t_k is off by about a·ts/2 (half a sample early or late)
+    ts, acc = 0.002, 3.0
+    t = np.arange(200) * ts
+    v, a = planned_derivatives(0.5 * acc * t ** 2, ts)
+    np.testing.assert_allclose(v[1:-1], acc * t[1:-1], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(a[1:-1], acc, rtol=1e-9)
+    w = 2 * np.pi * 2.0
+    v, a = planned_derivatives(np.sin(w * t), ts)
+    err = np.abs(v[1:-1] - w * np.cos(w * t[1:-1])).max()
+    assert err < (w * ts) ** 2 * w / 6 * 1.01
+    assert err < 0.05 * np.abs(np.diff(np.sin(w * t)) / ts - w * np.cos(w * t[:-1])).max()
+    np.testing.assert_allclose(a[1:-1], -w ** 2 * np.sin(w * t[1:-1]), atol=w ** 4 * ts ** 2 / 12 * 1.01)
+    # rest before the first and after the last sample, as the simulator plays a plan
+    q = np.array([1.0, 1.0, 1.5, 2.5, 3.0])
+    v, a = planned_derivatives(q, 0.5)
+    np.testing.assert_allclose(v, [0.0, 0.5, 1.5, 1.5, 0.5])
+    np.testing.assert_allclose(a, [0.0, 2.0, 2.0, -2.0, -2.0])
+
+
+@pytest.mark.parametrize("rig", ["arms", "gantry"])
+def test_both_cooperative_rigs_draw_planned_motion_alike(tmp_path, rig):
+    # one recorder: every joint's planned velocity and acceleration are at the plan's own
+    # instants, the derivatives of the planned positions in the joint's unit/s and unit/s²
+    from planners.arm_single import plan_single_specified
+    from planners.locus import s_locus
+    from twinrig.rigs import arms, gantry
+
+    if rig == "arms":
+        plan, group = plan_single_specified(s_locus(), lead_in=0.1), "joints"
+        arms.record(plan, None, tmp_path / "plan.rrd")
+    else:
+        plan, group = gantry.make_plan(gantry.make_locus("s"), "single", gantry.make_rig(1.0)), "axes"
+        gantry.record(plan, None, tmp_path / "plan.rrd")
+    series = read_scalars(tmp_path / "plan.rrd")
+    for j in plan.joints:
+        v, a = planned_derivatives(plan[j], plan.ts)
+        check_series(series, f"/{rig}/{group}/{j}/position/planned", plan.t, plan[j])
+        check_series(series, f"/{rig}/{group}/{j}/velocity/planned", plan.t, v)
+        check_series(series, f"/{rig}/{group}/{j}/acceleration/planned", plan.t, a)
