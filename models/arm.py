@@ -35,11 +35,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 
+from models import params_dict as pd
 from models.errors import InfeasibleError, ParameterError
 from models.validate import as_float, finite_array, in_range, non_negative, positive
 
@@ -347,14 +349,45 @@ class ArmParams:
         return tuple(self.force_margin * j * self.a_max for j in self.effective_inertia)  # type: ignore
 
     def as_dict(self) -> dict[str, Any]:
-        """Every parameter, JSON-ready (for plan.json)."""
+        """Every parameter, JSON-ready (for plan.json), then the derived servo figures."""
         d = dataclasses.asdict(self)
-        d["armature"] = list(self.armature)
-        d["effective_inertia"] = list(self.effective_inertia)
-        d["servo_kp"] = list(self.servo_kp)
-        d["servo_kv"] = list(self.servo_kv)
-        d["force_limit"] = list(self.force_limit)
+        d.update(self._derived())
         return d
+
+    def _derived(self) -> dict[str, Any]:
+        """The figures :meth:`as_dict` adds to the fields (read back only as a check)."""
+        return {"armature": list(self.armature),
+                "effective_inertia": list(self.effective_inertia),
+                "servo_kp": list(self.servo_kp), "servo_kv": list(self.servo_kv),
+                "force_limit": list(self.force_limit)}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Self:
+        """The inverse of :meth:`as_dict`, validated like the constructor.
+
+        Every field is required: each one changes the geometry, the inertia or the servo, so
+        a default would replay another arm. The derived figures (``armature``,
+        ``effective_inertia``, ``servo_kp``, ``servo_kv``, ``force_limit``) may be absent;
+        when present they must agree with the fields. Unknown keys, wrong types, values out
+        of range and an unreachable ``home`` raise :class:`ParameterError` naming the key
+        (rules: :mod:`models.params_dict`).
+        """
+        arm = cls._read(d, cls.__name__, "")
+        pd.check_derived(cls.__name__, "", d, arm._derived())
+        return arm
+
+    @classmethod
+    def _read(cls, d: Any, owner: str, prefix: str) -> Self:
+        """The arm at key path ``prefix`` of ``owner``'s dict (derived figures not checked)."""
+        d = pd.mapping(owner, prefix.rstrip("."), d, "ArmParams")
+        names = pd.field_names(cls)
+        pd.check_keys(owner, prefix, d, names, _ARM_DERIVED)
+        return pd.build(owner, cls, pd.field_kwargs(cls, owner, prefix, d, names),
+                        infeasible=f"{prefix}home, {prefix}home_elbow")
+
+
+#: the keys :meth:`ArmParams.as_dict` adds to the fields.
+_ARM_DERIVED = ("armature", "effective_inertia", "servo_kp", "servo_kv", "force_limit")
 
 
 def performer_mk2(name: str = "A", **overrides: Any) -> ArmParams:
@@ -472,8 +505,45 @@ class DualArmParams:
         """Every parameter, JSON-ready, incl. the axis signs of each robot's frame."""
         return {"A": self.a.as_dict(), "B": self.b.as_dict(), "x_bo": self.x_bo,
                 "start": list(self.start), "elbow_a": self.elbow_a, "elbow_b": self.elbow_b,
-                "base_A": [0.0, 0.0], "base_B": [self.x_bo, 0.0],
+                **self._derived()}
+
+    def _derived(self) -> dict[str, Any]:
+        """The frame figures :meth:`as_dict` adds (read back only as a check)."""
+        return {"base_A": [0.0, 0.0], "base_B": [self.x_bo, 0.0],
                 "axis_signs_A": [1, 1], "axis_signs_B": [-1, 1]}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Self:
+        """The inverse of :meth:`as_dict`, validated like the constructor.
+
+        ``"A"`` and ``"B"`` are read as by :meth:`ArmParams.from_dict` (messages name
+        ``A.l2``, …). Every field is required, the arms' ``home`` and ``home_elbow`` too: the
+        constructor derives them from ``start``, ``x_bo`` and the elbows, and a dict whose
+        ``home`` disagrees with those is refused rather than silently moved. The frame
+        figures (``base_A``, ``base_B``, ``axis_signs_A``, ``axis_signs_B``) may be absent;
+        when present they must agree. Errors are :class:`ParameterError` naming the key
+        (rules: :mod:`models.params_dict`).
+        """
+        owner = cls.__name__
+        d = pd.mapping(owner, "", d, "two-arm rig")
+        own = ["x_bo", "start", "elbow_a", "elbow_b"]
+        pd.check_keys(owner, "", d, ["A", "B", *own], _DUAL_ARM_DERIVED)
+        a = ArmParams._read(d["A"], owner, "A.")
+        b = ArmParams._read(d["B"], owner, "B.")
+        rig = pd.build(owner, cls, {"a": a, "b": b, **pd.field_kwargs(cls, owner, "", d, own)},
+                       infeasible="start")
+        pd.check_derived(owner, "", d, rig._derived())
+        for key, arm in (("A", rig.a), ("B", rig.b)):
+            # home first: the arm's servo figures are computed at its home
+            pd.check_derived(owner, f"{key}.", d[key],
+                             {"home": list(arm.home), "home_elbow": arm.home_elbow},
+                             source="start, x_bo and the elbows")
+            pd.check_derived(owner, f"{key}.", d[key], arm._derived())
+        return rig
+
+
+#: the keys :meth:`DualArmParams.as_dict` adds to the fields.
+_DUAL_ARM_DERIVED = ("base_A", "base_B", "axis_signs_A", "axis_signs_B")
 
 
 def _point(name: str, value: Any) -> tuple[float, float]:

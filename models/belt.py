@@ -15,10 +15,14 @@ complex pair; :func:`thesis_step_form` gives its named terms when that is the ca
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any, Self
 
 import numpy as np
 
+from models import params_dict as pd
 from models.errors import ParameterError
 from models.lti import StateSpace, TransferFunction
 from models.validate import finite_array, non_negative, positive
@@ -56,6 +60,25 @@ class BeltDriveParams:
         gear = positive("gear", self.gear, "")
         if gear != 1.0:
             raise ParameterError(f"gear must be 1 (the 1:1 belt of ch. 2 is modelled), got {gear:g}")
+
+    def as_dict(self) -> dict[str, Any]:
+        """Every parameter, JSON-ready: exactly the fields (what plan.json holds as ``"belt"``)."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Self:
+        """The inverse of :meth:`as_dict`, validated like the constructor.
+
+        Every key is required except ``gear``, which defaults to 1: the only value the model
+        accepts, so a dict without it cannot mean anything else. Unknown keys, wrong types
+        and out-of-range values raise :class:`ParameterError` naming the key
+        (rules: :mod:`models.params_dict`).
+        """
+        owner = cls.__name__
+        d = pd.mapping(owner, "", d, "belt-drive")
+        names = pd.field_names(cls)
+        pd.check_keys(owner, "", d, [n for n in names if n != "gear"], ["gear"])
+        return pd.build(owner, cls, pd.field_kwargs(cls, owner, "", d, names))
 
     @property
     def servo_kp(self) -> float:

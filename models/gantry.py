@@ -26,11 +26,13 @@ that applies to each axis of the robot (eq. 4.13), m/s² (SPEC.md §1.3: 1.0 for
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 
+from models import params_dict as pd
 from models.errors import ParameterError
 from models.validate import as_float, in_range, positive
 
@@ -139,12 +141,45 @@ class GantryParams:
     def as_dict(self) -> dict[str, Any]:
         """Every parameter and the derived servo figures, JSON-ready."""
         d = dataclasses.asdict(self)
+        d.update(self._derived())
+        return d
+
+    def _derived(self) -> dict[str, Any]:
+        """The figures :meth:`as_dict` adds to the fields (read back only as a check)."""
+        d: dict[str, Any] = {}
         for ax in AXES:
             d[f"servo_kp_{ax}"] = self.servo_kp(ax)
             d[f"servo_kv_{ax}"] = self.servo_kv(ax)
             d[f"force_limit_{ax}"] = self.force_limit(ax)
         d["axis_signs"] = [self.x_sign, 1]
         return d
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Self:
+        """The inverse of :meth:`as_dict`, validated like the constructor.
+
+        Every field is required, ``name`` too (its default ``"A"`` would turn robot B into
+        a second A). The derived figures (``servo_kp_x`` … ``force_limit_y``,
+        ``axis_signs``) may be absent; when present they must agree with the fields.
+        Unknown keys, wrong types and values out of range raise :class:`ParameterError`
+        naming the key (rules: :mod:`models.params_dict`).
+        """
+        return cls._read(d, cls.__name__, "")
+
+    @classmethod
+    def _read(cls, d: Any, owner: str, prefix: str) -> Self:
+        """The gantry at key path ``prefix`` of ``owner``'s dict."""
+        d = pd.mapping(owner, prefix.rstrip("."), d, "GantryParams")
+        names = pd.field_names(cls)
+        pd.check_keys(owner, prefix, d, names, _GANTRY_DERIVED)
+        g = pd.build(owner, cls, pd.field_kwargs(cls, owner, prefix, d, names))
+        pd.check_derived(owner, prefix, d, g._derived())
+        return g
+
+
+#: the keys :meth:`GantryParams.as_dict` adds to the fields.
+_GANTRY_DERIVED = tuple(f"{fig}_{ax}" for ax in AXES
+                        for fig in ("servo_kp", "servo_kv", "force_limit")) + ("axis_signs",)
 
 
 def gantry_a(**overrides: Any) -> GantryParams:
@@ -229,5 +264,31 @@ class DualGantryParams:
     def as_dict(self) -> dict[str, Any]:
         """Every parameter, JSON-ready, incl. base positions and axis signs (SPEC.md §3)."""
         return {"A": self.a.as_dict(), "B": self.b.as_dict(), "start": list(self.start),
-                "ts": self.ts, "base_A": list(self.a.base), "base_B": list(self.b.base),
+                "ts": self.ts, **self._derived()}
+
+    def _derived(self) -> dict[str, Any]:
+        """The frame figures :meth:`as_dict` adds (copies of the gantries' own fields)."""
+        return {"base_A": list(self.a.base), "base_B": list(self.b.base),
                 "axis_signs_A": [self.a.x_sign, 1], "axis_signs_B": [self.b.x_sign, 1]}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Self:
+        """The inverse of :meth:`as_dict`, validated like the constructor.
+
+        ``"A"`` and ``"B"`` are read as by :meth:`GantryParams.from_dict` (messages name
+        ``A.mass_x``, …). Every field is required, ``ts`` too (a plan's samples are ``ts``
+        apart, so a default would replay them at another rate). The frame figures
+        (``base_A``, ``base_B``, ``axis_signs_A``, ``axis_signs_B``) may be absent; when
+        present they must agree with the gantries'. Errors are :class:`ParameterError`
+        naming the key (rules: :mod:`models.params_dict`).
+        """
+        owner = cls.__name__
+        d = pd.mapping(owner, "", d, "two-gantry rig")
+        own = ["start", "ts"]
+        pd.check_keys(owner, "", d, ["A", "B", *own],
+                      ("base_A", "base_B", "axis_signs_A", "axis_signs_B"))
+        a = GantryParams._read(d["A"], owner, "A.")
+        b = GantryParams._read(d["B"], owner, "B.")
+        rig = pd.build(owner, cls, {"a": a, "b": b, **pd.field_kwargs(cls, owner, "", d, own)})
+        pd.check_derived(owner, "", d, rig._derived())
+        return rig

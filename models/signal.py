@@ -10,11 +10,15 @@ derived curves line up in time with exact ones) and offer the causal filter as a
 
 from __future__ import annotations
 
+import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import Any, Self
 
 import numpy as np
 import scipy.signal
 
+from models import params_dict as pd
 from models.errors import ParameterError
 from models.validate import finite_array, positive, positive_int
 
@@ -43,6 +47,24 @@ class ChebyshevLowPass:
         object.__setattr__(self, "cutoff_hz", positive("cutoff_hz", self.cutoff_hz, "Hz"))
         object.__setattr__(self, "order", positive_int("order", self.order))
         object.__setattr__(self, "ripple_db", positive("ripple_db", self.ripple_db, "dB"))
+
+    def as_dict(self) -> dict[str, Any]:
+        """Every parameter, JSON-ready (the fields)."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> Self:
+        """The inverse of :meth:`as_dict`, validated like the constructor.
+
+        Every key is required (order, ripple and zero_phase have defaults, but a filter read
+        back with another one filters differently); unknown keys and wrong types raise
+        :class:`ParameterError` naming the key (rules: :mod:`models.params_dict`).
+        """
+        owner = cls.__name__
+        d = pd.mapping(owner, "", d, "low-pass filter")
+        names = pd.field_names(cls)
+        pd.check_keys(owner, "", d, names)
+        return pd.build(owner, cls, pd.field_kwargs(cls, owner, "", d, names))
 
     def apply(self, x: np.ndarray, ts: float) -> np.ndarray:
         """Filter samples ``x`` (N,) taken every ``ts`` s."""
