@@ -42,7 +42,6 @@ Run ``python -m hw.emulator belt --port 0 --key FILE`` (or ``twinrig emulate``);
 from __future__ import annotations
 
 import argparse
-import collections
 import select
 import sys
 import time
@@ -54,7 +53,7 @@ import numpy as np
 from hw import protocol as P
 from hw.guard import Latch, Lateness, SetpointGuard, StartMismatch, TokenBucket, check_start
 from hw.limits import LimitViolation, check_feedback
-from hw.rigs import RigSpec, rig_spec
+from hw.rigs import RigSpec, rig_names, rig_spec
 from hw.runlog import LogBudget, LogWriteError, RunLogWriter, check_log_path
 from hw.servo import ServoLoop, StopRamp
 from hw.udp import open_socket, receive, session_socket
@@ -925,7 +924,7 @@ class Emulator:
 
 
 def add_emulate_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("rig", choices=["belt", "arms", "gantry"], help="the rig to emulate")
+    p.add_argument("rig", choices=list(rig_names()), help="the rig to emulate")
     p.add_argument("--host", default="127.0.0.1",
                    help="address to bind (default 127.0.0.1: loopback only; any other address "
                         "needs --key)")

@@ -35,13 +35,13 @@ from typing import Any
 
 import numpy as np
 
+from models import rigs as registry
 from models.errors import ParameterError
 from models.validate import as_float, positive
 
-RIGS = ("belt", "arms", "gantry")
-
-#: Scene file stem of each rig (``scenes/<stem>.xml``).
-SCENES = {"belt": "belt_drive", "arms": "dual_arm", "gantry": "dual_gantry"}
+def rig_names() -> tuple[str, ...]:
+    """The registered rigs (:mod:`models.rigs`)."""
+    return registry.names()
 
 #: Table C.1: shaft encoder resolution, pulse/rev.
 ENCODER_PULSES_PER_REV = 8192
@@ -237,20 +237,21 @@ def screw_counts_per_m(pulses_per_rev: float = ENCODER_PULSES_PER_REV, lead: flo
     return positive("pulses_per_rev", pulses_per_rev, "pulse/rev") / positive("lead", lead, "m/rev")
 
 
-def belt_rig(period: float = 125e-6, position_range: float = 100.0, velocity: float = 100.0,
+def belt_rig(period: float = registry.rig("belt").period, position_range: float = 100.0, velocity: float = 100.0,
              acceleration: float = 2e4, following_error: float = 5.0,
              laser_half_range: float = 0.05, laser_resolution: float = 1e-5,
              start_tolerance: float = 0.01) -> RigSpec:
     """The belt-driven machine (ch. 2); defaults in the module docstring."""
     lim = JointLimits("belt.motor", -position_range, position_range, velocity, acceleration,
                       following_error, start_tolerance=start_tolerance)
-    return RigSpec("belt", SCENES["belt"], period, (lim,),
+    d = registry.rig("belt")
+    return RigSpec(d.name, d.scene, period, (lim,),
                    (Encoder("belt.motor", "belt.motor", rotary_counts_per_rad()),
                     LaserSensor("belt.load", "belt.load", laser_half_range, laser_resolution)),
-                   laser_aim={"belt.load": 0}, lowpass_hz=100.0)
+                   laser_aim={"belt.load": 0}, lowpass_hz=d.lowpass_hz)
 
 
-def arms_rig(period: float = 2e-3, velocity: float = 2.0, acceleration: float = 5.0,
+def arms_rig(period: float = registry.rig("arms").period, velocity: float = 2.0, acceleration: float = 5.0,
              following_error: float = 0.2, params: Any = None,
              start_tolerance: float = 0.005) -> RigSpec:
     """The two Performer arms (ch. 3); joint ranges and encoders from ``models.arm``."""
@@ -264,10 +265,11 @@ def arms_rig(period: float = 2e-3, velocity: float = 2.0, acceleration: float = 
             limits.append(JointLimits(name, rng[0], rng[1], velocity, acceleration, following_error,
                                       start_tolerance=start_tolerance))
             chans.append(Encoder(name, name, cf[i]))
-    return RigSpec("arms", SCENES["arms"], period, tuple(limits), tuple(chans), lowpass_hz=20.0)
+    d = registry.rig("arms")
+    return RigSpec(d.name, d.scene, period, tuple(limits), tuple(chans), lowpass_hz=d.lowpass_hz)
 
 
-def gantry_rig(period: float = 2e-3, velocity: float = 0.5, acceleration: float = 10.0,
+def gantry_rig(period: float = registry.rig("gantry").period, velocity: float = 0.5, acceleration: float = 10.0,
                following_error: float = 0.02, screw_lead: float = 0.01,
                params: Any = None, start_tolerance: float = 0.001) -> RigSpec:
     """The two XY gantries (ch. 4); axis ranges from ``models.gantry``."""
@@ -281,15 +283,20 @@ def gantry_rig(period: float = 2e-3, velocity: float = 0.5, acceleration: float 
             limits.append(JointLimits(name, rng[0], rng[1], velocity, acceleration, following_error,
                                       unit="m", start_tolerance=start_tolerance))
             chans.append(Encoder(name, name, cf))
-    return RigSpec("gantry", SCENES["gantry"], period, tuple(limits), tuple(chans), lowpass_hz=20.0)
+    d = registry.rig("gantry")
+    return RigSpec(d.name, d.scene, period, tuple(limits), tuple(chans), lowpass_hz=d.lowpass_hz)
 
 
 def rig_spec(name: str, **overrides: Any) -> RigSpec:
-    """The :class:`RigSpec` of rig ``name`` (``belt``, ``arms``, ``gantry``)."""
-    makers = {"belt": belt_rig, "arms": arms_rig, "gantry": gantry_rig}
-    if name not in makers:
-        raise ParameterError(f"rig must be one of {list(RIGS)}, got {name!r}")
-    return makers[name](**overrides)
+    """The :class:`RigSpec` of registered rig ``name`` (its ``hw_spec`` maker, with
+    ``overrides`` as keyword arguments); ParameterError naming the known rigs otherwise."""
+    desc = registry.rig(name)
+    spec = registry.resolve(desc.hw_spec)(**overrides)
+    if spec.joints != desc.joints or spec.scene != desc.scene:
+        raise ParameterError(f"rig {name!r}: its hw spec (joints {list(spec.joints)}, scene "
+                             f"{spec.scene!r}) does not match its registration (joints "
+                             f"{list(desc.joints)}, scene {desc.scene!r})")
+    return spec
 
 
 def quantum(spec: RigSpec) -> np.ndarray:

@@ -50,7 +50,14 @@ def emulator_thread(spec: RigSpec, realtime: bool = False, options: EmulatorOpti
                     insecure: bool = False, initial: np.ndarray | None = None,
                     key: bytes | None = None) -> Iterator[Emulator]:
     """An :class:`Emulator` serving on 127.0.0.1 in a daemon thread for the ``with`` body
-    (with :data:`TEST_KEY`, or ``key``, or unauthenticated with ``insecure``)."""
+    (with :data:`TEST_KEY`, or ``key``, or unauthenticated with ``insecure``).
+
+    Without ``options`` the watchdogs get room (supervision 1 s, realtime lateness 1 s): a
+    thread shares the GIL with the adapter under test, so on a loaded machine a 0.1 s stall
+    is the test's, not the link's. The real defaults are tested with explicit options and
+    with the parties in separate processes (tests/test_hw_processes.py)."""
+    if options is None:
+        options = EmulatorOptions(supervision_timeout=1.0, max_lateness=1.0)
     emu = Emulator(spec, "127.0.0.1", 0, realtime=realtime, options=options, log=log,
                    key=None if insecure else (key or TEST_KEY), insecure_loopback=insecure,
                    initial=initial)
@@ -78,6 +85,8 @@ def spawn_emulator(rig: str, *extra: str, timeout: float = 30.0,
     ``key_file`` authenticated, else ``--insecure-loopback`` (unless ``extra`` says)."""
     auth = [] if ("--key" in extra or "--insecure-loopback" in extra) else (
         ["--key", str(key_file)] if key_file is not None else ["--insecure-loopback"])
+    if "--supervision-timeout" not in extra:   # room on a loaded machine (see emulator_thread)
+        auth += ["--supervision-timeout", "1"]
     proc = spawn(["-m", "hw.emulator", rig, "--host", "127.0.0.1", "--port", "0", *auth, *extra])
     t_end = time.monotonic() + timeout
     line = ""
@@ -231,6 +240,16 @@ class RawPeer:
             self.got.append(pkt)
             if time.monotonic() >= t_end:
                 return
+
+    def pump_until(self, cond: Callable[["RawPeer"], bool], timeout: float = 10.0) -> bool:
+        """Receive until ``cond(self)`` holds or ``timeout`` s passed (a loaded machine is
+        slow, never wrong); returns the last value of ``cond``."""
+        t_end = time.monotonic() + timeout
+        while time.monotonic() < t_end:
+            if cond(self):
+                return True
+            self.pump(0.02)
+        return bool(cond(self))
 
     def statuses(self) -> list[P.Status]:
         return [p.msg for p in self.got if isinstance(p.msg, P.Status)]

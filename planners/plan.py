@@ -59,11 +59,22 @@ MAX_SAMPLES = 2_000_000
 #: code, a count, a ratio). Nothing else is accepted, and nothing is ever converted.
 UNITS: tuple[str, ...] = ("s", "rad", "m", "rad/s", "m/s", "rad/s²", "m/s²", "N", "N·m", "1")
 
-#: Units of a commanded joint (a position) on each known rig.
-RIG_JOINT_UNITS: Mapping[str, str] = {"belt": "rad", "arms": "rad", "gantry": "m"}
-
-#: Units a commanded joint may have on a rig not in :data:`RIG_JOINT_UNITS`.
+#: Units a commanded joint may have on a rig that is not registered (:mod:`models.rigs`).
 POSITION_UNITS: tuple[str, ...] = ("rad", "m")
+
+
+def rig_joint_unit(rig: str, joint: str) -> str | None:
+    """The position unit of a registered rig's commanded joint (:mod:`models.rigs`: belt
+    and arms rad, gantry m): the joint's own, or for a joint of another name the rig's when
+    all its joints share one; None for a rig that is not registered."""
+    from models import rigs
+
+    if rig not in rigs.names():
+        return None
+    d = rigs.rig(rig)
+    if joint in d.joints:
+        return d.unit(joint)
+    return d.units[0] if len(set(d.units)) == 1 else None
 
 # Units inferred from a column's whole name, then from the part after its last dot.
 _NAME_UNITS: Mapping[str, str] = {"t": "s", "rel_x": "m", "rel_y": "m", "locus_s": "m",
@@ -98,15 +109,15 @@ def infer_unit(rig: str, name: str, is_joint: bool) -> str | None:
     """The unit a column gets when its planner does not say; None if it cannot be inferred.
 
     Rule (SPEC.md §3 names the columns): ``t`` is s; a commanded joint of a known rig has the
-    rig's position unit (:data:`RIG_JOINT_UNITS`: belt and arms rad, gantry m); otherwise by
+    rig's position unit (:func:`rig_joint_unit`: belt and arms rad, gantry m); otherwise by
     name: ``rel_x``, ``rel_y``, ``locus_s`` m, ``mode`` 1 (the gantry thesis planner's mode
     code); ``<robot>.alpha|beta|motor|load|reference`` rad; ``<robot>.x|y|ee_x|ee_y`` m.
     Any other column has no inferred unit: its planner must say (a unit is never guessed).
     """
     if name == "t":
         return "s"
-    if is_joint and rig in RIG_JOINT_UNITS:
-        return RIG_JOINT_UNITS[rig]
+    if is_joint and rig_joint_unit(rig, name) is not None:
+        return rig_joint_unit(rig, name)
     if name in _NAME_UNITS:
         return _NAME_UNITS[name]
     robot, dot, part = name.rpartition(".")
@@ -119,7 +130,7 @@ def check_unit(rig: str, name: str, unit: Any, is_joint: bool) -> str:
     """Return ``unit`` if column ``name`` may carry it, else raise :class:`ParameterError`.
 
     The unit must be one of :data:`UNITS`; ``t`` must be in s; a commanded joint must be in
-    its rig's position unit (:data:`RIG_JOINT_UNITS`), or rad or m on an unknown rig.
+    its registered rig's position unit (:func:`rig_joint_unit`), else rad or m.
     """
     if not isinstance(unit, str):
         raise ParameterError(f"the unit of plan column {name!r} must be a string such as "
@@ -131,7 +142,7 @@ def check_unit(rig: str, name: str, unit: Any, is_joint: bool) -> str:
     if name == "t" and unit != "s":
         raise ParameterError(f"plan column 't' is time and must be in s, got {unit!r}")
     if is_joint:
-        want = RIG_JOINT_UNITS.get(rig)
+        want = rig_joint_unit(rig, name)
         if want is not None and unit != want:
             raise ParameterError(f"plan joint {name!r} of a {rig} rig is commanded in {want}, "
                                  f"got unit {unit!r}")

@@ -58,3 +58,10 @@ def load_belt_scene(params: BeltDriveParams | None = None) -> Scene:
     if params is None:
         return load_scene(SCENE)
     return load_scene(SCENE, edit=lambda spec: apply_belt_params(spec, params))
+
+
+def scene_for_plan(plan) -> Scene:
+    """The belt scene carrying a belt plan's parameter set (``plan.params["belt"]``; the
+    file's own numbers when the plan names none or the defaults)."""
+    p = BeltDriveParams(**(plan.params.get("belt") or {}))
+    return load_belt_scene(None if p == BeltDriveParams() else p)

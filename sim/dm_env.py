@@ -116,11 +116,8 @@ from dm_env import specs  # noqa: E402
 from models.errors import ParameterError  # noqa: E402
 from models.validate import non_negative  # noqa: E402
 from planners.plan import Plan  # noqa: E402
-from sim.scene import Scene, SceneError, load_scene  # noqa: E402
+from sim.scene import Scene, SceneError, load_scene, scene_for_plan  # noqa: E402
 from sim.simulator import Simulator, substeps_for  # noqa: E402
-
-#: Scene of each rig when ``make_env`` is given none.
-RIG_SCENES: dict[str, str] = {"belt": "belt_drive", "arms": "dual_arm", "gantry": "dual_gantry"}
 
 #: End-effector site names looked for under each robot's prefix, in order of preference.
 EE_SITE_NAMES: tuple[str, ...] = ("tip", "tool", "ee", "end_effector", "tcp", "plate",
@@ -131,19 +128,14 @@ _STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
 
 def default_scene(plan: Plan) -> Scene:
-    """The scene a plan runs on when none is given: its rig's scene (``RIG_SCENES``); for
-    the belt, with the plan's own parameter set written into it (``plan.params["belt"]``)."""
-    if plan.rig == "belt" and plan.params.get("belt"):
-        from models.belt import BeltDriveParams
-        from sim.belt_scene import load_belt_scene
+    """The scene a plan runs on when none is given: its registered rig's
+    (:func:`sim.scene.scene_for_plan`; the belt's with the plan's parameter set)."""
+    from models.errors import ParameterError
 
-        return load_belt_scene(BeltDriveParams(**plan.params["belt"]))
     try:
-        name = RIG_SCENES[plan.rig]
-    except KeyError:
-        raise SceneError(f"no default scene for rig {plan.rig!r} (known: {sorted(RIG_SCENES)}); "
-                         "pass scene=") from None
-    return load_scene(name)
+        return scene_for_plan(plan)
+    except ParameterError as e:
+        raise SceneError(f"no default scene for rig {plan.rig!r} ({e}); pass scene=") from None
 
 
 def find_end_effector_sites(model: mujoco.MjModel, robots: Sequence[str]) -> tuple[str, ...]:

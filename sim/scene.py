@@ -145,3 +145,16 @@ def check_warnings(data: mujoco.MjData, where: str = "") -> None:
         at = f" {where}" if where else ""
         raise SimulationError(f"MuJoCo warned{at} at t = {data.time:.6g} s: {desc}; "
                               "the simulation is not trustworthy (unstable or ill-posed)")
+
+
+def scene_for_plan(plan) -> Scene:
+    """The scene a plan of a registered rig runs on (:mod:`models.rigs`): the rig's own
+    ``scene_for`` where it writes the plan's parameters into the scene (the belt), else its
+    scene file as it is. The one place every player (``twinrig sim``, ``run``, ``regress``,
+    ``compare``, the dm_control environments) gets its scene from."""
+    from models import rigs
+
+    desc = rigs.rig(plan.rig)
+    if desc.scene_for:
+        return rigs.resolve(desc.scene_for)(plan)
+    return load_scene(desc.scene)

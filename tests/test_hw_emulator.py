@@ -101,7 +101,7 @@ def test_the_rig_stays_where_a_run_leaves_it_and_refuses_a_plan_that_starts_else
         c = peer(emu)
         assert c.hello() is not None
         c.send(P.Setpoints(0, _ramp(50, 0.001)))
-        c.pump(0.2)
+        c.pump_until(lambda c: c.last_status() and c.last_status().reason == P.Reason.POSITION)
         st = c.last_status()
         c.close()
         assert st.state == P.RigState.STOPPED and st.reason == P.Reason.POSITION
@@ -133,7 +133,7 @@ def test_every_setpoint_is_checked_before_it_is_played(what, values, sample, lim
         assert c.hello() is not None
         c.send(P.Setpoints(0, values))
         c.send(P.Start(len(values), (0.0,)))
-        c.pump(0.3)
+        c.pump_until(lambda c: c.last_status() and c.last_status().reason == P.Reason.LIMIT)
         st = c.last_status()
         c.close()
         assert st.state == P.RigState.STOPPED and st.reason == P.Reason.LIMIT, st
@@ -151,7 +151,7 @@ def test_acceleration_is_checked_across_batch_boundaries():
         c.hello()
         c.send(P.Setpoints(0, ok))
         c.send(P.Setpoints(100, bad))
-        c.pump(0.3)
+        c.pump_until(lambda c: c.last_status() and c.last_status().reason == P.Reason.LIMIT)
         st = c.last_status()
         c.close()
     assert st.reason == P.Reason.LIMIT and "sample 100" in st.text and "acceleration" in st.text
@@ -188,7 +188,7 @@ def test_estop_is_latched_until_an_explicit_reset_that_names_it():
         c.send(P.Setpoints(0, np.zeros((50, 1))))
         c.send(P.Start(5000, (0.0,)))
         c.send(P.EStop(P.Reason.ESTOP, "big red button"))
-        c.pump(0.2)
+        c.pump_until(lambda c: c.last_status() and c.last_status().state == P.RigState.ESTOPPED)
         c.send(P.Bye())
         c.close()
         assert emu.latch.latched
@@ -204,12 +204,11 @@ def test_estop_is_latched_until_an_explicit_reset_that_names_it():
         assert ack.latched == P.Reason.ESTOP and "big red button" in ack.text
         c2.send(P.Setpoints(0, np.zeros((50, 1))))
         c2.send(P.Start(50, (0.0,)))
-        c2.pump(0.3)
+        assert c2.pump_until(lambda c: c.last_status() is not None
+                             and c.last_status().reason == P.Reason.LATCHED)
         assert emu.stats.samples_played == played
-        assert c2.last_status().reason == P.Reason.LATCHED
         c2.send(P.Reset("operator checked the rig"))
-        c2.pump(0.2)
-        assert "cleared latched ESTOP" in c2.last_status().text
+        assert c2.pump_until(lambda c: "cleared latched ESTOP" in (c.last_status().text or ""))
         c2.send(P.Bye())
         c2.close()
         assert not emu.latch.latched
@@ -249,21 +248,24 @@ def test_forged_spoofed_and_replayed_datagrams_are_refused():
         c.raw(bytes(v1))
         # a replay of an authentic datagram
         c.raw(c.sent[1])
-        c.pump(0.2)
-        assert emu.state == P.RigState.READY, emu.text
         s = emu.stats
+        c.pump_until(lambda c: s.rejected_old_seq >= 1 and s.rejected_decode >= 3
+                     and s.rejected_auth >= 2 and s.rejected_session >= 1
+                     and s.rejected_foreign >= 1)
+        assert emu.state == P.RigState.READY, emu.text
         assert s.rejected_foreign >= 1 and s.rejected_session >= 1
         assert s.rejected_auth >= 2 and s.rejected_decode >= 3 and s.rejected_old_seq >= 1
         # a takeover attempt while the session is active is refused
         thief = RawPeer(emu.address, spec=SPEC, session=999)
-        assert thief.hello(wait=0.2) is None and s.rejected_busy >= 1
+        assert thief.hello(wait=0.2) is None
+        assert wait_for(lambda: s.rejected_busy >= 1, timeout=10)
         # a HELLO with a wrong key gets no answer at all
         wrong = RawPeer(emu.address, key=b"\x02" * 32, spec=SPEC, session=555)
         assert wrong.hello(wait=0.2) is None
         # still serves its peer
         c.send(P.Setpoints(0, np.zeros((20, 1))))
         c.send(P.Start(20, (0.0,)))
-        c.pump(0.3)
+        c.pump_until(lambda c: emu.state == P.RigState.DONE)
         assert emu.state == P.RigState.DONE
         for x in (c, other, thief, wrong):
             x.close()
@@ -279,19 +281,20 @@ def test_a_captured_session_replayed_from_another_port_moves_nothing():
         c.send(P.Setpoints(0, u[:150]))
         c.send(P.Setpoints(150, u[150:]))
         c.send(P.Start(200, (0.001,)))
-        c.pump(0.3)
+        c.pump_until(lambda c: emu.state == P.RigState.DONE)
         assert emu.state == P.RigState.DONE
         c.send(P.Bye())
         c.pump(0.05)
         captured = list(c.sent)
         c.close()
         played = emu.stats.samples_played
-        auth0 = emu.stats.rejected_auth
+        auth0, rx0 = emu.stats.rejected_auth, emu.stats.received
         replay = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         replay.bind(("127.0.0.1", 0))
         for d in captured:
             replay.sendto(d, emu.address)
-        time.sleep(0.3)
+        assert wait_for(lambda: emu.stats.received - rx0 >= len(captured), timeout=10)
+        time.sleep(0.1)
         replay.close()
         assert emu.stats.samples_played == played
         assert emu.stats.rejected_auth - auth0 >= len(captured) - 2
@@ -315,6 +318,8 @@ def test_a_burst_of_lost_datagrams_past_the_reordering_window_stops_the_rig():
         for _ in range(10):
             c.send(P.Heartbeat())
             c.pump(0.02)
+        c.pump_until(lambda c: c.last_status() is not None
+                     and c.last_status().reason == P.Reason.SEQUENCE_GAP)
         st = c.last_status()
         c.close()
     assert st.reason == P.Reason.SEQUENCE_GAP and "reordering window" in st.text
@@ -332,7 +337,8 @@ def test_reordered_datagrams_are_not_loss():
             c.raw(d)
             time.sleep(0.0005)
         c.send(P.Start(400, (0.002,)))
-        c.pump(0.4)
+        c.pump_until(lambda c: emu.state != P.RigState.READY and emu.state != P.RigState.RUNNING)
+        c.pump(0.05)
         st = c.last_status()
         c.close()
     assert st.state == P.RigState.DONE, st
@@ -348,9 +354,11 @@ def test_resend_answers_are_bounded():
         c.send(P.Setpoints(0, np.zeros((150, 1))))
         c.send(P.Setpoints(150, np.zeros((150, 1))))
         c.send(P.Start(300, (0.0,)))
-        c.pump(0.3)
+        c.pump_until(lambda c: emu.state == P.RigState.DONE)
+        c.pump(0.1)
         n0 = len(c.got)
         c.send(P.Resend(0, 60_000))
+        c.pump_until(lambda c: emu.stats.resends_answered >= 1)
         c.pump(0.2)
         c.close()
     new = [p.msg for p in c.got[n0:] if isinstance(p.msg, P.State)]

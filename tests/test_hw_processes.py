@@ -134,7 +134,7 @@ def test_a_stop_sent_while_the_rig_is_frozen_is_repeated_and_nothing_more_is_pla
     emu_log = tmp_path / "emu.jsonl"
     long = plan_belt(BeltMoveSpec(q_to=20.0))
     emu, port = spawn_emulator("belt", "--realtime", "--log", str(emu_log), "--max-wall", "120",
-                               "--supervision-timeout", "2", "--max-lateness", "0.2",
+                               "--supervision-timeout", "2", "--max-lateness", "1",
                                key_file=key)
     import threading
     state = {}

@@ -41,10 +41,7 @@ def _progress(msg: str) -> None:
 
 
 def _rig_module(name: str):
-    try:
-        return rigs.load(name)
-    except ModuleNotFoundError as e:
-        raise TwinrigError(f"rig {name!r} is not available in this checkout ({e})") from None
+    return rigs.load(name)
 
 
 # ---------------------------------------------------------------------------- commands
@@ -54,7 +51,7 @@ def cmd_plan(args: argparse.Namespace) -> int:
     folder = plan.save(args.out)
     print(f"{plan.rig} plan by {plan.planner}: {plan.n} samples at ts = {plan.ts:g} s, "
           f"duration {plan.duration:.6g} s -> {folder}")
-    for line in getattr(mod, "summary", lambda p: [])(plan):
+    for line in mod.summary(plan):
         print("  " + line)
     loc = plan.params.get("locus")
     if isinstance(loc, dict):
@@ -69,26 +66,23 @@ def cmd_plan(args: argparse.Namespace) -> int:
 
 
 def simulate_plan(rig: str, plan_dir: str, settle: float | None):
-    """Load a plan folder, check it is for ``rig``, simulate it; returns (mod, plan, run)."""
+    """Load a plan folder, check it is for ``rig``, simulate it and measure it (the one
+    pipeline, :mod:`twinrig.pipeline`); returns (rig module, plan, run, scene, settle s)."""
     from planners.plan import Plan
-    from sim.scene import load_scene
-    from sim.simulator import simulate
+    from twinrig.pipeline import measure, play
 
     mod = _rig_module(rig)
     plan = Plan.load(plan_dir)
     if plan.rig != rig:
         raise FileFormatError(f"plan folder {plan_dir!r} is a {plan.rig!r} plan, not {rig!r}")
-    scene = mod.scene_for(plan) if hasattr(mod, "scene_for") else load_scene(mod.SCENE)
+    scene = mod.scene_for(plan)
     for line in commands_beyond_joint_ranges(scene, plan):
         print(f"twinrig: warning: {line}", file=sys.stderr)
     s = mod.settle_time(plan) if settle is None else settle
     prog = Progress("simulating")
-    run = simulate(scene, plan, settle=s, progress=prog)
+    run = play(mod, plan, settle=s, scene=scene, progress=prog)
     prog.done()
-    if hasattr(mod, "run_signals"):
-        run = run.with_extra(mod.run_signals(plan, run))
-    run = run.with_metrics(mod.run_metrics(plan, run))
-    return mod, plan, run, scene, s
+    return mod, plan, measure(mod, plan, run), scene, s
 
 
 def commands_beyond_joint_ranges(scene, plan) -> list[str]:
@@ -191,12 +185,12 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     psub = p_plan.add_subparsers(dest="rig", metavar="RIG", required=True)
     for name in names:
         if not wanted("plan", name):
-            psub.add_parser(name, help=rigs.RIG_HELP.get(name, name))
+            psub.add_parser(name, help=rigs.help_of(name))
             continue
         mod = _safe(name)
         if mod is None:
             continue
-        pp = psub.add_parser(name, help=mod.HELP, description=f"Plan for the {mod.HELP}.",
+        pp = psub.add_parser(name, help=mod.help, description=f"Plan for the {mod.help}.",
                              formatter_class=_Formatter)
         mod.add_plan_arguments(pp)
         pp.add_argument("--out", required=True, metavar="DIR", help="plan folder to write")
@@ -218,7 +212,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
         if mod is None:
             continue
         sp = ssub.add_parser(name, help=f"simulate a plan for the {name} rig", formatter_class=_Formatter,
-                             description=f"Simulate a plan for the {mod.HELP}.")
+                             description=f"Simulate a plan for the {mod.help}.")
         sp.add_argument("--plan", required=True, metavar="DIR", help="plan folder (from twinrig plan)")
         sp.add_argument("--out", required=True, metavar="DIR", help="run folder to write")
         sp.add_argument("--settle", type=float, default=None, metavar="S",
@@ -245,7 +239,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                        help="only scenarios matching these names or globs (e.g. 'belt.*')")
     p_reg.set_defaults(func=cmd_regress)
 
-    cmp_rigs = [n for n in names if n in rigs.RIG_COMPARE]
+    cmp_rigs = [n for n in names if rigs.compare_of(n)]
     if cmp_rigs:
         p_cmp = sub.add_parser("compare", help="reproduce a thesis comparison table",
                                description="Reproduce a thesis comparison (Table 3.2 for the "
@@ -254,15 +248,14 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
         csub = p_cmp.add_subparsers(dest="rig", metavar="RIG", required=True)
         for name in cmp_rigs:
             if not wanted("compare", name):
-                csub.add_parser(name, help=rigs.RIG_COMPARE[name])
+                csub.add_parser(name, help=rigs.compare_of(name))
                 continue
             mod = _safe(name)
-            if mod is None or not hasattr(mod, "compare"):
+            if mod is None or not mod.has_compare:
                 continue
-            cp = csub.add_parser(name, help=rigs.RIG_COMPARE[name], formatter_class=_Formatter,
+            cp = csub.add_parser(name, help=rigs.compare_of(name), formatter_class=_Formatter,
                                  description=(mod.compare.__doc__ or "").strip() or None)
-            if hasattr(mod, "add_compare_arguments"):
-                mod.add_compare_arguments(cp)
+            mod.add_compare_arguments(cp)
             cp.set_defaults(func=cmd_compare)
 
     if importlib.util.find_spec("twinrig.commands_hw") is not None:
@@ -310,6 +303,8 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("\ntwinrig: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # an OSError: before that branch (`twinrig ... | head`)
+        return 0
     except OSError as e:  # a file or socket the user named: say which and why
         where = f" {e.filename!r}" if getattr(e, "filename", None) else ""
         print(f"\ntwinrig: error:{where} {e.strerror or e}", file=sys.stderr)
@@ -318,8 +313,6 @@ def main(argv: list[str] | None = None) -> int:
         print("\ntwinrig: error: out of memory — the request is too large for this machine",
               file=sys.stderr)
         return 2
-    except BrokenPipeError:
-        return 0
     except Exception as e:  # a bug: say so plainly, keep the traceback for TWINRIG_DEBUG
         if os.environ.get("TWINRIG_DEBUG"):
             traceback.print_exc()

@@ -11,7 +11,6 @@ import argparse
 import sys
 from pathlib import Path
 
-import numpy as np
 
 from hw.adapter import AdapterOptions, UdpActuators, parse_udp_url
 from hw.approach import describe_approach, plan_approach
@@ -19,9 +18,8 @@ from hw.emulator import add_emulate_arguments, emulate_from_args
 from hw.limits import command_matrix
 from hw.protocol import load_key, write_key
 from hw.runlog import check_log_path
-from hw.rigs import RIGS, rig_spec
+from hw.rigs import rig_names, rig_spec
 from hw.runner import RunOptions, preflight, run_plan
-from hw.servo import servo_force_estimate
 from hw.sim_backend import SimActuators
 from hw.taught import to_taught, write_taught
 from models.errors import ParameterError, TwinrigError
@@ -29,52 +27,17 @@ from models.signal import ChebyshevLowPass
 from models.validate import in_range, non_negative, positive
 from planners.plan import Plan
 from sim.run import RUN_RRD, Run
+from twinrig.pipeline import measure, play
 from twinrig.report import Progress, print_metrics
 
 RUN_LOG = "run.log.jsonl"
 
 
 def _rig_module(name: str):
-    try:
-        from twinrig import rigs
-        return rigs.load(name)
-    except (ImportError, KeyError):
-        return None
+    """The rig's CLI glue (import errors reported, never turned into None)."""
+    from twinrig import rigs
 
-
-def plan_extras(plan: Plan, run: Run) -> dict[str, np.ndarray]:
-    """The plan's information columns for run.csv (SPEC.md §3): ``belt.reference`` as is;
-    cooperative ``rel_x, rel_y`` as their objective ``rel_x.ref, rel_y.ref``."""
-    out = {}
-    for name, col in plan.columns.items():
-        if name in plan.joints or col.shape[0] == 0:
-            continue
-        key = name if name.endswith("reference") else f"{name}.ref"
-        if name.startswith(("rel_", "belt.")):
-            full = np.full(run.n, col[-1])
-            full[:min(run.n, col.size)] = col[:run.n]
-            out[key] = full
-    return out
-
-
-def add_force_estimates(run: Run, mod, plan: Plan) -> Run:
-    """A measured run has no force sensor: add ``<joint>.force`` from the servo law
-    (:func:`hw.servo.servo_force_estimate`) so rig metrics that need it work; marked in meta."""
-    from sim.scene import load_scene
-    scene = mod.scene_for(plan) if mod is not None and hasattr(mod, "scene_for") else \
-        load_scene(rig_spec(run.rig).scene)
-    est = {}
-    for j in run.actuated:
-        key = f"{j}.force"
-        if key not in run.extra:
-            jt = run.joints[j]
-            est[key] = servo_force_estimate(scene, j, jt.command, jt.position, jt.velocity)
-    if not est:
-        return run
-    from dataclasses import replace
-    run = run.with_extra(est)
-    return replace(run, meta={**run.meta, "force": "estimated from the servo law and the "
-                                                    "measured state (no force sensor)"})
+    return rigs.load(name)
 
 
 def run_options_from_args(args: argparse.Namespace, plan: Plan, mod) -> RunOptions:
@@ -82,7 +45,7 @@ def run_options_from_args(args: argparse.Namespace, plan: Plan, mod) -> RunOptio
     the option, the value, the unit and the rule), whatever the backend."""
     settle = args.settle
     if settle is None:
-        settle = float(mod.settle_time(plan)) if mod is not None and hasattr(mod, "settle_time") else 0.0
+        settle = float(mod.settle_time(plan))
     else:
         settle = non_negative("--settle", settle, "s")
     lowpass = None
@@ -132,8 +95,7 @@ def _approach(args: argparse.Namespace, spec, plan: Plan, act, out: Path) -> boo
     sub.mkdir(parents=True, exist_ok=True)
     ap.save(sub)
     mod = _rig_module(spec.name)
-    settle = max(APPROACH_SETTLE, float(mod.settle_time(ap)) if mod is not None and
-                 hasattr(mod, "settle_time") else 0.0)
+    settle = max(APPROACH_SETTLE, float(mod.settle_time(ap)))
     prog = Progress("approach")
     run_plan(ap, act, RunOptions(settle=settle), log=sub / RUN_LOG, progress=prog)
     prog.done()
@@ -167,8 +129,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if args.approach:
             print("note: --approach does nothing on --backend sim: the simulated rig starts at "
                   "rest on the plan's first set-point", file=sys.stderr)
-        scene = mod.scene_for(plan) if mod is not None and hasattr(mod, "scene_for") else None
-        act = SimActuators(spec, scene)
+        act = SimActuators(spec, mod.scene_for(plan))
     else:
         act = _udp_actuators(args, spec, udp, feedback_timeout)   # key checked; nothing sent
         if not act.authenticated:
@@ -184,22 +145,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
     with act:
         if udp is not None and args.approach and _approach(args, spec, plan, act, out):
             act.configure()   # a new session from where the approach left the rig
-        run = run_plan(plan, act, opts, log=out / RUN_LOG, progress=prog)
+        run = play(mod, plan, act, options=opts, log=out / RUN_LOG, progress=prog)
     prog.done()
-    if run.meta.get("measured"):
-        run = add_force_estimates(run, mod, plan)
-    if mod is not None and hasattr(mod, "run_signals"):
-        run = run.with_extra({k: v for k, v in mod.run_signals(plan, run).items()
-                              if k not in run.extra})
-    else:
-        run = run.with_extra(plan_extras(plan, run))
-    metrics = {}
-    if mod is not None and hasattr(mod, "run_metrics"):
-        metrics = dict(mod.run_metrics(plan, run))
-    metrics.update(timing_metrics(run))
-    run = run.with_metrics(metrics)
+    run = measure(mod, plan, run, timing_metrics(run))
     run.save(out)
-    if not args.no_record and mod is not None and hasattr(mod, "record"):
+    if not args.no_record:
         mod.record(plan, run, out / RUN_RRD, False)
     print(f"{args.rig} run on {act.backend}: {run.n} samples, {run.t[-1]:.6g} s -> {out} "
           f"(log {out / RUN_LOG})")
@@ -264,8 +214,8 @@ def _cmd_export(args: argparse.Namespace) -> int:
     plan = Plan.load(args.plan)
     if args.format != "taught":
         raise ParameterError(f"--format must be 'taught', got {args.format!r}")
-    if plan.rig not in RIGS:
-        raise ParameterError(f"plan rig {plan.rig!r} is not one of {list(RIGS)}")
+    if plan.rig not in rig_names():
+        raise ParameterError(f"plan rig {plan.rig!r} is not one of {list(rig_names())}")
     spec = rig_spec(plan.rig)
     data = to_taught(plan, spec, args.units, _parse_cf(args.cf))
     write_taught(data, args.out, plan, spec)
@@ -281,7 +231,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         description="Run a plan folder on a backend and write the run folder (run.csv, "
                     "metrics.json, run.rrd, and the run log run.log.jsonl written as it goes). "
                     "The plan is checked against the rig's limits before anything moves.")
-    p.add_argument("rig", choices=list(RIGS), help="the rig the plan is for")
+    p.add_argument("rig", choices=list(rig_names()), help="the rig the plan is for")
     p.add_argument("--plan", required=True, type=Path, help="plan folder (plan.csv + plan.json)")
     p.add_argument("--backend", default="sim",
                    help="'sim' (MuJoCo) or 'udp://HOST:PORT' (a rig or `twinrig emulate`); "
@@ -320,7 +270,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         description="A rig that e-stopped, or faulted while moving, refuses every run until it "
                     "is reset. This connects, prints what was latched and clears it. Make sure "
                     "the rig is safe first.")
-    p.add_argument("rig", choices=list(RIGS), help="the rig")
+    p.add_argument("rig", choices=list(rig_names()), help="the rig")
     p.add_argument("--backend", required=True, help="the rig: udp://HOST:PORT")
     p.add_argument("--reason", default="reset by operator", help="logged by the rig")
     _add_link_arguments(p)

@@ -77,17 +77,11 @@ def collect(patterns: list[str] | None = None) -> tuple[list[Scenario], list[str
 
 def run_scenario(sc: Scenario, out_dir: Path | None = None) -> tuple[dict, Any, Any]:
     """Plan (and simulate) one scenario; returns (metrics, plan, run)."""
-    from sim.scene import load_scene
-    from sim.simulator import simulate
+    from twinrig.pipeline import play
 
     mod = rigs.load(sc.rig)
     plan = sc.make_plan()
-    run = None
-    if sc.simulate:
-        scene = mod.scene_for(plan) if hasattr(mod, "scene_for") else load_scene(mod.SCENE)
-        run = simulate(scene, plan, settle=sc.settle)
-        if hasattr(mod, "run_signals"):
-            run = run.with_extra(mod.run_signals(plan, run))
+    run = play(mod, plan, settle=sc.settle) if sc.simulate else None
     metrics = dict(sc.evaluate(plan, run))
     if out_dir is not None:
         folder = out_dir / sc.name

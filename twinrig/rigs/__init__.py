@@ -1,19 +1,6 @@
-"""The rigs the CLI knows, each a module with the same small interface.
-
-A rig module ``twinrig.rigs.<name>`` defines:
-
-- ``NAME: str`` (``"belt"``), ``SCENE: str`` (scene file stem in ``scenes/``, e.g.
-  ``"belt_drive"``), ``HELP: str`` (one line).
-- ``add_plan_arguments(parser: argparse.ArgumentParser) -> None``: the rig's
-  ``twinrig plan <rig>`` options, each with a help text that gives its unit and default.
-- ``plan_from_args(args: argparse.Namespace) -> Plan``: validate and plan.
-- ``settle_time(plan: Plan) -> float``: extra simulated time after the plan ends, s.
-- ``run_metrics(plan: Plan, run: Run) -> dict[str, float]``: figures for metrics.json.
-- ``record(plan: Plan, run: Run | None, path: Path | None, spawn: bool) -> None``: the
-  Rerun recording (a ``.rrd`` file at ``path``, and/or the viewer when ``spawn``).
-- ``scenarios() -> list[Scenario]``: the rig's cases for ``twinrig regress``.
-- optionally ``add_compare_arguments(parser)`` and ``compare(args) -> int`` for
-  ``twinrig compare <rig>``.
+"""The rigs the CLI knows: each registered in :mod:`models.rigs`, each with its CLI glue — a
+module ``twinrig.rigs.<name>`` (its description's ``cli``) that defines ``RIG``, an instance
+of a :class:`twinrig.rigs.base.Rig` subclass (the one interface, :class:`RigModule`).
 
 Modules are imported lazily so that a broken or slow rig never slows another one's command.
 """
@@ -22,37 +9,48 @@ from __future__ import annotations
 
 import importlib
 import importlib.util
-from types import ModuleType
 
-RIG_MODULES: dict[str, str] = {
-    "belt": "twinrig.rigs.belt",
-    "arms": "twinrig.rigs.arms",
-    "gantry": "twinrig.rigs.gantry",
-}
-
-#: One line per rig, for help texts that must not import the (heavy) rig modules.
-RIG_HELP: dict[str, str] = {
-    "belt": "belt-driven machine (thesis ch. 2): trapezoid + feed-forward compensator",
-    "arms": "two Performer-style arms (thesis ch. 3): two-stage cooperative planner vs one arm",
-    "gantry": "two XY gantries (thesis ch. 4): minimum-time cooperative planning, thesis vs optimum",
-}
-
-#: The rigs with a thesis comparison (``twinrig compare <rig>``) and what it reproduces.
-RIG_COMPARE: dict[str, str] = {
-    "arms": "Table 3.2: one arm vs the pair, minimum time and equal-time accuracy",
-    "gantry": "Table 4.3: single gantry, thesis planner and exact optimum on the S and V",
-}
+from models import rigs as registry
+from models.errors import TwinrigError
 
 
 def available() -> list[str]:
-    """Names of the rigs whose module exists in this checkout."""
+    """Names of the registered rigs whose CLI module exists in this checkout."""
     out = []
-    for name, mod in RIG_MODULES.items():
-        if importlib.util.find_spec(mod) is not None:
-            out.append(name)
+    for name in registry.names():
+        try:
+            if importlib.util.find_spec(registry.rig(name).cli) is not None:
+                out.append(name)
+        except (ImportError, ValueError):
+            continue
     return out
 
 
-def load(name: str) -> ModuleType:
-    """Import the rig module ``name``; raises KeyError for an unknown rig."""
-    return importlib.import_module(RIG_MODULES[name])
+def help_of(name: str) -> str:
+    """The rig's one-line help (without importing its module)."""
+    return registry.rig(name).help
+
+
+def compare_of(name: str) -> str:
+    """What ``twinrig compare <rig>`` reproduces, or "" (without importing the module)."""
+    return registry.rig(name).compare
+
+
+def load(name: str):
+    """The :class:`twinrig.rigs.base.RigModule` of rig ``name``: its module's ``RIG``.
+
+    Raises ParameterError for an unknown rig, TwinrigError when its module cannot be
+    imported or defines no ``RIG`` (with the reason, never silently)."""
+    from twinrig.rigs.base import RigModule
+
+    desc = registry.rig(name)
+    try:
+        mod = importlib.import_module(desc.cli)
+    except ImportError as e:
+        raise TwinrigError(f"rig {name!r}: its CLI module {desc.cli!r} cannot be imported: "
+                           f"{e}") from e
+    rig = getattr(mod, "RIG", None)
+    if not isinstance(rig, RigModule):
+        raise TwinrigError(f"rig {name!r}: module {desc.cli!r} defines no RIG (an instance of "
+                           f"a twinrig.rigs.base.Rig subclass)")
+    return rig

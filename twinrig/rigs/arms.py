@@ -25,7 +25,7 @@ import numpy as np
 
 from models.arm import DualArmParams
 from models.arm_servo import relative_position, simulate_second_order
-from models.errors import InfeasibleError, ParameterError
+from models.errors import InfeasibleError
 from planners.arm_optimal import plan_single_optimal
 from planners.arm_single import SingleArmSpec, plan_single_appendix_e, plan_single_specified
 from planners.coop_trajectory import A_MAX_C, V_MAX_C, CoopTrajectory
@@ -34,12 +34,13 @@ from planners.plan import Plan
 from sim.run import Run
 from twinrig.report import end_line, progress_line
 from twinrig.rigs.coop import error_figures, locus_of, make_locus, relative_signals
-from twinrig.rigs import RIG_HELP
+from models import rigs as registry
+from twinrig.rigs.base import Rig
 from twinrig.scenario import Scenario, Tolerance
 
 NAME = "arms"
-SCENE = "dual_arm"
-HELP = RIG_HELP["arms"]
+SCENE = registry.rig(NAME).scene
+HELP = registry.rig(NAME).help
 
 JOINTS = ("A.alpha", "A.beta", "B.alpha", "B.beta")
 PLANNERS = ("two-stage", "single-appendix-e", "single-optimal", "single-specified")
@@ -192,7 +193,7 @@ def run_metrics(plan: Plan, run: Run) -> dict[str, float]:
     m["rigid_plate.max_contour_error"] = float(np.max(sig["rigid_plate.contour_error"]))
     m["rigid_plate.max_angle_deg"] = float(np.degrees(np.max(np.abs(sig["rigid_plate.angle"]))))
     # torque use: fraction of samples with any actuator at its force range
-    sat, peak = 0, 0.0
+    peak = 0.0
     any_sat = np.zeros(run.n, bool)
     for j in JOINTS:
         f = run.extra.get(f"{j}.force")
@@ -234,11 +235,10 @@ def peaks(plan: Plan, knot_T: float = 0.1) -> dict[str, float]:
 
 
 def _simulate(plan: Plan, settle: float = SETTLE) -> tuple[Run, dict[str, float]]:
-    from sim.scene import load_scene
-    from sim.simulator import simulate
+    from twinrig.pipeline import measure, play
 
-    run = simulate(load_scene(SCENE), plan, settle=settle)
-    return run, run_metrics(plan, run)
+    run = measure(RIG, plan, play(RIG, plan, settle=settle))
+    return run, dict(run.metrics)
 
 
 def two_stage_plan(factor: float = 1.0, ee_speed_max: float | None = None,
@@ -432,3 +432,22 @@ def scenarios() -> list[Scenario]:
                  make_plan=lambda: plan_single_optimal(SingleArmSpec(loc), n_grid=1000),
                  **{k: v for k, v in common.items() if k != "settle"}),
     ]
+
+
+class ArmsRig(Rig):
+    """The arms rig's CLI glue (the module functions above)."""
+
+    NAME = NAME
+    add_plan_arguments = staticmethod(add_plan_arguments)
+    plan_from_args = staticmethod(plan_from_args)
+    settle_time = staticmethod(settle_time)
+    run_metrics = staticmethod(run_metrics)
+    record = staticmethod(record)
+    scenarios = staticmethod(scenarios)
+    run_signals = staticmethod(run_signals)
+    summary = staticmethod(summary)
+    add_compare_arguments = staticmethod(add_compare_arguments)
+    compare = staticmethod(compare)
+
+
+RIG = ArmsRig()

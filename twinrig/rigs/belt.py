@@ -14,16 +14,17 @@ from models.belt import BeltDriveParams
 from planners.belt import BeltMoveSpec, plan_belt
 from planners.plan import Plan
 from sim.belt_metrics import DEFAULT_BAND, belt_metrics, belt_run_signals
-from sim.belt_scene import load_belt_scene
+from sim.belt_scene import scene_for_plan
 from sim.recording_belt import record_belt
 from sim.run import Run
 from sim.scene import Scene
-from twinrig.rigs import RIG_HELP
+from models import rigs as registry
+from twinrig.rigs.base import Rig
 from twinrig.scenario import Scenario, Tolerance
 
 NAME = "belt"
-SCENE = "belt_drive"
-HELP = RIG_HELP["belt"]
+SCENE = registry.rig(NAME).scene
+HELP = registry.rig(NAME).help
 
 #: Simulated time after every belt plan, s: long enough for the uncompensated load to settle.
 SETTLE = 1.0
@@ -82,9 +83,8 @@ def params_of(plan: Plan) -> BeltDriveParams:
 
 
 def scene_for(plan: Plan) -> Scene:
-    """The belt scene carrying the plan's parameter set."""
-    p = params_of(plan)
-    return load_belt_scene(None if p == BeltDriveParams() else p)
+    """The belt scene carrying the plan's parameter set (the registered scene_for)."""
+    return scene_for_plan(plan)
 
 
 def settle_time(plan: Plan) -> float:
@@ -174,3 +174,20 @@ def scenarios() -> list[Scenario]:
                 evaluate=_evaluate, tolerances=_TOL, units=_UNITS, settle=SETTLE,
                 group=f"belt.{key}", variant=variant))
     return out
+
+
+class BeltRig(Rig):
+    """The belt rig's CLI glue (the module functions above)."""
+
+    NAME = NAME
+    add_plan_arguments = staticmethod(add_plan_arguments)
+    plan_from_args = staticmethod(plan_from_args)
+    settle_time = staticmethod(settle_time)
+    run_metrics = staticmethod(run_metrics)
+    record = staticmethod(record)
+    scenarios = staticmethod(scenarios)
+    run_signals = staticmethod(run_signals)
+    summary = staticmethod(summary)
+
+
+RIG = BeltRig()

@@ -34,12 +34,13 @@ from planners.locus import Locus
 from planners.plan import Plan
 from sim.run import Run
 from twinrig.rigs.coop import error_figures, locus_of, make_locus, relative_signals
-from twinrig.rigs import RIG_HELP
+from models import rigs as registry
+from twinrig.rigs.base import Rig
 from twinrig.scenario import Scenario, Tolerance
 
 NAME = "gantry"
-SCENE = "dual_gantry"
-HELP = RIG_HELP["gantry"]
+SCENE = registry.rig(NAME).scene
+HELP = registry.rig(NAME).help
 
 PLANNERS = ("thesis", "optimal", "single", "thesis-single")
 #: simulated time after every plan, s (the servo lag 1/K_p ≈ 67 ms decays well within it)
@@ -280,3 +281,22 @@ def scenarios() -> list[Scenario]:
                            make_plan(make_locus(ln), pl, make_rig(aa))),
                 evaluate=_evaluator(loc_name, a), tolerances=_TOL, units=_UNITS, settle=SETTLE))
     return out
+
+
+class GantryRig(Rig):
+    """The gantry rig's CLI glue (the module functions above)."""
+
+    NAME = NAME
+    add_plan_arguments = staticmethod(add_plan_arguments)
+    plan_from_args = staticmethod(plan_from_args)
+    settle_time = staticmethod(settle_time)
+    run_metrics = staticmethod(run_metrics)
+    record = staticmethod(record)
+    scenarios = staticmethod(scenarios)
+    run_signals = staticmethod(run_signals)
+    summary = staticmethod(summary)
+    add_compare_arguments = staticmethod(add_compare_arguments)
+    compare = staticmethod(compare)
+
+
+RIG = GantryRig()
