@@ -36,13 +36,13 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Callable, NamedTuple
 
 import numpy as np
 
-from hw.actuators import ActuatorStatus, Actuators
+from hw.actuators import ActuatorStatus, Actuators, FeedbackBatch
 from hw.limits import LimitViolation, PlanCheck, check_feedback, check_plan, command_matrix
 from hw.protocol import Reason, RigState
 from hw.rigs import Encoder, RigSpec
@@ -190,6 +190,170 @@ def plan_commands(act: Actuators, plan: Plan, settle: float = 0.0) -> np.ndarray
     return _commands(act.spec, plan, settle)
 
 
+class StopCause(NamedTuple):
+    """Why a run ended early: the reason code and its text."""
+
+    reason: Reason
+    text: str
+
+
+@dataclass
+class _Measurements:
+    """What the run has measured so far, by sample index (arrays of the run's length N)."""
+
+    vals: np.ndarray                        # (N, n_channels) readings, NaN where missing
+    valid: np.ndarray                       # (N, n_channels) whether each is a measurement
+    got: np.ndarray                         # (N,) which samples arrived
+    exact_v: np.ndarray | None = None       # (N, n_channels) exact velocity (a simulator)
+    exact_a: np.ndarray | None = None       # (N, n_channels) exact acceleration
+    extras: dict[str, np.ndarray] = field(default_factory=dict)   # (N,) each
+    received: int = 0                       # one past the highest sample index stored
+
+    @classmethod
+    def empty(cls, n: int, nc: int) -> "_Measurements":
+        return cls(np.full((n, nc), np.nan), np.zeros((n, nc), bool), np.zeros(n, bool))
+
+    def store(self, fb: FeedbackBatch) -> tuple[int, int]:
+        """Keep the batch's samples that belong to the run; returns their range [lo, hi)."""
+        n, nc = self.got.size, self.vals.shape[1]
+        lo, hi = fb.first, min(fb.first + fb.count, n)
+        if hi <= lo:
+            return lo, lo
+        sl = slice(0, hi - lo)
+        self.vals[lo:hi], self.valid[lo:hi], self.got[lo:hi] = fb.values[sl], fb.valid[sl], True
+        if fb.velocity is not None and fb.acceleration is not None:
+            if self.exact_v is None or self.exact_a is None:
+                self.exact_v, self.exact_a = np.full((n, nc), np.nan), np.full((n, nc), np.nan)
+            self.exact_v[lo:hi], self.exact_a[lo:hi] = fb.velocity[sl], fb.acceleration[sl]
+        for k, v in fb.extra.items():
+            self.extras.setdefault(k, np.full(n, np.nan))[lo:hi] = v[sl]
+        self.received = max(self.received, hi)
+        return lo, hi
+
+
+class _RunSession:
+    """One run of :func:`run_plan`: the set-points going out, the feedback coming in, the
+    checks and the log, and why it ended (``stop``)."""
+
+    def __init__(self, plan: Plan, act: Actuators, opt: RunOptions, pf: Preflight,
+                 log_path: Path | None, progress: Callable[[float], None] | None) -> None:
+        self.plan, self.act, self.opt, self.pf = plan, act, opt, pf
+        self.spec = act.spec
+        self.u = pf.commands
+        self.N = self.u.shape[0]
+        self.m = _Measurements.empty(self.N, self.spec.n_channels)
+        self.log_path, self.progress = log_path, progress
+        self.writer: _Log | None = None
+        self.stop: StopCause | None = None
+        self.status: ActuatorStatus | None = None
+        self.next_write = 0
+        self.chunk = max(1, self.N // 20)
+        self.deadline = (opt.deadline if opt.deadline is not None
+                         else 30.0 + 20.0 * self.N * plan.ts)
+
+    # ------------------------------------------------------------------ phases
+    def open_log(self) -> None:
+        if self.log_path:
+            self.writer = _Log(RunLogWriter(self.log_path, {
+                "role": "adapter", **self.spec.as_dict(), "backend": self.act.backend,
+                "samples": self.N, "plan_rig": self.plan.rig, "planner": self.plan.planner}))
+
+    def start(self) -> None:
+        """Activate with as many set-points as the rig buffers."""
+        m = max(1, min(self.N, self.act.capacity))
+        self.act.activate(self.N, self.u[:m], final=self.u[-1])
+        if self.writer:
+            self.writer.event("start", total=self.N)
+        self.next_write = m
+
+    def feed(self) -> None:
+        """Keep the rig's buffer filled ahead."""
+        if self.next_write < self.N:
+            n = self.act.space()
+            if n > 0:
+                self.next_write += self.act.write(self.next_write,
+                                                  self.u[self.next_write:self.next_write + n])
+
+    def take(self, fb: FeedbackBatch) -> None:
+        """Store, log and check one batch of feedback."""
+        lo, hi = self.m.store(fb)
+        if self.writer:
+            cmd = np.full((fb.count, self.spec.n_joints), np.nan)
+            cmd[:hi - lo] = self.u[lo:hi] if hi > lo else cmd[:0]
+            st = RigState(int(fb.state[0])).name if fb.state is not None else "RUNNING"
+            self.writer.samples_batch(fb.first, cmd, fb.values, fb.valid, st)
+        if self.opt.check_feedback and hi > lo:
+            try:
+                for k in range(lo, hi):
+                    check_feedback(self.spec, k, self.u[k], self.m.vals[k], self.m.valid[k],
+                                   what="run")
+            except LimitViolation as e:
+                self._stop(Reason.LIMIT, str(e))
+        if self.progress is not None and self.m.received % self.chunk == 0:
+            self.progress(self.m.received / self.N)
+
+    def _stop(self, reason: Reason, text: str) -> None:
+        self.stop = StopCause(reason, text)
+        self.act.stop(text, reason)
+
+    def check(self) -> bool:
+        """Whether the run is over: a failed log or a stop (ours or the rig's), all samples
+        measured, or the deadline."""
+        if self.writer is not None and self.writer.failed is not None and self.stop is None:
+            self._stop(Reason.LOG, f"the run log cannot be written: {self.writer.failed}")
+        self.status = self.act.status()
+        if self.stop is None and self.status.stopped:
+            self.stop = StopCause(self.status.reason, self.status.text)
+        if self.stop is not None:
+            _drain(self.act, self.writer, self.opt.drain, self.u, self.N)
+            return True
+        if self.m.received >= self.N and self.m.got.all():
+            return True
+        if time.monotonic() > self.t_end:
+            self._stop(Reason.FEEDBACK, f"run deadline of {self.deadline:g} s passed with "
+                                        f"{self.m.received} of {self.N} samples measured")
+            return True
+        return False
+
+    def loop(self) -> None:
+        self.t_end = time.monotonic() + self.deadline
+        self.start()
+        while True:
+            self.feed()
+            fb = self.act.read(timeout=self.opt.read_timeout)
+            if fb is not None and fb.count:
+                self.take(fb)
+            if self.check():
+                break
+        self.status = self.act.deactivate()
+
+    def abort(self, e: BaseException) -> None:
+        """Anything unexpected: log it, e-stop the rig, leave it inactive."""
+        if self.writer:
+            self.writer.event("abort", error=f"{type(e).__name__}: {e}")
+            self.writer.close()
+        if self.act.lifecycle.value == "active":
+            try:
+                self.act.estop(f"adapter aborted: {type(e).__name__}")
+                self.act.deactivate()
+            except Exception:
+                pass
+
+    def finish(self, wall: float) -> None:
+        """Close the log; RunStopped if the run ended early."""
+        if self.stop is not None:
+            st = ActuatorStatus(RigState.STOPPED, self.stop.reason, self.stop.text,
+                                self.status.played if self.status else 0)
+            if self.writer:
+                self.writer.event("stop", reason=self.stop.reason.name, text=self.stop.text,
+                                  received=self.m.received)
+                self.writer.close()
+            raise RunStopped(st, int(self.m.got.sum()), self.N, self.log_path)
+        if self.writer:
+            self.writer.event("end", received=int(self.m.got.sum()), wall_time=wall)
+            self.writer.close()
+
+
 def run_plan(plan: Plan, act: Actuators, options: RunOptions | None = None,
              log: str | Path | None = None,
              progress: Callable[[float], None] | None = None) -> Run:
@@ -201,111 +365,23 @@ def run_plan(plan: Plan, act: Actuators, options: RunOptions | None = None,
         RunStopped: the run stopped early (reason in the message; log readable).
     """
     opt = options or RunOptions()
-    spec = act.spec
-    pf = preflight(plan, spec, opt, act.exact_derivatives)
-    u = pf.commands
-    N = u.shape[0]
-    nc = spec.n_channels
-    vals = np.full((N, nc), np.nan)
-    valid = np.zeros((N, nc), bool)
-    got = np.zeros(N, bool)
-    exact_v = exact_a = None
-    extras: dict[str, np.ndarray] = {}
+    pf = preflight(plan, act.spec, opt, act.exact_derivatives)
     log_path = check_log_path(log) if log else None
     if act.lifecycle.value == "unconfigured":
         act.configure()
-    writer = None
-    if log_path:
-        writer = _Log(RunLogWriter(log_path, {"role": "adapter", **spec.as_dict(),
-                                              "backend": act.backend, "samples": N,
-                                              "plan_rig": plan.rig, "planner": plan.planner}))
-    deadline = opt.deadline if opt.deadline is not None else 30.0 + 20.0 * N * plan.ts
+    session = _RunSession(plan, act, opt, pf, log_path, progress)
+    session.open_log()
     t_wall0 = time.perf_counter()
-    t_end = time.monotonic() + deadline
-    status: ActuatorStatus | None = None
-    stop_reason: tuple[Reason, str] | None = None
-    received = 0
     try:
-        m = max(1, min(N, act.capacity))
-        act.activate(N, u[:m], final=u[-1])
-        if writer:
-            writer.event("start", total=N)
-        nxt = m
-        chunk = max(1, N // 20)
-        while True:
-            if nxt < N:
-                n = act.space()
-                if n > 0:
-                    nxt += act.write(nxt, u[nxt:nxt + n])
-            fb = act.read(timeout=opt.read_timeout)
-            if fb is not None and fb.count:
-                lo, hi = fb.first, min(fb.first + fb.count, N)
-                if hi > lo:
-                    sl = slice(0, hi - lo)
-                    vals[lo:hi], valid[lo:hi], got[lo:hi] = fb.values[sl], fb.valid[sl], True
-                    if fb.velocity is not None:
-                        if exact_v is None:
-                            exact_v, exact_a = np.full((N, nc), np.nan), np.full((N, nc), np.nan)
-                        exact_v[lo:hi], exact_a[lo:hi] = fb.velocity[sl], fb.acceleration[sl]
-                    for k, v in fb.extra.items():
-                        extras.setdefault(k, np.full(N, np.nan))[lo:hi] = v[sl]
-                    received = max(received, hi)
-                if writer:
-                    cmd = np.full((fb.count, spec.n_joints), np.nan)
-                    cmd[:hi - lo] = u[lo:hi] if hi > lo else cmd[:0]
-                    states = fb.state
-                    st = RigState(int(states[0])).name if states is not None else "RUNNING"
-                    writer.samples_batch(fb.first, cmd, fb.values, fb.valid, st)
-                if opt.check_feedback and hi > lo:
-                    try:
-                        for k in range(lo, hi):
-                            check_feedback(spec, k, u[k], vals[k], valid[k], what="run")
-                    except LimitViolation as e:
-                        stop_reason = (Reason.LIMIT, str(e))
-                        act.stop(str(e), Reason.LIMIT)
-                if progress is not None and received % chunk == 0:
-                    progress(received / N)
-            if writer is not None and writer.failed is not None and stop_reason is None:
-                stop_reason = (Reason.LOG, f"the run log cannot be written: {writer.failed}")
-                act.stop(stop_reason[1], Reason.LOG)
-            status = act.status()
-            if stop_reason is None and status.stopped:
-                stop_reason = (status.reason, status.text)
-            if stop_reason is not None:
-                _drain(act, writer, opt.drain, u, N)
-                break
-            if received >= N and got.all():
-                break
-            if time.monotonic() > t_end:
-                stop_reason = (Reason.FEEDBACK, f"run deadline of {deadline:g} s passed with "
-                               f"{received} of {N} samples measured")
-                act.stop(stop_reason[1], Reason.FEEDBACK)
-                break
-        status = act.deactivate()
+        session.loop()
     except BaseException as e:
-        if writer:
-            writer.event("abort", error=f"{type(e).__name__}: {e}")
-            writer.close()
-        if act.lifecycle.value == "active":
-            try:
-                act.estop(f"adapter aborted: {type(e).__name__}")
-                act.deactivate()
-            except Exception:
-                pass
+        session.abort(e)
         raise
     wall = time.perf_counter() - t_wall0
-    if stop_reason is not None:
-        st = ActuatorStatus(RigState.STOPPED, stop_reason[0], stop_reason[1],
-                            status.played if status else 0)
-        if writer:
-            writer.event("stop", reason=stop_reason[0].name, text=stop_reason[1],
-                         received=received)
-            writer.close()
-        raise RunStopped(st, int(got.sum()), N, log_path)
-    if writer:
-        writer.event("end", received=int(got.sum()), wall_time=wall)
-        writer.close()
-    return _build_run(plan, act, u, vals, valid, exact_v, exact_a, extras, opt, wall, pf)
+    session.finish(wall)
+    m = session.m
+    return _build_run(plan, act, pf.commands, m.vals, m.valid, m.exact_v, m.exact_a, m.extras,
+                      opt, wall, pf)
 
 
 class _Log:
