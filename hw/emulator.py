@@ -171,15 +171,15 @@ class _Session:
         self.confirmed = False
         self.window = P.SeqWindow(first_seq, reorder_timeout=opt.reorder_timeout)
         self.tx_seq = 0
-        nj, nc = spec.n_joints, spec.n_channels
-        self.ring = np.empty((capacity + 2, nj))     # set-points [played, end)
+        self._shape = (capacity + 2, spec.n_joints, opt.history, spec.n_channels)
+        self.ring = np.empty((0, spec.n_joints))     # set-points [played, end), at confirm
         self.end = 0
         self.stash: dict[int, np.ndarray] = {}        # early batches, by first sample
         self.guard: SetpointGuard | None = None
         self.total: int | None = None
         self.played = 0
-        self.hv = np.empty((opt.history, nc))         # measurements, ring (for RESEND)
-        self.hok = np.empty((opt.history, nc), bool)
+        self.hv = np.empty((0, spec.n_channels))      # measurements, ring (for RESEND)
+        self.hok = np.empty((0, spec.n_channels), bool)
         self.hn = 0                                   # measurements produced
         self.pending_first = 0                        # first measurement not yet sent
         self.last_rx = time.monotonic()
@@ -190,6 +190,14 @@ class _Session:
         self.log: RunLogWriter | None = None
         self.bucket = TokenBucket(opt.peer_rate, opt.peer_burst, t=time.monotonic())
         self.sock = None                              # connected to the peer (flood-proof)
+
+    def allocate(self) -> None:
+        """The buffers, once the session is confirmed (a pending one costs next to nothing,
+        so replayed HELLOs cannot make the rig allocate)."""
+        r, nj, h, nc = self._shape
+        self.ring = np.empty((r, nj))
+        self.hv = np.empty((h, nc))
+        self.hok = np.empty((h, nc), bool)
 
 
 class Emulator:
@@ -590,6 +598,7 @@ class Emulator:
             self._end_session()
             return False
         s.confirmed = True
+        s.allocate()
         if self.log_path:
             n = self._log_n
             self._log_n += 1

@@ -213,7 +213,7 @@ print(n, flush=True)
 @pytest.mark.parametrize("junk", ["garbage", "hello"])
 def test_a_flood_from_another_process_costs_the_run_nothing(junk, tmp_path):
     """Another local process floods the rig's port as fast as it can (garbage, or authentic
-    HELLOs replayed from a capture) while a run goes on: the peer's datagrams queue on the
+    HELLOs replayed from a capture) while a session runs: the peer's datagrams queue on the
     session's own socket, so the run completes and is identical to the run without it."""
     from hw import protocol as P
     from hw.testing import RawPeer
@@ -233,8 +233,12 @@ def test_a_flood_from_another_process_costs_the_run_nothing(junk, tmp_path):
         flood = subprocess.Popen([sys.executable, "-c", FLOOD, str(port), data.hex(), "30"],
                                  stdout=subprocess.PIPE, text=True)
         try:
-            time.sleep(0.5)
+            # the session is made first: connecting through a flood is a denial of service
+            # no userspace rig can fully prevent (the kernel drops what its queue cannot
+            # hold); once in session, the peer's datagrams queue on a socket of their own
             with adapter(SPEC, ("127.0.0.1", port)) as act:
+                act.configure()
+                time.sleep(0.5)
                 run = run_plan(PLAN, act)
         finally:
             flood.terminate()
