@@ -787,11 +787,7 @@ class Emulator:
                     break
                 k = s.played
                 if k >= s.total:
-                    self.state = P.RigState.DONE
-                    s.ended_at = now
-                    self._flush_states()
-                    self._log_event("done", played=k, **self.lateness.as_dict())
-                    self._send_status()
+                    self._done(now)
                     break
                 if k >= s.end:
                     if self.realtime:
@@ -817,6 +813,9 @@ class Emulator:
                         break
                 self._tick(s.ring[k % s.ring.shape[0]])
                 s.played += 1
+                if s.played >= s.total and self.state == P.RigState.RUNNING:
+                    self._done(now)   # at once: the adapter has the last sample now
+                    break
         if self.state == P.RigState.STOPPING:
             n = 64 if self.realtime else StopRamp.max_length(self.spec)
             for _ in range(n):
@@ -826,6 +825,15 @@ class Emulator:
                 if self._ramp.done:
                     self._finish_ramp()
                     break
+
+    def _done(self, now: float) -> None:
+        """Every set-point played: DONE, holding the last one."""
+        s = self.s
+        self.state = P.RigState.DONE
+        s.ended_at = now
+        self._flush_states()
+        self._log_event("done", played=s.played, **self.lateness.as_dict())
+        self._send_status()
 
     def _finish_ramp(self) -> None:
         """Play what is left of a stop ramp at once (the adapter is leaving) and hold."""
@@ -852,6 +860,14 @@ class Emulator:
             return
         quiet = now - s.last_rx
         if self.state in (P.RigState.READY, P.RigState.RUNNING):
+            if quiet > self.opt.supervision_timeout and s.sock is not None:
+                # the rig itself may have paused since it last read: what queued meanwhile
+                # proves the link (its kernel arrival time is what counts)
+                for data, addr, arrival in receive(s.sock, 1024):
+                    self._handle(data, addr, arrival)
+                if self.s is not s:
+                    return
+                quiet = now - s.last_rx
             if quiet > self.opt.supervision_timeout:
                 self._begin_stop(P.Reason.LINK_QUIET,
                                  f"nothing authentic from the adapter for {quiet:.3g} s "

@@ -190,13 +190,14 @@ class Latch:
 
 
 class Lateness:
-    """Servo-tick lateness in constant memory: a histogram of 1 µs bins up to 0.1 s
+    """Servo-tick lateness in constant memory: a histogram of 10 µs bins up to 1 s
     (later ticks count in the last bin; the worst is kept exactly).
 
     ``add(late_s)`` records how late one tick was played (s, ≥ 0); ``late_ticks`` counts
     those later than one ``period``."""
 
     BINS = 100_000
+    BIN = 1e-5
 
     def __init__(self, period: float) -> None:
         self.period = period
@@ -207,7 +208,7 @@ class Lateness:
 
     def add(self, late: float) -> None:
         late = max(0.0, late)
-        self._hist[min(self.BINS, int(late * 1e6))] += 1
+        self._hist[min(self.BINS, int(late / self.BIN))] += 1
         self.count += 1
         if late > self.period:
             self.late_ticks += 1
@@ -219,7 +220,7 @@ class Lateness:
         if self.count == 0:
             return 0.0
         c = np.cumsum(self._hist)
-        return float(np.searchsorted(c, q * self.count)) * 1e-6
+        return min(float(np.searchsorted(c, q * self.count)) * self.BIN, self.worst)
 
     def as_dict(self) -> dict[str, float]:
         return {"ticks": self.count, "late_ticks": self.late_ticks,

@@ -75,7 +75,9 @@ def test_realtime_mode_completes_and_counts_every_tick():
             adapter(SPEC, emu.address) as act:
         run = run_plan(p, act)
         assert emu.lateness.count == p.n
+        assert wait_for(lambda: emu.state in (P.RigState.DONE, P.RigState.IDLE), timeout=5)
     assert run.n == p.n
+    assert emu.stats.stops == [], "a completed run ends DONE, not in a stop"
     timing = run.meta["rig_timing"]
     assert set(timing) == {"late_ticks", "late_p99_s", "late_worst_s"}
     assert 0 <= timing["late_ticks"] <= p.n and timing["late_worst_s"] >= timing["late_p99_s"]
@@ -179,6 +181,30 @@ def test_the_supervision_timeout_stops_the_rig_whatever_its_buffer_holds():
         assert elapsed < 2.0                       # generous: 0.1 s nominal (figure in bench)
         assert emu.stats.samples_played < n / 2    # the buffered tail was not played
         assert emu.latch.latched and emu.latch.reason == P.Reason.LINK_QUIET
+
+
+def test_a_pause_of_the_rig_right_after_it_read_is_not_taken_for_a_quiet_adapter(monkeypatch):
+    """The rig stalls 0.3 s just after emptying its socket while its peer keeps sending:
+    what queued meanwhile proves the link, so there is no LINK_QUIET stop."""
+    import hw.emulator as emulator_mod
+    real = emulator_mod.receive
+    stalled = []
+
+    def receive(sock, n):
+        out = real(sock, n)
+        if out and not stalled and emu.s is not None and emu.s.confirmed:
+            stalled.append(1)
+            time.sleep(0.3)
+        return out
+    with emulator_thread(SPEC, options=EmulatorOptions(supervision_timeout=0.1)) as emu:
+        monkeypatch.setattr(emulator_mod, "receive", receive)
+        c = peer(emu)
+        c.hello()
+        for _ in range(60):
+            c.send(P.Heartbeat())
+            time.sleep(0.01)
+        c.close()
+        assert stalled and emu.state == P.RigState.READY, (emu.reason, emu.text)
 
 
 def test_estop_is_latched_until_an_explicit_reset_that_names_it():
