@@ -143,7 +143,7 @@ def plan_belt(spec: BeltMoveSpec) -> Plan:
     ref_vel = np.diff(r) / spec.ts
     ref_acc = np.diff(r, 2) / spec.ts**2 if r.size > 2 else np.zeros(1)
     params = {k: v for k, v in asdict(spec).items() if k != "params"}
-    params["belt"] = asdict(spec.params)
+    params["rig"] = spec.params.as_dict()     # read back by planners.plan.rig_params
     metrics = {
         "move_time": move_time,
         "acceleration_switch_times": switches,

@@ -84,7 +84,8 @@ def build_plan(rig: DualGantryParams, locus: Locus, planner: str, s: np.ndarray,
         planner: plan.json ``planner``.
         s: arc length of each sample, shape (N,), m.
         d_a, d_b: displacement of A's and B's end effector from the start, global, (N, 2), m.
-        params, metrics: plan.json content (rig parameters and locus are added here).
+        params, metrics: plan.json content (the rig's ``as_dict()`` is put under ``"rig"``
+            and the locus added here).
         info: extra information columns, each shape (N,).
         hold_end: append one sample equal to the last one (zero end velocity).
     """
@@ -124,7 +125,7 @@ def build_plan(rig: DualGantryParams, locus: Locus, planner: str, s: np.ndarray,
     cols.update(info)
     t = np.arange(n) * rig.ts
     p = dict(params)
-    p.setdefault("rig", rig.as_dict())
+    p["rig"] = rig.as_dict()          # the one key every rig's plans use (planners.plan.rig_params)
     p.setdefault("locus", locus.describe())
     p.setdefault("T_s", rig.ts)
     m = dict(metrics)

@@ -41,7 +41,7 @@ import sys
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator, Mapping, Sequence
+from typing import Any, Iterator, Mapping, Protocol, Sequence, TypeVar
 
 import numpy as np
 
@@ -396,6 +396,43 @@ class Plan:
                 f"{json_path}: 'duration' = {meta.duration!r} s but plan.csv's last t is "
                 f"{plan.duration!r} s (they must agree within {tol:.3g} s)")
         return plan
+
+
+#: The keys plan.json held a rig's parameter set under before ``"rig"``, per rig: the belt
+#: planner wrote ``"belt"``, the two-stage planner ``"arms"`` (:func:`rig_params` still reads them).
+LEGACY_RIG_KEYS: Mapping[str, str] = {"belt": "belt", "arms": "arms"}
+
+_P = TypeVar("_P")
+_P_co = TypeVar("_P_co", covariant=True)
+
+
+class _FromDict(Protocol[_P_co]):
+    """A parameter set's class: ``from_dict`` reads back its ``as_dict()``."""
+
+    def from_dict(self, d: Mapping[str, Any], /) -> _P_co: ...
+
+
+def rig_params(plan: Plan, cls: _FromDict[_P], default: _P) -> _P:
+    """The rig's parameter set a plan was made for, read back whole with ``cls.from_dict``.
+
+    Every planner writes the rig's ``as_dict()`` under ``params["rig"]``; a plan folder written
+    before that holds it under its rig's older key (:data:`LEGACY_RIG_KEYS`: ``"belt"`` or
+    ``"arms"``), which is read when ``"rig"`` is absent. ``default`` when neither is there
+    (or the key holds null). A dict that ``from_dict`` refuses (unknown, missing or mistyped
+    key, value out of range) is a ParameterError naming the plan.json key and the rule.
+    """
+    params = plan.params
+    keys = ["rig"] + ([LEGACY_RIG_KEYS[plan.rig]] if plan.rig in LEGACY_RIG_KEYS else [])
+    for key in keys:
+        d = params.get(key)
+        if d is None:
+            continue
+        try:
+            return cls.from_dict(d)
+        except ParameterError as e:
+            raise ParameterError(f"{plan.rig} plan ({plan.planner}): plan.json params[{key!r}] "
+                                 f"is not a valid parameter set: {e}") from None
+    return default
 
 
 def resave_legacy(folder: str | Path) -> Plan:

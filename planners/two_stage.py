@@ -188,7 +188,7 @@ class TwoStageSpec:
 
     def as_dict(self) -> dict[str, Any]:
         """Every parameter, JSON-ready, for plan.json."""
-        return {"arms": self.arms.as_dict(), "locus": self.locus.describe(),
+        return {"rig": self.arms.as_dict(), "locus": self.locus.describe(),
                 "v_max_c": self.v_max, "a_max_c": self.a_max, "T": self.T, "T_s": self.Ts,
                 "f": self.f, "joint_acceleration_limit": self.f, "grid": self.grid,
                 "allowance": None if math.isinf(self.allowance) else self.allowance,

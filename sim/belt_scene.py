@@ -11,6 +11,7 @@ import mujoco
 import numpy as np
 
 from models.belt import BeltDriveParams
+from planners.plan import Plan, rig_params
 from sim.scene import Scene, SceneError, load_scene
 
 SCENE = "belt_drive"
@@ -60,8 +61,9 @@ def load_belt_scene(params: BeltDriveParams | None = None) -> Scene:
     return load_scene(SCENE, edit=lambda spec: apply_belt_params(spec, params))
 
 
-def scene_for_plan(plan) -> Scene:
-    """The belt scene carrying a belt plan's parameter set (``plan.params["belt"]``; the
-    file's own numbers when the plan names none or the defaults)."""
-    p = BeltDriveParams(**(plan.params.get("belt") or {}))
+def scene_for_plan(plan: Plan) -> Scene:
+    """The belt scene carrying a belt plan's parameter set (``plan.params["rig"]``, or
+    ``"belt"`` in older folders: :func:`planners.plan.rig_params`); the file's own numbers
+    when the plan names none or the defaults."""
+    p = rig_params(plan, BeltDriveParams, BeltDriveParams())
     return load_belt_scene(None if p == BeltDriveParams() else p)

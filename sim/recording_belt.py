@@ -65,7 +65,7 @@ def record_belt(plan: Plan, run: Run | None, path: str | Path | None, spawn: boo
         send_limit(rec, "/belt/acceleration/limit", t_end, a_max, "a_max")
     info = [f"**planner** {plan.planner}", f"**duration** {plan.duration:.6g} s",
             f"**ts** {ts * 1e6:g} µs"]
-    info += [f"**{k}** {v}" for k, v in plan.params.items() if k != "belt"]
+    info += [f"**{k}** {v}" for k, v in plan.params.items() if k not in ("rig", "belt")]
     if run is not None:
         info += ["", "**run metrics**"] + [f"- {k}: {v}" for k, v in run.metrics.items()]
     send_text(rec, "/belt/info", "\n\n".join(info))

@@ -37,7 +37,7 @@ def test_plan_then_sim_writes_the_spec_folders(tmp_path, capsys):
     meta = json.loads((plan_dir / "plan.json").read_text())
     assert meta["rig"] == "belt" and meta["planner"] == "trapezoid+compensator"
     assert meta["params"]["q_to"] == 0.1 and meta["params"]["v_max"] == 24.0
-    assert meta["params"]["belt"]["K_L"] == 51.3
+    assert meta["params"]["rig"]["K_L"] == 51.3
     assert "duration" in meta and "metrics" in meta
     rc, out, err = run_cli(capsys, "sim", "belt", "--plan", str(plan_dir), "--out", str(run_dir),
                            "--settle", "0.05")

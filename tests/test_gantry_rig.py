@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 import numpy as np
 import pytest
@@ -59,6 +60,18 @@ def test_plan_folder_round_trip_keeps_the_locus(tmp_path, optimal_run):
     assert gantry.rig_of(back).a.a_max == plan.params["a_max_A"]
     for key in ("base_A", "base_B", "axis_signs_A", "axis_signs_B", "T_s"):
         assert key in back.params["rig"] or key in back.params
+
+
+def test_rig_of_reads_the_rig_whole_and_checks_its_sampling_time(optimal_run):
+    plan, _ = optimal_run
+    assert gantry.rig_of(plan) == gantry.make_rig(1.0, 1.0, 0.002)
+    rig = gantry.make_rig(1.0, 0.25, 0.002)     # B's own limit is read, not A's copied
+    other = dataclasses.replace(plan, params={**plan.params, "rig": rig.as_dict()})
+    assert gantry.rig_of(other) == rig
+    slow = dataclasses.replace(plan, params={**plan.params,
+                                             "rig": {**rig.as_dict(), "ts": 0.001}})
+    with pytest.raises(ParameterError, match=r"params\['rig'\] has ts = 0.001 s.*ts = 0.002 s"):
+        gantry.rig_of(slow)
 
 
 def test_run_metrics_against_the_plan(optimal_run):

@@ -7,6 +7,7 @@ lines).
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -17,7 +18,7 @@ import pytest
 import planners.plan as plan_mod
 from models.errors import FileFormatError, ParameterError
 from planners.belt import BeltMoveSpec, plan_belt
-from planners.plan import MAX_SAMPLES, PLAN_CSV, PLAN_JSON, UNITS, Plan, read_numeric_csv
+from planners.plan import MAX_SAMPLES, PLAN_CSV, PLAN_JSON, UNITS, Plan, read_numeric_csv, rig_params
 
 
 def small_plan() -> Plan:
@@ -64,7 +65,7 @@ def test_files_have_the_spec_layout(tmp_path):
     assert meta["units"] == {"t": "s", "belt.motor": "rad", "belt.reference": "rad"}
     q = Plan.load(tmp_path)
     np.testing.assert_array_equal(q["belt.motor"], plan["belt.motor"])
-    assert q.params["belt"]["K_L"] == 51.3
+    assert q.params["rig"]["K_L"] == 51.3
 
 
 @pytest.fixture
@@ -345,6 +346,79 @@ def test_planners_record_the_spec_units(name, tmp_path):
     assert plan.units == want
     assert read_meta(plan.save(tmp_path))["units"] == want
     assert Plan.load(tmp_path).units == want
+
+
+@pytest.mark.parametrize("name", ["belt", "arms single", "arms two-stage", "gantry optimal"])
+def test_every_planner_writes_its_rig_whole_under_one_key(name, tmp_path):
+    from models.arm import DualArmParams
+    from models.belt import BeltDriveParams
+    from models.gantry import DualGantryParams
+
+    plan = _planned(name)
+    cls, made_for = {"belt": (BeltDriveParams, BeltDriveParams()),
+                     "arms": (DualArmParams, DualArmParams()),
+                     "gantry": (DualGantryParams, DualGantryParams().with_limits(0.5))}[plan.rig]
+    params = read_meta(plan.save(tmp_path))["params"]
+    assert params["rig"] == json.loads(json.dumps(made_for.as_dict()))
+    assert "belt" not in params and "arms" not in params
+    assert rig_params(Plan.load(tmp_path), cls, None) == made_for
+
+
+def _older_folder(plan: Plan, key: str, folder):
+    """``plan`` saved as the planners wrote it before ``"rig"``: the rig's as_dict (unchanged
+    since) under ``key``."""
+    params = dict(plan.params)
+    params[key] = params.pop("rig")
+    dataclasses.replace(plan, params=params).save(folder)
+    assert "rig" not in read_meta(folder)["params"]
+    return Plan.load(folder)
+
+
+def test_an_older_folder_with_the_belt_key_still_loads(tmp_path):
+    from models.belt import BeltDriveParams
+    from sim.belt_scene import belt_params_of, scene_for_plan
+    from twinrig.rigs import belt
+
+    bp = BeltDriveParams(K_L=40.0, J_L=2.0e-5)
+    old = _older_folder(plan_belt(BeltMoveSpec(q_to=0.05, params=bp)), "belt", tmp_path)
+    assert rig_params(old, BeltDriveParams, None) == bp
+    assert belt.params_of(old) == bp
+    got = belt_params_of(scene_for_plan(old).model)         # the scene carries the old key's set
+    assert got.K_L == pytest.approx(40.0, rel=1e-12) and got.J_L == pytest.approx(2.0e-5, rel=1e-9)
+
+
+def test_an_older_folder_with_the_arms_key_still_loads(tmp_path):
+    from models.arm import DualArmParams
+    from planners.arm_single import plan_single_specified
+    from planners.locus import s_locus
+    from twinrig.rigs import arms
+
+    d = DualArmParams()                   # both limits away from the default, and unequal
+    rig = DualArmParams(a=dataclasses.replace(d.a, a_max=0.5), b=dataclasses.replace(d.b, a_max=0.4))
+    old = _older_folder(plan_single_specified(s_locus(), rig), "arms", tmp_path)
+    assert rig_params(old, DualArmParams, None) == rig
+    assert arms.rig_of(old) == rig        # whole: B's own limit too, not A's copied
+
+
+def test_a_malformed_rig_is_a_refusal_naming_the_key(tmp_path):
+    from models.arm import DualArmParams
+    from models.belt import BeltDriveParams
+    from planners.arm_single import plan_single_specified
+    from planners.locus import s_locus
+
+    plan = plan_single_specified(s_locus())
+    rig = plan.params["rig"]
+    bad = dataclasses.replace(plan, params={**plan.params,
+                                            "rig": {**rig, "A": {**rig["A"], "a_mx": 1.0}}})
+    with pytest.raises(ParameterError, match=r"params\['rig'\].*'A\.a_mx'.*did you mean 'A\.a_max'"):
+        rig_params(bad, DualArmParams, None)
+    old = dataclasses.replace(plan_belt(BeltMoveSpec(q_to=0.05)),
+                              params={"belt": {**BeltDriveParams().as_dict(), "K_L": "51.3"}})
+    with pytest.raises(ParameterError, match=r"params\['belt'\].*K_L must be a number"):
+        rig_params(old, BeltDriveParams, None)
+    with pytest.raises(ParameterError, match=r"params\['rig'\].*must be a mapping"):
+        rig_params(dataclasses.replace(old, params={"rig": [1, 2]}), BeltDriveParams, None)
+    assert rig_params(dataclasses.replace(old, params={}), BeltDriveParams, "none") == "none"
 
 
 # ------------------------------------------------------------------ refusals on load

@@ -130,8 +130,8 @@ def test_plan_columns_objective_and_files(thesis, tmp_path):
     meta = json.loads((tmp_path / "p" / "plan.json").read_text())
     p = meta["params"]
     assert p["T"] == 0.1 and p["T_s"] == 0.002 and p["f"] == 0.3 and p["grid"] == 21
-    assert p["arms"]["A"]["l2"] == 0.27 and p["arms"]["B"]["l3"] == 0.215
-    assert p["arms"]["base_B"] == [0.6, 0.0] and p["arms"]["axis_signs_B"] == [-1, 1]
+    assert p["rig"]["A"]["l2"] == 0.27 and p["rig"]["B"]["l3"] == 0.215
+    assert p["rig"]["base_B"] == [0.6, 0.0] and p["rig"]["axis_signs_B"] == [-1, 1]
     assert p["locus"]["name"] == "s" and p["v_max_c"] == 0.035
     for key in ("nodes_expanded", "deletions", "fold_backs", "fairness", "wall_time",
                 "peak_knot_acceleration", "peak_sample_acceleration"):

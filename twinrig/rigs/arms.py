@@ -30,7 +30,7 @@ from planners.arm_optimal import plan_single_optimal
 from planners.arm_single import SingleArmSpec, plan_single_appendix_e, plan_single_specified
 from planners.coop_trajectory import A_MAX_C, V_MAX_C, CoopTrajectory
 from planners.locus import Locus, s_locus
-from planners.plan import Plan
+from planners.plan import Plan, rig_params
 from sim.run import Run
 from twinrig.report import end_line, progress_line
 from twinrig.rigs.coop import error_figures, locus_of, make_locus, relative_signals
@@ -148,11 +148,9 @@ def settle_time(plan: Plan) -> float:
 
 # ------------------------------------------------------------------------- run metrics
 def rig_of(plan: Plan) -> DualArmParams:
-    """The rig a plan was made for (the default rig with the plan's joint limit)."""
-    p = plan.params
-    rp = p.get("rig") or p.get("arms") or {}
-    a_max = (rp.get("A") or {}).get("a_max", 0.3) if isinstance(rp, dict) else 0.3
-    return rig_with_limit(float(a_max))
+    """The rig a plan was made for, read back whole (``params["rig"]``, or ``"arms"`` in
+    older folders; the default rig for a plan that names none)."""
+    return rig_params(plan, DualArmParams, DualArmParams())
 
 
 def arm_run_signals(plan: Plan, positions: dict[str, np.ndarray], rig: DualArmParams,

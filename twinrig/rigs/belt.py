@@ -12,7 +12,7 @@ from pathlib import Path
 
 from models.belt import BeltDriveParams
 from planners.belt import BeltMoveSpec, plan_belt
-from planners.plan import Plan
+from planners.plan import Plan, rig_params
 from sim.belt_metrics import DEFAULT_BAND, belt_metrics, belt_run_signals
 from sim.belt_scene import scene_for_plan
 from sim.recording_belt import record_belt
@@ -78,8 +78,9 @@ def plan_from_args(args: argparse.Namespace) -> Plan:
 
 
 def params_of(plan: Plan) -> BeltDriveParams:
-    """The belt parameters a plan was made for (defaults for a plan that names none)."""
-    return BeltDriveParams(**plan.params.get("belt", {}))
+    """The belt parameters a plan was made for (``params["rig"]``, or ``"belt"`` in older
+    folders; defaults for a plan that names none)."""
+    return rig_params(plan, BeltDriveParams, BeltDriveParams())
 
 
 def scene_for(plan: Plan) -> Scene:

@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import time
 from pathlib import Path
 from typing import Any
@@ -31,7 +32,7 @@ from planners.gantry_common import JOINTS, FairnessBand
 from planners.gantry_optimal import plan_optimal
 from planners.gantry_thesis import plan_thesis
 from planners.locus import Locus
-from planners.plan import Plan
+from planners.plan import Plan, rig_params
 from sim.run import Run
 from twinrig.rigs.coop import error_figures, locus_of, make_locus, relative_signals
 from models import rigs as registry
@@ -126,10 +127,16 @@ def settle_time(plan: Plan) -> float:
 
 # ------------------------------------------------------------------------- run metrics
 def rig_of(plan: Plan) -> DualGantryParams:
-    """The rig a plan was made for (the default rig with the plan's limits and T_s)."""
+    """The rig a plan was made for, read back whole from ``params["rig"]`` (for a plan that
+    names none, the default rig with the plan's ``a_max_A``, ``a_max_B`` and T_s). Its
+    sampling time must be the plan's: ParameterError otherwise."""
     p = plan.params
-    return make_rig(float(p.get("a_max_A", 1.0)), float(p.get("a_max_B", p.get("a_max_A", 1.0))),
-                    float(plan.ts))
+    a = float(p.get("a_max_A", 1.0))
+    rig = rig_params(plan, DualGantryParams, make_rig(a, float(p.get("a_max_B", a)), plan.ts))
+    if not math.isclose(rig.ts, plan.ts, rel_tol=1e-12):
+        raise ParameterError(f"gantry plan ({plan.planner}): plan.json params['rig'] has "
+                             f"ts = {rig.ts!r} s but the plan is sampled at ts = {plan.ts!r} s")
+    return rig
 
 
 def gantry_signals(plan: Plan, positions: dict[str, np.ndarray], ts: float | None = None
