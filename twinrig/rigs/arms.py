@@ -4,13 +4,10 @@
 single-optimal,single-specified}``; ``twinrig sim arms``; ``twinrig compare arms`` reproduces
 Table 3.2 as SPEC.md §1.2 defines it (see :func:`compare`).
 
-Run metrics (from the MuJoCo run): the achieved relative position P_A − P_B (relative to the
-start) against the plan's objective ``rel_x, rel_y`` at the same instants — the error in X and
-in Y (Table 3.2's "maximum error in X / in Y") — and the contour error proper (distance to
-the locus). The same figures under the decoupled 2nd-order servo model (eq. 3.9,
-``models.arm_servo``) are reported beside them with the prefix ``model2.``. The workpiece is
-the translation-only plate of the thesis (B's tip point); the locus drawn on a plate rigidly
-fixed to B's last link (it turns with α_B + β_B) is reported as ``rigid_plate.*``.
+Run metrics are :class:`sim.arm_metrics.ArmRunMetrics` (the errors in X and Y and the contour
+error from MuJoCo and under the 2nd-order servo model, the rigid plate, force use). The glue
+is :class:`ArmsRig`; the module-level ``plan_from_args``, ``run_metrics``, ``record``, … are
+its instance's methods, kept for scripts and tests.
 """
 
 from __future__ import annotations
@@ -21,21 +18,18 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from models import rigs as registry
 from models.arm import DualArmParams
-from models.arm_servo import relative_position, simulate_second_order
 from models.errors import InfeasibleError
 from planners.arm_optimal import plan_single_optimal
 from planners.arm_single import SingleArmSpec, plan_single_appendix_e, plan_single_specified
 from planners.coop_trajectory import A_MAX_C, V_MAX_C, CoopTrajectory
 from planners.locus import Locus, s_locus
 from planners.plan import Plan, rig_params
+from sim.arm_metrics import ArmRunMetrics, arm_metrics, arm_run_signals
 from sim.run import Run
 from twinrig.report import end_line, progress_line
-from twinrig.rigs.coop import error_figures, locus_of, make_locus, relative_signals
-from models import rigs as registry
-from twinrig.rigs.base import Rig
+from twinrig.rigs.coop import CoopRig, make_locus
 from twinrig.scenario import Scenario, Tolerance
 
 NAME = "arms"
@@ -52,50 +46,6 @@ THESIS = {"mono_time": 2.67, "coop_time": 2.38, "mono_err_x": 6.1e-3, "mono_err_
 
 
 # ------------------------------------------------------------------------- planning
-def add_plan_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--locus", default="s", metavar="{s,v,FILE.csv}",
-                   help="objective locus: the S (SPEC §1.4), the V (§1.3) or a CSV of points "
-                        "(header x,y, metres; taken relative to its first point) (default s)")
-    p.add_argument("--planner", choices=PLANNERS, default="two-stage",
-                   help="two-stage cooperative planner (sec. 3.4), single-robot minimum time "
-                        "(Appendix E), its exact optimum (toppra), or robot A alone on the "
-                        "specified trajectory (default two-stage)")
-    p.add_argument("--radius", type=float, default=0.01, metavar="M",
-                   help="S-locus arc radius r_s, m (default 0.01)")
-    p.add_argument("--corner-radius", type=float, default=0.005, metavar="M",
-                   help="CSV locus: radius of the arc that replaces each corner, m (default 0.005)")
-    p.add_argument("--vmax", type=float, default=V_MAX_C, metavar="M/S",
-                   help=f"cooperative speed limit v_max^c (and the single arm's end-effector "
-                        f"speed limit), m/s (default {V_MAX_C:g})")
-    p.add_argument("--amax", type=float, default=A_MAX_C, metavar="M/S2",
-                   help=f"cooperative tangential acceleration limit a_max^c, m/s² (default {A_MAX_C:g})")
-    p.add_argument("--joint-amax", type=float, default=0.3, metavar="RAD/S2",
-                   help="joint acceleration limit f of every joint, rad/s² (default 0.3)")
-    p.add_argument("--ts", type=float, default=0.002, metavar="S",
-                   help="sampling time T_s, s (default 0.002)")
-    g = p.add_argument_group("two-stage planner (sec. 3.4)")
-    g.add_argument("--segment-time", type=float, default=0.1, metavar="S",
-                   help="segmentation time T, s, a multiple of T_s (default 0.1)")
-    g.add_argument("--grid", type=int, default=21, metavar="N",
-                   help="points per axis of robot A's k1, k2 grid (eq. 3.10), odd (default 21)")
-    g.add_argument("--allowance", type=float, default=0.2, metavar="RAD/S2",
-                   help="short-listing allowance of eq. 3.16, rad/s²; 'inf' switches it off (default 0.2)")
-    g.add_argument("--fairness", choices=("knot", "running"), default="knot",
-                   help="what eq. 3.8 is evaluated on (default knot)")
-    g.add_argument("--node-budget", type=int, default=20000, metavar="N",
-                   help="most node expansions of the tree search (default 20000)")
-    g.add_argument("--ee-speed-max", type=float, default=None, metavar="M/S",
-                   help="bound each end effector's own knot-level speed, m/s (default none)")
-    g2 = p.add_argument_group("single-robot planners (Appendix E and the optimum)")
-    g2.add_argument("--delta", type=float, default=0.01,
-                    help="Appendix E bisection tolerance δ on the index (default 0.01)")
-    g2.add_argument("--mode", choices=("auto", "sections", "min"), default="auto",
-                    help="Appendix E: literal S split ('sections') or forward/backward minimum "
-                         "with switch points ('min', = 'auto') (default auto)")
-    g2.add_argument("--n-grid", type=int, default=2000, metavar="N",
-                    help="toppra grid intervals for single-optimal (default 2000)")
-
-
 def rig_with_limit(joint_amax: float) -> DualArmParams:
     """The default rig with every joint's acceleration limit set to ``joint_amax`` (rad/s²)."""
     import dataclasses
@@ -105,118 +55,10 @@ def rig_with_limit(joint_amax: float) -> DualArmParams:
                          b=dataclasses.replace(d.b, a_max=joint_amax))
 
 
-def plan_from_args(args: argparse.Namespace) -> Plan:
-    loc = make_locus(args.locus, args.radius, args.corner_radius)
-    rig = rig_with_limit(args.joint_amax)
-    if args.planner == "two-stage":
-        from planners.two_stage import TwoStageSpec, plan_two_stage
-
-        spec = TwoStageSpec(arms=rig, locus=loc, v_max=args.vmax, a_max=args.amax,
-                            T=args.segment_time, Ts=args.ts, f=args.joint_amax, grid=args.grid,
-                            allowance=args.allowance, node_budget=args.node_budget,
-                            fairness=args.fairness, ee_speed_max=args.ee_speed_max)
-        return plan_two_stage(spec, progress=_print_progress).plan
-    if args.planner == "single-specified":
-        return plan_single_specified(loc, rig, args.vmax, args.amax, args.ts)
-    spec1 = SingleArmSpec(loc, rig, v_max=args.vmax, ts=args.ts, delta=args.delta, mode=args.mode)
-    if args.planner == "single-appendix-e":
-        return plan_single_appendix_e(spec1)
-    return plan_single_optimal(spec1, n_grid=args.n_grid)
-
-
 def _print_progress(seg: int, n: int, nodes: int) -> None:
     progress_line(f"  two-stage: segment {seg}/{n}, {nodes} nodes expanded")
     if seg >= n:
         end_line()
-
-
-def summary(plan: Plan) -> list[str]:
-    from planners.arm_single import joint_motion_metrics
-
-    m = joint_motion_metrics(plan.t, {j: plan[j] for j in JOINTS}, plan.ts,
-                             {j: 1.0 for j in JOINTS}, 0.1)
-    lines = [f"duration {plan.duration:.4f} s ({plan.planner})"]
-    for j in JOINTS:
-        lines.append(f"{j:8s} peak acc {m[f'{j}.peak_acc_knot']:.3f} rad/s² knot level, "
-                     f"{m[f'{j}.peak_acc_sample']:.3f} rad/s² sample level")
-    return lines
-
-
-def settle_time(plan: Plan) -> float:
-    return SETTLE
-
-
-# ------------------------------------------------------------------------- run metrics
-def rig_of(plan: Plan) -> DualArmParams:
-    """The rig a plan was made for, read back whole (``params["rig"]``, or ``"arms"`` in
-    older folders; the default rig for a plan that names none)."""
-    return rig_params(plan, DualArmParams, DualArmParams())
-
-
-def arm_run_signals(plan: Plan, positions: dict[str, np.ndarray], rig: DualArmParams,
-                    locus: Locus) -> dict[str, np.ndarray]:
-    """Achieved relative position, objective, errors and the rigid-plate locus, each (N,)."""
-    rx, ry = relative_position(rig, positions)
-    sig = relative_signals(plan, rx, ry, locus)
-    # a plate rigidly fixed to B's last link turns (CCW in the global frame) by Δ(α_B + β_B)
-    q0 = rig.start_configuration()
-    dphi = positions["B.alpha"] + positions["B.beta"] - (q0["B.alpha"] + q0["B.beta"])
-    c, s = np.cos(-dphi), np.sin(-dphi)
-    px, py = c * rx - s * ry, s * rx + c * ry
-    return {**sig, "rigid_plate.rel_x": px, "rigid_plate.rel_y": py,
-            "rigid_plate.contour_error": locus.distance(np.stack([px, py], axis=1)),
-            "rigid_plate.angle": dphi}
-
-
-def model2_positions(plan: Plan, settle: float) -> dict[str, np.ndarray]:
-    """Joint outputs of the 2nd-order servo model (eq. 3.9) for the plan's commands."""
-    rig = rig_of(plan)
-    r = simulate_second_order({j: plan[j] for j in JOINTS}, plan.ts,
-                              {j: rig.arm(j[0]).k_p for j in JOINTS},
-                              {j: rig.arm(j[0]).k_v for j in JOINTS}, settle=settle)
-    return dict(r.position)
-
-
-def run_signals(plan: Plan, run: Run) -> dict[str, np.ndarray]:
-    """Extra columns for run.csv: achieved and objective relative position, errors, plate."""
-    pos = {j: run.position(j) for j in JOINTS}
-    return arm_run_signals(plan, pos, rig_of(plan), locus_of(plan))
-
-
-def run_metrics(plan: Plan, run: Run) -> dict[str, float]:
-    rig, loc = rig_of(plan), locus_of(plan)
-    pos = {j: run.position(j) for j in JOINTS}
-    sig = arm_run_signals(plan, pos, rig, loc)
-    m = error_figures(sig)
-    m["rigid_plate.max_contour_error"] = float(np.max(sig["rigid_plate.contour_error"]))
-    m["rigid_plate.max_angle_deg"] = float(np.degrees(np.max(np.abs(sig["rigid_plate.angle"]))))
-    # torque use: fraction of samples with any actuator at its force range
-    peak = 0.0
-    any_sat = np.zeros(run.n, bool)
-    for j in JOINTS:
-        f = run.extra.get(f"{j}.force")
-        if f is None:
-            continue
-        lim = rig.arm(j[0]).force_limit[0 if j.endswith("alpha") else 1]
-        ratio = np.abs(f) / lim
-        peak = max(peak, float(ratio.max()))
-        any_sat |= ratio >= 1 - 1e-9
-    m["peak_force_ratio"] = peak
-    m["saturated_fraction"] = float(any_sat.mean())
-    settle = max(0.0, float(run.t[-1] - plan.t[-1]))
-    pm = model2_positions(plan, settle)
-    n = min(run.n, pm["A.alpha"].size)
-    sig2 = arm_run_signals(plan, {j: pm[j][:n] for j in JOINTS}, rig, loc)
-    m.update(error_figures(sig2, "model2."))
-    m["plan_duration"] = plan.duration
-    return m
-
-
-def record(plan: Plan, run: Run | None, path: Path | None, spawn: bool = False) -> None:
-    from sim.recording_arms import record_arms
-
-    sig = run_signals(plan, run) if run is not None else None
-    record_arms(plan, run, path, spawn, rig_of(plan), locus_of(plan), sig)
 
 
 # ------------------------------------------------------------------------- Table 3.2
@@ -337,51 +179,6 @@ def table_3_2(iterations: int = 8, node_budget: int = 4000, cache: Path | None =
     return out
 
 
-def add_compare_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--iterations", type=int, default=8,
-                   help="bisection steps for the fastest cooperative trapezoid (default 8)")
-    p.add_argument("--node-budget", type=int, default=4000,
-                   help="node budget of each bisection attempt (default 4000)")
-    p.add_argument("--cache", default=None, metavar="FILE.json",
-                   help="cache the bisection result in this file (default: no cache)")
-    p.add_argument("--json", default=None, metavar="FILE.json", help="also write the table as JSON")
-
-
-def compare(args: argparse.Namespace) -> int:
-    """Table 3.2: task completion time (minimum time) and maximum X/Y error (equal time),
-    one arm vs the pair, ours beside the thesis's."""
-    r = table_3_2(args.iterations, args.node_budget, Path(args.cache) if args.cache else None)
-    mm = 1e3
-    eqs, eqc = r["equal.single"], r["equal.coop"]
-    print("Table 3.2 — ours (thesis)")
-    print(f"{'':34s}{'mono-robot':>22s}{'cooperative':>22s}")
-    ms = r["min.single_appendix_e"]
-    mo = r["min.single_optimal"]
-    mc = r["min.coop"]
-    print(f"{'min. time: completion [s]':34s}{ms['duration']:>14.3f} ({THESIS['mono_time']:.2f})"
-          f"{mc['spec_duration']:>14.3f} ({THESIS['coop_time']:.2f})")
-    print(f"{'   exact single-arm optimum [s]':34s}{mo['duration']:>14.3f}")
-    print(f"{'   App. E literally (no MVC cap) [s]':34s}"
-          f"{r['min.single_appendix_e_literal']['duration']:>14.3f}")
-    print(f"{'   cooperative plan incl. lead-in [s]':34s}{'':>22s}{mc['duration']:>14.3f}")
-    print(f"{'   fastest factor on v,a':34s}{'':>22s}{r['fastest_coop']['factor']:>14.4f}")
-    print(f"{'equal time: max err X [mm] MuJoCo':34s}{eqs['max_err_x'] * mm:>14.2f} ({THESIS['mono_err_x'] * mm:.1f})"
-          f"{eqc['max_err_x'] * mm:>14.2f} ({THESIS['coop_err_x'] * mm:.1f})")
-    print(f"{'equal time: max err Y [mm] MuJoCo':34s}{eqs['max_err_y'] * mm:>14.2f} ({THESIS['mono_err_y'] * mm:.1f})"
-          f"{eqc['max_err_y'] * mm:>14.2f} ({THESIS['coop_err_y'] * mm:.1f})")
-    print(f"{'   X [mm] 2nd-order model':34s}{eqs['model2.max_err_x'] * mm:>14.2f}{'':8s}{eqc['model2.max_err_x'] * mm:>14.2f}")
-    print(f"{'   Y [mm] 2nd-order model':34s}{eqs['model2.max_err_y'] * mm:>14.2f}{'':8s}{eqc['model2.max_err_y'] * mm:>14.2f}")
-    print(f"{'   contour error [mm] MuJoCo':34s}{eqs['max_contour_error'] * mm:>14.2f}{'':8s}{eqc['max_contour_error'] * mm:>14.2f}")
-    print(f"{'   time at force limit [%]':34s}{eqs['saturated_fraction'] * 100:>14.1f}{'':8s}{eqc['saturated_fraction'] * 100:>14.1f}")
-    print("peak joint acceleration [rad/s²] (knot level / sample level) and duration [s]:")
-    for k in ("equal.single", "equal.coop", "min.single_appendix_e", "min.single_optimal", "min.coop"):
-        v = r[k]
-        print(f"  {k:24s} {v['peak_acc_knot']:.3f} / {v['peak_acc_sample']:.3f}   {v['duration']:.3f} s")
-    if args.json:
-        Path(args.json).write_text(json.dumps(r, indent=1, default=float))
-    return 0
-
-
 # ------------------------------------------------------------------------- scenarios
 _UNITS = {"coop_trajectory_duration": "s", "duration": "s", "max_err_x": "m", "max_err_y": "m", "max_contour_error": "m",
           "model2.max_err_x": "m", "model2.max_err_y": "m", "peak_acc_knot": "rad/s²",
@@ -405,47 +202,167 @@ def _evaluate(plan: Plan, run: Run | None) -> dict[str, float]:
     return out
 
 
-def scenarios() -> list[Scenario]:
-    loc = s_locus()
-    common = dict(rig=NAME, evaluate=_evaluate, tolerances=_TOL, units=_UNITS, settle=SETTLE)
-    return [
-        Scenario(name="arms.equal_time.coop", description="S, specified trajectory (2.68 s), "
-                 "two-stage decomposition between both arms", group="arms.equal_time",
-                 variant="coop", make_plan=lambda: two_stage_plan(1.0).plan, **common),
-        Scenario(name="arms.equal_time.single", description="S, specified trajectory (2.68 s), "
-                 "robot A alone (B holds still)", group="arms.equal_time", variant="single",
-                 make_plan=lambda: plan_single_specified(loc, lead_in=0.1), **common),
-        Scenario(name="arms.min_time.appendix_e", description="S, single-robot minimum time, "
-                 "Appendix E bisection", group="arms.min_time", variant="appendix_e",
-                 make_plan=lambda: plan_single_appendix_e(SingleArmSpec(loc)), **common),
-        Scenario(name="arms.min_time.coop", description="S, fastest cooperative trapezoid the "
-                 "two-stage planner decomposes with each end effector within v_max^c "
-                 "(bisection on v_max^c, a_max^c together, 6 steps, 3000 nodes each)",
-                 group="arms.min_time", variant="coop",
-                 make_plan=lambda: two_stage_plan(
-                     fastest_cooperative(iterations=6, node_budget=3000)["factor"],
-                     ee_speed_max=V_MAX_C, node_budget=3000).plan, **common),
-        Scenario(name="arms.min_time.optimal", description="S, single-robot exact time optimum "
-                 "(toppra)", group="arms.min_time", variant="optimal", simulate=False,
-                 make_plan=lambda: plan_single_optimal(SingleArmSpec(loc), n_grid=1000),
-                 **{k: v for k, v in common.items() if k != "settle"}),
-    ]
-
-
-class ArmsRig(Rig):
-    """The arms rig's CLI glue (the module functions above)."""
+# ------------------------------------------------------------------------- the glue
+class ArmsRig(CoopRig[DualArmParams, ArmRunMetrics]):
+    """The arms rig's CLI glue."""
 
     NAME = NAME
-    add_plan_arguments = staticmethod(add_plan_arguments)
-    plan_from_args = staticmethod(plan_from_args)
-    settle_time = staticmethod(settle_time)
-    run_metrics = staticmethod(run_metrics)
-    record = staticmethod(record)
-    scenarios = staticmethod(scenarios)
-    run_signals = staticmethod(run_signals)
-    summary = staticmethod(summary)
-    add_compare_arguments = staticmethod(add_compare_arguments)
-    compare = staticmethod(compare)
+    SETTLE = SETTLE
+    signals_of = staticmethod(arm_run_signals)
+    metrics_of = staticmethod(arm_metrics)
+    RECORDER = "sim.recording_arms:record_arms"
+
+    def add_plan_arguments(self, p: argparse.ArgumentParser) -> None:
+        p.add_argument("--locus", default="s", metavar="{s,v,FILE.csv}",
+                       help="objective locus: the S (SPEC §1.4), the V (§1.3) or a CSV of points "
+                            "(header x,y, metres; taken relative to its first point) (default s)")
+        p.add_argument("--planner", choices=PLANNERS, default="two-stage",
+                       help="two-stage cooperative planner (sec. 3.4), single-robot minimum time "
+                            "(Appendix E), its exact optimum (toppra), or robot A alone on the "
+                            "specified trajectory (default two-stage)")
+        p.add_argument("--radius", type=float, default=0.01, metavar="M",
+                       help="S-locus arc radius r_s, m (default 0.01)")
+        p.add_argument("--corner-radius", type=float, default=0.005, metavar="M",
+                       help="CSV locus: radius of the arc that replaces each corner, m (default 0.005)")
+        p.add_argument("--vmax", type=float, default=V_MAX_C, metavar="M/S",
+                       help=f"cooperative speed limit v_max^c (and the single arm's end-effector "
+                            f"speed limit), m/s (default {V_MAX_C:g})")
+        p.add_argument("--amax", type=float, default=A_MAX_C, metavar="M/S2",
+                       help=f"cooperative tangential acceleration limit a_max^c, m/s² (default {A_MAX_C:g})")
+        p.add_argument("--joint-amax", type=float, default=0.3, metavar="RAD/S2",
+                       help="joint acceleration limit f of every joint, rad/s² (default 0.3)")
+        p.add_argument("--ts", type=float, default=0.002, metavar="S",
+                       help="sampling time T_s, s (default 0.002)")
+        g = p.add_argument_group("two-stage planner (sec. 3.4)")
+        g.add_argument("--segment-time", type=float, default=0.1, metavar="S",
+                       help="segmentation time T, s, a multiple of T_s (default 0.1)")
+        g.add_argument("--grid", type=int, default=21, metavar="N",
+                       help="points per axis of robot A's k1, k2 grid (eq. 3.10), odd (default 21)")
+        g.add_argument("--allowance", type=float, default=0.2, metavar="RAD/S2",
+                       help="short-listing allowance of eq. 3.16, rad/s²; 'inf' switches it off (default 0.2)")
+        g.add_argument("--fairness", choices=("knot", "running"), default="knot",
+                       help="what eq. 3.8 is evaluated on (default knot)")
+        g.add_argument("--node-budget", type=int, default=20000, metavar="N",
+                       help="most node expansions of the tree search (default 20000)")
+        g.add_argument("--ee-speed-max", type=float, default=None, metavar="M/S",
+                       help="bound each end effector's own knot-level speed, m/s (default none)")
+        g2 = p.add_argument_group("single-robot planners (Appendix E and the optimum)")
+        g2.add_argument("--delta", type=float, default=0.01,
+                        help="Appendix E bisection tolerance δ on the index (default 0.01)")
+        g2.add_argument("--mode", choices=("auto", "sections", "min"), default="auto",
+                        help="Appendix E: literal S split ('sections') or forward/backward minimum "
+                             "with switch points ('min', = 'auto') (default auto)")
+        g2.add_argument("--n-grid", type=int, default=2000, metavar="N",
+                        help="toppra grid intervals for single-optimal (default 2000)")
+
+    def plan_from_args(self, args: argparse.Namespace) -> Plan:
+        loc = make_locus(args.locus, args.radius, args.corner_radius)
+        rig = rig_with_limit(args.joint_amax)
+        if args.planner == "two-stage":
+            from planners.two_stage import TwoStageSpec, plan_two_stage
+
+            spec = TwoStageSpec(arms=rig, locus=loc, v_max=args.vmax, a_max=args.amax,
+                                T=args.segment_time, Ts=args.ts, f=args.joint_amax, grid=args.grid,
+                                allowance=args.allowance, node_budget=args.node_budget,
+                                fairness=args.fairness, ee_speed_max=args.ee_speed_max)
+            return plan_two_stage(spec, progress=_print_progress).plan
+        if args.planner == "single-specified":
+            return plan_single_specified(loc, rig, args.vmax, args.amax, args.ts)
+        spec1 = SingleArmSpec(loc, rig, v_max=args.vmax, ts=args.ts, delta=args.delta, mode=args.mode)
+        if args.planner == "single-appendix-e":
+            return plan_single_appendix_e(spec1)
+        return plan_single_optimal(spec1, n_grid=args.n_grid)
+
+    def summary(self, plan: Plan) -> list[str]:
+        from planners.arm_single import joint_motion_metrics
+
+        m = joint_motion_metrics(plan.t, {j: plan[j] for j in JOINTS}, plan.ts,
+                                 {j: 1.0 for j in JOINTS}, 0.1)
+        lines = [f"duration {plan.duration:.4f} s ({plan.planner})"]
+        for j in JOINTS:
+            lines.append(f"{j:8s} peak acc {m[f'{j}.peak_acc_knot']:.3f} rad/s² knot level, "
+                         f"{m[f'{j}.peak_acc_sample']:.3f} rad/s² sample level")
+        return lines
+
+    def rig_of(self, plan: Plan) -> DualArmParams:
+        """The rig a plan was made for, read back whole (``params["rig"]``, or ``"arms"`` in
+        older folders; the default rig for a plan that names none)."""
+        return rig_params(plan, DualArmParams, DualArmParams())
+
+    def scenarios(self) -> list[Scenario]:
+        loc = s_locus()
+        common = dict(rig=NAME, evaluate=_evaluate, tolerances=_TOL, units=_UNITS, settle=SETTLE)
+        return [
+            Scenario(name="arms.equal_time.coop", description="S, specified trajectory (2.68 s), "
+                     "two-stage decomposition between both arms", group="arms.equal_time",
+                     variant="coop", make_plan=lambda: two_stage_plan(1.0).plan, **common),
+            Scenario(name="arms.equal_time.single", description="S, specified trajectory (2.68 s), "
+                     "robot A alone (B holds still)", group="arms.equal_time", variant="single",
+                     make_plan=lambda: plan_single_specified(loc, lead_in=0.1), **common),
+            Scenario(name="arms.min_time.appendix_e", description="S, single-robot minimum time, "
+                     "Appendix E bisection", group="arms.min_time", variant="appendix_e",
+                     make_plan=lambda: plan_single_appendix_e(SingleArmSpec(loc)), **common),
+            Scenario(name="arms.min_time.coop", description="S, fastest cooperative trapezoid the "
+                     "two-stage planner decomposes with each end effector within v_max^c "
+                     "(bisection on v_max^c, a_max^c together, 6 steps, 3000 nodes each)",
+                     group="arms.min_time", variant="coop",
+                     make_plan=lambda: two_stage_plan(
+                         fastest_cooperative(iterations=6, node_budget=3000)["factor"],
+                         ee_speed_max=V_MAX_C, node_budget=3000).plan, **common),
+            Scenario(name="arms.min_time.optimal", description="S, single-robot exact time optimum "
+                     "(toppra)", group="arms.min_time", variant="optimal", simulate=False,
+                     make_plan=lambda: plan_single_optimal(SingleArmSpec(loc), n_grid=1000),
+                     **{k: v for k, v in common.items() if k != "settle"}),
+        ]
+
+    def add_compare_arguments(self, p: argparse.ArgumentParser) -> None:
+        p.add_argument("--iterations", type=int, default=8,
+                       help="bisection steps for the fastest cooperative trapezoid (default 8)")
+        p.add_argument("--node-budget", type=int, default=4000,
+                       help="node budget of each bisection attempt (default 4000)")
+        p.add_argument("--cache", default=None, metavar="FILE.json",
+                       help="cache the bisection result in this file (default: no cache)")
+        p.add_argument("--json", default=None, metavar="FILE.json", help="also write the table as JSON")
+
+    def compare(self, args: argparse.Namespace) -> int:
+        """Table 3.2: task completion time (minimum time) and maximum X/Y error (equal time),
+        one arm vs the pair, ours beside the thesis's."""
+        r = table_3_2(args.iterations, args.node_budget, Path(args.cache) if args.cache else None)
+        mm = 1e3
+        eqs, eqc = r["equal.single"], r["equal.coop"]
+        print("Table 3.2 — ours (thesis)")
+        print(f"{'':34s}{'mono-robot':>22s}{'cooperative':>22s}")
+        ms = r["min.single_appendix_e"]
+        mo = r["min.single_optimal"]
+        mc = r["min.coop"]
+        print(f"{'min. time: completion [s]':34s}{ms['duration']:>14.3f} ({THESIS['mono_time']:.2f})"
+              f"{mc['spec_duration']:>14.3f} ({THESIS['coop_time']:.2f})")
+        print(f"{'   exact single-arm optimum [s]':34s}{mo['duration']:>14.3f}")
+        print(f"{'   App. E literally (no MVC cap) [s]':34s}"
+              f"{r['min.single_appendix_e_literal']['duration']:>14.3f}")
+        print(f"{'   cooperative plan incl. lead-in [s]':34s}{'':>22s}{mc['duration']:>14.3f}")
+        print(f"{'   fastest factor on v,a':34s}{'':>22s}{r['fastest_coop']['factor']:>14.4f}")
+        print(f"{'equal time: max err X [mm] MuJoCo':34s}{eqs['max_err_x'] * mm:>14.2f} ({THESIS['mono_err_x'] * mm:.1f})"
+              f"{eqc['max_err_x'] * mm:>14.2f} ({THESIS['coop_err_x'] * mm:.1f})")
+        print(f"{'equal time: max err Y [mm] MuJoCo':34s}{eqs['max_err_y'] * mm:>14.2f} ({THESIS['mono_err_y'] * mm:.1f})"
+              f"{eqc['max_err_y'] * mm:>14.2f} ({THESIS['coop_err_y'] * mm:.1f})")
+        print(f"{'   X [mm] 2nd-order model':34s}{eqs['model2.max_err_x'] * mm:>14.2f}{'':8s}{eqc['model2.max_err_x'] * mm:>14.2f}")
+        print(f"{'   Y [mm] 2nd-order model':34s}{eqs['model2.max_err_y'] * mm:>14.2f}{'':8s}{eqc['model2.max_err_y'] * mm:>14.2f}")
+        print(f"{'   contour error [mm] MuJoCo':34s}{eqs['max_contour_error'] * mm:>14.2f}{'':8s}{eqc['max_contour_error'] * mm:>14.2f}")
+        print(f"{'   time at force limit [%]':34s}{eqs['saturated_fraction'] * 100:>14.1f}{'':8s}{eqc['saturated_fraction'] * 100:>14.1f}")
+        print("peak joint acceleration [rad/s²] (knot level / sample level) and duration [s]:")
+        for k in ("equal.single", "equal.coop", "min.single_appendix_e", "min.single_optimal", "min.coop"):
+            v = r[k]
+            print(f"  {k:24s} {v['peak_acc_knot']:.3f} / {v['peak_acc_sample']:.3f}   {v['duration']:.3f} s")
+        if args.json:
+            Path(args.json).write_text(json.dumps(r, indent=1, default=float))
+        return 0
 
 
 RIG = ArmsRig()
+
+# the module-level names scripts and tests call: RIG's methods
+add_plan_arguments, plan_from_args, summary, settle_time = (
+    RIG.add_plan_arguments, RIG.plan_from_args, RIG.summary, RIG.settle_time)
+rig_of, locus_of, run_signals, run_metrics, record, scenarios = (
+    RIG.rig_of, RIG.locus_of, RIG.run_signals, RIG.run_metrics, RIG.record, RIG.scenarios)

@@ -1,14 +1,46 @@
-"""What the two cooperative rigs (arms, gantries) share in the CLI: loci and error signals."""
+"""What the two cooperative rigs (arms, gantries) share in the CLI: loci and one glue class.
+
+:class:`CoopRig` is the part of their CLI glue that is the same for both: the settle time, the
+rig and the locus a plan was made for, run metrics as the typed result's ``as_dict()`` and
+the Rerun recording of a plan and its run. A rig states only what differs (its options and
+planners, the rig read back from a plan, which ``sim`` functions give its signals and
+metrics, which recorder draws it).
+
+The signals and figures themselves are computed in ``sim`` (:mod:`sim.coop_metrics`,
+:mod:`sim.arm_metrics`, :mod:`sim.gantry_metrics`); ``extend``, ``relative_signals`` and
+``error_figures`` are re-exported from there for older callers.
+"""
 
 from __future__ import annotations
 
-import math
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Generic, Protocol, TypeVar
 
 import numpy as np
 
+from models import rigs as registry
 from models.errors import FileFormatError
 from planners.locus import Locus, csv_locus, locus_from_description, s_locus, v_locus
 from planners.plan import Plan
+from sim.coop_metrics import error_figures, extend, relative_signals
+from sim.run import Run
+from twinrig.rigs.base import Rig
+
+__all__ = ["CoopRig", "error_figures", "extend", "locus_of", "make_locus", "relative_signals"]
+
+R = TypeVar("R")
+M = TypeVar("M", bound="RunMetrics")
+
+#: ``record_<rig>(plan, run, path, spawn, rig, locus, signals)`` of ``sim.recording_<rig>``.
+Recorder = Callable[[Plan, Run | None, Path | None, bool, R, Locus,
+                     Mapping[str, np.ndarray] | None], None]
+
+
+class RunMetrics(Protocol):
+    """A rig's typed run metrics (``sim.arm_metrics.ArmRunMetrics``, …)."""
+
+    def as_dict(self) -> dict[str, float]: ...
 
 
 def make_locus(name: str, radius: float = 0.01, corner_radius: float = 0.005) -> Locus:
@@ -28,29 +60,49 @@ def locus_of(plan: Plan) -> Locus:
         raise FileFormatError(f"plan ({plan.planner}): {e}") from None
 
 
-def extend(x: np.ndarray, n: int) -> np.ndarray:
-    """``x`` cut or extended (holding its last value) to ``n`` samples."""
-    x = np.asarray(x, float)
-    return x[:n] if x.size >= n else np.concatenate([x, np.full(n - x.size, x[-1])])
+class CoopRig(Rig, Generic[R, M]):
+    """The CLI glue of a cooperative rig whose parameter set is ``R`` and run metrics ``M``.
 
+    A subclass sets ``NAME``, ``SETTLE`` (simulated time after every plan, s), the rig's
+    ``sim`` functions :attr:`signals_of` and :attr:`metrics_of` (as staticmethods) and
+    :attr:`RECORDER`, and defines the parts that differ: ``add_plan_arguments``,
+    ``plan_from_args``, ``summary``, :meth:`rig_of`, ``scenarios`` and the comparison.
+    """
 
-def relative_signals(plan: Plan, rx: np.ndarray, ry: np.ndarray, locus: Locus
-                     ) -> dict[str, np.ndarray]:
-    """The achieved relative position ``(rx, ry)`` (N,) against the plan's objective:
-    ``rel_x, rel_y``, ``rel_x.ref, rel_y.ref`` (held after the plan's end), ``err_x, err_y``
-    (achieved − objective, m) and ``contour_error`` (distance to the locus, m)."""
-    n = np.asarray(rx).size
-    ox, oy = extend(plan["rel_x"], n), extend(plan["rel_y"], n)
-    return {"rel_x": rx, "rel_y": ry, "rel_x.ref": ox, "rel_y.ref": oy, "err_x": rx - ox,
-            "err_y": ry - oy, "contour_error": locus.distance(np.stack([rx, ry], axis=1))}
+    SETTLE: float = 0.0
+    #: ``(plan, run, rig, locus) -> {name: (N,) array}``: the run's signals (run.csv columns).
+    signals_of: Callable[[Plan, Run, R, Locus], dict[str, np.ndarray]]
+    #: ``(plan, run, rig, locus) -> M``: the run's typed metrics.
+    metrics_of: Callable[[Plan, Run, R, Locus], M]
+    #: ``"module:function"`` of the rig's recorder, a :data:`Recorder` (imported when used).
+    RECORDER: str = ""
 
+    def settle_time(self, plan: Plan) -> float:
+        return self.SETTLE
 
-def error_figures(sig: dict[str, np.ndarray], prefix: str = "",
-                  rms_mask: np.ndarray | None = None) -> dict[str, float]:
-    """Max |error| in X and Y, max and rms contour error, final error (m)."""
-    c = sig["contour_error"] if rms_mask is None else sig["contour_error"][rms_mask]
-    return {f"{prefix}max_err_x": float(np.max(np.abs(sig["err_x"]))),
-            f"{prefix}max_err_y": float(np.max(np.abs(sig["err_y"]))),
-            f"{prefix}max_contour_error": float(np.max(sig["contour_error"])),
-            f"{prefix}rms_contour_error": float(np.sqrt(np.mean(c ** 2))),
-            f"{prefix}final_error": float(math.hypot(sig["err_x"][-1], sig["err_y"][-1]))}
+    def rig_of(self, plan: Plan) -> R:
+        """The rig's parameter set the plan was made for (from plan.json's ``"rig"``)."""
+        raise NotImplementedError
+
+    def locus_of(self, plan: Plan) -> Locus:
+        """The plan's objective locus (:func:`locus_of`)."""
+        return locus_of(plan)
+
+    def run_signals(self, plan: Plan, run: Run) -> dict[str, np.ndarray]:
+        """Extra columns for run.csv: the achieved relative position, objective, errors."""
+        return self.signals_of(plan, run, self.rig_of(plan), self.locus_of(plan))
+
+    def metrics(self, plan: Plan, run: Run) -> M:
+        """The typed metrics of ``run`` (which played ``plan``)."""
+        return self.metrics_of(plan, run, self.rig_of(plan), self.locus_of(plan))
+
+    def run_metrics(self, plan: Plan, run: Run) -> dict[str, float]:
+        """:meth:`metrics` by name, as ``run.metrics`` and metrics.json hold them."""
+        return self.metrics(plan, run).as_dict()
+
+    def record(self, plan: Plan, run: Run | None, path: Path | None,
+               spawn: bool = False) -> None:
+        """The Rerun recording of ``plan`` (and ``run`` with its signals, if given)."""
+        recorder: Recorder[R] = registry.resolve(self.RECORDER)
+        sig = self.run_signals(plan, run) if run is not None else None
+        recorder(plan, run, path, spawn, self.rig_of(plan), self.locus_of(plan), sig)

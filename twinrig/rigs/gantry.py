@@ -9,9 +9,10 @@ Planners: ``thesis`` is the fold-back planner of sec. 4.3.2 (``planners.gantry_t
 optimum of robot A alone (B stopped), ``thesis-single`` the thesis planner with B stopped and
 the fairness band off (the thesis's "ceasing the movement of one robot").
 
-Run metrics (from the MuJoCo run): the achieved relative position P_A − P_B (from the measured
-joints, relative to the start) against the plan's objective ``rel_x, rel_y`` at the same
-instants (``err_x``, ``err_y``) and its distance to the locus (the contour error).
+Run metrics are :class:`sim.gantry_metrics.GantryRunMetrics` (the achieved relative position
+against the objective, the contour error, force use). The glue is :class:`GantryRig`; the
+module-level ``plan_from_args``, ``run_metrics``, ``record``, … are its instance's methods,
+kept for scripts and tests.
 """
 
 from __future__ import annotations
@@ -24,8 +25,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from models import rigs as registry
 from models.errors import ParameterError
 from models.gantry import DualGantryParams
 from planners.gantry_common import JOINTS, FairnessBand
@@ -33,10 +33,9 @@ from planners.gantry_optimal import plan_optimal
 from planners.gantry_thesis import plan_thesis
 from planners.locus import Locus
 from planners.plan import Plan, rig_params
+from sim.gantry_metrics import GantryRunMetrics, gantry_metrics, gantry_run_signals
 from sim.run import Run
-from twinrig.rigs.coop import error_figures, locus_of, make_locus, relative_signals
-from models import rigs as registry
-from twinrig.rigs.base import Rig
+from twinrig.rigs.coop import CoopRig, make_locus
 from twinrig.scenario import Scenario, Tolerance
 
 NAME = "gantry"
@@ -51,33 +50,6 @@ DEFAULT_AMAX = {"s": 1.0, "v": 0.5}
 
 
 # ------------------------------------------------------------------------- planning
-def add_plan_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--locus", default="s", metavar="{s,v,FILE.csv}",
-                   help="objective relative locus: the S (SPEC §1.4), the V (§1.3) or a CSV of "
-                        "points (header x,y, metres; taken relative to its first point) "
-                        "(default s)")
-    p.add_argument("--planner", choices=PLANNERS, default="thesis",
-                   help="thesis: fold-back planner of sec. 4.3.2; optimal: exact cooperative "
-                        "optimum; single: exact optimum of robot A alone; thesis-single: the "
-                        "thesis planner with B stopped (default thesis)")
-    p.add_argument("--amax", type=float, default=None, metavar="M/S2",
-                   help="per-axis acceleration limit of robot A, m/s² (default 1.0 for the S "
-                        "and CSV loci, 0.5 for the V)")
-    p.add_argument("--amax-b", type=float, default=None, metavar="M/S2",
-                   help="per-axis acceleration limit of robot B, m/s² (default: A's)")
-    p.add_argument("--fairness", default="0.35:0.65", metavar="LO:HI|off",
-                   help="fairness band of eq. 4.15 on each robot's share of every step, or "
-                        "'off' (default 0.35:0.65; ignored by single and thesis-single)")
-    p.add_argument("--ts", type=float, default=0.002, metavar="S",
-                   help="sampling (= segmentation) time T_s, s (default 0.002)")
-    p.add_argument("--radius", type=float, default=0.01, metavar="M",
-                   help="S-locus arc radius r, m (default 0.01)")
-    p.add_argument("--corner-radius", type=float, default=0.005, metavar="M",
-                   help="CSV locus: radius of the arc that replaces each corner, m (default 0.005)")
-    p.add_argument("--n-grid", type=int, default=3000, metavar="N",
-                   help="optimal/single: phase-plane grid intervals (default 3000)")
-
-
 def make_rig(a_max: float, a_max_b: float | None = None, ts: float = 0.002) -> DualGantryParams:
     """The default rig with the given per-axis limits (m/s²) and sampling time (s)."""
     rig = DualGantryParams().with_limits(a_max, a_max_b)
@@ -96,99 +68,6 @@ def make_plan(locus: Locus, planner: str, rig: DualGantryParams,
     if planner == "thesis-single":
         return plan_thesis(rig, locus, single=True)
     raise ParameterError(f"planner must be one of {', '.join(PLANNERS)}, got {planner!r}")
-
-
-def plan_from_args(args: argparse.Namespace) -> Plan:
-    loc = make_locus(args.locus, args.radius, args.corner_radius)
-    a = args.amax if args.amax is not None else DEFAULT_AMAX.get(args.locus, 1.0)
-    rig = make_rig(a, args.amax_b, args.ts)
-    return make_plan(loc, args.planner, rig, FairnessBand.parse(args.fairness), args.n_grid)
-
-
-def summary(plan: Plan) -> list[str]:
-    m = plan.metrics
-    lines = [f"completion time {plan.duration:.4f} s ({plan.planner}), planned in "
-             f"{m.get('wall_time_s', float('nan')) * 1e3:.1f} ms"]
-    for j in JOINTS:
-        lines.append(f"{j:4s} peak |acc| {m[f'{j}.peak_acceleration']:.4f} m/s² "
-                     f"({m[f'{j}.acceleration_ratio'] * 100:.2f} % of the limit), peak |vel| "
-                     f"{m[f'{j}.peak_velocity']:.4f} m/s")
-    lines.append(f"fairness (A's share per step) {m['fairness_min']:.3f} … {m['fairness_max']:.3f},"
-                 f" overall {m['fairness_overall']:.3f}")
-    if "fold_backs" in m:
-        lines.append(f"fold-backs {m['fold_backs']} (at the end {m['end_fold_backs']}), deepest "
-                     f"{m['max_fold_back_degree']}")
-    return lines
-
-
-def settle_time(plan: Plan) -> float:
-    return SETTLE
-
-
-# ------------------------------------------------------------------------- run metrics
-def rig_of(plan: Plan) -> DualGantryParams:
-    """The rig a plan was made for, read back whole from ``params["rig"]`` (for a plan that
-    names none, the default rig with the plan's ``a_max_A``, ``a_max_B`` and T_s). Its
-    sampling time must be the plan's: ParameterError otherwise."""
-    p = plan.params
-    a = float(p.get("a_max_A", 1.0))
-    rig = rig_params(plan, DualGantryParams, make_rig(a, float(p.get("a_max_B", a)), plan.ts))
-    if not math.isclose(rig.ts, plan.ts, rel_tol=1e-12):
-        raise ParameterError(f"gantry plan ({plan.planner}): plan.json params['rig'] has "
-                             f"ts = {rig.ts!r} s but the plan is sampled at ts = {plan.ts!r} s")
-    return rig
-
-
-def gantry_signals(plan: Plan, positions: dict[str, np.ndarray], ts: float | None = None
-                   ) -> dict[str, np.ndarray]:
-    """Achieved relative position and its errors from joint positions, each (N,).
-
-    ``rel_x, rel_y``: P_A − P_B from the joints, relative to the start (eqs 4.1, 4.5, 4.6);
-    ``rel_x.ref, rel_y.ref``: the plan's objective at the same instants (held after its end);
-    ``err_x, err_y``: achieved − objective; ``contour_error``: distance to the locus, m;
-    ``tangential_speed``: |d rel / dt| of the achieved motion, m/s.
-    """
-    rig, loc = rig_of(plan), locus_of(plan)
-    n = positions["A.x"].size
-    ax, ay = rig.a.to_global(positions["A.x"], positions["A.y"])
-    bx, by = rig.b.to_global(positions["B.x"], positions["B.y"])
-    rx, ry = ax - bx, ay - by
-    dt = plan.ts if ts is None else ts
-    speed = np.hypot(np.gradient(rx, dt), np.gradient(ry, dt)) if n > 1 else np.zeros(n)
-    return {**relative_signals(plan, rx, ry, loc), "tangential_speed": speed}
-
-
-def run_signals(plan: Plan, run: Run) -> dict[str, np.ndarray]:
-    """Extra columns for run.csv (see :func:`gantry_signals`)."""
-    dt = float(run.t[1] - run.t[0]) if run.n > 1 else plan.ts
-    return gantry_signals(plan, {j: run.position(j) for j in JOINTS}, dt)
-
-
-def run_metrics(plan: Plan, run: Run) -> dict[str, float]:
-    sig = run_signals(plan, run)
-    in_plan = run.t <= plan.duration + 1e-12
-    m = {**error_figures(sig, rms_mask=in_plan), "plan_duration": plan.duration}
-    rig = rig_of(plan)
-    peak, any_sat = 0.0, np.zeros(run.n, bool)
-    for j in JOINTS:
-        f = run.extra.get(f"{j}.force")
-        if f is None:
-            continue
-        ratio = np.abs(np.asarray(f)) / DualGantryParams().robot(j[0]).force_limit(j[-1])
-        peak = max(peak, float(ratio.max()))
-        any_sat |= ratio >= 1 - 1e-9
-    m["peak_force_ratio"] = peak
-    m["saturated_fraction"] = float(any_sat.mean())
-    m["scene_a_max_A"] = DualGantryParams().a.a_max
-    m["plan_a_max_A"] = rig.a.a_max
-    return m
-
-
-def record(plan: Plan, run: Run | None, path: Path | None, spawn: bool = False) -> None:
-    from sim.recording_gantry import record_gantry
-
-    sig = run_signals(plan, run) if run is not None else None
-    record_gantry(plan, run, path, spawn, rig_of(plan), locus_of(plan), sig)
 
 
 # ------------------------------------------------------------------------- Table 4.3
@@ -216,35 +95,6 @@ def table_4_3(fairness: FairnessBand | None = FairnessBand()) -> dict[str, Any]:
             r["ratio_to_optimum"] = r["time"] / row["optimal"]["time"]
         out[key] = row
     return out
-
-
-def add_compare_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--fairness", default="0.35:0.65", metavar="LO:HI|off",
-                   help="fairness band for the cooperative planners (default 0.35:0.65)")
-    p.add_argument("--json", default=None, metavar="FILE.json", help="also write the table as JSON")
-
-
-def compare(args: argparse.Namespace) -> int:
-    """Table 4.3 (its numbers are lost from the extracted thesis): single-gantry minimum time,
-    the thesis cooperative planner and the exact cooperative optimum on the S (1 m/s²) and the
-    V (0.5 m/s²), each as a ratio to the single-gantry time and to the optimum."""
-    r = table_4_3(FairnessBand.parse(args.fairness))
-    names = {"single": "single gantry, exact optimum", "thesis-single": "single gantry, thesis "
-             "planner (B stopped)", "thesis": "cooperative, thesis planner",
-             "optimal": "cooperative, exact optimum"}
-    print("Table 4.3 — task completion time (the thesis's numbers are not in the extracted text)")
-    for key, (title, _, _) in CASES.items():
-        print(f"\n{title}")
-        print(f"  {'planner':44s}{'time [s]':>10s}{'/ single':>10s}{'/ optimum':>11s}"
-              f"{'wall [s]':>10s}{'fairness':>15s}")
-        for planner, label in names.items():
-            v = r[key][planner]
-            print(f"  {label:44s}{v['time']:>10.3f}{v['ratio_to_single']:>10.3f}"
-                  f"{v['ratio_to_optimum']:>11.3f}{v['wall']:>10.3f}"
-                  f"{v['fairness_min']:>8.2f}–{v['fairness_max']:.2f}")
-    if args.json:
-        Path(args.json).write_text(json.dumps(r, indent=1, default=float))
-    return 0
 
 
 # ------------------------------------------------------------------------- scenarios
@@ -276,34 +126,120 @@ def _evaluator(loc_name: str, a: float):
     return evaluate
 
 
-def scenarios() -> list[Scenario]:
-    out = []
-    for key, (title, loc_name, a) in CASES.items():
-        for planner in PLANNERS:
-            variant = planner.replace("-", "_")
-            out.append(Scenario(
-                name=f"gantry.{key}.{variant}", rig=NAME,
-                description=f"{title} — {planner}", group=f"gantry.{key}", variant=variant,
-                make_plan=(lambda ln=loc_name, aa=a, pl=planner:
-                           make_plan(make_locus(ln), pl, make_rig(aa))),
-                evaluate=_evaluator(loc_name, a), tolerances=_TOL, units=_UNITS, settle=SETTLE))
-    return out
-
-
-class GantryRig(Rig):
-    """The gantry rig's CLI glue (the module functions above)."""
+# ------------------------------------------------------------------------- the glue
+class GantryRig(CoopRig[DualGantryParams, GantryRunMetrics]):
+    """The gantry rig's CLI glue."""
 
     NAME = NAME
-    add_plan_arguments = staticmethod(add_plan_arguments)
-    plan_from_args = staticmethod(plan_from_args)
-    settle_time = staticmethod(settle_time)
-    run_metrics = staticmethod(run_metrics)
-    record = staticmethod(record)
-    scenarios = staticmethod(scenarios)
-    run_signals = staticmethod(run_signals)
-    summary = staticmethod(summary)
-    add_compare_arguments = staticmethod(add_compare_arguments)
-    compare = staticmethod(compare)
+    SETTLE = SETTLE
+    signals_of = staticmethod(gantry_run_signals)
+    metrics_of = staticmethod(gantry_metrics)
+    RECORDER = "sim.recording_gantry:record_gantry"
+
+    def add_plan_arguments(self, p: argparse.ArgumentParser) -> None:
+        p.add_argument("--locus", default="s", metavar="{s,v,FILE.csv}",
+                       help="objective relative locus: the S (SPEC §1.4), the V (§1.3) or a CSV of "
+                            "points (header x,y, metres; taken relative to its first point) "
+                            "(default s)")
+        p.add_argument("--planner", choices=PLANNERS, default="thesis",
+                       help="thesis: fold-back planner of sec. 4.3.2; optimal: exact cooperative "
+                            "optimum; single: exact optimum of robot A alone; thesis-single: the "
+                            "thesis planner with B stopped (default thesis)")
+        p.add_argument("--amax", type=float, default=None, metavar="M/S2",
+                       help="per-axis acceleration limit of robot A, m/s² (default 1.0 for the S "
+                            "and CSV loci, 0.5 for the V)")
+        p.add_argument("--amax-b", type=float, default=None, metavar="M/S2",
+                       help="per-axis acceleration limit of robot B, m/s² (default: A's)")
+        p.add_argument("--fairness", default="0.35:0.65", metavar="LO:HI|off",
+                       help="fairness band of eq. 4.15 on each robot's share of every step, or "
+                            "'off' (default 0.35:0.65; ignored by single and thesis-single)")
+        p.add_argument("--ts", type=float, default=0.002, metavar="S",
+                       help="sampling (= segmentation) time T_s, s (default 0.002)")
+        p.add_argument("--radius", type=float, default=0.01, metavar="M",
+                       help="S-locus arc radius r, m (default 0.01)")
+        p.add_argument("--corner-radius", type=float, default=0.005, metavar="M",
+                       help="CSV locus: radius of the arc that replaces each corner, m (default 0.005)")
+        p.add_argument("--n-grid", type=int, default=3000, metavar="N",
+                       help="optimal/single: phase-plane grid intervals (default 3000)")
+
+    def plan_from_args(self, args: argparse.Namespace) -> Plan:
+        loc = make_locus(args.locus, args.radius, args.corner_radius)
+        a = args.amax if args.amax is not None else DEFAULT_AMAX.get(args.locus, 1.0)
+        rig = make_rig(a, args.amax_b, args.ts)
+        return make_plan(loc, args.planner, rig, FairnessBand.parse(args.fairness), args.n_grid)
+
+    def summary(self, plan: Plan) -> list[str]:
+        m = plan.metrics
+        lines = [f"completion time {plan.duration:.4f} s ({plan.planner}), planned in "
+                 f"{m.get('wall_time_s', float('nan')) * 1e3:.1f} ms"]
+        for j in JOINTS:
+            lines.append(f"{j:4s} peak |acc| {m[f'{j}.peak_acceleration']:.4f} m/s² "
+                         f"({m[f'{j}.acceleration_ratio'] * 100:.2f} % of the limit), peak |vel| "
+                         f"{m[f'{j}.peak_velocity']:.4f} m/s")
+        lines.append(f"fairness (A's share per step) {m['fairness_min']:.3f} … {m['fairness_max']:.3f},"
+                     f" overall {m['fairness_overall']:.3f}")
+        if "fold_backs" in m:
+            lines.append(f"fold-backs {m['fold_backs']} (at the end {m['end_fold_backs']}), deepest "
+                         f"{m['max_fold_back_degree']}")
+        return lines
+
+    def rig_of(self, plan: Plan) -> DualGantryParams:
+        """The rig a plan was made for, read back whole from ``params["rig"]`` (for a plan that
+        names none, the default rig with the plan's ``a_max_A``, ``a_max_B`` and T_s). Its
+        sampling time must be the plan's: ParameterError otherwise."""
+        p = plan.params
+        a = float(p.get("a_max_A", 1.0))
+        rig = rig_params(plan, DualGantryParams, make_rig(a, float(p.get("a_max_B", a)), plan.ts))
+        if not math.isclose(rig.ts, plan.ts, rel_tol=1e-12):
+            raise ParameterError(f"gantry plan ({plan.planner}): plan.json params['rig'] has "
+                                 f"ts = {rig.ts!r} s but the plan is sampled at ts = {plan.ts!r} s")
+        return rig
+
+    def scenarios(self) -> list[Scenario]:
+        out = []
+        for key, (title, loc_name, a) in CASES.items():
+            for planner in PLANNERS:
+                variant = planner.replace("-", "_")
+                out.append(Scenario(
+                    name=f"gantry.{key}.{variant}", rig=NAME,
+                    description=f"{title} — {planner}", group=f"gantry.{key}", variant=variant,
+                    make_plan=(lambda ln=loc_name, aa=a, pl=planner:
+                               make_plan(make_locus(ln), pl, make_rig(aa))),
+                    evaluate=_evaluator(loc_name, a), tolerances=_TOL, units=_UNITS, settle=SETTLE))
+        return out
+
+    def add_compare_arguments(self, p: argparse.ArgumentParser) -> None:
+        p.add_argument("--fairness", default="0.35:0.65", metavar="LO:HI|off",
+                       help="fairness band for the cooperative planners (default 0.35:0.65)")
+        p.add_argument("--json", default=None, metavar="FILE.json", help="also write the table as JSON")
+
+    def compare(self, args: argparse.Namespace) -> int:
+        """Table 4.3 (its numbers are lost from the extracted thesis): single-gantry minimum time,
+        the thesis cooperative planner and the exact cooperative optimum on the S (1 m/s²) and the
+        V (0.5 m/s²), each as a ratio to the single-gantry time and to the optimum."""
+        r = table_4_3(FairnessBand.parse(args.fairness))
+        names = {"single": "single gantry, exact optimum", "thesis-single": "single gantry, thesis "
+                 "planner (B stopped)", "thesis": "cooperative, thesis planner",
+                 "optimal": "cooperative, exact optimum"}
+        print("Table 4.3 — task completion time (the thesis's numbers are not in the extracted text)")
+        for key, (title, _, _) in CASES.items():
+            print(f"\n{title}")
+            print(f"  {'planner':44s}{'time [s]':>10s}{'/ single':>10s}{'/ optimum':>11s}"
+                  f"{'wall [s]':>10s}{'fairness':>15s}")
+            for planner, label in names.items():
+                v = r[key][planner]
+                print(f"  {label:44s}{v['time']:>10.3f}{v['ratio_to_single']:>10.3f}"
+                      f"{v['ratio_to_optimum']:>11.3f}{v['wall']:>10.3f}"
+                      f"{v['fairness_min']:>8.2f}–{v['fairness_max']:.2f}")
+        if args.json:
+            Path(args.json).write_text(json.dumps(r, indent=1, default=float))
+        return 0
 
 
 RIG = GantryRig()
+
+# the module-level names scripts and tests call: RIG's methods
+add_plan_arguments, plan_from_args, summary, settle_time = (
+    RIG.add_plan_arguments, RIG.plan_from_args, RIG.summary, RIG.settle_time)
+rig_of, locus_of, run_signals, run_metrics, record, scenarios = (
+    RIG.rig_of, RIG.locus_of, RIG.run_signals, RIG.run_metrics, RIG.record, RIG.scenarios)
