@@ -21,8 +21,7 @@ import time
 from planners.gantry_optimal import plan_optimal, time_optimal
 from planners.gantry_thesis import plan_thesis
 from twinrig.rigs.gantry import make_locus, make_rig
-
-CASES = (("S-locus, 1 m/s²", "s", 1.0), ("V-locus, 0.5 m/s²", "v", 0.5))
+from twinrig.tables.table_4_3 import CASES
 
 
 def best_of(fn, repeat: int) -> tuple[float, object]:
@@ -38,7 +37,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5, help="runs of the exact planner (default 5)")
     args = ap.parse_args()
-    for title, name, a in CASES:
+    for title, name, a in CASES.values():
         loc, rig = make_locus(name), make_rig(a)
         w_opt, opt = best_of(lambda: plan_optimal(rig, loc), args.repeat)
         w_sing, sing = best_of(lambda: plan_optimal(rig, loc, single=True), args.repeat)

@@ -7,7 +7,9 @@ Prints measured numbers only; nothing here passes or fails.
 
 ``--hard`` also runs the cooperative trapezoid scaled by 1.2 (beyond the fastest one the
 planner can decompose), where the depth-first search of Fig. 3.4 backtracks a lot, and the
-review's cases beyond the thesis S (slow S and V, V at 0.75 of the default speed).
+review's cases beyond the thesis S (slow S and V, V at 0.75 of the default speed). The scaled
+cases are Table 3.2's (``twinrig.tables.table_3_2.two_stage_spec``: v_max^c and a_max^c
+scaled together).
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import tracemalloc
 
 from models.errors import InfeasibleError
 from planners.two_stage import TwoStageSpec, plan_two_stage
+from twinrig.tables.table_3_2 import two_stage_spec
 
 
 def _run(spec: TwoStageSpec, repeat: int) -> None:
@@ -58,7 +61,7 @@ def main() -> None:
     ap.add_argument("--hard", action="store_true")
     args = ap.parse_args()
     print("thesis case (S, r = 1 cm, v = 0.035 m/s, a = 0.08 m/s², T = 0.1 s, grid 21):")
-    _run(TwoStageSpec(), args.repeat)
+    _run(two_stage_spec(1.0), args.repeat)
     print("grid 41:")
     _run(TwoStageSpec(grid=41), args.repeat)
     if args.hard:
@@ -69,9 +72,9 @@ def main() -> None:
         print("V at v_max^c = 0.01 m/s:")
         _run(TwoStageSpec(locus=v_locus(), v_max=0.01), args.repeat)
         print("V at 0.75 of v_max^c, a_max^c:")
-        _run(TwoStageSpec(locus=v_locus(), v_max=0.035 * 0.75, a_max=0.08 * 0.75), args.repeat)
+        _run(two_stage_spec(0.75, locus=v_locus()), args.repeat)
         print("scaled ×1.2 (hard), node budget 20000:")
-        _run(TwoStageSpec(v_max=0.035 * 1.2, a_max=0.08 * 1.2), 1)
+        _run(two_stage_spec(1.2), 1)
 
 
 if __name__ == "__main__":

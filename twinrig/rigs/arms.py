@@ -2,35 +2,35 @@
 
 ``twinrig plan arms --locus {s,v,FILE.csv} --planner {two-stage,single-appendix-e,
 single-optimal,single-specified}``; ``twinrig sim arms``; ``twinrig compare arms`` reproduces
-Table 3.2 as SPEC.md §1.2 defines it (see :func:`compare`).
+Table 3.2 as SPEC.md §1.2 defines it (:mod:`twinrig.tables.table_3_2`).
 
 Run metrics are :class:`sim.arm_metrics.ArmRunMetrics` (the errors in X and Y and the contour
 error from MuJoCo and under the 2nd-order servo model, the rigid plate, force use). The glue
 is :class:`ArmsRig`; the module-level ``plan_from_args``, ``run_metrics``, ``record``, … are
-its instance's methods, kept for scripts and tests.
+its instance's methods, kept for scripts and tests, as are ``two_stage_plan`` and
+``fastest_cooperative`` (from :mod:`twinrig.tables.table_3_2`; ``bench/bench_arms.py`` imports
+them from here).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import time
 from pathlib import Path
-from typing import Any
 
 from models import rigs as registry
 from models.arm import DualArmParams
-from models.errors import InfeasibleError
 from planners.arm_optimal import plan_single_optimal
 from planners.arm_single import SingleArmSpec, plan_single_appendix_e, plan_single_specified
-from planners.coop_trajectory import A_MAX_C, V_MAX_C, CoopTrajectory
-from planners.locus import Locus, s_locus
+from planners.coop_trajectory import A_MAX_C, V_MAX_C
+from planners.locus import s_locus
 from planners.plan import Plan, rig_params
 from sim.arm_metrics import ArmRunMetrics, arm_metrics, arm_run_signals
 from sim.run import Run
 from twinrig.report import end_line, progress_line
 from twinrig.rigs.coop import CoopRig, make_locus
 from twinrig.scenario import Scenario, Tolerance
+from twinrig.tables import write_json
+from twinrig.tables.table_3_2 import fastest_cooperative, peaks, render, table_3_2, two_stage_plan
 
 NAME = "arms"
 SCENE = registry.rig(NAME).scene
@@ -40,9 +40,7 @@ JOINTS = ("A.alpha", "A.beta", "B.alpha", "B.beta")
 PLANNERS = ("two-stage", "single-appendix-e", "single-optimal", "single-specified")
 #: simulated time after every arm plan, s (the servo lag 1/K_p ≈ 67 ms decays well within it)
 SETTLE = 0.5
-#: the thesis's Table 3.2
-THESIS = {"mono_time": 2.67, "coop_time": 2.38, "mono_err_x": 6.1e-3, "mono_err_y": 5.6e-3,
-          "coop_err_x": 2.7e-3, "coop_err_y": 1.3e-3}
+
 
 
 # ------------------------------------------------------------------------- planning
@@ -59,124 +57,6 @@ def _print_progress(seg: int, n: int, nodes: int) -> None:
     progress_line(f"  two-stage: segment {seg}/{n}, {nodes} nodes expanded")
     if seg >= n:
         end_line()
-
-
-# ------------------------------------------------------------------------- Table 3.2
-def peaks(plan: Plan, knot_T: float = 0.1) -> dict[str, float]:
-    """Largest joint acceleration over all four joints at knot level (second differences at
-    ``knot_T``) and at sample level (at ``plan.ts``), rad/s², computed the same way for every
-    planner (``planners.arm_single.joint_motion_metrics``)."""
-    from planners.arm_single import joint_motion_metrics
-
-    m = joint_motion_metrics(plan.t, {j: plan[j] for j in JOINTS}, plan.ts,
-                             {j: 1.0 for j in JOINTS}, knot_T)
-    return {"peak_acc_knot": max(m[f"{j}.peak_acc_knot"] for j in JOINTS),
-            "peak_acc_sample": max(m[f"{j}.peak_acc_sample"] for j in JOINTS)}
-
-
-def _simulate(plan: Plan, settle: float = SETTLE) -> tuple[Run, dict[str, float]]:
-    from twinrig.pipeline import measure, play
-
-    run = measure(RIG, plan, play(RIG, plan, settle=settle))
-    return run, dict(run.metrics)
-
-
-def two_stage_plan(factor: float = 1.0, ee_speed_max: float | None = None,
-                   node_budget: int = 20000, locus: Locus | None = None):
-    """The two-stage plan of the cooperative trapezoid scaled by ``factor`` (v and a together)."""
-    from planners.two_stage import TwoStageSpec, plan_two_stage
-
-    spec = TwoStageSpec(locus=locus or s_locus(), v_max=V_MAX_C * factor, a_max=A_MAX_C * factor,
-                        ee_speed_max=ee_speed_max, node_budget=node_budget)
-    return plan_two_stage(spec)
-
-
-def fastest_cooperative(hi: float = 2.0, iterations: int = 8, node_budget: int = 4000,
-                        cache: Path | None = None) -> dict[str, Any]:
-    """Bisection on the factor scaling v_max^c and a_max^c together: the largest the two-stage
-    planner can still decompose with each end effector's own speed ≤ v_max^c (knot level).
-
-    Capped at ``iterations`` bisection steps with a reduced node budget per attempt (a budget
-    exhausted counts as "cannot decompose"); the result is cached as JSON in ``cache`` if given.
-    Returns ``{"factor", "duration" (specified trajectory, s), "plan_duration", "attempts"}``.
-    """
-    key = {"hi": hi, "iterations": iterations, "node_budget": node_budget, "v": V_MAX_C,
-           "a": A_MAX_C}
-    if cache is not None and cache.is_file():
-        try:
-            d = json.loads(cache.read_text())
-            if d.get("key") == key:
-                return d["result"]
-        except (json.JSONDecodeError, KeyError):
-            pass
-    attempts = []
-
-    def ok(f: float) -> bool:
-        try:
-            two_stage_plan(f, ee_speed_max=V_MAX_C, node_budget=node_budget)
-            attempts.append((f, True))
-            return True
-        except InfeasibleError:
-            attempts.append((f, False))
-            return False
-
-    lo = 1.0
-    if not ok(lo):
-        raise InfeasibleError("the two-stage planner cannot decompose even the specified "
-                              "trajectory with each end effector within v_max^c")
-    h = hi
-    if ok(h):
-        lo = h
-    else:
-        for _ in range(iterations):
-            mid = 0.5 * (lo + h)
-            if ok(mid):
-                lo = mid
-            else:
-                h = mid
-    res = two_stage_plan(lo, ee_speed_max=V_MAX_C, node_budget=node_budget)
-    out = {"factor": lo, "duration": CoopTrajectory(s_locus(), V_MAX_C * lo, A_MAX_C * lo).duration,
-           "plan_duration": res.plan.duration, "attempts": attempts}
-    if cache is not None:
-        cache.parent.mkdir(parents=True, exist_ok=True)
-        cache.write_text(json.dumps({"key": key, "result": out}, indent=1))
-    return out
-
-
-def table_3_2(iterations: int = 8, node_budget: int = 4000, cache: Path | None = None,
-              simulate_runs: bool = True) -> dict[str, Any]:
-    """Every figure of our Table 3.2 (SPEC.md §1.2), as a dict (see :func:`compare`)."""
-    t0 = time.perf_counter()
-    out: dict[str, Any] = {}
-    loc = s_locus()
-    coop = two_stage_plan(1.0).plan
-    lead = float(coop.metrics.get("lead_in", 0.1))
-    mono_eq = plan_single_specified(loc, lead_in=lead)
-    plans = {"equal.single": mono_eq, "equal.coop": coop}
-    spec1 = SingleArmSpec(loc)
-    plans["min.single_appendix_e"] = plan_single_appendix_e(spec1)
-    # Appendix E literally: no maximum-velocity-curve cap, forward on one arc, backward on the
-    # other (see planners/arm_single.py): far slower, printed so the additions are visible
-    plans["min.single_appendix_e_literal"] = plan_single_appendix_e(
-        SingleArmSpec(loc, mvc_cap=False, mode="sections"))
-    plans["min.single_optimal"] = plan_single_optimal(spec1)
-    fc = fastest_cooperative(iterations=iterations, node_budget=node_budget, cache=cache)
-    plans["min.coop"] = two_stage_plan(fc["factor"], ee_speed_max=V_MAX_C,
-                                       node_budget=node_budget).plan
-    out["fastest_coop"] = fc
-    for k, p in plans.items():
-        m = p.metrics
-        out[k] = {"duration": p.duration, "spec_duration": m.get("spec_duration"), **peaks(p)}
-    if simulate_runs:
-        for k in ("equal.single", "equal.coop"):
-            _, rm = _simulate(plans[k])
-            out[k].update({x: rm[x] for x in ("max_err_x", "max_err_y", "max_contour_error",
-                                              "model2.max_err_x", "model2.max_err_y",
-                                              "model2.max_contour_error", "saturated_fraction",
-                                              "peak_force_ratio",
-                                              "rigid_plate.max_contour_error")})
-    out["wall_time"] = time.perf_counter() - t0
-    return out
 
 
 # ------------------------------------------------------------------------- scenarios
@@ -328,34 +208,9 @@ class ArmsRig(CoopRig[DualArmParams, ArmRunMetrics]):
         """Table 3.2: task completion time (minimum time) and maximum X/Y error (equal time),
         one arm vs the pair, ours beside the thesis's."""
         r = table_3_2(args.iterations, args.node_budget, Path(args.cache) if args.cache else None)
-        mm = 1e3
-        eqs, eqc = r["equal.single"], r["equal.coop"]
-        print("Table 3.2 — ours (thesis)")
-        print(f"{'':34s}{'mono-robot':>22s}{'cooperative':>22s}")
-        ms = r["min.single_appendix_e"]
-        mo = r["min.single_optimal"]
-        mc = r["min.coop"]
-        print(f"{'min. time: completion [s]':34s}{ms['duration']:>14.3f} ({THESIS['mono_time']:.2f})"
-              f"{mc['spec_duration']:>14.3f} ({THESIS['coop_time']:.2f})")
-        print(f"{'   exact single-arm optimum [s]':34s}{mo['duration']:>14.3f}")
-        print(f"{'   App. E literally (no MVC cap) [s]':34s}"
-              f"{r['min.single_appendix_e_literal']['duration']:>14.3f}")
-        print(f"{'   cooperative plan incl. lead-in [s]':34s}{'':>22s}{mc['duration']:>14.3f}")
-        print(f"{'   fastest factor on v,a':34s}{'':>22s}{r['fastest_coop']['factor']:>14.4f}")
-        print(f"{'equal time: max err X [mm] MuJoCo':34s}{eqs['max_err_x'] * mm:>14.2f} ({THESIS['mono_err_x'] * mm:.1f})"
-              f"{eqc['max_err_x'] * mm:>14.2f} ({THESIS['coop_err_x'] * mm:.1f})")
-        print(f"{'equal time: max err Y [mm] MuJoCo':34s}{eqs['max_err_y'] * mm:>14.2f} ({THESIS['mono_err_y'] * mm:.1f})"
-              f"{eqc['max_err_y'] * mm:>14.2f} ({THESIS['coop_err_y'] * mm:.1f})")
-        print(f"{'   X [mm] 2nd-order model':34s}{eqs['model2.max_err_x'] * mm:>14.2f}{'':8s}{eqc['model2.max_err_x'] * mm:>14.2f}")
-        print(f"{'   Y [mm] 2nd-order model':34s}{eqs['model2.max_err_y'] * mm:>14.2f}{'':8s}{eqc['model2.max_err_y'] * mm:>14.2f}")
-        print(f"{'   contour error [mm] MuJoCo':34s}{eqs['max_contour_error'] * mm:>14.2f}{'':8s}{eqc['max_contour_error'] * mm:>14.2f}")
-        print(f"{'   time at force limit [%]':34s}{eqs['saturated_fraction'] * 100:>14.1f}{'':8s}{eqc['saturated_fraction'] * 100:>14.1f}")
-        print("peak joint acceleration [rad/s²] (knot level / sample level) and duration [s]:")
-        for k in ("equal.single", "equal.coop", "min.single_appendix_e", "min.single_optimal", "min.coop"):
-            v = r[k]
-            print(f"  {k:24s} {v['peak_acc_knot']:.3f} / {v['peak_acc_sample']:.3f}   {v['duration']:.3f} s")
+        print("\n".join(render(r)))
         if args.json:
-            Path(args.json).write_text(json.dumps(r, indent=1, default=float))
+            write_json(args.json, r)
         return 0
 
 

@@ -2,7 +2,7 @@
 
 ``twinrig plan gantry --locus {s,v,FILE.csv} --planner {thesis,optimal,single,thesis-single}
 [--amax A [--amax-b B]] [--fairness LO:HI|off] [--ts ...] --out DIR``; ``twinrig sim gantry``;
-``twinrig compare gantry`` (Table 4.3 as the issue defines it, see :func:`compare`).
+``twinrig compare gantry`` (Table 4.3 as the issue defines it, :mod:`twinrig.tables.table_4_3`).
 
 Planners: ``thesis`` is the fold-back planner of sec. 4.3.2 (``planners.gantry_thesis``),
 ``optimal`` the exact cooperative optimum (``planners.gantry_optimal``), ``single`` the exact
@@ -19,11 +19,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
-import time
-from pathlib import Path
-from typing import Any
 
 from models import rigs as registry
 from models.errors import ParameterError
@@ -37,6 +33,8 @@ from sim.gantry_metrics import GantryRunMetrics, gantry_metrics, gantry_run_sign
 from sim.run import Run
 from twinrig.rigs.coop import CoopRig, make_locus
 from twinrig.scenario import Scenario, Tolerance
+from twinrig.tables import write_json
+from twinrig.tables.table_4_3 import CASES, render, table_4_3
 
 NAME = "gantry"
 SCENE = registry.rig(NAME).scene
@@ -68,33 +66,6 @@ def make_plan(locus: Locus, planner: str, rig: DualGantryParams,
     if planner == "thesis-single":
         return plan_thesis(rig, locus, single=True)
     raise ParameterError(f"planner must be one of {', '.join(PLANNERS)}, got {planner!r}")
-
-
-# ------------------------------------------------------------------------- Table 4.3
-CASES = {"s": ("S-locus, 1 m/s² per axis", "s", 1.0), "v": ("V-locus, 0.5 m/s² per axis", "v", 0.5)}
-
-
-def table_4_3(fairness: FairnessBand | None = FairnessBand()) -> dict[str, Any]:
-    """Completion time of every planner on both loci, ratios to the single time and to the
-    optimum, and each planner's wall time."""
-    out: dict[str, Any] = {}
-    for key, (_, loc_name, a) in CASES.items():
-        loc = make_locus(loc_name)
-        rig = make_rig(a)
-        row = {}
-        for planner in ("single", "thesis-single", "thesis", "optimal"):
-            t0 = time.perf_counter()
-            p = make_plan(loc, planner, rig, fairness)
-            row[planner] = {"time": p.duration, "wall": time.perf_counter() - t0,
-                            "fold_backs": p.metrics.get("fold_backs"),
-                            "fairness_min": p.metrics["fairness_min"],
-                            "fairness_max": p.metrics["fairness_max"],
-                            "continuous_time": p.metrics.get("continuous_time")}
-        for planner, r in row.items():
-            r["ratio_to_single"] = r["time"] / row["single"]["time"]
-            r["ratio_to_optimum"] = r["time"] / row["optimal"]["time"]
-        out[key] = row
-    return out
 
 
 # ------------------------------------------------------------------------- scenarios
@@ -218,21 +189,9 @@ class GantryRig(CoopRig[DualGantryParams, GantryRunMetrics]):
         the thesis cooperative planner and the exact cooperative optimum on the S (1 m/s²) and the
         V (0.5 m/s²), each as a ratio to the single-gantry time and to the optimum."""
         r = table_4_3(FairnessBand.parse(args.fairness))
-        names = {"single": "single gantry, exact optimum", "thesis-single": "single gantry, thesis "
-                 "planner (B stopped)", "thesis": "cooperative, thesis planner",
-                 "optimal": "cooperative, exact optimum"}
-        print("Table 4.3 — task completion time (the thesis's numbers are not in the extracted text)")
-        for key, (title, _, _) in CASES.items():
-            print(f"\n{title}")
-            print(f"  {'planner':44s}{'time [s]':>10s}{'/ single':>10s}{'/ optimum':>11s}"
-                  f"{'wall [s]':>10s}{'fairness':>15s}")
-            for planner, label in names.items():
-                v = r[key][planner]
-                print(f"  {label:44s}{v['time']:>10.3f}{v['ratio_to_single']:>10.3f}"
-                      f"{v['ratio_to_optimum']:>11.3f}{v['wall']:>10.3f}"
-                      f"{v['fairness_min']:>8.2f}–{v['fairness_max']:.2f}")
+        print("\n".join(render(r)))
         if args.json:
-            Path(args.json).write_text(json.dumps(r, indent=1, default=float))
+            write_json(args.json, r)
         return 0
 
 
