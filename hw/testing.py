@@ -199,7 +199,7 @@ class RawPeer:
 
     def hello(self, rig: str | None = None, n_joints: int | None = None,
               n_channels: int | None = None, period_ns: int | None = None,
-              wait: float = 0.5) -> P.HelloAck | None:
+              wait: float = 5.0) -> P.HelloAck | None:
         """HELLO, then wait for the HELLO_ACK; derives the session key and proves it."""
         s = self.spec
         self.send(P.Hello(rig or s.name, n_joints or s.n_joints, n_channels or s.n_channels,

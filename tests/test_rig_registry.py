@@ -118,3 +118,22 @@ def test_a_new_rig_runs_through_plan_sim_run_regress_and_dm_control(with_linear,
     ref = simulate(scene_for_plan(plan), plan)          # the same steps, the same numbers
     assert float(ts.observation["position"][0]) == pytest.approx(ref.position("axis.x")[-1],
                                                                  abs=1e-12)
+
+
+@pytest.mark.parametrize("rig", ["arms", "gantry"])
+def test_a_joint_space_plan_on_a_cooperative_rig_runs_and_gets_the_joints_metrics(rig, tmp_path,
+                                                                                 capsys):
+    """An approach move names no locus: the run is written with every joint's following
+    error (what any rig can say), and the recording is skipped with a warning, not an error
+    after the rig moved."""
+    from hw.approach import plan_approach
+    from twinrig.cli import main
+    spec = rig_spec(rig)
+    mid = np.array([0.5 * (lim.lower + lim.upper) for lim in spec.limits])
+    plan_approach(spec, mid, mid + 0.02, fraction=0.2).save(tmp_path / "plan")
+    assert main(["sim", rig, "--plan", str(tmp_path / "plan"), "--out", str(tmp_path / "run")]) == 0
+    m = json.loads((tmp_path / "run" / "metrics.json").read_text())["metrics"]
+    for j in spec.joints:
+        assert m[f"{j}.max_following_error"] > 0 and f"{j}.final_error" in m
+    err = capsys.readouterr().err
+    assert "no recording" in err and not (tmp_path / "run" / "run.rrd").exists()

@@ -61,7 +61,8 @@ def cmd_plan(args: argparse.Namespace) -> int:
                   "(its neighbouring segments are too short for the full arc)", file=sys.stderr)
     if args.rerun:
         mod.record(plan, None, Path(folder) / "plan.rrd", args.spawn)
-        print(f"  recording: {Path(folder) / 'plan.rrd'}")
+        if (Path(folder) / "plan.rrd").is_file():
+            print(f"  recording: {Path(folder) / 'plan.rrd'}")
     return 0
 
 
@@ -117,7 +118,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
     print_metrics(run.metrics)
     if args.rerun or args.spawn:
         mod.record(plan, run, out / "run.rrd" if args.rerun else None, args.spawn)
-        if args.rerun:
+        if args.rerun and (out / "run.rrd").is_file():
             print(f"  recording: {out / 'run.rrd'}")
     if args.video:
         if not args.rerun:

@@ -94,7 +94,15 @@ class Rig:
         raise NotImplementedError(f"rig {self.NAME!r} has no planner")
 
     def run_metrics(self, plan: Plan, run: Run) -> Mapping[str, Any]:
-        return {}
+        """Per commanded joint: the largest |measured − commanded| position over the run
+        (``<joint>.max_following_error``) and at its end (``<joint>.final_error``), in the
+        joint's unit — what every rig can say of any plan."""
+        out: dict[str, float] = {}
+        for j in run.actuated:
+            e = np.abs(run.position(j) - run.command(j))
+            out[f"{j}.max_following_error"] = float(np.max(e)) if e.size else 0.0
+            out[f"{j}.final_error"] = float(e[-1]) if e.size else 0.0
+        return out
 
     def record(self, plan: Plan, run: Run | None, path: Path | None,
                spawn: bool = False) -> None:

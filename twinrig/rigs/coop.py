@@ -88,8 +88,18 @@ class CoopRig(Rig, Generic[R, M]):
         """The plan's objective locus (:func:`locus_of`)."""
         return locus_of(plan)
 
+    @staticmethod
+    def has_locus(plan: Plan) -> bool:
+        """Whether the plan names the locus it follows (a cooperative planner's plan does; a
+        joint-space plan such as an approach move does not)."""
+        loc = plan.params.get("locus")
+        return isinstance(loc, dict) and bool(loc.get("primitives"))
+
     def run_signals(self, plan: Plan, run: Run) -> dict[str, np.ndarray]:
-        """Extra columns for run.csv: the achieved relative position, objective, errors."""
+        """Extra columns for run.csv: the achieved relative position, objective, errors (a
+        plan without a locus: its information columns, as any rig's)."""
+        if not self.has_locus(plan):
+            return dict(super().run_signals(plan, run))
         return self.signals_of(plan, run, self.rig_of(plan), self.locus_of(plan))
 
     def metrics(self, plan: Plan, run: Run) -> M:
@@ -97,12 +107,22 @@ class CoopRig(Rig, Generic[R, M]):
         return self.metrics_of(plan, run, self.rig_of(plan), self.locus_of(plan))
 
     def run_metrics(self, plan: Plan, run: Run) -> dict[str, float]:
-        """:meth:`metrics` by name, as ``run.metrics`` and metrics.json hold them."""
+        """:meth:`metrics` by name, as ``run.metrics`` and metrics.json hold them (a plan
+        without a locus: the joints' following errors, as any rig's)."""
+        if not self.has_locus(plan):
+            return dict(super().run_metrics(plan, run))
         return self.metrics(plan, run).as_dict()
 
     def record(self, plan: Plan, run: Run | None, path: Path | None,
                spawn: bool = False) -> None:
-        """The Rerun recording of ``plan`` (and ``run`` with its signals, if given)."""
+        """The Rerun recording of ``plan`` (and ``run`` with its signals, if given); a plan
+        without a locus has nothing for the cooperative views to draw (said, not an error:
+        the run folder is written already)."""
+        if not self.has_locus(plan):
+            import sys
+            print(f"twinrig: warning: no recording: the {self.NAME} recording draws the plan's "
+                  f"locus and this {plan.planner!r} plan names none", file=sys.stderr)
+            return
         recorder: Recorder[R] = registry.resolve(self.RECORDER)
         sig = self.run_signals(plan, run) if run is not None else None
         recorder(plan, run, path, spawn, self.rig_of(plan), self.locus_of(plan), sig)
