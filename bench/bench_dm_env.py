@@ -73,9 +73,9 @@ def main() -> None:
     for name, scene, plan in _cases():
         env = make_env(plan, scene)
         sub = env.task.substeps
-        t_env = _median(lambda: run_episode(env), args.repeat)
-        t_sim = _median(lambda: simulate(scene, plan), args.repeat)
-        t_raw = _median(lambda: _raw(scene, plan), args.repeat)
+        t_env = _median(lambda env=env: run_episode(env), args.repeat)
+        t_sim = _median(lambda scene=scene, plan=plan: simulate(scene, plan), args.repeat)
+        t_raw = _median(lambda scene=scene, plan=plan: _raw(scene, plan), args.repeat)
         n = plan.n
         print(f"{name:<26} {n:>6d} {sub:>8d} {n / t_env:>12.0f} {n / t_sim:>11.0f} "
               f"{n / t_raw:>13.0f} {t_sim / t_env:>8.2f} {t_raw / t_env:>8.2f}")

@@ -716,7 +716,7 @@ def bench_rss(quick: bool, tmp: Path, key: Path) -> None:
         rows.append((secs, n, moves, peaks, rss_e, float(res.get("vm_hwm_mb", "nan")), res, size))
     print(f"  {'plan':>6s} {'samples':>10s} {'moves':>5s} {'emulator':>10s} {'adapter':>10s} "
           f"{'run wall':>9s} {'rate':>11s} {'emulator log':>13s}")
-    for secs, n, moves, peaks, rss_e, rss_a, res, size in rows:
+    for secs, n, moves, _peaks, rss_e, rss_a, res, size in rows:
         if res.get("ok"):
             wall = float(res["wall"])
             tail = f"{wall:8.1f}s {res['samples'] / wall:8,.0f}/s {size:9.0f} MB"

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from models.arm import ArmParams, DualArmParams, performer_mk2, performer_mk3
+from models.arm import DualArmParams, performer_mk2, performer_mk3
 from models.errors import InfeasibleError, ParameterError
 
 MK2 = performer_mk2()

@@ -5,7 +5,6 @@ from __future__ import annotations
 import csv
 import json
 import shutil
-import sys
 
 import numpy as np
 import pytest
@@ -87,7 +86,8 @@ HELP_CASES = [
 ]
 
 
-@pytest.mark.parametrize("cmd, options", HELP_CASES, ids=lambda x: " ".join(x) if isinstance(x, tuple) else None)
+@pytest.mark.parametrize("cmd, options", HELP_CASES,
+                         ids=lambda x: " ".join(x) if isinstance(x, tuple) else None)
 def test_help_of_every_subcommand(capsys, cmd, options):
     with pytest.raises(SystemExit) as e:
         main([*cmd, "--help"])

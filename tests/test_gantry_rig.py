@@ -9,7 +9,6 @@ import numpy as np
 import pytest
 
 from models.errors import FileFormatError, ParameterError
-from planners.gantry_common import JOINTS
 from planners.plan import Plan
 from sim.recording import list_entities, read_scalars
 from sim.scene import load_scene

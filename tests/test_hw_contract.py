@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 from hw.actuators import LifecycleError
-from hw.adapter import UdpActuators
 from hw.limits import LimitViolation
 from hw.protocol import Reason, RigState
 from hw.rigs import rig_spec

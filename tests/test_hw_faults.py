@@ -20,7 +20,7 @@ import time
 import numpy as np
 import pytest
 
-from hw.adapter import AdapterOptions, UdpActuators
+from hw.adapter import AdapterOptions
 from hw.protocol import Reason
 from hw.relay import Faults, Relay
 from hw.rigs import rig_spec
@@ -153,7 +153,8 @@ def test_adapter_killed_mid_run(tmp_path):
                  "--backend", f"udp://127.0.0.1:{port}", "--out", str(out), "--no-record",
                  "--settle", "0", "--insecure-loopback"])
     try:
-        assert wait_for(lambda: count_lines(emu_log) > 1000, timeout=60), adp.stderr.read() if adp.poll() is not None else "no samples"
+        assert wait_for(lambda: count_lines(emu_log) > 1000, timeout=60), \
+            adp.stderr.read() if adp.poll() is not None else "no samples"
         adp.send_signal(signal.SIGKILL)
         adp.wait(timeout=10)
         emu.wait(timeout=30)  # one session: it ends after the stop and exits
@@ -237,7 +238,7 @@ def test_measured_excursion_stops_the_run_from_the_adapter(what, offset, rule, t
     err, t_stopped, rstats, stops, log, elog = _adapter_stops(
         tmp_path, tamper=offset_feedback(0, offset, FAULT_AT))
     assert rstats.tampered > 0
-    ev = _assert_adapter_stop(err, stops, log, elog, Reason.LIMIT)
+    _assert_adapter_stop(err, stops, log, elog, Reason.LIMIT)
     msg = str(err)
     assert f"joint 'belt.motor' at sample {FAULT_AT} " in msg and f"{what} " in msg and rule in msg
     assert log.k[-1] >= FAULT_AT
@@ -252,7 +253,7 @@ def test_real_following_error_beyond_a_tighter_adapter_limit_stops_the_run(tmp_p
     from hw.rigs import belt_rig
     tight = belt_rig(following_error=0.5)
     err, t_stopped, rstats, stops, log, elog = _adapter_stops(tmp_path, spec=tight)
-    ev = _assert_adapter_stop(err, stops, log, elog, Reason.LIMIT)
+    _assert_adapter_stop(err, stops, log, elog, Reason.LIMIT)
     k = int(str(err).split("at sample ")[1].split()[0])
     e = log.meas[k, 0] - LONG["belt.motor"][k]
     assert abs(e) > 0.5 and np.all(np.abs(log.meas[:k, 0] - LONG["belt.motor"][:k]) <= 0.5)

@@ -9,7 +9,6 @@ import dataclasses
 import os
 import time
 
-import numpy as np
 import pytest
 
 from hw import protocol as P

@@ -26,7 +26,7 @@ from hw.relay import spawn_relay, stop_relay
 from hw.rigs import rig_spec
 from hw.runlog import read_log
 from hw.runner import RunStopped, run_plan
-from hw.testing import (TEST_KEY, adapter, count_lines, spawn, spawn_emulator, wait_for,
+from hw.testing import (adapter, count_lines, spawn, spawn_emulator, wait_for,
                         write_test_key)
 from planners.belt import BeltMoveSpec, plan_belt
 

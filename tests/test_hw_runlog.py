@@ -330,7 +330,7 @@ def test_malformed_complete_lines_are_refused_with_the_line(tmp_path):
         "before header": (good, head, good),
         "second header": (head, good, head),
     }
-    for name, lines in cases.items():
+    for _name, lines in cases.items():
         path.write_text("\n".join(lines) + "\n")
         with pytest.raises(FileFormatError, match=f"{path}:(3|1): "):
             read_log(path)

@@ -715,7 +715,7 @@ def test_fast_and_careful_parsers_agree(tmp_path, monkeypatch):
 @pytest.mark.parametrize("cell", ["1_0", "١", "0x10", "1d5"])
 def test_only_plain_ascii_numbers_are_numbers(tmp_path, cell):
     (tmp_path / "x.csv").write_text(f"x,y\n0,0\n1,{cell}\n")
-    with pytest.raises(FileFormatError, match=rf"x.csv:3: column 'y' is not a number"):
+    with pytest.raises(FileFormatError, match=r"x.csv:3: column 'y' is not a number"):
         read_numeric_csv(tmp_path / "x.csv")
 
 

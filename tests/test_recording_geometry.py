@@ -52,7 +52,7 @@ def test_recorded_geoms_sit_where_mujoco_puts_them(tmp_path, scene):
                     shapes[ch.entity_path] = (kind, rb)
     d = mujoco.MjData(m)
     k = n - 1                                      # the last frame
-    for a, name in enumerate(sc.actuator_names):
+    for name in sc.actuator_names:
         d.qpos[m.joint(name).qposadr[0]] = q[name][k]
     mujoco.mj_kinematics(m, d)
     checked = 0

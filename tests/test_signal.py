@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import scipy.signal
 
 from models.errors import ParameterError
 from models.signal import ChebyshevLowPass, differentiate
