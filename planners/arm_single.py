@@ -53,10 +53,11 @@ The plan's columns follow SPEC.md §3: ``A.alpha, A.beta, B.alpha, B.beta`` (com
 
 from __future__ import annotations
 
+import bisect
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any, Callable, Mapping, NamedTuple, Sequence
 
 import numpy as np
 from scipy.interpolate import PchipInterpolator
@@ -149,23 +150,27 @@ def arm_plan(planner: str, rig: DualArmParams, t: np.ndarray, q: Mapping[str, np
 
 
 class _FastLocus:
-    """Scalar point evaluation of a :class:`Locus` (lines and arcs), for per-sample loops."""
+    """Scalar point evaluation of a :class:`Locus` (lines and arcs) placed at ``origin``, for
+    per-sample loops."""
 
-    def __init__(self, locus: Locus) -> None:
+    def __init__(self, locus: Locus, origin: tuple[float, float]) -> None:
         self.length = locus.length
         self.breaks = [float(b) for b in locus.breaks]
         self.pieces = [(p.start[0], p.start[1], p.heading, p.curvature) for p in locus.primitives]
+        self.origin = origin
 
     def point(self, s: float) -> tuple[float, float]:
+        """``origin + locus.point(s)``, m."""
         k = len(self.pieces) - 1
         while k > 0 and s < self.breaks[k]:
             k -= 1
         x0, y0, th, kap = self.pieces[k]
+        ox, oy = self.origin
         u = s - self.breaks[k]
         if kap == 0.0:
-            return x0 + u * math.cos(th), y0 + u * math.sin(th)
-        return (x0 + (math.sin(th + kap * u) - math.sin(th)) / kap,
-                y0 - (math.cos(th + kap * u) - math.cos(th)) / kap)
+            return ox + (x0 + u * math.cos(th)), oy + (y0 + u * math.sin(th))
+        return (ox + (x0 + (math.sin(th + kap * u) - math.sin(th)) / kap),
+                oy + (y0 - (math.cos(th + kap * u) - math.cos(th)) / kap))
 
 
 # ===================================================================== the planner
@@ -216,17 +221,18 @@ class SingleArmSpec:
 
     def tip_path(self) -> Callable[[float], tuple[float, float]]:
         """s (m) → robot A's tip in its own (= global) frame, m."""
-        fl = _FastLocus(self.locus)
         x0, y0 = self.rig.to_local("A", *self.rig.start)
-        x0, y0 = float(x0), float(y0)
-
-        def p(s: float) -> tuple[float, float]:
-            px, py = fl.point(s)
-            return x0 + px, y0 + py
-        return p
+        return _FastLocus(self.locus, (float(x0), float(y0))).point
 
 
-def max_velocity_curve(spec: SingleArmSpec, n: int = 4001) -> tuple[np.ndarray, np.ndarray]:
+class VelocityCurve(NamedTuple):
+    """The path's maximum-velocity curve on an arc-length grid (:func:`max_velocity_curve`)."""
+
+    s: np.ndarray  #: arc length grid (n,), m
+    v: np.ndarray  #: v_mvc(s) (n,), m/s, at most v_max
+
+
+def max_velocity_curve(spec: SingleArmSpec, n: int = 4001) -> VelocityCurve:
     """(s grid m, v_mvc m/s): min(v_max, min_j sqrt(a_max/|θ_j''(s)|)) for robot A's joints,
     evaluated analytically (``ArmParams.path_derivatives``) on both sides of each junction."""
     loc = spec.locus
@@ -239,146 +245,198 @@ def max_velocity_curve(spec: SingleArmSpec, n: int = 4001) -> tuple[np.ndarray, 
     _, ddq = spec.rig.a.path_derivatives(qa, qb, loc.tangent(s), loc.second_derivative(s))
     with np.errstate(divide="ignore"):
         v = np.sqrt(spec.rig.a.a_max / np.max(np.abs(ddq), axis=1))
-    return s, np.minimum(v, spec.v_max)
+    return VelocityCurve(s, np.minimum(v, spec.v_max))
 
 
 #: passes from a switch point start at this fraction of the maximum-velocity curve's speed
 SWITCH_SPEED = 0.98
 
 
-def switch_points(spec: SingleArmSpec) -> list[tuple[float, float]]:
+class SwitchPoint(NamedTuple):
+    """A local minimum of the maximum-velocity curve (:func:`switch_points`)."""
+
+    s: float  #: arc length, m
+    v: float  #: the curve's speed there, m/s
+
+
+def switch_points(spec: SingleArmSpec) -> list[SwitchPoint]:
     """Local minima (s m, v m/s) of the maximum-velocity curve below v_max, ends excluded.
 
     A minimum at a jump of the curve (a curvature jump at a junction) is placed on its low
     side. These are the points the greedy passes from the ends cannot brake into.
     """
-    sg, v = max_velocity_curve(spec)
+    curve = max_velocity_curve(spec)
+    sg, v = curve.s, curve.v
     out = []
     for k in range(1, v.size - 1):
         if v[k] < spec.v_max * (1 - 1e-9) and v[k] <= v[k - 1] and v[k] < v[k + 1]:
-            out.append((float(sg[k]), float(v[k])))
+            out.append(SwitchPoint(float(sg[k]), float(v[k])))
     return out
 
 
+# ===================================================================== one greedy pass (step 3)
 @dataclass
 class _PassStats:
+    """What the passes of one direction count: samples, index evaluations, stuck samples and
+    the worst index kept."""
+
     samples: int = 0
     evaluations: int = 0
     stuck: int = 0
     worst_index: float = 0.0
 
 
-def _pass(spec: SingleArmSpec, forward: bool, s_stop: float, stats: _PassStats,
-          max_samples: int, s_start: float | None = None, v_start: float = 0.0,
-          stop_when_stuck: bool = False) -> tuple[np.ndarray, np.ndarray]:
-    """One greedy pass of Appendix E step 3.
+class Pass(NamedTuple):
+    """One greedy pass of Appendix E step 3, as :func:`time_of_arc_length` takes it."""
 
-    Returns (arc lengths of its samples (M,) m, valid (M−1,) bool: the step into each sample
-    kept every index ≤ 1).
+    samples: np.ndarray  #: arc lengths of its samples (M,), T_s apart, m
+    valid: np.ndarray    #: (M−1,) bool: the step into each sample kept every index ≤ 1
+    forward: bool        #: planned forward (s increasing) or backward
 
-    Forward: from ``s_start`` (default 0) with speed ``v_start`` (default rest), increasing,
-    until s ≥ s_stop. Backward: from ``s_start`` (default L), decreasing, until s ≤ s_stop.
-    Each sample's increment is bisected (steps a–h). With ``stop_when_stuck`` the pass ends
-    at the first sample where no increment is feasible.
+
+class _PassStart(NamedTuple):
+    """Where a pass starts (step 2): its first sample and the joints one sample before it."""
+
+    s: float                      #: λ_old (arc length here), m
+    p: tuple[float, float]        #: tip (x_old, y_old), m
+    q: tuple[float, float]        #: joints [θ_1, θ_2] at s, rad
+    q_prev: tuple[float, float]   #: joints one sample earlier, rad
+    ds: float                     #: the increment into s: the first trial increment, m
+
+
+class _Trial(NamedTuple):
+    """One trial increment and its outcome (steps a–g)."""
+
+    ds: float                     #: the trial increment dλ (of arc length here), m (step a)
+    limit_index: float            #: index = max(index1, index2, index3) (step g)
+    s: float                      #: λ_new, m (step b)
+    p: tuple[float, float]        #: tip (x_new, y_new), m (step c)
+    q: tuple[float, float]        #: joints [θ_1, θ_2]^new, rad (step d)
+
+
+_IndexFn = Callable[[float], _Trial]
+#: builds a :class:`_Trial` without NamedTuple's Python-level ``__new__``: the index is
+#: evaluated tens of thousands of times per plan
+_new_tuple = tuple.__new__
+
+
+def _speed_limit(spec: SingleArmSpec, curve: VelocityCurve | None = None
+                 ) -> Callable[[float], float] | None:
+    """The bound in step g's speed index as a function of s (m → m/s): ``None`` without
+    ``mvc_cap`` (the bound is v_max, as in the thesis); with it (our addition (1))
+    min(v_max, v_mvc(s)), linear between the points of the maximum-velocity curve ``curve``
+    (computed if not given)."""
+    if not spec.mvc_cap:
+        return None
+    curve = max_velocity_curve(spec) if curve is None else curve
+    mvc_s, mvc_v = curve.s.tolist(), curve.v.tolist()
+
+    def vlim(x: float) -> float:
+        k = min(max(bisect.bisect_right(mvc_s, x) - 1, 0), len(mvc_s) - 2)
+        u = (x - mvc_s[k]) / (mvc_s[k + 1] - mvc_s[k])
+        return mvc_v[k] + u * (mvc_v[k + 1] - mvc_v[k])
+    return vlim
+
+
+def _start_sample(spec: SingleArmSpec, forward: bool, s_start: float, v_start: float) -> _PassStart:
+    """Step 2: a pass's first sample at ``s_start`` (m), moving at ``v_start`` (m/s; 0 = at
+    rest: the sample before it is the same point)."""
+    arm, elbow = spec.rig.a, spec.rig.elbow_a
+    P = spec.tip_path()
+    sgn = 1.0 if forward else -1.0
+    s = s_start
+    p = P(s)
+    q = arm.ik1(*p, elbow=elbow)
+    ds_prev = v_start * spec.ts
+    if ds_prev:
+        q_prev = arm.ik1(*P(min(max(s - sgn * ds_prev, 0.0), spec.locus.length)), elbow=elbow)
+    else:
+        q_prev = q
+    return _PassStart(s, p, q, q_prev, ds_prev)
+
+
+def _index_functions(spec: SingleArmSpec, forward: bool, stats: _PassStats,
+                     vlim: Callable[[float], float] | None
+                     ) -> Callable[[float, tuple[float, float], tuple[float, float],
+                                    tuple[float, float]], _IndexFn]:
+    """Steps b–g of one pass. ``_index_functions(...)(s, p, q, q_prev)`` is the index
+    function of the sample at ``s`` (tip ``p``, joints ``q``, joints one sample earlier
+    ``q_prev``): trial increment ds (m, ≥ 0) → its :class:`_Trial` (counted in ``stats``).
+
+    The joint accelerations are second differences over ``q_prev``, ``q`` and the new joints
+    (steps e–f); the speed is the chord from ``p`` over T_s, bounded by ``vlim`` (see
+    :func:`_speed_limit`; step e, g).
     """
     arm: ArmParams = spec.rig.a
-    elbow = spec.rig.elbow_a
+    ik1, elbow = arm.ik1, spec.rig.elbow_a
     P = spec.tip_path()
     L = spec.locus.length
-    ts, vmax, delta = spec.ts, spec.v_max, spec.delta
+    ts = spec.ts
     a1 = a2 = arm.a_max
     ts2 = ts * ts
     sgn = 1.0 if forward else -1.0
-    s = (0.0 if forward else L) if s_start is None else float(s_start)
-    p = P(s)
-    q = arm.ik1(*p, elbow=elbow)
-    ds_prev = v_start * ts
-    q_prev = arm.ik1(*P(min(max(s - sgn * ds_prev, 0.0), L)), elbow=elbow) if ds_prev else q
-    out = [s]
-    valid: list[bool] = []
-    if spec.mvc_cap:
-        mvc_s, mvc_v = max_velocity_curve(spec)
-        mvc_s, mvc_v = mvc_s.tolist(), mvc_v.tolist()
-        import bisect
+    vmax = spec.v_max
 
-        def vlim(x: float) -> float:
-            k = min(max(bisect.bisect_right(mvc_s, x) - 1, 0), len(mvc_s) - 2)
-            u = (x - mvc_s[k]) / (mvc_s[k + 1] - mvc_s[k])
-            return mvc_v[k] + u * (mvc_v[k + 1] - mvc_v[k])
-    else:
-        def vlim(x: float) -> float:
-            return vmax
+    def index_from(s: float, p: tuple[float, float], q: tuple[float, float],
+                   q_prev: tuple[float, float]) -> _IndexFn:
+        def index(ds: float) -> _Trial:
+            stats.evaluations += 1
+            s_new = min(max(s + sgn * ds, 0.0), L)                 # step b
+            pn = P(s_new)                                           # step c
+            qn = ik1(*pn, elbow=elbow)                              # step d
+            i1 = abs(qn[0] - 2 * q[0] + q_prev[0]) / ts2 / a1       # step f, g
+            i2 = abs(qn[1] - 2 * q[1] + q_prev[1]) / ts2 / a2
+            v_bound = vmax if vlim is None else vlim(s_new)
+            i3 = math.hypot(pn[0] - p[0], pn[1] - p[1]) / ts / v_bound      # step e, g
+            return _new_tuple(_Trial, (ds, max(i1, i2, i3), s_new, pn, qn))
+        return index
+    return index_from
 
-    def index(ds: float) -> tuple[float, float, tuple[float, float], tuple[float, float]]:
-        stats.evaluations += 1
-        s_new = min(max(s + sgn * ds, 0.0), L)
-        pn = P(s_new)
-        qn = arm.ik1(*pn, elbow=elbow)
-        i1 = abs(qn[0] - 2 * q[0] + q_prev[0]) / ts2 / a1       # step f, g
-        i2 = abs(qn[1] - 2 * q[1] + q_prev[1]) / ts2 / a2
-        i3 = math.hypot(pn[0] - p[0], pn[1] - p[1]) / ts / vlim(s_new)  # step e, g
-        return max(i1, i2, i3), s_new, pn, qn
 
-    hi0 = 1.05 * vmax * ts
-    while (forward and s < s_stop) or (not forward and s > s_stop):
-        if len(out) > max_samples:
-            raise InfeasibleError(
-                f"Appendix E pass ({'forward' if forward else 'backward'}) did not reach "
-                f"s = {s_stop:.6g} m within {max_samples} samples (stopped at s = {s:.6g} m)")
-        f_prev = index(ds_prev)
-        stuck = False
-        if f_prev[0] <= 1.0:
-            lo, f_lo = ds_prev, f_prev
+def _low_end(index: _IndexFn, ds_prev: float, hi0: float) -> _Trial:
+    """Step a, and the bisection's low end: the previous increment if it keeps every index
+    ≤ 1, else the least-violating increment in [0, max(hi0, ds_prev)] (golden section). When
+    that breaks a limit too, no increment is feasible: the pass is stuck."""
+    f_prev = index(ds_prev)
+    if f_prev.limit_index <= 1.0:
+        return f_prev
+    return _golden_min(index, 0.0, max(hi0, ds_prev))
+
+
+def _largest_feasible(index: _IndexFn, low: _Trial, hi0: float, delta: float) -> _Trial:
+    """Step h: bisect the increment between ``low`` and one that breaks the speed limit until
+    the index lies in [1 − δ, 1], keeping the largest feasible increment found. A ``low`` that
+    breaks a limit (stuck) or already lies in [1 − δ, 1] is kept."""
+    lo = low.ds
+    hi = max(hi0, lo * 1.05 + 1e-15)
+    f_hi = index(hi)
+    if low.limit_index > 1.0 or (1.0 - delta <= low.limit_index <= 1.0):
+        return low
+    if f_hi.limit_index <= 1.0:       # only when the end of the locus clamps the step
+        return f_hi
+    best = low
+    for _ in range(80):
+        mid = 0.5 * (lo + hi)
+        f_mid = index(mid)
+        if f_mid.limit_index <= 1.0:
+            lo, best = mid, f_mid
+            if f_mid.limit_index >= 1.0 - delta:
+                break
         else:
-            lo, f_lo = _golden_min(index, 0.0, max(hi0, ds_prev))
-            if f_lo[0] > 1.0:
-                # no feasible increment: brake as hard as the least violation allows
-                stuck = True
-                stats.stuck += 1
-                if stop_when_stuck:
-                    break
-                lo, f_lo = _golden_min(index, 0.0, ds_prev)
-        hi = max(hi0, lo * 1.05 + 1e-15)
-        f_hi = index(hi)
-        best = f_lo
-        if f_lo[0] > 1.0 or (1.0 - delta <= f_lo[0] <= 1.0):
-            best = f_lo
-        elif f_hi[0] <= 1.0:       # only when the end of the locus clamps the step
-            best = f_hi
-            lo = hi
-        else:
-            for _ in range(80):    # step h: bisection on ds
-                mid = 0.5 * (lo + hi)
-                f_mid = index(mid)
-                if f_mid[0] <= 1.0:
-                    lo, best = mid, f_mid
-                    if f_mid[0] >= 1.0 - delta:
-                        break
-                else:
-                    hi = mid
-                if hi - lo <= 1e-13 * max(1.0, hi):
-                    break
-        stats.worst_index = max(stats.worst_index, best[0])
-        s_new, p_new, q_new = best[1], best[2], best[3]
-        ds_prev = abs(s_new - s)
-        if ds_prev == 0.0 and best[0] > 1.0:
-            raise InfeasibleError(
-                f"Appendix E pass stalled at s = {s:.6g} m: no increment keeps the joint "
-                f"accelerations within {arm.a_max:g} rad/s²")
-        q_prev, q, p, s = q, q_new, p_new, s_new   # step i
-        out.append(s)
-        valid.append(not stuck and best[0] <= 1.0)
-        stats.samples += 1
-    return np.asarray(out), np.asarray(valid, dtype=bool)
+            hi = mid
+        if hi - lo <= 1e-13 * max(1.0, hi):
+            break
+    return best
 
 
-def _golden_min(f: Callable[[float], tuple], a: float, b: float, iters: int = 40) -> tuple[float, tuple]:
-    """Minimiser of the (unimodal) index over [a, b] by golden-section search."""
+def _golden_min(f: _IndexFn, a: float, b: float, iters: int = 40) -> _Trial:
+    """The trial at the minimiser of the (unimodal) index over increments [a, b], by
+    golden-section search."""
     g = (math.sqrt(5) - 1) / 2
     c, d = b - g * (b - a), a + g * (b - a)
     fc, fd = f(c), f(d)
     for _ in range(iters):
-        if fc[0] < fd[0]:
+        if fc.limit_index < fd.limit_index:
             b, d, fd = d, c, fc
             c = b - g * (b - a)
             fc = f(c)
@@ -386,21 +444,78 @@ def _golden_min(f: Callable[[float], tuple], a: float, b: float, iters: int = 40
             a, c, fc = c, d, fd
             d = a + g * (b - a)
             fd = f(d)
-    return (c, fc) if fc[0] < fd[0] else (d, fd)
+    return fc if fc.limit_index < fd.limit_index else fd
+
+
+def _pass(spec: SingleArmSpec, forward: bool, s_stop: float, stats: _PassStats,
+          max_samples: int, s_start: float | None = None, v_start: float = 0.0,
+          stop_when_stuck: bool = False, curve: VelocityCurve | None = None) -> Pass:
+    """One greedy pass of Appendix E step 3.
+
+    Returns its samples' arc lengths (M,) m and validity (M−1,) bool (the step into each sample
+    kept every index ≤ 1) as a :class:`Pass`.
+
+    Forward: from ``s_start`` (default 0) with speed ``v_start`` (default rest), increasing,
+    until s ≥ s_stop. Backward: from ``s_start`` (default L), decreasing, until s ≤ s_stop.
+    Each sample's increment is bisected (steps a–h). With ``stop_when_stuck`` the pass ends
+    at the first sample where no increment is feasible. ``curve``: the spec's
+    maximum-velocity curve, if already computed (passes of one plan share it).
+    """
+    s0 = (0.0 if forward else spec.locus.length) if s_start is None else float(s_start)
+    start = _start_sample(spec, forward, s0, v_start)                    # step 2
+    s, p, q, q_prev, ds_prev = start.s, start.p, start.q, start.q_prev, start.ds
+    index_from = _index_functions(spec, forward, stats, _speed_limit(spec, curve))
+    hi0 = 1.05 * spec.v_max * spec.ts     # an increment above the speed limit
+    out = [s]
+    valid: list[bool] = []
+    while (forward and s < s_stop) or (not forward and s > s_stop):
+        if len(out) > max_samples:
+            raise InfeasibleError(
+                f"Appendix E pass ({'forward' if forward else 'backward'}) did not reach "
+                f"s = {s_stop:.6g} m within {max_samples} samples (stopped at s = {s:.6g} m)")
+        index = index_from(s, p, q, q_prev)
+        low = _low_end(index, ds_prev, hi0)                                # step a
+        stuck = low.limit_index > 1.0
+        if stuck:
+            stats.stuck += 1
+            if stop_when_stuck:
+                break
+            # no feasible increment: brake as hard as the least violation allows
+            low = _golden_min(index, 0.0, ds_prev)
+        best = _largest_feasible(index, low, hi0, spec.delta)              # step h
+        stats.worst_index = max(stats.worst_index, best.limit_index)
+        ds_prev = abs(best.s - s)
+        if ds_prev == 0.0 and best.limit_index > 1.0:
+            raise InfeasibleError(
+                f"Appendix E pass stalled at s = {s:.6g} m: no increment keeps the joint "
+                f"accelerations within {spec.rig.a.a_max:g} rad/s²")
+        q_prev, q, p, s = q, best.q, best.p, best.s                        # step i
+        out.append(s)
+        valid.append(not stuck and best.limit_index <= 1.0)
+        stats.samples += 1
+    return Pass(np.asarray(out), np.asarray(valid, dtype=bool), forward)
+
+
+# ===================================================================== joining the passes (step 4)
+class ArcTime(NamedTuple):
+    """t(s) joined from the passes (:func:`time_of_arc_length`)."""
+
+    t: np.ndarray    #: time at each grid point, s, t[0] = 0
+    uncovered: int   #: grid intervals where no pass was valid
 
 
 def time_of_arc_length(s_grid: np.ndarray,
                        passes: Sequence[tuple[np.ndarray, np.ndarray, bool]], ts: float,
                        rule: Callable[[np.ndarray], np.ndarray] | None = None
-                       ) -> tuple[np.ndarray, int]:
+                       ) -> ArcTime:
     """t(s) on ``s_grid`` from passes' samples, keeping the slower valid pass on every interval.
 
-    Each pass is (its samples' arc lengths, per-step validity, forward?) with samples ``ts``
-    apart; its t(s) (forward) or time-to-go τ(s) (backward) is piecewise linear between
-    samples; on each grid interval the slope dt/ds of each pass is computed and the largest
-    (the lower speed) among the valid ones kept (a stuck pass's steps are invalid: above the
-    maximum-velocity curve its speed is no bound), unless ``rule(mid_s)`` gives the pass to use.
-    Returns (t on the grid, number of grid intervals where no pass was valid).
+    Each pass is (its samples' arc lengths, per-step validity, forward?) (a :class:`Pass`) with
+    samples ``ts`` apart; its t(s) (forward) or time-to-go τ(s) (backward) is piecewise linear
+    between samples; on each grid interval the slope dt/ds of each pass is computed and the
+    largest (the lower speed) among the valid ones kept (a stuck pass's steps are invalid: above
+    the maximum-velocity curve its speed is no bound), unless ``rule(mid_s)`` gives the pass to
+    use. Returns (t on the grid, number of grid intervals where no pass was valid).
     """
     slopes, valids = [], []
     mid = 0.5 * (s_grid[1:] + s_grid[:-1])
@@ -436,11 +551,18 @@ def time_of_arc_length(s_grid: np.ndarray,
         n_invalid = int((~va[pick, np.arange(mid.size)]).sum())
     if not np.all(np.isfinite(g)):
         raise InfeasibleError("Appendix E passes do not cover the whole locus")
-    return np.concatenate([[0.0], np.cumsum(g * np.diff(s_grid))]), n_invalid
+    return ArcTime(np.concatenate([[0.0], np.cumsum(g * np.diff(s_grid))]), n_invalid)
+
+
+class Samples(NamedTuple):
+    """A time law sampled at T_s."""
+
+    t: np.ndarray  #: k·T_s (N,), s
+    s: np.ndarray  #: arc length at each sample (N,), m, from 0 to L
 
 
 def resample(spec: SingleArmSpec, t_of_s: np.ndarray, s_grid: np.ndarray, scale: float = 1.0
-             ) -> tuple[np.ndarray, np.ndarray]:
+             ) -> Samples:
     """Sample s(t) at k·T_s for t(s) given on a grid, time stretched by ``scale`` and rounded
     up to whole samples; returns (t (N,), s (N,)) with s[0] = 0 and s[-1] = L."""
     T = float(t_of_s[-1]) * scale
@@ -452,10 +574,17 @@ def resample(spec: SingleArmSpec, t_of_s: np.ndarray, s_grid: np.ndarray, scale:
     t = np.arange(n + 1) * spec.ts
     s = np.clip(f(t), 0.0, spec.locus.length)
     s[0], s[-1] = 0.0, spec.locus.length
-    return t, s
+    return Samples(t, s)
 
 
-def check_limits(spec: SingleArmSpec, s: np.ndarray) -> tuple[float, dict[str, np.ndarray]]:
+class LimitCheck(NamedTuple):
+    """:func:`check_limits`' answer."""
+
+    ratio: float                #: worst ratio to a limit over every sample (≤ 1 is within)
+    q: dict[str, np.ndarray]    #: robot A's joints ``A.alpha``, ``A.beta`` (N,), rad
+
+
+def check_limits(spec: SingleArmSpec, s: np.ndarray) -> LimitCheck:
     """Worst ratio to the limits over every sample (joint accel by second differences with
     rest at both ends, chord speed), and A's joint positions for the samples ``s``."""
     rig = spec.rig
@@ -468,9 +597,10 @@ def check_limits(spec: SingleArmSpec, s: np.ndarray) -> tuple[float, dict[str, n
         ratio = max(ratio, float(np.max(np.abs(np.diff(qp, 2)))) / spec.ts ** 2 / rig.a.a_max)
     v = np.hypot(*np.diff(pts, axis=0).T) / spec.ts
     ratio = max(ratio, float(v.max()) / spec.v_max)
-    return ratio, {"A.alpha": qa, "A.beta": qb}
+    return LimitCheck(ratio, {"A.alpha": qa, "A.beta": qb})
 
 
+# ===================================================================== the plans
 def plan_single_appendix_e(spec: SingleArmSpec, progress: Callable[[str], None] | None = None) -> Plan:
     """Appendix E minimum-time plan for robot A alone (B holds still); see the module doc."""
     t0 = time.perf_counter()
@@ -479,56 +609,68 @@ def plan_single_appendix_e(spec: SingleArmSpec, progress: Callable[[str], None] 
     max_samples = int(50 * (L / (spec.v_max * spec.ts) + 2 * math.sqrt(2 * L / (1e-3 * spec.ts))) + 1000)
     stats_f, stats_b = _PassStats(), _PassStats()
     n_switch = 0
+    curve = max_velocity_curve(spec) if spec.mvc_cap else None
+    passes: list[Pass]
     if mode == "sections":
         s_j = float(spec.locus.breaks[1])
-        sf, vf = _pass(spec, True, s_j, stats_f, max_samples)
-        sb, vb = _pass(spec, False, s_j, stats_b, max_samples)
-        passes = [(sf, vf, True), (sb, vb, False)]
+        passes = [_pass(spec, True, s_j, stats_f, max_samples, curve=curve),
+                  _pass(spec, False, s_j, stats_b, max_samples, curve=curve)]
         rule = lambda mid: (mid >= s_j).astype(int)  # noqa: E731
         extra = [s_j]
     else:
         passes = []
         for fwd in (True, False):
             st = stats_f if fwd else stats_b
-            sam, ok = _pass(spec, fwd, L if fwd else 0.0, st, max_samples, stop_when_stuck=True)
-            passes.append((sam, ok, fwd))
+            passes.append(_pass(spec, fwd, L if fwd else 0.0, st, max_samples,
+                                stop_when_stuck=True, curve=curve))
         if spec.mvc_cap:
-            for sm, vm in switch_points(spec):
+            for sp in switch_points(spec):
                 n_switch += 1
                 for fwd in (True, False):
                     st = stats_f if fwd else stats_b
-                    sam, ok = _pass(spec, fwd, L if fwd else 0.0, st, max_samples, s_start=sm,
-                                    v_start=SWITCH_SPEED * vm, stop_when_stuck=True)
-                    passes.append((sam, ok, fwd))
+                    passes.append(_pass(spec, fwd, L if fwd else 0.0, st, max_samples,
+                                        s_start=sp.s, v_start=SWITCH_SPEED * sp.v,
+                                        stop_when_stuck=True, curve=curve))
         rule = None
         extra = []
     if progress:
         progress(f"appendix-e: {len(passes)} passes, forward {stats_f.samples} samples, "
                  f"backward {stats_b.samples}")
-    grid = np.unique(np.clip(np.concatenate([p_[0] for p_ in passes] + [[0.0, L], extra]), 0, L))
-    t_of_s, n_invalid = time_of_arc_length(grid, passes, spec.ts, rule)
-    raw_T = float(t_of_s[-1])
-    t, s, ratio, q = slow_down_within_limits(
-        spec, lambda scale: resample(spec, t_of_s, grid, scale), "Appendix E plan", 8)
-    pts = spec.locus.point(s)
+    grid = np.unique(np.clip(np.concatenate([p_.samples for p_ in passes] + [[0.0, L], extra]), 0, L))
+    joined = time_of_arc_length(grid, passes, spec.ts, rule)
+    raw_T = float(joined.t[-1])
+    law = slow_down_within_limits(
+        spec, lambda scale: resample(spec, joined.t, grid, scale), "Appendix E plan", 8)
+    t = law.t
+    pts = spec.locus.point(law.s)
     metrics = {"wall_time": time.perf_counter() - t0, "mode": mode,
                "raw_duration": raw_T, "slowdown": t[-1] / raw_T,
                "forward_samples": stats_f.samples, "backward_samples": stats_b.samples,
                "index_evaluations": stats_f.evaluations + stats_b.evaluations,
                "stuck_samples": stats_f.stuck + stats_b.stuck,
-               "uncovered_intervals": n_invalid, "switch_points": n_switch,
+               "uncovered_intervals": joined.uncovered, "switch_points": n_switch,
                "worst_pass_index": max(stats_f.worst_index, stats_b.worst_index),
-               "limit_ratio": ratio}
+               "limit_ratio": law.ratio}
     params = {"locus": spec.locus.describe(), "v_max": spec.v_max, "delta": spec.delta,
               "mode": mode, "moving_robot": "A", "mvc_cap": spec.mvc_cap}
-    return arm_plan("single-appendix-e", spec.rig, t, q, (pts[:, 0], pts[:, 1]), spec.ts, params,
-                    metrics, spec.knot_T)
+    return arm_plan("single-appendix-e", spec.rig, t, law.q, (pts[:, 0], pts[:, 1]), spec.ts,
+                    params, metrics, spec.knot_T)
+
+
+class TimedPoses(NamedTuple):
+    """A single-arm time law within the limits, with the four joints posed on it
+    (:func:`slow_down_within_limits`)."""
+
+    t: np.ndarray               #: sample times (N,), s
+    s: np.ndarray               #: arc length at each sample (N,), m
+    ratio: float                #: worst ratio to a limit (≤ 1 + LIMIT_TOL)
+    q: dict[str, np.ndarray]    #: commanded positions of ``JOINTS`` by name (N,), rad
 
 
 def slow_down_within_limits(spec: SingleArmSpec,
                             resample_at: Callable[[float], tuple[np.ndarray, np.ndarray]],
                             what: str, max_tries: int
-                            ) -> tuple[np.ndarray, np.ndarray, float, dict[str, np.ndarray]]:
+                            ) -> TimedPoses:
     """Resample a single-arm time law, stretching time uniformly until every sample is within
     the limits, and pose robot A on it with B holding still at the start.
 
@@ -539,7 +681,8 @@ def slow_down_within_limits(spec: SingleArmSpec,
     scale = 1.0
     for _ in range(max_tries):
         t, s = resample_at(scale)
-        ratio, qa = check_limits(spec, s)
+        check = check_limits(spec, s)
+        ratio = check.ratio
         if ratio <= 1.0 + LIMIT_TOL:
             break
         scale *= math.sqrt(ratio) * (1 + 1e-6)
@@ -547,9 +690,9 @@ def slow_down_within_limits(spec: SingleArmSpec,
         raise InfeasibleError(f"{what} still exceeds a limit by {ratio:.4g}x after slowing down")
     q0 = spec.rig.start_configuration()
     n = t.size
-    q = {"A.alpha": qa["A.alpha"], "A.beta": qa["A.beta"],
+    q = {"A.alpha": check.q["A.alpha"], "A.beta": check.q["A.beta"],
          "B.alpha": np.full(n, q0["B.alpha"]), "B.beta": np.full(n, q0["B.beta"])}
-    return t, s, ratio, q
+    return TimedPoses(t, s, ratio, q)
 
 
 def plan_single_specified(locus: Locus, rig: DualArmParams | None = None, v_max_c: float = V_MAX,
