@@ -355,7 +355,8 @@ def write_key(path: str | Path, nbytes: int = 32) -> Path:
 def is_loopback(host: str) -> bool:
     """True if ``host`` (a name or an address) resolves to a loopback address only."""
     try:
-        addrs = {ai[4][0] for ai in socket.getaddrinfo(host, None, type=socket.SOCK_DGRAM)}
+        addrs = {str(ai[4][0])   # the host address: a str for AF_INET and AF_INET6
+                 for ai in socket.getaddrinfo(host, None, type=socket.SOCK_DGRAM)}
     except (OSError, UnicodeError):
         return False
     try:
@@ -716,7 +717,7 @@ class SeqWindow:
         self.reordered = 0                  # accepted after a newer one (overtaken)
         self._unreported = 0                # longest run declared lost since lost_run()
 
-    def _ext(self, seq: int) -> int | None:
+    def _ext(self, seq: int) -> int:
         d = (seq - self._top_raw) & _U32
         if d < 0x80000000:
             return self._top + d
