@@ -43,6 +43,7 @@ from __future__ import annotations
 
 import argparse
 import select
+import socket
 import sys
 import time
 from dataclasses import dataclass, field
@@ -189,7 +190,7 @@ class _Session:
         self.ended_at: float | None = None
         self.log: RunLogWriter | None = None
         self.bucket = TokenBucket(opt.peer_rate, opt.peer_burst, t=time.monotonic())
-        self.sock = None                              # connected to the peer (flood-proof)
+        self.sock: socket.socket | None = None        # connected to the peer (flood-proof)
 
     def allocate(self) -> None:
         """The buffers, once the session is confirmed (a pending one costs next to nothing,
@@ -276,6 +277,19 @@ class Emulator:
     def jitter(self) -> Lateness:
         return self.lateness
 
+    def _session(self) -> _Session:
+        """The (confirmed) session, for the steps that run only within one: a datagram of
+        the session, its servo ticks, its stop ramp."""
+        s = self.s
+        assert s is not None, "a session step ran without a session"
+        return s
+
+    def _stop_ramp(self) -> StopRamp:
+        """The stop ramp, which exists whenever the rig is STOPPING."""
+        r = self._ramp
+        assert r is not None, "STOPPING without a stop ramp"
+        return r
+
     # ------------------------------------------------------------------ sending
     def _send(self, msg: P.Message, sess: "_Session | None" = None,
               key: bytes | None = None) -> None:
@@ -322,7 +336,7 @@ class Emulator:
     def _send_state_range(self, first: int, n: int) -> int:
         """One STATE datagram for samples ``first ..`` (at most ``n``, still in history);
         returns its size in bytes (0 if nothing was sent)."""
-        s = self.s
+        s = self._session()
         H = self.opt.history
         first = max(first, s.hn - H)
         n = min(n, s.hn - first, self._batch_max)
@@ -525,7 +539,8 @@ class Emulator:
         """An authentic HELLO: answer it with a fresh rig nonce and keep it *pending* until the
         sender proves it holds the key. Several may be pending at once (one per source, at
         most :data:`MAX_PENDING`), so a replayed HELLO cannot push out the real adapter's."""
-        h: P.Hello = pkt.msg
+        h = pkt.msg
+        assert isinstance(h, P.Hello)   # decoded from a HELLO datagram (see _handle)
         s = self.s
         if s is not None and (addr, pkt.session, h.nonce) == (s.peer, s.id, s.nonce):
             self._send_hello_ack(s)  # a retransmitted HELLO
@@ -586,7 +601,7 @@ class Emulator:
 
     def _confirm(self) -> bool:
         """The adapter proved it holds the session key: the session begins (and its log)."""
-        s = self.s
+        s = self._session()
         now = time.monotonic()
         if not self._log_budget.allow(now):
             self.stats.sessions_refused += 1
@@ -631,7 +646,7 @@ class Emulator:
         self._send_status()
 
     def _resend(self, m: P.Resend) -> None:
-        s = self.s
+        s = self._session()
         self.stats.resend_bytes_in += P.HEADER.size + P.TAG_LEN + P.RESEND_PAYLOAD
         if m.first >= s.hn:
             return
@@ -641,7 +656,7 @@ class Emulator:
             self.stats.resend_bytes_out += sent
 
     def _setpoints(self, m: P.Setpoints) -> None:
-        s = self.s
+        s = self._session()
         if m.values.shape[1] != self._nj:
             self.stats.rejected_batch += 1
             return
@@ -665,7 +680,7 @@ class Emulator:
                     self._append(k, v)
 
     def _append(self, first: int, values: np.ndarray) -> None:
-        s = self.s
+        s = self._session()
         vals = values[s.end - first:]
         room = s.played + self.capacity - s.end
         if s.total is not None:
@@ -680,7 +695,9 @@ class Emulator:
                 meas, valid = self.loop.read_now()
                 check_start(self.spec, meas, valid, vals[0], what="emulator")
                 s.guard = SetpointGuard(self.spec, self.held, what="emulator")
-            s.guard.check(s.end, vals, last=None if s.total is None else s.total - 1)
+            guard = s.guard
+            assert guard is not None   # made with the first set-point (end == 0)
+            guard.check(s.end, vals, last=None if s.total is None else s.total - 1)
         except StartMismatch as e:
             self._begin_stop(P.Reason.POSITION, str(e))
             return
@@ -694,7 +711,7 @@ class Emulator:
         s.dry_since = None
 
     def _start(self, m: P.Start) -> None:
-        s = self.s
+        s = self._session()
         if self.state != P.RigState.READY:
             self._send_status()  # a retransmitted START, or refused (state and reason say)
             return
@@ -710,8 +727,10 @@ class Emulator:
             return
         s.total = m.total
         if s.end == s.total:
+            guard = s.guard
+            assert guard is not None   # made with the first set-point (end > 0)
             try:
-                s.guard.check(s.end, np.zeros((0, self._nj)))
+                guard.check(s.end, np.zeros((0, self._nj)))
                 self._check_hold(s)
             except LimitViolation as e:
                 self._begin_stop(P.Reason.LIMIT, str(e))
@@ -726,6 +745,7 @@ class Emulator:
 
     def _check_hold(self, s: _Session) -> None:
         g = s.guard
+        assert g is not None   # a session with set-points (end > 0) has its guard
         v = (g.last_accepted - g._p2) / self.spec.period
         for j, lim in enumerate(self.spec.limits):
             if abs(v[j]) / self.spec.period > lim.acceleration * (1 + 1e-9):
@@ -736,7 +756,7 @@ class Emulator:
 
     # ------------------------------------------------------------------ servo loop
     def _tick(self, u: np.ndarray) -> None:
-        s = self.s
+        s = self._session()
         k = s.hn
         try:
             vals, valid, qd, _, _ = self.loop.tick(u)
@@ -774,9 +794,11 @@ class Emulator:
                 self._begin_stop(P.Reason.LIMIT, str(e))
 
     def _run_ticks(self, now: float) -> None:
-        s = self.s
+        s = self._session()
         if self.state == P.RigState.RUNNING:
             T = self.spec.period
+            total = s.total
+            assert total is not None   # START set it before the rig ran
             if self.realtime:
                 due = int((now - s.t0) / T) + 1 - s.played
                 due = min(due, 64)
@@ -786,18 +808,18 @@ class Emulator:
                 if self.state != P.RigState.RUNNING:
                     break
                 k = s.played
-                if k >= s.total:
+                if k >= total:
                     self._done(now)
                     break
                 if k >= s.end:
                     if self.realtime:
                         self._begin_stop(P.Reason.BUFFER_DRY,
-                                         f"set-point buffer ran dry at sample {k} of {s.total}")
+                                         f"set-point buffer ran dry at sample {k} of {total}")
                     elif s.dry_since is None:
                         s.dry_since = now
                     elif now - s.dry_since > self.opt.dry_timeout:
                         self._begin_stop(P.Reason.BUFFER_DRY,
-                                         f"set-point buffer ran dry at sample {k} of {s.total} "
+                                         f"set-point buffer ran dry at sample {k} of {total} "
                                          f"(nothing new for {self.opt.dry_timeout:g} s)")
                     break
                 if self.realtime:
@@ -813,22 +835,22 @@ class Emulator:
                         break
                 self._tick(s.ring[k % s.ring.shape[0]])
                 s.played += 1
-                if s.played >= s.total and self.state == P.RigState.RUNNING:
+                if s.played >= total and self.state == P.RigState.RUNNING:
                     self._done(now)   # at once: the adapter has the last sample now
                     break
         if self.state == P.RigState.STOPPING:
             n = 64 if self.realtime else StopRamp.max_length(self.spec)
             for _ in range(n):
-                self._tick(self._ramp.next())
+                self._tick(self._stop_ramp().next())
                 if self.state != P.RigState.STOPPING:
                     break
-                if self._ramp.done:
+                if self._stop_ramp().done:
                     self._finish_ramp()
                     break
 
     def _done(self, now: float) -> None:
         """Every set-point played: DONE, holding the last one."""
-        s = self.s
+        s = self._session()
         self.state = P.RigState.DONE
         s.ended_at = now
         self._flush_states()
@@ -840,9 +862,9 @@ class Emulator:
         if self.state != P.RigState.STOPPING:
             return
         for _ in range(StopRamp.max_length(self.spec)):
-            if self._ramp.done:
+            if self._stop_ramp().done:
                 break
-            self._tick(self._ramp.next())
+            self._tick(self._stop_ramp().next())
             if self.state != P.RigState.STOPPING:
                 return
         self.state = P.RigState.STOPPED
