@@ -191,7 +191,7 @@ class UdpActuators(Actuators):
         self._played = 0
         self._local: tuple[P.Reason, str] | None = None   # adapter-side stop
         self._violation: str | None = None                 # what the rig said it cannot mean
-        self._stop_msg: P.Message | None = None            # a stop not yet acknowledged
+        self._stop_msg: P.Stop | P.EStop | None = None     # a stop not yet acknowledged
         self._stop_since = 0.0
         self._stop_last = 0.0
         self._silent = False                 # gave up on an unacknowledged stop
@@ -282,6 +282,7 @@ class UdpActuators(Actuators):
                 self.stats["rejected_auth"] += 1
                 return 0
             m = pkt.msg
+            assert isinstance(m, P.HelloAck)   # decoded from a HELLO_ACK datagram
             if m.nonce != self._nonce or self._ack is not None:
                 self.stats["rejected"] += 1   # a stale or replayed answer
                 return 0
@@ -299,10 +300,12 @@ class UdpActuators(Actuators):
             self.stats["rejected_auth"] += 1
             return 0
         now = time.monotonic()
-        if not self._window.accept(pkt.seq, now):
+        window = self._window
+        assert window is not None   # made with the session key, from the same HELLO_ACK
+        if not window.accept(pkt.seq, now):
             self.stats["old_seq"] += 1
             return 0
-        self.stats["reordered"] = self._window.reordered
+        self.stats["reordered"] = window.reordered
         self._last_rx_any = now
         m = pkt.msg
         if isinstance(m, (P.State, P.Status)):
@@ -405,7 +408,9 @@ class UdpActuators(Actuators):
 
     def _activate(self, total: int, prefill: np.ndarray, final: np.ndarray) -> None:
         self._check_latched()
-        held, meas, valid = self.rig_position()
+        pos = self.rig_position()
+        assert pos is not None   # configured (Lifecycle): the rig's HELLO_ACK is in
+        held, meas, valid = pos
         check_start(self.spec, meas, valid, prefill[0], what="plan")
         self._reset_run(total)
         self._guard = SetpointGuard(self.spec, held, what="set-point")
@@ -438,7 +443,9 @@ class UdpActuators(Actuators):
 
     def _queue(self, values: np.ndarray) -> int:
         n = values.shape[0]
-        self._guard.check(self._n_sp, values, last=self._total - 1)
+        guard = self._guard
+        assert guard is not None   # made in _activate, before the first set-point is queued
+        guard.check(self._n_sp, values, last=self._total - 1)
         self._sp[self._n_sp:self._n_sp + n] = values
         self._n_sp += n
         self._service()
@@ -558,7 +565,7 @@ class UdpActuators(Actuators):
             self._local = (reason, text)
             self._begin_stop_msg(P.Stop(reason, text))
 
-    def _begin_stop_msg(self, msg: P.Message) -> None:
+    def _begin_stop_msg(self, msg: P.Stop | P.EStop) -> None:
         if self._stop_msg is not None and isinstance(self._stop_msg, P.EStop):
             return   # an e-stop is not downgraded
         self._stop_msg = msg
@@ -569,6 +576,7 @@ class UdpActuators(Actuators):
     def _repeat_stop(self, now: float) -> None:
         """Send the pending STOP/ESTOP again until the rig acknowledges it."""
         m = self._stop_msg
+        assert m is not None   # called only with a stop pending
         acked = (self._rig_state == P.RigState.ESTOPPED if isinstance(m, P.EStop)
                  else self._rig_state in _STOP_ACK)
         if acked or self._rig_state == P.RigState.IDLE and self._ack is None:
