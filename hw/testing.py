@@ -88,6 +88,7 @@ def spawn_emulator(rig: str, *extra: str, timeout: float = 30.0,
     if "--supervision-timeout" not in extra:   # room on a loaded machine (see emulator_thread)
         auth += ["--supervision-timeout", "1"]
     proc = spawn(["-m", "hw.emulator", rig, "--host", "127.0.0.1", "--port", "0", *auth, *extra])
+    assert proc.stdout is not None   # spawn() pipes it
     t_end = time.monotonic() + timeout
     line = ""
     import select as _select
@@ -123,6 +124,26 @@ def count_lines(path: str | Path, word: str = '"sample"') -> int:
         return sum(1 for line in f if word.encode() in line)
 
 
+class _Handshake:
+    """What a relay's ``tamper`` learns from the handshakes it sees, as the rig itself would:
+    the adapter's session and nonce from its HELLO, then the session key from the HELLO_ACK
+    that answers it (both checked with the pre-shared key ``psk``)."""
+
+    def __init__(self, psk: bytes) -> None:
+        self.psk = psk
+        self.session: int | None = None
+        self.nonce: bytes | None = None
+        self.key: bytes | None = None
+
+    def see(self, h: P.Header, data: bytes) -> None:
+        """A HELLO or HELLO_ACK datagram with header ``h``; ProtocolError if not authentic."""
+        m = P.decode(data, self.psk).msg
+        if isinstance(m, P.Hello):
+            self.session, self.nonce = h.session, m.nonce
+        elif isinstance(m, P.HelloAck) and self.nonce is not None and m.nonce == self.nonce:
+            self.key = P.session_key(self.psk, m.nonce, m.rig_nonce, h.session)
+
+
 def offset_feedback(channel: int, offset: float, from_sample: int,
                     psk: bytes = b"") -> Callable[[str, bytes], bytes]:
     """A ``tamper`` for :class:`hw.relay.Relay`: the STATE datagrams to the adapter read
@@ -131,21 +152,18 @@ def offset_feedback(channel: int, offset: float, from_sample: int,
     does not see, so only the adapter's own checks can catch it. It holds the pre-shared
     key ``psk`` (default: none, an insecure-loopback session) and derives the session key
     from the handshake it sees, as the rig itself would."""
-    seen: dict[str, object] = {}
+    seen = _Handshake(psk)
 
     def tamper(direction: str, data: bytes) -> bytes:
         try:
             h = P.peek(data)
             if h.type in P.HANDSHAKE_TYPES:
-                m = P.decode(data, psk).msg
-                if isinstance(m, P.Hello):
-                    seen.update(session=h.session, nonce=m.nonce)
-                elif "nonce" in seen and m.nonce == seen["nonce"]:
-                    seen["key"] = P.session_key(psk, m.nonce, m.rig_nonce, h.session)
+                seen.see(h, data)
                 return data
-            if direction != "to_adapter" or "key" not in seen:
+            key = seen.key
+            if direction != "to_adapter" or key is None:
                 return data
-            pkt = P.decode(data, seen["key"])
+            pkt = P.decode(data, key)
         except P.ProtocolError:
             return data
         m = pkt.msg
@@ -156,7 +174,7 @@ def offset_feedback(channel: int, offset: float, from_sample: int,
             return data
         vals = m.values.copy()
         vals[hit, channel] += offset
-        return P.encode(dataclasses.replace(m, values=vals), pkt.session, pkt.seq, seen["key"])
+        return P.encode(dataclasses.replace(m, values=vals), pkt.session, pkt.seq, key)
     return tamper
 
 
@@ -189,6 +207,7 @@ class RawPeer:
             seq = self.seq
         if key is None:
             key = self.psk if isinstance(msg, P.Hello) else self.skey
+        assert key is not None, "no session key yet: hello() first, or pass key="
         return P.encode(msg, self.session if session is None else session, seq, key)
 
     def send(self, msg, **kw) -> bytes:
@@ -202,6 +221,7 @@ class RawPeer:
               wait: float = 5.0) -> P.HelloAck | None:
         """HELLO, then wait for the HELLO_ACK; derives the session key and proves it."""
         s = self.spec
+        assert s is not None, "RawPeer.hello() needs the rig's spec"
         self.send(P.Hello(rig or s.name, n_joints or s.n_joints, n_channels or s.n_channels,
                           period_ns or P.period_ns(s.period), self.nonce))
         t_end = time.monotonic() + wait
@@ -226,10 +246,12 @@ class RawPeer:
                 h = P.peek(data)
                 if h.type == P.MsgType.HELLO_ACK:
                     pkt = P.decode(data, self.psk)
-                    if pkt.msg.nonce == self.nonce and self.ack is None:
-                        self.ack = pkt.msg
-                        if pkt.msg.state != P.RigState.STOPPED or pkt.msg.latched:
-                            self.skey = P.session_key(self.psk, self.nonce, pkt.msg.rig_nonce,
+                    ack = pkt.msg
+                    assert isinstance(ack, P.HelloAck)   # decoded from a HELLO_ACK datagram
+                    if ack.nonce == self.nonce and self.ack is None:
+                        self.ack = ack
+                        if ack.state != P.RigState.STOPPED or ack.latched:
+                            self.skey = P.session_key(self.psk, self.nonce, ack.rig_nonce,
                                                       self.session)
                 elif self.skey is not None:
                     pkt = P.decode(data, self.skey)
@@ -268,25 +290,22 @@ def rewrite_to_adapter(fn: Callable[[P.Message], "P.Message | None"],
     to the adapter goes through ``fn`` (return it changed, or None to drop it) and is
     re-tagged with the session key it derives from the handshake it sees (``psk``: the
     pre-shared key; default none, an insecure-loopback session)."""
-    seen: dict[str, object] = {}
+    seen = _Handshake(psk)
 
     def tamper(direction: str, data: bytes) -> "bytes | None":
         try:
             h = P.peek(data)
             if h.type in P.HANDSHAKE_TYPES:
-                m = P.decode(data, psk).msg
-                if isinstance(m, P.Hello):
-                    seen.update(nonce=m.nonce)
-                elif "nonce" in seen and m.nonce == seen["nonce"]:
-                    seen["key"] = P.session_key(psk, m.nonce, m.rig_nonce, h.session)
+                seen.see(h, data)
                 return data
-            if direction != "to_adapter" or "key" not in seen:
+            key = seen.key
+            if direction != "to_adapter" or key is None:
                 return data
-            pkt = P.decode(data, seen["key"])
+            pkt = P.decode(data, key)
         except P.ProtocolError:
             return data
         out = fn(pkt.msg)
         if out is None:
             return None
-        return P.encode(out, pkt.session, pkt.seq, seen["key"])
+        return P.encode(out, pkt.session, pkt.seq, key)
     return tamper
