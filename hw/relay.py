@@ -52,7 +52,7 @@ import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Callable, NoReturn
 
 from models.errors import ParameterError, TwinrigError
 from models.validate import in_range, non_negative
@@ -308,7 +308,7 @@ MAX_DELAY = 10.0
 
 
 class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> None:  # one line, exit 2 (argparse prints usage too)
+    def error(self, message: str) -> NoReturn:  # one line, exit 2 (argparse prints usage too)
         print(f"error: {message}", file=sys.stderr)
         sys.exit(2)
 
@@ -358,7 +358,7 @@ def _ipv4(name: str, host: str) -> str:
     except (socket.gaierror, UnicodeError) as e:
         raise ParameterError(f"{name} must be an IPv4 address or a name that resolves to "
                              f"one, got {host!r} ({e})") from None
-    return infos[0][4][0]
+    return str(infos[0][4][0])   # AF_INET: (address, port), the address a str
 
 
 def _is_loopback(ip: str) -> bool:
@@ -471,6 +471,7 @@ def spawn_relay(to: tuple[str, int], *extra_args: str,
     proc = subprocess.Popen([sys.executable, "-m", "hw.relay", "--to", f"{to[0]}:{to[1]}",
                              *extra_args], cwd=str(ROOT), env=env, stdin=subprocess.DEVNULL,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, bufsize=0)
+    assert proc.stdout is not None   # piped above
     fd = proc.stdout.fileno()
     buf = b""
     t_end = time.monotonic() + timeout

@@ -440,6 +440,7 @@ def _build_run(plan: Plan, act: Actuators, u: np.ndarray, vals: np.ndarray, vali
             extra[f"{ch.name}.valid"] = valid[:, i].astype(float)
             x[~valid[:, i]] = vals[~valid[:, i], first_encoder]
         if exact_v is not None:
+            assert exact_a is not None   # exact velocity and acceleration come together
             v, a = exact_v[:, i].copy(), exact_a[:, i].copy()
         else:
             der = differentiate(x, plan.ts, lowpass, filter_velocity=opt.filter_velocity)
@@ -448,7 +449,10 @@ def _build_run(plan: Plan, act: Actuators, u: np.ndarray, vals: np.ndarray, vali
         joints[ch.joint] = JointTrace(x, v, a, cmd)
     for k, v in extras.items():
         extra[k] = v
+    lowpass_hz: float | None = None
     if measured:
+        assert lowpass is not None   # the preflight's, or derivative_filter's just above
+        lowpass_hz = lowpass.cutoff_hz
         derivatives = (f"velocity and acceleration by numerical differentiation (central "
                        f"differences), then a Chebyshev type-I low-pass {lowpass.cutoff_hz:g} Hz "
                        f"(order {lowpass.order}, {lowpass.ripple_db:g} dB, "
@@ -462,7 +466,7 @@ def _build_run(plan: Plan, act: Actuators, u: np.ndarray, vals: np.ndarray, vali
     meta = {"backend": act.backend, "scene": spec.scene, "control_period": plan.ts,
             "settle": opt.settle, "wall_time": wall, "plan_planner": plan.planner,
             "measured": measured, "derivatives": derivatives,
-            "lowpass_hz": lowpass.cutoff_hz if measured else None,
+            "lowpass_hz": lowpass_hz,
             "filter_velocity": bool(opt.filter_velocity) if measured else None,
             "resolution": {c.name: c.resolution for c in spec.channels} if measured else {}}
     timing = act.timing()

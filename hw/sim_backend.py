@@ -63,12 +63,18 @@ class SimActuators(Actuators):
             self._loop = ServoLoop(self.spec, self._scene, measure=False)
         self._state = RigState.READY
 
+    def _servo(self) -> ServoLoop:
+        """The servo loop, which :meth:`_configure` made (every later step needs it)."""
+        loop = self._loop
+        assert loop is not None, "the simulated rig was not configured"
+        return loop
+
     def _activate(self, total: int, prefill: np.ndarray, final: np.ndarray) -> None:
         self._reset_run()
         self._total = total
         self._guard = SetpointGuard(self.spec, prefill[0])
         self._state = RigState.RUNNING
-        self._loop.reset(prefill[0])
+        self._servo().reset(prefill[0])
         self._write(0, prefill)
 
     def _space(self) -> int:
@@ -96,9 +102,10 @@ class SimActuators(Actuators):
         qd, qdd = np.empty((n, nc)), np.empty((n, nc))
         force = np.empty((n, self.spec.n_joints))
         first = self._played
+        loop = self._servo()
         try:
             for i in range(n):
-                vals[i], valid[i], qd[i], qdd[i], force[i] = self._loop.tick(self._buf[first + i])
+                vals[i], valid[i], qd[i], qdd[i], force[i] = loop.tick(self._buf[first + i])
         except SimulationError as e:
             self._state, self._reason, self._text = RigState.STOPPED, Reason.INTERNAL, str(e)
             return None
@@ -118,8 +125,9 @@ class SimActuators(Actuators):
             buf = self._buf
             ramp = StopRamp(self.spec, buf[self._played - 1],
                             buf[self._played - 2] if self._played > 1 else None)
+            loop = self._servo()
             for _ in range(StopRamp.max_length(self.spec)):
-                self._loop.tick(ramp.next())
+                loop.tick(ramp.next())
                 if ramp.done:
                     break
         self._state = RigState.ESTOPPED if emergency else RigState.STOPPED
