@@ -86,7 +86,8 @@ def belt_mode_amplitude(params: BeltDriveParams, run: Run) -> np.ndarray:
     Vi = np.linalg.inv(V)
     x_eq = -np.linalg.solve(ss.A, ss.B[:, 0])          # equilibrium per unit held input
     m, ld = run.joints["belt.motor"], run.joints["belt.load"]
-    X = np.stack([m.position, m.velocity, ld.position, ld.velocity]) - np.outer(x_eq, m.command)
+    u = run.command("belt.motor")
+    X = np.stack([m.position, m.velocity, ld.position, ld.velocity]) - np.outer(x_eq, u)
     return np.abs(2.0 * V[2, k] * (Vi[k] @ X))
 
 
@@ -97,7 +98,7 @@ def belt_metrics(plan: Plan, run: Run, params: BeltDriveParams,
     ts = plan.ts
     t = run.t
     motor, load = run.joints["belt.motor"], run.joints["belt.load"]
-    u = motor.command
+    u = run.command("belt.motor")
     n_plan = plan.n
     r = np.concatenate([plan["belt.reference"], np.full(run.n - n_plan, plan["belt.reference"][-1])])
     target = float(plan["belt.reference"][-1])
@@ -150,7 +151,7 @@ def belt_run_signals(plan: Plan, run: Run, params: BeltDriveParams) -> dict[str,
     return {
         "belt.reference": r,
         "belt.load_error": run.joints["belt.load"].position - ref[-1],
-        "belt.motor.vel_rigid": rigid_belt_velocity(params, run.joints["belt.motor"].command, plan.ts),
+        "belt.motor.vel_rigid": rigid_belt_velocity(params, run.command("belt.motor"), plan.ts),
         "belt.motor.vel_derived": der.velocity,
         "belt.motor.acc_filtered": der.acceleration,
     }

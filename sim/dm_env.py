@@ -51,7 +51,8 @@ import ctypes.util
 import math
 import os
 from dataclasses import dataclass
-from typing import Any, Mapping, Sequence
+from types import ModuleType
+from typing import TYPE_CHECKING, Any, Mapping, Sequence
 
 
 def _choose_gl_backend() -> None:
@@ -59,8 +60,9 @@ def _choose_gl_backend() -> None:
 
     dm_control chooses its OpenGL backend once, when ``dm_control.mujoco`` is first imported:
     by default GLFW, which cannot open a context without a display. With no display and no
-    ``MUJOCO_GL`` set we choose EGL (offscreen) if libEGL is installed; with a display we leave the default so that
-    dm_control's viewer (which needs GLFW) works. An explicit ``MUJOCO_GL`` always wins.
+    ``MUJOCO_GL`` set we choose EGL (offscreen) if libEGL is installed; with a display we leave
+    the default so that dm_control's viewer (which needs GLFW) works. An explicit ``MUJOCO_GL``
+    always wins.
     """
     if "MUJOCO_GL" in os.environ:
         return
@@ -77,7 +79,7 @@ import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 
-def _import_dm_mujoco() -> tuple[object, str | None]:
+def _import_dm_mujoco() -> tuple[ModuleType, str | None]:
     """``dm_control.mujoco``, and why rendering is unavailable if its GL backend failed.
 
     A backend named by ``MUJOCO_GL`` whose library is missing (``osmesa`` without
@@ -107,7 +109,13 @@ def _import_dm_mujoco() -> tuple[object, str | None]:
         return dmm, why
 
 
-dm_mujoco, GL_IMPORT_ERROR = _import_dm_mujoco()
+if TYPE_CHECKING:
+    # the module itself to mypy (dm_control has no type hints), so that dm_mujoco.Physics
+    # names a type in the annotations below
+    from dm_control import mujoco as dm_mujoco
+    GL_IMPORT_ERROR: str | None
+else:
+    dm_mujoco, GL_IMPORT_ERROR = _import_dm_mujoco()
 
 import dm_env  # noqa: E402
 from dm_control.rl import control  # noqa: E402
@@ -341,6 +349,18 @@ class TrackingTask(control.Task):
         k = self._k if k is None else k
         return self._sched.commands[min(k, self.n_steps)].copy()
 
+    def _output_ref(self) -> np.ndarray:
+        """(n_steps + 1,) planned output r(t_k): a tracking task's."""
+        r = self._sched.output_ref
+        assert r is not None, "not a tracking task"
+        return r
+
+    def _relative_ref(self) -> np.ndarray:
+        """(n_steps + 1, 2) objective rel(t_k): a cooperative task's."""
+        r = self._sched.relative_ref
+        assert r is not None, "not a cooperative task"
+        return r
+
     def _relative_raw(self, physics: dm_mujoco.Physics) -> np.ndarray:
         x = physics.data.ptr.site_xpos
         a, b = self._site_ids
@@ -358,10 +378,10 @@ class TrackingTask(control.Task):
                "reference": self._sched.commands[k].copy()}
         if self.kind == "tracking":
             obs["output"] = np.array([d.qpos[self._out_qadr]])
-            obs["output_reference"] = np.array([self._sched.output_ref[k]])
+            obs["output_reference"] = np.array([self._output_ref()[k]])
         elif self.kind == "cooperative":
             obs["relative"] = self.relative(physics)
-            obs["relative_reference"] = self._sched.relative_ref[k].copy()
+            obs["relative_reference"] = self._relative_ref()[k].copy()
         return obs
 
     def error(self, physics: dm_mujoco.Physics) -> float:
@@ -369,9 +389,9 @@ class TrackingTask(control.Task):
         d = physics.data.ptr
         k = min(self._k, self.n_steps)
         if self.kind == "cooperative":
-            return float(np.hypot(*(self.relative(physics) - self._sched.relative_ref[k])))
+            return float(np.hypot(*(self.relative(physics) - self._relative_ref()[k])))
         if self.kind == "tracking":
-            return float(abs(d.qpos[self._out_qadr] - self._sched.output_ref[k]))
+            return float(abs(d.qpos[self._out_qadr] - self._output_ref()[k]))
         # joints: the state at t_k against the command held on [t_{k-1}, t_k)
         return float(np.linalg.norm(d.qpos[self._act_qadr] - self._sched.commands[max(k - 1, 0)]))
 
@@ -460,6 +480,7 @@ def observation_names(env: control.Environment) -> Mapping[str, tuple[str, ...]]
     out: dict[str, tuple[str, ...]] = {k: tuple(task.actuator_names)
                                        for k in ("position", "velocity", "reference")}
     if task.kind == "tracking":
+        assert task.output_joint is not None   # a tracking task names it
         out["output"] = (task.output_joint,)
         out["output_reference"] = (task.output_joint,)
     if task.kind == "cooperative":

@@ -49,12 +49,8 @@ def send_scalars(rec: rr.RecordingStream, entity: str, t: np.ndarray, values: np
     """One scalar series (N,) at ``entity``, in one bulk call, with an optional static style."""
     v = np.asarray(values, float)
     if name is not None or color is not None:
-        kw = {}
-        if name is not None:
-            kw["names"] = [name]
-        if color is not None:
-            kw["colors"] = [color]
-        rec.log(entity, rr.SeriesLines(**kw), static=True)
+        rec.log(entity, rr.SeriesLines(names=None if name is None else [name],
+                                       colors=None if color is None else [color]), static=True)
     rr.send_columns(entity, indexes=[time_column(t)], columns=rr.Scalars.columns(scalars=v),
                     recording=rec)
 
@@ -233,7 +229,8 @@ def send_mujoco_geometry(rec: rr.RecordingStream, root: str, scene: str,
                                                            quaternion=_xyzw(xquat[:, b])),
                             recording=rec)
         else:
-            rec.log(ent, rr.Transform3D(translation=xpos[0, b], quaternion=_xyzw(xquat[0, b])),
+            rec.log(ent, rr.Transform3D(translation=xpos[0, b],
+                                        quaternion=rr.Quaternion(xyzw=_xyzw(xquat[0, b]))),
                     static=True)
         for g in geoms:
             kind, size = int(m.geom_type[g]), m.geom_size[g]
@@ -241,6 +238,7 @@ def send_mujoco_geometry(rec: rr.RecordingStream, root: str, scene: str,
             rgba = m.mat_rgba[m.geom_matid[g]] if m.geom_matid[g] >= 0 else m.geom_rgba[g]
             color = [tuple(int(255 * c) for c in rgba)]
             gname = m.geom(g).name or f"geom{g}"
+            arch: rr.Boxes3D | rr.Capsules3D | rr.Cylinders3D | rr.Ellipsoids3D
             if kind == int(T.mjGEOM_BOX):
                 arch = rr.Boxes3D(centers=[pos], half_sizes=[size], quaternions=[_xyzw(quat)],
                                   colors=color, fill_mode="solid")

@@ -96,8 +96,10 @@ class Run:
         """The run.csv columns in file order (without ``t``)."""
         cols: dict[str, np.ndarray] = {}
         for name in self.actuated:
-            cols[name] = self.joints[name].position
-            cols[f"{name}.ref"] = self.joints[name].command
+            jt = self.joints[name]
+            assert jt.command is not None, f"actuated joint {name!r} has no command"
+            cols[name] = jt.position
+            cols[f"{name}.ref"] = jt.command
         for name, jt in self.joints.items():
             if name not in self.actuated:
                 cols[name] = jt.position

@@ -26,14 +26,13 @@ import os
 import subprocess
 import sys
 from pathlib import Path
-from typing import Sequence
 
 import mujoco
 import numpy as np
 import rerun as rr
 
 from sim import dm_env as _dm_env  # chooses the GL backend before dm_control is imported
-dm_mujoco = _dm_env.dm_mujoco
+from sim.dm_env import dm_mujoco
 
 from models.errors import ParameterError, TwinrigError  # noqa: E402
 from models.validate import positive  # noqa: E402
