@@ -264,5 +264,5 @@ class Actuators(ABC):
     @abstractmethod
     def _deactivate(self) -> ActuatorStatus: ...
 
-    def _close(self) -> None:
+    def _close(self) -> None:  # noqa: B027 - an optional hook: a backend with nothing to release
         pass

@@ -237,8 +237,8 @@ def screw_counts_per_m(pulses_per_rev: float = ENCODER_PULSES_PER_REV, lead: flo
     return positive("pulses_per_rev", pulses_per_rev, "pulse/rev") / positive("lead", lead, "m/rev")
 
 
-def belt_rig(period: float = registry.rig("belt").period, position_range: float = 100.0, velocity: float = 100.0,
-             acceleration: float = 2e4, following_error: float = 5.0,
+def belt_rig(period: float = registry.rig("belt").period, position_range: float = 100.0,
+             velocity: float = 100.0, acceleration: float = 2e4, following_error: float = 5.0,
              laser_half_range: float = 0.05, laser_resolution: float = 1e-5,
              start_tolerance: float = 0.01) -> RigSpec:
     """The belt-driven machine (ch. 2); defaults in the module docstring."""
@@ -269,8 +269,8 @@ def arms_rig(period: float = registry.rig("arms").period, velocity: float = 2.0,
     return RigSpec(d.name, d.scene, period, tuple(limits), tuple(chans), lowpass_hz=d.lowpass_hz)
 
 
-def gantry_rig(period: float = registry.rig("gantry").period, velocity: float = 0.5, acceleration: float = 10.0,
-               following_error: float = 0.02, screw_lead: float = 0.01,
+def gantry_rig(period: float = registry.rig("gantry").period, velocity: float = 0.5,
+               acceleration: float = 10.0, following_error: float = 0.02, screw_lead: float = 0.01,
                params: Any = None, start_tolerance: float = 0.001) -> RigSpec:
     """The two XY gantries (ch. 4); axis ranges from ``models.gantry``."""
     from models.gantry import DualGantryParams

@@ -21,7 +21,8 @@ from sim.recording import (decimate, open_recording, send_limit, send_mujoco_geo
                            send_scalars, send_text)
 from sim.run import Run
 
-BLUE, ORANGE, GREEN, GREY, PURPLE = (31, 119, 180), (255, 127, 14), (44, 160, 44), (127, 127, 127), (148, 103, 189)
+BLUE, ORANGE, GREEN = (31, 119, 180), (255, 127, 14), (44, 160, 44)
+GREY, PURPLE = (127, 127, 127), (148, 103, 189)
 
 
 def belt_blueprint() -> rrb.Blueprint:
@@ -53,7 +54,8 @@ def record_belt(plan: Plan, run: Run | None, path: str | Path | None, spawn: boo
     tp = plan.t
     r = plan["belt.reference"]
     send_scalars(rec, "/belt/position/reference", tp, r, "reference r", GREY)
-    send_scalars(rec, "/belt/position/command", tp, plan["belt.motor"], "command u (modified taught data)", PURPLE)
+    send_scalars(rec, "/belt/position/command", tp, plan["belt.motor"],
+                 "command u (modified taught data)", PURPLE)
     send_scalars(rec, "/belt/velocity/reference", tp[:-1], np.diff(r) / ts, "reference ṙ", GREY)
     send_scalars(rec, "/belt/acceleration/reference", tp[1:-1], np.diff(r, 2) / ts**2, "reference r̈", GREY)
     v_max = float(plan.params.get("v_max", 0.0) or 0.0)
