@@ -15,6 +15,10 @@ turns the profile into second differences, so the result can overshoot slightly.
 therefore checked at every 2 ms sample (joint accelerations by second differences with rest
 before and after, chord speed) and, where it exceeds a limit by a ratio ρ > 1, slowed down by
 stretching time uniformly by √ρ until it passes; the factor is ``metrics["slowdown"]``.
+
+Entry points: :func:`plan` takes a :class:`SingleOptimalSpec` (the one planner API,
+:mod:`planners.api`); :func:`plan_single_optimal` is the same planner with the task and the
+grid as separate arguments.
 """
 
 from __future__ import annotations
@@ -22,14 +26,17 @@ from __future__ import annotations
 import logging
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
 
+from models.arm import DualArmParams
 from models.errors import InfeasibleError, ParameterError
 from models.validate import positive_int
-from planners.arm_single import SingleArmSpec, arm_plan, slow_down_within_limits
+from planners.api import PlanResult, Progress, message_progress, result_from_plan
+from planners.arm_single import V_MAX, SingleArmSpec, arm_plan, slow_down_within_limits
+from planners.locus import Locus
 from planners.plan import Plan
 
 try:  # toppra logs at INFO on import and per solve
@@ -165,6 +172,49 @@ def plan_single_optimal(spec: SingleArmSpec, n_grid: int = 2000,
               "n_grid": n_grid, "method": "toppra TOPP-RA, analytic path, ConstAccel"}
     return arm_plan("single-optimal", spec.rig, t, q, (pts[:, 0], pts[:, 1]), spec.ts, params,
                     metrics, spec.knot_T)
+
+
+@dataclass(frozen=True)
+class SingleOptimalSpec:
+    """What the exact time optimum of robot A alone (``single-optimal``) is asked: the task
+    of :class:`planners.arm_single.SingleArmSpec` (whose bisection settings it does not use)
+    and toppra's grid.
+
+    Attributes:
+        locus: the objective locus (relative to its start), m.
+        rig: the two arms (A moves, B holds still at the start); their ``a_max``, rad/s².
+        v_max: end-effector speed limit v_max^c, m/s (0.035).
+        ts: sampling time T_s, s (0.002).
+        knot_T: segment time for the knot-level metrics, s (0.1).
+        n_grid: toppra grid intervals over the locus (junctions added), ≥ 1 (2000).
+        task: (computed) the same task as a :class:`SingleArmSpec`, validated by it.
+    """
+
+    locus: Locus
+    rig: DualArmParams = field(default_factory=DualArmParams)
+    v_max: float = V_MAX
+    ts: float = 0.002
+    knot_T: float = 0.1
+    n_grid: int = 2000
+    task: SingleArmSpec = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        task = SingleArmSpec(self.locus, self.rig, v_max=self.v_max, ts=self.ts,
+                             knot_T=self.knot_T)
+        object.__setattr__(self, "v_max", task.v_max)
+        object.__setattr__(self, "ts", task.ts)
+        object.__setattr__(self, "knot_T", task.knot_T)
+        object.__setattr__(self, "n_grid", positive_int("n_grid", self.n_grid))
+        object.__setattr__(self, "task", task)
+
+
+def plan(spec: SingleOptimalSpec, progress: Progress | None = None) -> PlanResult:
+    """:func:`plan_single_optimal` behind the one planner API (table entry
+    ``arms/single-optimal``): one report (no fraction, stage ``"profile"``) when toppra's
+    profile is found; the statistics are the plan's metrics (raw duration, slowdown, limit
+    ratio, grid points, ``wall_time`` s, and the joint figures)."""
+    return result_from_plan(plan_single_optimal(spec.task, n_grid=spec.n_grid,
+                                                progress=message_progress(progress, "profile")))
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,7 @@
 """The belt-drive move planner: trapezoid (eqs. 2.3–2.5) + feed-forward compensator (2.13–2.14).
 
-``plan_belt(BeltMoveSpec(...)) -> Plan`` gives the plan folder of SPEC.md §3 for rig ``belt``:
+``plan_belt(BeltMoveSpec(...)) -> Plan`` gives the plan folder of SPEC.md §3 for rig ``belt``
+(:func:`plan` is the same planner behind the one planner API, :mod:`planners.api`):
 column ``belt.reference`` is the planned r, ``belt.motor`` the command u sent to the servo
 (the compensated "modified taught data", or r itself when compensation is off).
 
@@ -20,6 +21,7 @@ import numpy as np
 from models.belt import BeltDriveParams
 from models.errors import InfeasibleError, ParameterError
 from models.validate import as_float, positive
+from planners.api import PlanResult, Progress, result_from_plan
 from planners.compensator import check_gamma, check_sampling, compensate, input_demand
 from planners.plan import Plan, check_sample_count
 from planners.trapezoid import trapezoid
@@ -161,3 +163,12 @@ def plan_belt(spec: BeltMoveSpec) -> Plan:
                 columns={"belt.motor": u, "belt.reference": r},
                 joints=("belt.motor",), ts=spec.ts, params=params, metrics=metrics,
                 units={"belt.motor": "rad", "belt.reference": "rad"})
+
+
+def plan(spec: BeltMoveSpec, progress: Progress | None = None) -> PlanResult:
+    """:func:`plan_belt` behind the one planner API (table entry ``belt/trapezoid``).
+
+    ``progress`` is never called: the planner takes milliseconds. The statistics are the
+    plan's metrics (move time, switch times, the command's demand, ``wall_time`` = the
+    metric ``planning_wall_time``, s)."""
+    return result_from_plan(plan_belt(spec))

@@ -13,11 +13,14 @@ folder's columns (SPEC.md §3):
 
 Rest at both ends: a plan starts at its first sample (the robots hold it before t = 0) and its
 last two samples are equal (zero velocity at the end, eq. 4.14).
+
+:class:`GantryTask` is what every gantry planner is asked (the rig and the locus); each
+planner's spec extends it (:mod:`planners.gantry_optimal`, :mod:`planners.specs`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 import numpy as np
@@ -25,7 +28,7 @@ import numpy as np
 from models.errors import InfeasibleError, ParameterError
 from models.gantry import DualGantryParams
 from models.validate import as_float
-from planners.locus import Locus
+from planners.locus import Locus, s_locus
 from planners.plan import Plan
 
 JOINTS = ("A.x", "A.y", "B.x", "B.y")
@@ -70,6 +73,39 @@ class FairnessBand:
 
     def as_list(self) -> list[float]:
         return [self.lo, self.hi]
+
+
+@dataclass(frozen=True)
+class GantryTask:
+    """What every gantry planner is asked: the two gantries and the relative locus.
+
+    Attributes:
+        rig: the two gantries (``models.gantry.DualGantryParams``): each robot's ``a_max`` is
+            its per-axis acceleration limit, m/s² (eq. 4.13), ``rig.ts`` the sampling
+            (= segmentation) time T_s, s. Default: the default rig (1 m/s² per axis, 2 ms).
+        locus: the objective relative locus P_A − P_B, relative to its start, m (default the
+            S with r = 0.01 m).
+    """
+
+    rig: DualGantryParams = field(default_factory=DualGantryParams)
+    locus: Locus = field(default_factory=s_locus)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.rig, DualGantryParams):
+            raise ParameterError(f"rig must be a models.gantry.DualGantryParams, got "
+                                 f"{type(self.rig).__name__}")
+        if not isinstance(self.locus, Locus):
+            raise ParameterError(f"locus must be a planners.locus.Locus, got "
+                                 f"{type(self.locus).__name__}")
+
+
+def check_fairness(fairness: object) -> FairnessBand | None:
+    """``fairness`` if it is a :class:`FairnessBand` or None (the band off); ParameterError
+    otherwise."""
+    if fairness is not None and not isinstance(fairness, FairnessBand):
+        raise ParameterError(f"fairness must be a planners.gantry_common.FairnessBand or None "
+                             f"(off), got {fairness!r}")
+    return fairness
 
 
 def build_plan(rig: DualGantryParams, locus: Locus, planner: str, s: np.ndarray,

@@ -74,20 +74,26 @@ so it cannot exceed the continuous peak — also at arc/line junctions, where th
 acceleration jumps but its average does not overshoot. The second differences are checked
 after sampling anyway and the slow-down is increased (never the limits relaxed) if any
 exceeds the limit; ``slowdown`` and ``continuous_time`` are reported in the metrics.
+
+Entry points (:mod:`planners.api`): :func:`plan` (:class:`GantryOptimalSpec`, the cooperative
+optimum ``optimal``) and :func:`plan_single` (:class:`GantrySingleSpec`, robot A alone,
+``single``); :func:`plan_optimal` is the same planner with loose arguments.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from models.errors import InfeasibleError, ParameterError
 from models.gantry import DualGantryParams
 from models.validate import positive_int
-from planners.gantry_common import FairnessBand, build_plan, second_differences
+from planners.api import PlanResult, Progress, result_from_plan
+from planners.gantry_common import (FairnessBand, GantryTask, build_plan, check_fairness,
+                                    second_differences)
 from planners.locus import Locus
 from planners.plan import Plan
 
@@ -381,11 +387,64 @@ def sample_profile(topp: TimeParameterization, ts: float, locus: Locus,
                           f"after {max_rounds} slow-downs (worst ratio {worst:.6g})")
 
 
+@dataclass(frozen=True)
+class GantryOptimalSpec(GantryTask):
+    """What the exact cooperative optimum (``optimal``) is asked.
+
+    Attributes:
+        rig, locus: see :class:`planners.gantry_common.GantryTask` (limits m/s², T_s s, m).
+        fairness: the band of eq. 4.15 on A's share of every step (dimensionless), or None
+            (off); default [0.35, 0.65].
+        n_grid: TOPP grid intervals over the whole locus (:func:`time_optimal`), ≥ 1 (3000).
+    """
+
+    fairness: FairnessBand | None = field(default_factory=FairnessBand)
+    n_grid: int = 3000
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        object.__setattr__(self, "fairness", check_fairness(self.fairness))
+        object.__setattr__(self, "n_grid", positive_int("n_grid", self.n_grid))
+
+
+@dataclass(frozen=True)
+class GantrySingleSpec(GantryTask):
+    """What the exact optimum of robot A alone (``single``: B stopped, A's limits, no
+    fairness band) is asked.
+
+    Attributes:
+        rig, locus: see :class:`planners.gantry_common.GantryTask` (limits m/s², T_s s, m).
+        n_grid: TOPP grid intervals over the whole locus (:func:`time_optimal`), ≥ 1 (3000).
+    """
+
+    n_grid: int = 3000
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        object.__setattr__(self, "n_grid", positive_int("n_grid", self.n_grid))
+
+
+def plan(spec: GantryOptimalSpec, progress: Progress | None = None) -> PlanResult:
+    """The exact cooperative optimum (table entry ``gantry/optimal``).
+
+    ``progress`` is never called (the planner takes a fraction of a second). The statistics
+    are the plan's metrics (completion and continuous time, slowdown, split, …, ``wall_time``
+    = the metric ``wall_time_s``, s)."""
+    return result_from_plan(plan_optimal(spec.rig, spec.locus, fairness=spec.fairness,
+                                         n_grid=spec.n_grid))
+
+
+def plan_single(spec: GantrySingleSpec, progress: Progress | None = None) -> PlanResult:
+    """The exact optimum of robot A alone (table entry ``gantry/single``); as :func:`plan`."""
+    return result_from_plan(plan_optimal(spec.rig, spec.locus, single=True, n_grid=spec.n_grid))
+
+
 def plan_optimal(rig: DualGantryParams, locus: Locus,
                  fairness: FairnessBand | None = FairnessBand(), single: bool = False,
                  n_grid: int = 3000) -> Plan:
     """The exact cooperative optimum (``planner="optimal"``) or the one-robot optimum
-    (``single=True``: robot B stopped, A's limits, ``planner="single"``).
+    (``single=True``: robot B stopped, A's limits, ``planner="single"``), with loose
+    arguments: :func:`plan` and :func:`plan_single` take a spec.
 
     Args:
         rig: the two gantries; their ``a_max`` are the per-axis limits, ``rig.ts`` the T_s.

@@ -86,6 +86,10 @@ against its peak, and the hint follows: out of reach → the locus; a sharp corn
 relative acceleration there at least half its peak) → lower the speed or widen the corner;
 the band → the allowance; otherwise the budget or the grid. Running out of budget is not a
 proof of infeasibility. A partial plan is never returned.
+
+Entry points: :func:`plan_two_stage` returns the :class:`TwoStageResult` (the plan with its
+knot-level solution); :func:`plan` is the same planner behind the one planner API
+(:mod:`planners.api`), reporting its search as :class:`planners.api.ProgressReport`.
 """
 
 from __future__ import annotations
@@ -100,6 +104,7 @@ import numpy as np
 from models.arm import SINGULAR_SIN_BETA, DualArmParams
 from models.errors import InfeasibleError, ParameterError
 from models.validate import non_negative, positive, positive_int
+from planners.api import PlanResult, Progress, ProgressReport
 from planners.coop_trajectory import A_MAX_C, V_MAX_C, CoopTrajectory
 from planners.locus import Locus, s_locus
 from planners.plan import Plan
@@ -110,6 +115,8 @@ JOINTS = ("A.alpha", "A.beta", "B.alpha", "B.beta")
 #: relative slack on "≤ f" so that a value equal to the limit up to rounding counts as within.
 _LIMIT_SLACK = 1e-12
 
+#: the search's own progress callback ``progress(segment, n_segments, nodes_expanded)``
+#: (:func:`plan_two_stage`); :func:`plan` turns it into :class:`planners.api.ProgressReport`.
 ProgressFn = Callable[[int, int, int], None]
 
 
@@ -744,6 +751,30 @@ def _metrics(stats: TwoStageStats, spec: TwoStageSpec, traj: CoopTrajectory) -> 
     return out
 
 
+def search_progress(progress: Progress | None) -> ProgressFn | None:
+    """The search's ``(segment, n_segments, nodes_expanded)`` callback as reports: fraction
+    ``segment / n_segments`` (it falls back when the search folds back), message
+    ``"two-stage: segment 12/28, 340 nodes expanded"``, stage ``"search"``."""
+    if progress is None:
+        return None
+
+    def report(seg: int, n: int, nodes: int) -> None:
+        progress(ProgressReport(min(1.0, seg / n) if n > 0 else None,
+                                f"two-stage: segment {seg}/{n}, {nodes} nodes expanded", "search"))
+    return report
+
+
+def plan(spec: TwoStageSpec, progress: Progress | None = None) -> PlanResult:
+    """:func:`plan_two_stage` behind the one planner API (table entry ``arms/two-stage``).
+
+    The plan is the result's ``plan``; the statistics are :class:`TwoStageStats` by name
+    (nodes expanded, deletions, fold-backs, deepest segment, …, ``wall_time`` in s). The
+    knot-level solution is :func:`plan_two_stage`'s alone."""
+    res = plan_two_stage(spec, progress=search_progress(progress))
+    return PlanResult(res.plan, res.stats.as_dict())
+
+
 __all__ = ["JOINTS", "SearchFailed", "SearchResult", "SearchStats", "TwoStageResult",
            "TwoStageSpec", "TwoStageStats", "backtracking_search", "ik_b_masked", "k_grid",
-           "objective_knots", "plan_two_stage", "single_robot_accelerations"]
+           "objective_knots", "plan", "plan_two_stage", "search_progress",
+           "single_robot_accelerations"]

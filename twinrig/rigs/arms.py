@@ -4,6 +4,10 @@
 single-optimal,single-specified}``; ``twinrig sim arms``; ``twinrig compare arms`` reproduces
 Table 3.2 as SPEC.md §1.2 defines it (:mod:`twinrig.tables.table_3_2`).
 
+The planners are the table's (:data:`planners.api.PLANNERS` ``["arms"]``): ``--planner``
+offers its names, ``plan_from_args`` builds the chosen planner's spec from the options (each
+spec takes the options that are its fields) and the scenarios plan through it too.
+
 Run metrics are :class:`sim.arm_metrics.ArmRunMetrics` (the errors in X and Y and the contour
 error from MuJoCo and under the 2nd-order servo model, the rigid plate, force use). The glue
 is :class:`ArmsRig`; the module-level ``plan_from_args``, ``run_metrics``, ``record``, … are
@@ -16,18 +20,21 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import Any
 
 from models import rigs as registry
 from models.arm import DualArmParams
-from planners.arm_optimal import plan_single_optimal
-from planners.arm_single import SingleArmSpec, plan_single_appendix_e, plan_single_specified
+from planners.api import planner, planner_names
+from planners.arm_optimal import SingleOptimalSpec
+from planners.arm_single import SingleArmSpec
 from planners.coop_trajectory import A_MAX_C, V_MAX_C
-from planners.locus import s_locus
+from planners.locus import Locus, s_locus
 from planners.plan import Plan, rig_params
+from planners.specs import SingleSpecifiedSpec
 from sim.arm_metrics import ArmRunMetrics, arm_metrics, arm_run_signals
 from sim.run import Run
-from twinrig.report import end_line, progress_line
-from twinrig.rigs.coop import CoopRig, make_locus
+from twinrig.report import end_line
+from twinrig.rigs.coop import CoopRig, make_locus, print_progress
 from twinrig.scenario import Scenario, Tolerance
 from twinrig.tables import write_json
 from twinrig.tables.table_3_2 import fastest_cooperative, peaks, render, table_3_2, two_stage_plan
@@ -37,10 +44,10 @@ SCENE = registry.rig(NAME).scene
 HELP = registry.rig(NAME).help
 
 JOINTS = ("A.alpha", "A.beta", "B.alpha", "B.beta")
-PLANNERS = ("two-stage", "single-appendix-e", "single-optimal", "single-specified")
+#: the arms' planners, in table order (:data:`planners.api.PLANNERS`)
+PLANNERS = planner_names(NAME)
 #: simulated time after every arm plan, s (the servo lag 1/K_p ≈ 67 ms decays well within it)
 SETTLE = 0.5
-
 
 
 # ------------------------------------------------------------------------- planning
@@ -53,10 +60,19 @@ def rig_with_limit(joint_amax: float) -> DualArmParams:
                          b=dataclasses.replace(d.b, a_max=joint_amax))
 
 
-def _print_progress(seg: int, n: int, nodes: int) -> None:
-    progress_line(f"  two-stage: segment {seg}/{n}, {nodes} nodes expanded")
-    if seg >= n:
-        end_line()
+def spec_values(args: argparse.Namespace, locus: Locus, rig: DualArmParams) -> dict[str, Any]:
+    """The planning options by the spec field names the arms' planners use (each spec takes
+    the ones that are its fields, :meth:`planners.api.PlannerInfo.spec_from`)."""
+    return {"arms": rig, "rig": rig, "locus": locus, "v_max": args.vmax, "a_max": args.amax,
+            "T": args.segment_time, "Ts": args.ts, "ts": args.ts, "f": args.joint_amax,
+            "grid": args.grid, "allowance": args.allowance, "node_budget": args.node_budget,
+            "fairness": args.fairness, "ee_speed_max": args.ee_speed_max, "delta": args.delta,
+            "mode": args.mode, "n_grid": args.n_grid}
+
+
+def plan_with(name: str, spec: Any) -> Plan:
+    """The plan of ``spec`` by the table's arms planner ``name``."""
+    return planner(NAME, name).plan(spec).plan
 
 
 # ------------------------------------------------------------------------- scenarios
@@ -137,21 +153,12 @@ class ArmsRig(CoopRig[DualArmParams, ArmRunMetrics]):
 
     def plan_from_args(self, args: argparse.Namespace) -> Plan:
         loc = make_locus(args.locus, args.radius, args.corner_radius)
-        rig = rig_with_limit(args.joint_amax)
-        if args.planner == "two-stage":
-            from planners.two_stage import TwoStageSpec, plan_two_stage
-
-            spec = TwoStageSpec(arms=rig, locus=loc, v_max=args.vmax, a_max=args.amax,
-                                T=args.segment_time, Ts=args.ts, f=args.joint_amax, grid=args.grid,
-                                allowance=args.allowance, node_budget=args.node_budget,
-                                fairness=args.fairness, ee_speed_max=args.ee_speed_max)
-            return plan_two_stage(spec, progress=_print_progress).plan
-        if args.planner == "single-specified":
-            return plan_single_specified(loc, rig, args.vmax, args.amax, args.ts)
-        spec1 = SingleArmSpec(loc, rig, v_max=args.vmax, ts=args.ts, delta=args.delta, mode=args.mode)
-        if args.planner == "single-appendix-e":
-            return plan_single_appendix_e(spec1)
-        return plan_single_optimal(spec1, n_grid=args.n_grid)
+        info = planner(NAME, args.planner)
+        spec = info.spec_from(spec_values(args, loc, rig_with_limit(args.joint_amax)))
+        try:
+            return info.plan(spec, progress=print_progress).plan
+        finally:
+            end_line()       # the last progress line, if the planner reported any
 
     def summary(self, plan: Plan) -> list[str]:
         from planners.arm_single import joint_motion_metrics
@@ -178,10 +185,12 @@ class ArmsRig(CoopRig[DualArmParams, ArmRunMetrics]):
                      variant="coop", make_plan=lambda: two_stage_plan(1.0).plan, **common),
             Scenario(name="arms.equal_time.single", description="S, specified trajectory (2.68 s), "
                      "robot A alone (B holds still)", group="arms.equal_time", variant="single",
-                     make_plan=lambda: plan_single_specified(loc, lead_in=0.1), **common),
+                     make_plan=lambda: plan_with("single-specified",
+                                                 SingleSpecifiedSpec(loc, lead_in=0.1)), **common),
             Scenario(name="arms.min_time.appendix_e", description="S, single-robot minimum time, "
                      "Appendix E bisection", group="arms.min_time", variant="appendix_e",
-                     make_plan=lambda: plan_single_appendix_e(SingleArmSpec(loc)), **common),
+                     make_plan=lambda: plan_with("single-appendix-e", SingleArmSpec(loc)),
+                     **common),
             Scenario(name="arms.min_time.coop", description="S, fastest cooperative trapezoid the "
                      "two-stage planner decomposes with each end effector within v_max^c "
                      "(bisection on v_max^c, a_max^c together, 6 steps, 3000 nodes each)",
@@ -191,7 +200,8 @@ class ArmsRig(CoopRig[DualArmParams, ArmRunMetrics]):
                          ee_speed_max=V_MAX_C, node_budget=3000).plan, **common),
             Scenario(name="arms.min_time.optimal", description="S, single-robot exact time optimum "
                      "(toppra)", group="arms.min_time", variant="optimal", simulate=False,
-                     make_plan=lambda: plan_single_optimal(SingleArmSpec(loc), n_grid=1000),
+                     make_plan=lambda: plan_with("single-optimal",
+                                                 SingleOptimalSpec(loc, n_grid=1000)),
                      **{k: v for k, v in common.items() if k != "settle"}),
         ]
 

@@ -1,7 +1,8 @@
 """The belt-driven machine in the CLI: planning options, run metrics, recording, scenarios.
 
 This module is the reference implementation of the rig-module interface described in
-:mod:`twinrig.rigs`.
+:mod:`twinrig.rigs`. Its one planner is the table's ``belt/trapezoid`` (:mod:`planners.api`),
+for the command line and the scenarios alike.
 """
 
 from __future__ import annotations
@@ -11,7 +12,8 @@ import math
 from pathlib import Path
 
 from models.belt import BeltDriveParams
-from planners.belt import BeltMoveSpec, plan_belt
+from planners.api import planner
+from planners.belt import BeltMoveSpec
 from planners.plan import Plan, rig_params
 from sim.belt_metrics import DEFAULT_BAND, belt_metrics, belt_run_signals
 from sim.belt_scene import scene_for_plan
@@ -26,8 +28,15 @@ NAME = "belt"
 SCENE = registry.rig(NAME).scene
 HELP = registry.rig(NAME).help
 
+#: The belt's planner in :data:`planners.api.PLANNERS` (trapezoid or step, compensated or not).
+PLANNER = "trapezoid"
 #: Simulated time after every belt plan, s: long enough for the uncompensated load to settle.
 SETTLE = 1.0
+
+
+def plan_spec(spec: BeltMoveSpec) -> Plan:
+    """The plan of ``spec`` by the table's belt planner (:data:`PLANNER`)."""
+    return planner(NAME, PLANNER).plan(spec).plan
 
 
 def add_plan_arguments(p: argparse.ArgumentParser) -> None:
@@ -74,7 +83,7 @@ def plan_from_args(args: argparse.Namespace) -> Plan:
                         profile=args.profile, step_duration=args.step_duration,
                         torque_limit=args.torque_limit, speed_limit=args.speed_limit,
                         params=params_from_args(args))
-    return plan_belt(spec)
+    return plan_spec(spec)
 
 
 def params_of(plan: Plan) -> BeltDriveParams:
@@ -171,7 +180,7 @@ def scenarios() -> list[Scenario]:
                 name=f"belt.{key}.{variant}", rig=NAME,
                 description=f"{desc} — {'compensated' if comp else 'uncompensated'} "
                             f"(settling band ±{DEFAULT_BAND:g} rad)",
-                make_plan=lambda spec=spec: plan_belt(spec),
+                make_plan=lambda spec=spec: plan_spec(spec),
                 evaluate=_evaluate, tolerances=_TOL, units=_UNITS, settle=SETTLE,
                 group=f"belt.{key}", variant=variant))
     return out

@@ -6,6 +6,9 @@ the Rerun recording of a plan and its run. A rig states only what differs (its o
 planners, the rig read back from a plan, which ``sim`` functions give its signals and
 metrics, which recorder draws it).
 
+:func:`print_progress` is the CLI's printer of a planner's :class:`planners.api.ProgressReport`
+(both rigs pass it to whichever planner of the table they call).
+
 The signals and figures themselves are computed in ``sim`` (:mod:`sim.coop_metrics`,
 :mod:`sim.arm_metrics`, :mod:`sim.gantry_metrics`); ``extend``, ``relative_signals`` and
 ``error_figures`` are re-exported from there for older callers.
@@ -21,13 +24,15 @@ import numpy as np
 
 from models import rigs as registry
 from models.errors import FileFormatError
+from planners.api import ProgressReport
 from planners.locus import Locus, csv_locus, locus_from_description, s_locus, v_locus
 from planners.plan import Plan
 from sim.coop_metrics import error_figures, extend, relative_signals
 from sim.run import Run
 from twinrig.rigs.base import Rig
 
-__all__ = ["CoopRig", "error_figures", "extend", "locus_of", "make_locus", "relative_signals"]
+__all__ = ["CoopRig", "error_figures", "extend", "locus_of", "make_locus", "print_progress",
+           "relative_signals"]
 
 R = TypeVar("R")
 M = TypeVar("M", bound="RunMetrics")
@@ -50,6 +55,14 @@ def make_locus(name: str, radius: float = 0.01, corner_radius: float = 0.005) ->
     if name == "v":
         return v_locus()
     return csv_locus(name, corner_radius)
+
+
+def print_progress(report: ProgressReport) -> None:
+    """A planner's progress report as the current stderr line (overwritten by the next one;
+    the caller ends it with ``twinrig.report.end_line`` when planning is over)."""
+    from twinrig.report import progress_line
+
+    progress_line(f"  {report.message}")
 
 
 def locus_of(plan: Plan) -> Locus:

@@ -7,7 +7,10 @@
 Planners: ``thesis`` is the fold-back planner of sec. 4.3.2 (``planners.gantry_thesis``),
 ``optimal`` the exact cooperative optimum (``planners.gantry_optimal``), ``single`` the exact
 optimum of robot A alone (B stopped), ``thesis-single`` the thesis planner with B stopped and
-the fairness band off (the thesis's "ceasing the movement of one robot").
+the fairness band off (the thesis's "ceasing the movement of one robot"). They are the table's
+(:data:`planners.api.PLANNERS` ``["gantry"]``): ``--planner`` offers its names and
+:func:`make_plan` (the command line, the scenarios, Table 4.3) builds the chosen planner's spec
+and plans through it.
 
 Run metrics are :class:`sim.gantry_metrics.GantryRunMetrics` (the achieved relative position
 against the objective, the contour error, force use). The glue is :class:`GantryRig`; the
@@ -24,14 +27,15 @@ import math
 from models import rigs as registry
 from models.errors import ParameterError
 from models.gantry import DualGantryParams
+from planners import api
+from planners.api import Progress
 from planners.gantry_common import JOINTS, FairnessBand
-from planners.gantry_optimal import plan_optimal
-from planners.gantry_thesis import plan_thesis
 from planners.locus import Locus
 from planners.plan import Plan, rig_params
 from sim.gantry_metrics import GantryRunMetrics, gantry_metrics, gantry_run_signals
 from sim.run import Run
-from twinrig.rigs.coop import CoopRig, make_locus
+from twinrig.report import end_line
+from twinrig.rigs.coop import CoopRig, make_locus, print_progress
 from twinrig.scenario import Scenario, Tolerance
 from twinrig.tables import write_json
 from twinrig.tables.table_4_3 import CASES, render, table_4_3
@@ -40,7 +44,8 @@ NAME = "gantry"
 SCENE = registry.rig(NAME).scene
 HELP = registry.rig(NAME).help
 
-PLANNERS = ("thesis", "optimal", "single", "thesis-single")
+#: the gantries' planners, in table order (:data:`planners.api.PLANNERS`)
+PLANNERS = api.planner_names(NAME)
 #: simulated time after every plan, s (the servo lag 1/K_p ≈ 67 ms decays well within it)
 SETTLE = 0.4
 #: default per-axis acceleration limit per locus, m/s² (SPEC.md §1.3)
@@ -55,17 +60,14 @@ def make_rig(a_max: float, a_max_b: float | None = None, ts: float = 0.002) -> D
 
 
 def make_plan(locus: Locus, planner: str, rig: DualGantryParams,
-              fairness: FairnessBand | None = FairnessBand(), n_grid: int = 3000) -> Plan:
-    """Plan ``locus`` with one of :data:`PLANNERS`."""
-    if planner == "optimal":
-        return plan_optimal(rig, locus, fairness=fairness, n_grid=n_grid)
-    if planner == "single":
-        return plan_optimal(rig, locus, single=True, n_grid=n_grid)
-    if planner == "thesis":
-        return plan_thesis(rig, locus, fairness=fairness)
-    if planner == "thesis-single":
-        return plan_thesis(rig, locus, single=True)
-    raise ParameterError(f"planner must be one of {', '.join(PLANNERS)}, got {planner!r}")
+              fairness: FairnessBand | None = FairnessBand(), n_grid: int = 3000,
+              progress: Progress | None = None) -> Plan:
+    """Plan ``locus`` with one of :data:`PLANNERS`: its spec takes those of ``rig``,
+    ``locus``, ``fairness`` (the cooperative planners) and ``n_grid`` (the optimal ones)
+    that are its fields."""
+    info = api.planner(NAME, planner)
+    spec = info.spec_from({"rig": rig, "locus": locus, "fairness": fairness, "n_grid": n_grid})
+    return info.plan(spec, progress=progress).plan
 
 
 # ------------------------------------------------------------------------- scenarios
@@ -79,7 +81,7 @@ _TOL = {"completion_time": Tolerance(0.0, 1e-9), "peak_acceleration_ratio": Tole
 
 
 def _optimum_time(loc_name: str, a: float) -> float:
-    return plan_optimal(make_rig(a), make_locus(loc_name)).duration
+    return make_plan(make_locus(loc_name), "optimal", make_rig(a)).duration
 
 
 def _evaluator(loc_name: str, a: float):
@@ -137,7 +139,11 @@ class GantryRig(CoopRig[DualGantryParams, GantryRunMetrics]):
         loc = make_locus(args.locus, args.radius, args.corner_radius)
         a = args.amax if args.amax is not None else DEFAULT_AMAX.get(args.locus, 1.0)
         rig = make_rig(a, args.amax_b, args.ts)
-        return make_plan(loc, args.planner, rig, FairnessBand.parse(args.fairness), args.n_grid)
+        try:
+            return make_plan(loc, args.planner, rig, FairnessBand.parse(args.fairness),
+                             args.n_grid, progress=print_progress)
+        finally:
+            end_line()       # the last progress line, if the planner reported any
 
     def summary(self, plan: Plan) -> list[str]:
         m = plan.metrics

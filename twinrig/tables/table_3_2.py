@@ -8,7 +8,8 @@ maximum error in X and Y from MuJoCo and under the 2nd-order servo model.
 
 :func:`table_3_2` computes every figure, :func:`render` gives the lines ``twinrig compare
 arms`` prints beside the thesis's (:data:`THESIS`). :func:`two_stage_plan` and
-:func:`fastest_cooperative` are also the arms scenarios' and ``bench/``'s plans.
+:func:`fastest_cooperative` are also the arms scenarios' and ``bench/``'s plans. Every plan
+is made by the arms' planners of the table (:data:`planners.api.PLANNERS`).
 """
 
 from __future__ import annotations
@@ -20,14 +21,16 @@ from typing import TYPE_CHECKING, Any
 
 from models.arm_servo import JOINTS
 from models.errors import InfeasibleError
-from planners.arm_optimal import plan_single_optimal
-from planners.arm_single import SingleArmSpec, plan_single_appendix_e, plan_single_specified
+from planners.api import PlanResult, planner
+from planners.arm_optimal import SingleOptimalSpec
+from planners.arm_single import SingleArmSpec
 from planners.coop_trajectory import A_MAX_C, V_MAX_C, CoopTrajectory
 from planners.locus import Locus, s_locus
 from planners.plan import Plan
+from planners.specs import SingleSpecifiedSpec
 
 if TYPE_CHECKING:
-    from planners.two_stage import TwoStageResult, TwoStageSpec
+    from planners.two_stage import TwoStageSpec
 
 #: the thesis's Table 3.2: completion times, s, and maximum errors in X and Y, m
 THESIS = {"mono_time": 2.67, "coop_time": 2.38, "mono_err_x": 6.1e-3, "mono_err_y": 5.6e-3,
@@ -44,6 +47,11 @@ def peaks(plan: Plan, knot_T: float = 0.1) -> dict[str, float]:
                              {j: 1.0 for j in JOINTS}, knot_T)
     return {"peak_acc_knot": max(m[f"{j}.peak_acc_knot"] for j in JOINTS),
             "peak_acc_sample": max(m[f"{j}.peak_acc_sample"] for j in JOINTS)}
+
+
+def _plan(name: str, spec: Any) -> Plan:
+    """The plan of ``spec`` by the table's arms planner ``name``."""
+    return planner("arms", name).plan(spec).plan
 
 
 def _run_metrics(plan: Plan) -> dict[str, float]:
@@ -69,11 +77,11 @@ def two_stage_spec(factor: float = 1.0, ee_speed_max: float | None = None,
 
 
 def two_stage_plan(factor: float = 1.0, ee_speed_max: float | None = None,
-                   node_budget: int = 20000, locus: Locus | None = None) -> TwoStageResult:
-    """The two-stage plan of :func:`two_stage_spec` (its ``.plan`` and ``.stats``)."""
-    from planners.two_stage import plan_two_stage
-
-    return plan_two_stage(two_stage_spec(factor, ee_speed_max, node_budget, locus))
+                   node_budget: int = 20000, locus: Locus | None = None) -> PlanResult:
+    """The two-stage plan of :func:`two_stage_spec` by the table's ``arms/two-stage`` (its
+    ``.plan`` and ``.stats``, the search's statistics by name)."""
+    return planner("arms", "two-stage").plan(two_stage_spec(factor, ee_speed_max, node_budget,
+                                                            locus))
 
 
 def fastest_cooperative(hi: float = 2.0, iterations: int = 8, node_budget: int = 4000,
@@ -145,15 +153,14 @@ def table_3_2(iterations: int = 8, node_budget: int = 4000, cache: Path | None =
     loc = s_locus()
     coop = two_stage_plan(1.0).plan
     lead = float(coop.metrics.get("lead_in", 0.1))
-    mono_eq = plan_single_specified(loc, lead_in=lead)
+    mono_eq = _plan("single-specified", SingleSpecifiedSpec(loc, lead_in=lead))
     plans = {"equal.single": mono_eq, "equal.coop": coop}
-    spec1 = SingleArmSpec(loc)
-    plans["min.single_appendix_e"] = plan_single_appendix_e(spec1)
+    plans["min.single_appendix_e"] = _plan("single-appendix-e", SingleArmSpec(loc))
     # Appendix E literally: no maximum-velocity-curve cap, forward on one arc, backward on the
     # other (see planners/arm_single.py): far slower, printed so the additions are visible
-    plans["min.single_appendix_e_literal"] = plan_single_appendix_e(
-        SingleArmSpec(loc, mvc_cap=False, mode="sections"))
-    plans["min.single_optimal"] = plan_single_optimal(spec1)
+    plans["min.single_appendix_e_literal"] = _plan(
+        "single-appendix-e", SingleArmSpec(loc, mvc_cap=False, mode="sections"))
+    plans["min.single_optimal"] = _plan("single-optimal", SingleOptimalSpec(loc))
     fc = fastest_cooperative(iterations=iterations, node_budget=node_budget, cache=cache)
     plans["min.coop"] = two_stage_plan(fc["factor"], ee_speed_max=V_MAX_C,
                                        node_budget=node_budget).plan
