@@ -190,7 +190,8 @@ class _Session:
         self.ended_at: float | None = None
         self.log: RunLogWriter | None = None
         self.bucket = TokenBucket(opt.peer_rate, opt.peer_burst, t=time.monotonic())
-        self.sock: socket.socket | None = None        # connected to the peer (flood-proof)
+        self.sock: socket.socket | None = None       # connected to the peer (flood-proof)
+        self.reset_text = ""                          # what a RESET in this session cleared
 
     def allocate(self) -> None:
         """The buffers, once the session is confirmed (a pending one costs next to nothing,
@@ -636,12 +637,15 @@ class Emulator:
         if self.state in (P.RigState.RUNNING, P.RigState.STOPPING):
             self._send_status()
             return
+        sess = self._session()
         if self.latch.latched:
             reason, text = self.latch.reset()
             self._log_event("reset", cleared=P.Reason(reason).name, text=text, by=m.text)
-            self.text = f"reset: cleared latched {P.Reason(reason).name}: {text}"
-        else:
-            self.text = "reset: nothing was latched"
+            sess.reset_text = f"reset: cleared latched {P.Reason(reason).name}: {text}"
+        elif not sess.reset_text:
+            sess.reset_text = "reset: nothing was latched"
+        # a RESET repeated in the same session (its answer was slow) gets the same answer
+        self.text = sess.reset_text
         self.state, self.reason = P.RigState.READY, P.Reason.NONE
         self._send_status()
 
