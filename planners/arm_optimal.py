@@ -47,13 +47,13 @@ try:  # toppra logs at INFO on import and per solve
     logging.getLogger("toppra").setLevel(logging.WARNING)
 except ImportError:  # pragma: no cover - toppra is a declared dependency of the tests
     toppra = None
-    AbstractGeometricPath = object  # type: ignore
+    AbstractGeometricPath = object
 
 #: a practically unbounded limit for toppra (rad/s, rad/s²)
 _UNBOUNDED = 1e6
 
 
-class ArmLocusPath(AbstractGeometricPath):  # type: ignore[misc]
+class ArmLocusPath(AbstractGeometricPath):
     """Robot A's joint path along the locus as a toppra geometric path, coordinates (α, β, s).
 
     ``path(s, order)``: order 0 → (α, β, s); 1 → (α', β', 1); 2 → (α'', β'', 0); s in m.

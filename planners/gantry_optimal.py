@@ -171,9 +171,10 @@ def time_optimal(locus: Locus, a_limit: float | tuple[float, float],
     Returns:
         the profile; raises :class:`InfeasibleError` if the locus cannot be traversed.
     """
-    ax, ay = (a_limit, a_limit) if np.isscalar(a_limit) else a_limit
-    ax = float(ax)
-    ay = float(ay)
+    if np.isscalar(a_limit):
+        ax = ay = float(a_limit)  # type: ignore[arg-type]  # a scalar: np.isscalar said so
+    else:
+        ax, ay = (float(v) for v in a_limit)  # type: ignore[union-attr]
     if not (ax > 0 and ay > 0 and math.isfinite(ax) and math.isfinite(ay)):
         raise ParameterError(f"acceleration limit must be > 0 m/s² per axis, got ({ax}, {ay})")
     n_grid = positive_int("n_grid", n_grid)

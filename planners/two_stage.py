@@ -343,7 +343,7 @@ class _Children(Sequence[_Node]):
     def __len__(self) -> int:
         return int(self.qa.shape[0])
 
-    def __getitem__(self, j):  # type: ignore[override]
+    def __getitem__(self, j):
         return _Node(self.knot, self.qa[j], self.va[j], self.qb[j], self.qb_prev,
                      float(self.run_a[j]), float(self.run_b[j]))
 
@@ -622,7 +622,8 @@ def _failure_text(e: SearchFailed, spec: TwoStageSpec, tree: _ArmsTree, rel: np.
     if reasons and set(reasons) <= geometric:
         hint = ("the arms cannot reach the locus there within their joint ranges from the "
                 "start point: shorten or move the locus")
-    elif reasons and max(reasons, key=reasons.get) == "outside the short-listing band (eq. 3.16)":
+    elif reasons and max(reasons, key=lambda r: reasons[r]) == \
+            "outside the short-listing band (eq. 3.16)":
         hint = "raise the allowance (inf switches short-listing off)"
     elif here >= 0.5 * float(acc_rel[peak_k - 1]) and here > 0.0:
         hint = ("the objective is sharp there for f at this speed: lower v_max^c and a_max^c, "

@@ -12,6 +12,7 @@ import sys
 from pathlib import Path
 
 
+from hw.actuators import Actuators
 from hw.adapter import AdapterOptions, UdpActuators, parse_udp_url
 from hw.approach import describe_approach, plan_approach
 from hw.emulator import add_emulate_arguments, emulate_from_args
@@ -122,17 +123,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
                              "not to --backend sim")
     opts = run_options_from_args(args, plan, mod)
     pf = preflight(plan, spec, opts, exact_derivatives=udp is None)
-    if pf.lowpass_ignored:
+    if pf.lowpass_ignored and opts.lowpass is not None:
         print(f"note: --lowpass {opts.lowpass.cutoff_hz:g} is not applied on --backend sim: the "
               f"simulator gives exact velocities and accelerations", file=sys.stderr)
     if udp is None:
         if args.approach:
             print("note: --approach does nothing on --backend sim: the simulated rig starts at "
                   "rest on the plan's first set-point", file=sys.stderr)
-        act = SimActuators(spec, mod.scene_for(plan))
+        act: Actuators = SimActuators(spec, mod.scene_for(plan))
     else:
-        act = _udp_actuators(args, spec, udp, feedback_timeout)   # key checked; nothing sent
-        if not act.authenticated:
+        udp_act = _udp_actuators(args, spec, udp, feedback_timeout)   # key checked; nothing sent
+        act = udp_act
+        if not udp_act.authenticated:
             print("warning: unauthenticated session (--insecure-loopback): anyone on this "
                   "machine can send this rig datagrams", file=sys.stderr)
     out = Path(args.out)

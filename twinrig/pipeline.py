@@ -75,8 +75,8 @@ def add_force_estimates(run: Run, rig: RigModule, plan: Plan, scene: Scene | Non
     for j in run.actuated:
         key = f"{j}.force"
         if key not in run.extra:
-            jt = run.joints[j]
-            est[key] = servo_force_estimate(sc, j, jt.command, jt.position, jt.velocity)
+            est[key] = servo_force_estimate(sc, j, run.command(j), run.position(j),
+                                            run.joints[j].velocity)
     if not est:
         return run
     run = run.with_extra(est)

@@ -153,15 +153,15 @@ def print_table(results: list[ScenarioResult], stream: TextIO) -> None:
             cells = []
             unit, tol = "", ""
             for r in rs:
-                m = next((x for x in r.metrics if x.name == n), None)
-                if m is None:
+                found = next((x for x in r.metrics if x.name == n), None)
+                if found is None:
                     cells.append(f"{'':>26}")
                     continue
-                unit, tol = m.unit, m.tol
-                mark = "ok" if m.ok else ("NEW" if m.golden is None else "FAIL")
-                cell = f"{_fmt(m.value)} {mark}"
-                if not m.ok and m.golden is not None:
-                    cell = f"{_fmt(m.value)}≠{_fmt(m.golden)} FAIL"
+                unit, tol = found.unit, found.tol
+                mark = "ok" if found.ok else ("NEW" if found.golden is None else "FAIL")
+                cell = f"{_fmt(found.value)} {mark}"
+                if not found.ok and found.golden is not None:
+                    cell = f"{_fmt(found.value)}≠{_fmt(found.golden)} FAIL"
                 cells.append(f"{cell:>26}")
             stream.write(f"  {n:<{w0}}" + "".join(cells) + f"  {unit:<8} {tol}\n")
         walls = ", ".join(f"{r.scenario.variant or r.scenario.name}: {r.wall:.2f} s" for r in rs)
@@ -209,8 +209,8 @@ def regress(patterns: list[str] | None = None, update_golden: bool = False,
                 for m in r.metrics:
                     m.golden, m.ok = m.value, True
     print_table(results, stream)
-    for e in errors:
-        stream.write(f"\nERROR {e}\n")
+    for err in errors:
+        stream.write(f"\nERROR {err}\n")
     bad = [r.scenario.name for r in results if not r.ok]
     total = time.perf_counter() - t_all
     stream.write(f"\n{len(results) - len(bad)} passed, {len(bad)} failed"

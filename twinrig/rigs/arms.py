@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 from models import rigs as registry
 from models.arm import DualArmParams
@@ -76,10 +76,12 @@ def plan_with(name: str, spec: Any) -> Plan:
 
 
 # ------------------------------------------------------------------------- scenarios
-_UNITS = {"coop_trajectory_duration": "s", "duration": "s", "max_err_x": "m", "max_err_y": "m", "max_contour_error": "m",
+_UNITS = {"coop_trajectory_duration": "s", "duration": "s", "max_err_x": "m", "max_err_y": "m",
+          "max_contour_error": "m",
           "model2.max_err_x": "m", "model2.max_err_y": "m", "peak_acc_knot": "rad/s²",
           "peak_acc_sample": "rad/s²", "saturated_fraction": "-", "final_error": "m"}
-_TOL = {"coop_trajectory_duration": Tolerance(0.0, 1e-6), "duration": Tolerance(0.0, 1e-9), "max_err_x": Tolerance(2e-2, 2e-6),
+_TOL = {"coop_trajectory_duration": Tolerance(0.0, 1e-6), "duration": Tolerance(0.0, 1e-9),
+        "max_err_x": Tolerance(2e-2, 2e-6),
         "max_err_y": Tolerance(2e-2, 2e-6), "max_contour_error": Tolerance(2e-2, 2e-6),
         "model2.max_err_x": Tolerance(1e-6, 1e-9), "model2.max_err_y": Tolerance(1e-6, 1e-9),
         "peak_acc_knot": Tolerance(1e-3, 1e-6), "peak_acc_sample": Tolerance(1e-3, 1e-6),
@@ -135,7 +137,8 @@ class ArmsRig(CoopRig[DualArmParams, ArmRunMetrics]):
         g.add_argument("--grid", type=int, default=21, metavar="N",
                        help="points per axis of robot A's k1, k2 grid (eq. 3.10), odd (default 21)")
         g.add_argument("--allowance", type=float, default=0.2, metavar="RAD/S2",
-                       help="short-listing allowance of eq. 3.16, rad/s²; 'inf' switches it off (default 0.2)")
+                       help="short-listing allowance of eq. 3.16, rad/s²; 'inf' switches it off "
+                            "(default 0.2)")
         g.add_argument("--fairness", choices=("knot", "running"), default="knot",
                        help="what eq. 3.8 is evaluated on (default knot)")
         g.add_argument("--node-budget", type=int, default=20000, metavar="N",
@@ -178,31 +181,32 @@ class ArmsRig(CoopRig[DualArmParams, ArmRunMetrics]):
 
     def scenarios(self) -> list[Scenario]:
         loc = s_locus()
-        common = dict(rig=NAME, evaluate=_evaluate, tolerances=_TOL, units=_UNITS, settle=SETTLE)
+
+        def sc(name: str, description: str, variant: str, make_plan: Callable[[], Plan],
+               simulate: bool = True) -> Scenario:
+            return Scenario(name=name, rig=NAME, description=description, make_plan=make_plan,
+                            evaluate=_evaluate, tolerances=_TOL, units=_UNITS,
+                            settle=SETTLE if simulate else 0.0, simulate=simulate,
+                            group=name.rsplit(".", 1)[0], variant=variant)
         return [
-            Scenario(name="arms.equal_time.coop", description="S, specified trajectory (2.68 s), "
-                     "two-stage decomposition between both arms", group="arms.equal_time",
-                     variant="coop", make_plan=lambda: two_stage_plan(1.0).plan, **common),
-            Scenario(name="arms.equal_time.single", description="S, specified trajectory (2.68 s), "
-                     "robot A alone (B holds still)", group="arms.equal_time", variant="single",
-                     make_plan=lambda: plan_with("single-specified",
-                                                 SingleSpecifiedSpec(loc, lead_in=0.1)), **common),
-            Scenario(name="arms.min_time.appendix_e", description="S, single-robot minimum time, "
-                     "Appendix E bisection", group="arms.min_time", variant="appendix_e",
-                     make_plan=lambda: plan_with("single-appendix-e", SingleArmSpec(loc)),
-                     **common),
-            Scenario(name="arms.min_time.coop", description="S, fastest cooperative trapezoid the "
-                     "two-stage planner decomposes with each end effector within v_max^c "
-                     "(bisection on v_max^c, a_max^c together, 6 steps, 3000 nodes each)",
-                     group="arms.min_time", variant="coop",
-                     make_plan=lambda: two_stage_plan(
-                         fastest_cooperative(iterations=6, node_budget=3000)["factor"],
-                         ee_speed_max=V_MAX_C, node_budget=3000).plan, **common),
-            Scenario(name="arms.min_time.optimal", description="S, single-robot exact time optimum "
-                     "(toppra)", group="arms.min_time", variant="optimal", simulate=False,
-                     make_plan=lambda: plan_with("single-optimal",
-                                                 SingleOptimalSpec(loc, n_grid=1000)),
-                     **{k: v for k, v in common.items() if k != "settle"}),
+            sc("arms.equal_time.coop", "S, specified trajectory (2.68 s), two-stage "
+               "decomposition between both arms", "coop",
+               lambda: two_stage_plan(1.0).plan),
+            sc("arms.equal_time.single", "S, specified trajectory (2.68 s), robot A alone "
+               "(B holds still)", "single",
+               lambda: plan_with("single-specified", SingleSpecifiedSpec(loc, lead_in=0.1))),
+            sc("arms.min_time.appendix_e", "S, single-robot minimum time, Appendix E "
+               "bisection", "appendix_e",
+               lambda: plan_with("single-appendix-e", SingleArmSpec(loc))),
+            sc("arms.min_time.coop", "S, fastest cooperative trapezoid the two-stage planner "
+               "decomposes with each end effector within v_max^c (bisection on v_max^c, "
+               "a_max^c together, 6 steps, 3000 nodes each)", "coop",
+               lambda: two_stage_plan(
+                   fastest_cooperative(iterations=6, node_budget=3000)["factor"],
+                   ee_speed_max=V_MAX_C, node_budget=3000).plan),
+            sc("arms.min_time.optimal", "S, single-robot exact time optimum (toppra)",
+               "optimal", lambda: plan_with("single-optimal", SingleOptimalSpec(loc, n_grid=1000)),
+               simulate=False),
         ]
 
     def add_compare_arguments(self, p: argparse.ArgumentParser) -> None:

@@ -8,6 +8,7 @@ for the command line and the scenarios alike.
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 from pathlib import Path
 
@@ -180,7 +181,7 @@ def scenarios() -> list[Scenario]:
                 name=f"belt.{key}.{variant}", rig=NAME,
                 description=f"{desc} — {'compensated' if comp else 'uncompensated'} "
                             f"(settling band ±{DEFAULT_BAND:g} rad)",
-                make_plan=lambda spec=spec: plan_spec(spec),
+                make_plan=functools.partial(plan_spec, spec),
                 evaluate=_evaluate, tolerances=_TOL, units=_UNITS, settle=SETTLE,
                 group=f"belt.{key}", variant=variant))
     return out

@@ -68,7 +68,7 @@ def print_progress(report: ProgressReport) -> None:
 def locus_of(plan: Plan) -> Locus:
     """Rebuild the plan's locus from ``params["locus"]`` (its primitives)."""
     try:
-        return locus_from_description(plan.params.get("locus"))
+        return locus_from_description(plan.params.get("locus") or {})
     except FileFormatError as e:
         raise FileFormatError(f"plan ({plan.planner}): {e}") from None
 

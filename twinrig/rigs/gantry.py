@@ -21,6 +21,7 @@ kept for scripts and tests.
 from __future__ import annotations
 
 import argparse
+import functools
 import dataclasses
 import math
 
@@ -100,6 +101,11 @@ def _evaluator(loc_name: str, a: float):
 
 
 # ------------------------------------------------------------------------- the glue
+def _scenario_plan(locus_name: str, planner: str, a_max: float) -> Plan:
+    """A gantry scenario's plan: ``planner`` on the named locus at ``a_max`` m/s² per axis."""
+    return make_plan(make_locus(locus_name), planner, make_rig(a_max))
+
+
 class GantryRig(CoopRig[DualGantryParams, GantryRunMetrics]):
     """The gantry rig's CLI glue."""
 
@@ -180,8 +186,7 @@ class GantryRig(CoopRig[DualGantryParams, GantryRunMetrics]):
                 out.append(Scenario(
                     name=f"gantry.{key}.{variant}", rig=NAME,
                     description=f"{title} — {planner}", group=f"gantry.{key}", variant=variant,
-                    make_plan=(lambda ln=loc_name, aa=a, pl=planner:
-                               make_plan(make_locus(ln), pl, make_rig(aa))),
+                    make_plan=functools.partial(_scenario_plan, loc_name, planner, a),
                     evaluate=_evaluator(loc_name, a), tolerances=_TOL, units=_UNITS, settle=SETTLE))
         return out
 

@@ -198,14 +198,16 @@ def render(r: dict[str, Any]) -> list[str]:
                f"{r['min.single_appendix_e_literal']['duration']:>14.3f}")
     out.append(f"{'   cooperative plan incl. lead-in [s]':34s}{'':>22s}{mc['duration']:>14.3f}")
     out.append(f"{'   fastest factor on v,a':34s}{'':>22s}{r['fastest_coop']['factor']:>14.4f}")
-    out.append(f"{'equal time: max err X [mm] MuJoCo':34s}{eqs['max_err_x'] * mm:>14.2f} ({THESIS['mono_err_x'] * mm:.1f})"
-               f"{eqc['max_err_x'] * mm:>14.2f} ({THESIS['coop_err_x'] * mm:.1f})")
-    out.append(f"{'equal time: max err Y [mm] MuJoCo':34s}{eqs['max_err_y'] * mm:>14.2f} ({THESIS['mono_err_y'] * mm:.1f})"
-               f"{eqc['max_err_y'] * mm:>14.2f} ({THESIS['coop_err_y'] * mm:.1f})")
-    out.append(f"{'   X [mm] 2nd-order model':34s}{eqs['model2.max_err_x'] * mm:>14.2f}{'':8s}{eqc['model2.max_err_x'] * mm:>14.2f}")
-    out.append(f"{'   Y [mm] 2nd-order model':34s}{eqs['model2.max_err_y'] * mm:>14.2f}{'':8s}{eqc['model2.max_err_y'] * mm:>14.2f}")
-    out.append(f"{'   contour error [mm] MuJoCo':34s}{eqs['max_contour_error'] * mm:>14.2f}{'':8s}{eqc['max_contour_error'] * mm:>14.2f}")
-    out.append(f"{'   time at force limit [%]':34s}{eqs['saturated_fraction'] * 100:>14.1f}{'':8s}{eqc['saturated_fraction'] * 100:>14.1f}")
+    for axis in ("x", "y"):
+        k, t = f"max_err_{axis}", axis.upper()
+        out.append(f"{f'equal time: max err {t} [mm] MuJoCo':34s}{eqs[k] * mm:>14.2f} "
+                   f"({THESIS[f'mono_err_{axis}'] * mm:.1f})"
+                   f"{eqc[k] * mm:>14.2f} ({THESIS[f'coop_err_{axis}'] * mm:.1f})")
+    for label, k, scale, fmt in (("   X [mm] 2nd-order model", "model2.max_err_x", mm, ".2f"),
+                                 ("   Y [mm] 2nd-order model", "model2.max_err_y", mm, ".2f"),
+                                 ("   contour error [mm] MuJoCo", "max_contour_error", mm, ".2f"),
+                                 ("   time at force limit [%]", "saturated_fraction", 100, ".1f")):
+        out.append(f"{label:34s}{eqs[k] * scale:>14{fmt}}{'':8s}{eqc[k] * scale:>14{fmt}}")
     out.append("peak joint acceleration [rad/s²] (knot level / sample level) and duration [s]:")
     for k in ("equal.single", "equal.coop", "min.single_appendix_e", "min.single_optimal", "min.coop"):
         v = r[k]
