@@ -28,7 +28,7 @@ def linear_registered():
     try:
         yield
     finally:
-        registry.unregister("linear")
+        linear.unregister()
 
 
 @pytest.fixture()

@@ -7,12 +7,15 @@ description, its CLI glue (this module), and one :func:`models.rigs.register` ca
 from __future__ import annotations
 
 import argparse
+import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from hw.rigs import Encoder, JointLimits, RigSpec
 from models import rigs as registry
+from planners import api
 from planners.plan import Plan
 from planners.trapezoid import trapezoid
 from sim.run import Run
@@ -25,12 +28,37 @@ JOINT = "axis.x"
 PERIOD = 0.002
 
 
+@dataclass(frozen=True)
+class MoveSpec:
+    """A move of the axis: from q0 to q1, m, under v_max (m/s) and a_max (m/s²)."""
+
+    q0: float
+    q1: float
+    v_max: float = 0.2
+    a_max: float = 1.0
+    ts: float = PERIOD
+
+
+def plan(spec: MoveSpec, progress: api.Progress | None = None) -> api.PlanResult:
+    """The planner API: ``plan(spec, progress=None) -> PlanResult``."""
+    t0 = time.perf_counter()
+    p = plan_move(spec.q0, spec.q1, spec.v_max, spec.a_max, spec.ts)
+    return api.result_from_plan(p, t0)
+
+
 def register() -> registry.RigDescription:
-    """The one registration a new rig needs."""
+    """The registration a new rig needs: the rig (and its planner in the planner table)."""
+    api.register(api.PlannerInfo("trapezoid", NAME, MoveSpec, "minimum-time trapezoid", plan),
+                 replace=True)
     return registry.register(registry.RigDescription(
         name=NAME, scene=SCENE, joints=(JOINT,), units=("m",), period=PERIOD, lowpass_hz=20.0,
         help="one linear axis (a test rig): trapezoid moves", cli=__name__,
         hw_spec=f"{__name__}:linear_rig"), replace=True)
+
+
+def unregister() -> None:
+    api.unregister(NAME)
+    registry.unregister(NAME)
 
 
 def linear_rig(period: float = PERIOD) -> RigSpec:
@@ -67,7 +95,7 @@ class LinearRig(Rig):
         p.add_argument("--to", dest="q1", type=float, required=True, metavar="M", help="end, m")
 
     def plan_from_args(self, args: argparse.Namespace) -> Plan:
-        return plan_move(args.q0, args.q1)
+        return api.planner(NAME, "trapezoid").plan(MoveSpec(args.q0, args.q1)).plan
 
     def settle_time(self, plan: Plan) -> float:
         return 0.2
