@@ -4,13 +4,9 @@ The public names below are imported on first use (PEP 562), so importing the pac
 cheap (``twinrig --help`` imports no rig, no MuJoCo).
 """
 
-from __future__ import annotations
+from models.lazy import exports
 
-import importlib
-from typing import Any
-
-#: name -> module it lives in
-_PUBLIC: dict[str, str] = {
+__all__, __getattr__, __dir__ = exports(__name__, {
     "TwinrigError": "models.errors",
     "ParameterError": "models.errors",
     "InfeasibleError": "models.errors",
@@ -25,20 +21,4 @@ _PUBLIC: dict[str, str] = {
     "DualGantryParams": "models.gantry",
     "ChebyshevLowPass": "models.signal",
     "differentiate": "models.signal",
-}
-
-__all__ = sorted(_PUBLIC)
-
-
-def __getattr__(name: str) -> Any:
-    try:
-        module = _PUBLIC[name]
-    except KeyError:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}") from None
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_PUBLIC))
+})
