@@ -145,37 +145,23 @@ class _Handshake:
 
 
 def offset_feedback(channel: int, offset: float, from_sample: int,
-                    psk: bytes = b"") -> Callable[[str, bytes], bytes]:
+                    psk: bytes = b"") -> Callable[[str, bytes], "bytes | None"]:
     """A ``tamper`` for :class:`hw.relay.Relay`: the STATE datagrams to the adapter read
     ``offset`` (rad or m) more on ``channel`` from sample ``from_sample`` on, re-tagged with
     their session and sequence number. A test double of a sensor fault that the rig itself
     does not see, so only the adapter's own checks can catch it. It holds the pre-shared
     key ``psk`` (default: none, an insecure-loopback session) and derives the session key
     from the handshake it sees, as the rig itself would."""
-    seen = _Handshake(psk)
-
-    def tamper(direction: str, data: bytes) -> bytes:
-        try:
-            h = P.peek(data)
-            if h.type in P.HANDSHAKE_TYPES:
-                seen.see(h, data)
-                return data
-            key = seen.key
-            if direction != "to_adapter" or key is None:
-                return data
-            pkt = P.decode(data, key)
-        except P.ProtocolError:
-            return data
-        m = pkt.msg
+    def shift(m: P.Message) -> P.Message:
         if not isinstance(m, P.State):
-            return data
+            return m
         hit = np.arange(m.first, m.first + m.values.shape[0]) >= from_sample
         if not hit.any():
-            return data
+            return m
         vals = m.values.copy()
         vals[hit, channel] += offset
-        return P.encode(dataclasses.replace(m, values=vals), pkt.session, pkt.seq, key)
-    return tamper
+        return dataclasses.replace(m, values=vals)
+    return rewrite_to_adapter(shift, psk)
 
 
 class RawPeer:
