@@ -3,7 +3,8 @@
 Prints, for ``scenes/dual_arm.xml`` and the thesis's cooperative plan (two-stage, S locus):
 - physics steps per second of ``sim.simulator.simulate`` (ZOH commands at 2 ms, state recorded
   at every command) against a bare loop of ``mujoco.mj_step(m, d, nstep)`` with the same nstep
-  on the same model in the same process, as a ratio; and against one single
+  from the same rest state on the same model in the same process, as a ratio (goal ≥ 0.9),
+  best of interleaved rounds (``--repeat`` or more, for about 3 s); and against one single
   ``mj_step(m, d, N·nstep)`` call (no control at all), for information;
 - the wall time of each arm planner on the S: two-stage, Appendix E, the toppra optimum,
   the specified-trajectory single-arm plan, and the capped bisection for the fastest

@@ -3,8 +3,9 @@
 Prints, for the belt scene and the compensated thesis move (2π rad, 24 rad/s, 4314 rad/s²):
 - physics steps per second of ``sim.simulator.simulate`` (ZOH commands, state recorded at every
   command) against a bare loop of ``mujoco.mj_step(m, d, nstep)`` with the same nstep
-  (substeps per command) on the same model in the same process, as a ratio (goal ≥ 0.8);
-  and, for information, against one single ``mj_step(m, d, N·nstep)`` call (no control at all);
+  (substeps per command) from the same rest state on the same model in the same process, as a
+  ratio (goal ≥ 0.9), best of interleaved rounds (``--repeat`` or more, for about 3 s); and,
+  for information, against one single ``mj_step(m, d, N·nstep)`` call (no control at all);
 - the wall time of the trapezoid planner + feed-forward compensator for that move.
 
 Run: ``python bench/bench_belt.py [--repeat N]``. Numbers are measured in this run; nothing

@@ -7,7 +7,12 @@ Prints, for the S-locus (1 m/s² per axis) and the V-locus (0.5 m/s² per axis) 
 - every planner's completion time and its ratio to the exact cooperative optimum (goal for a
   planner we call good: within 1 %), and to the single-gantry optimum;
 - the phase-plane grid's effect: the optimum's continuous time at grid sizes 1000–12000, so
-  the sampled duration's independence from the grid can be read off.
+  the sampled duration's independence from the grid can be read off;
+- physics steps per second of ``sim.simulator.simulate`` on ``scenes/dual_gantry.xml`` (the exact
+  optimum on the S, ZOH commands at 2 ms, plus the rig's settle time) against a bare loop of
+  ``mujoco.mj_step(m, d, nstep)`` from the same rest state, as a ratio (goal ≥ 0.9), best of
+  interleaved rounds (``--repeat`` or more, for about 3 s); and against one single ``mj_step``
+  call.
 
 Run: ``python bench/bench_gantry.py [--repeat N]``. Numbers are measured in this run; nothing
 here is a pass/fail test.
@@ -16,11 +21,17 @@ here is a pass/fail test.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from common import simulator_throughput  # noqa: E402
 from planners.gantry_optimal import plan_optimal, time_optimal
 from planners.gantry_thesis import plan_thesis
-from twinrig.rigs.gantry import make_locus, make_rig
+from sim.scene import load_scene
+from twinrig.rigs.gantry import SETTLE, make_locus, make_rig
 from twinrig.tables.table_4_3 import CASES
 
 
@@ -66,6 +77,11 @@ def main() -> None:
             tp = time_optimal(loc, opt.metrics["a_rel_limit"], n_grid=n)
             grid.append(f"{n}: {tp.duration:.6f} s ({(time.perf_counter() - t0) * 1e3:.0f} ms)")
         print("  grid intervals → continuous optimum: " + ", ".join(grid))
+    plan = plan_optimal(make_rig(1.0), make_locus("s"))
+    scene = load_scene("dual_gantry")
+    tp = simulator_throughput(scene, plan, settle=SETTLE, repeat=args.repeat)
+    print()
+    print(tp.report("dual_gantry scene, exact optimum on the S", scene.physics_dt, plan.ts))
 
 
 if __name__ == "__main__":

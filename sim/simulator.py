@@ -6,6 +6,15 @@ whole multiple of the physics step (the dm_control rule); each command is held f
 (position and velocity, exact) and the acceleration just after command k is applied (the
 right limit: a ZOH input makes the acceleration jump at each sample), then advances.
 Any MuJoCo warning aborts the run with :class:`sim.scene.SimulationError`.
+
+How :func:`simulate` plays a plan (the samples are the same either way, bit for bit):
+- with the Euler and implicit integrators (the arm and gantry scenes) it hands the whole
+  command sequence to one ``mujoco.batch.Batch.rollout`` on the calling thread: every substep
+  is an ``mj_step``, and the acceleration and forces recorded after a command's first substep
+  are those of that step's own forward pass at t_k, so no Python runs per command;
+- with RK4 (the belt) the later stages of ``mj_RungeKutta`` overwrite those fields, so it runs
+  the forward pass at t_k itself, records, then integrates (``mj_step`` without computing the
+  forward pass twice), in a Python loop that does nothing else per command.
 """
 
 from __future__ import annotations
@@ -16,16 +25,26 @@ from dataclasses import dataclass
 from typing import Callable, Mapping
 
 import mujoco
+import mujoco.batch
 import numpy as np
 
 from models.errors import ParameterError
-from models.validate import finite_array, non_negative, positive
+from models.validate import non_negative, positive
 from planners.plan import Plan, check_sample_count
 from sim.run import JointTrace, Run
 from sim.scene import Scene, SceneError, check_warnings
 
 #: How often (control periods) the run checks MuJoCo's warning counters.
 WARNING_CHECK_EVERY = 200
+
+_QPOS_QVEL = int(mujoco.mjtState.mjSTATE_QPOS) | int(mujoco.mjtState.mjSTATE_QVEL)
+_RK4 = int(mujoco.mjtIntegrator.mjINT_RK4)
+
+#: Integrators whose ``mj_step`` leaves ``qacc`` and ``actuator_force`` as its own forward pass
+#: computed them at the start of the step (RK4's later stages overwrite them).
+_ROLLOUT_INTEGRATORS = frozenset(int(i) for i in (
+    mujoco.mjtIntegrator.mjINT_EULER, mujoco.mjtIntegrator.mjINT_IMPLICIT,
+    mujoco.mjtIntegrator.mjINT_IMPLICITFAST))
 
 
 def _integrator(model: mujoco.MjModel) -> Callable[[mujoco.MjModel, mujoco.MjData], None]:
@@ -38,7 +57,7 @@ def _integrator(model: mujoco.MjModel) -> Callable[[mujoco.MjModel, mujoco.MjDat
     kind = int(model.opt.integrator)
     if kind == int(mujoco.mjtIntegrator.mjINT_EULER):
         return mujoco.mj_Euler
-    if kind == int(mujoco.mjtIntegrator.mjINT_RK4):
+    if kind == _RK4:
         return lambda m, d: mujoco.mj_RungeKutta(m, d, 4)
     if kind in (int(mujoco.mjtIntegrator.mjINT_IMPLICIT), int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST)):
         return mujoco.mj_implicit
@@ -63,6 +82,53 @@ def substeps_for(control_period: float, physics_dt: float) -> int:
             f"the control period {control_period:g} s must be a whole multiple of the physics "
             f"step {physics_dt:g} s (got {n:.6g} steps)")
     return k
+
+
+def _home_keyframe(m: mujoco.MjModel) -> int:
+    """Index of the scene's ``home`` keyframe (``home`` or ``<prefix>.home``), or -1."""
+    for k in range(m.nkey):
+        if m.key(k).name.split(".")[-1] == "home":
+            return k
+    return -1
+
+
+def _place_at_rest(m: mujoco.MjModel, act_qadr: np.ndarray, qpos: np.ndarray, ctrl: np.ndarray,
+                   c: np.ndarray) -> None:
+    """Every actuated joint at its command ``c`` (written into ``qpos`` and ``ctrl``, an
+    MjData's or a batch row's); a passive joint coupled to an actuated one (the belt's load)
+    starts aligned with it, so the rig is at rest: the scene's keyframe defines the rest
+    offsets."""
+    qpos[act_qadr] = c
+    ctrl[:] = c
+    _align_passive(m, act_qadr, qpos)
+
+
+def _align_passive(m: mujoco.MjModel, act_qadr: np.ndarray, qpos: np.ndarray) -> None:
+    """Joints not driven by an actuator but tied to one by a fixed tendon (the belt) start at
+    the tendon's rest length relative to the driven joint."""
+    for t in range(m.ntendon):
+        adr, num = m.tendon_adr[t], m.tendon_num[t]
+        if num != 2 or int(m.wrap_type[adr]) != int(mujoco.mjtWrap.mjWRAP_JOINT):
+            continue
+        j0, j1 = m.wrap_objid[adr], m.wrap_objid[adr + 1]
+        c0, c1 = m.wrap_prm[adr], m.wrap_prm[adr + 1]
+        q0, q1 = m.jnt_qposadr[j0], m.jnt_qposadr[j1]
+        rest = float(m.tendon_lengthspring[t, 0])
+        if q0 in act_qadr and q1 not in act_qadr:
+            qpos[q1] = (rest - c0 * qpos[q0]) / c1
+        elif q1 in act_qadr and q0 not in act_qadr:
+            qpos[q0] = (rest - c1 * qpos[q1]) / c0
+
+
+def _checked_command(command: np.ndarray, scene: Scene) -> np.ndarray:
+    c = np.asarray(command, dtype=float).reshape(-1)
+    n = len(scene.actuator_names)
+    if c.shape != (n,):
+        raise ParameterError(f"command must have {n} values "
+                             f"({list(scene.actuator_names)}), got {c.shape[0]}")
+    if not np.all(np.isfinite(c)):
+        raise ParameterError(f"command must be finite, got {c.tolist()}")
+    return c
 
 
 @dataclass(frozen=True)
@@ -111,17 +177,11 @@ class Simulator:
         at ``command`` (so the run starts at rest on the first set-point), then ``q``."""
         m, d = self.model, self.data
         mujoco.mj_resetData(m, d)
-        for k in range(m.nkey):
-            if m.key(k).name.split(".")[-1] == "home" or m.key(k).name == "home":
-                mujoco.mj_resetDataKeyframe(m, d, k)
-                break
+        key = _home_keyframe(m)
+        if key >= 0:
+            mujoco.mj_resetDataKeyframe(m, d, key)
         if command is not None:
-            c = self._check_command(command)
-            d.qpos[self._act_qadr] = c
-            d.ctrl[:] = c
-            # a passive joint coupled to an actuated one (the belt's load) starts aligned
-            # with it, so the rig is at rest: the scene's keyframe defines the rest offsets.
-            self._align_passive(c)
+            _place_at_rest(m, self._act_qadr, d.qpos, d.ctrl, self._check_command(command))
         if q is not None:
             for name, val in q.items():
                 d.qpos[self.scene.qpos_adr[self.scene.joint_index(name)]] = val
@@ -132,31 +192,8 @@ class Simulator:
         self._fresh = False
         return self.state()
 
-    def _align_passive(self, c: np.ndarray) -> None:
-        """Joints not driven by an actuator but tied to one by a fixed tendon (the belt)
-        start at the tendon's rest length relative to the driven joint."""
-        m, d = self.model, self.data
-        for t in range(m.ntendon):
-            adr, num = m.tendon_adr[t], m.tendon_num[t]
-            if num != 2 or int(m.wrap_type[adr]) != int(mujoco.mjtWrap.mjWRAP_JOINT):
-                continue
-            j0, j1 = m.wrap_objid[adr], m.wrap_objid[adr + 1]
-            c0, c1 = m.wrap_prm[adr], m.wrap_prm[adr + 1]
-            q0, q1 = m.jnt_qposadr[j0], m.jnt_qposadr[j1]
-            rest = float(m.tendon_lengthspring[t, 0])
-            if q0 in self._act_qadr and q1 not in self._act_qadr:
-                d.qpos[q1] = (rest - c0 * d.qpos[q0]) / c1
-            elif q1 in self._act_qadr and q0 not in self._act_qadr:
-                d.qpos[q0] = (rest - c1 * d.qpos[q1]) / c0
-
     def _check_command(self, command: np.ndarray) -> np.ndarray:
-        c = np.asarray(command, dtype=float).reshape(-1)
-        if c.shape != (self.n_actuators,):
-            raise ParameterError(f"command must have {self.n_actuators} values "
-                                 f"({list(self.scene.actuator_names)}), got {c.shape[0]}")
-        if not np.all(np.isfinite(c)):
-            raise ParameterError(f"command must be finite, got {c.tolist()}")
-        return c
+        return _checked_command(command, self.scene)
 
     def state(self) -> SimState:
         d, sc = self.data, self.scene
@@ -193,6 +230,168 @@ class Simulator:
         check_warnings(self.data, f"in scene {self.scene.name!r}")
 
 
+@dataclass(frozen=True)
+class _Record:
+    """What a run records at its n control instants, in MuJoCo's layout (views into the
+    buffers the run wrote): ``state`` (n, nq + nv) positions then velocities, ``qacc`` (n, nv),
+    ``force`` (n, nu)."""
+
+    state: np.ndarray
+    qacc: np.ndarray
+    force: np.ndarray
+
+
+def _progress_chunk(n: int) -> int:
+    """Commands between two calls of the progress callback: it gets k/n for k = 0, chunk, ..."""
+    return max(1, n // 20)
+
+
+def _progress_blocks(n: int, progress: bool) -> list[tuple[int, int]]:
+    """Commands [a, b) played in one go: all of them, or from one progress point to the next."""
+    edges = set(range(0, n, _progress_chunk(n))) if progress else {0}
+    e = sorted(edges | {n})
+    return list(zip(e[:-1], e[1:]))
+
+
+class _FieldShapes:
+    """The template ``mujoco.batch.Batch`` reads field shapes and dtypes from.
+
+    The batch makes an MjData for it on first use; an MjData allocates and clears the model's
+    whole arena (13 MB for these scenes, ~0.4 ms: more than a short gantry plan takes to play).
+    This holds the fields :func:`_play_rollout` binds and records; any other one it is asked for
+    comes from a real MjData made then.
+    """
+
+    def __init__(self, m: mujoco.MjModel) -> None:
+        self._model = m
+        self.time = 0.0
+        self.qpos, self.qvel = np.zeros(m.nq), np.zeros(m.nv)
+        self.ctrl, self.qacc, self.actuator_force = np.zeros(m.nu), np.zeros(m.nv), np.zeros(m.nu)
+
+    def __getattr__(self, name: str):  # only for names not set above
+        if name.startswith("__"):
+            raise AttributeError(name)
+        data = self.__dict__.get("_data")
+        if data is None:
+            data = self.__dict__["_data"] = mujoco.MjData(self._model)
+        return getattr(data, name)
+
+
+def _play_rollout(scene: Scene, cmds: np.ndarray, sub: int, where: str,
+                  progress: Callable[[float], None] | None) -> tuple[_Record, float]:
+    """Play ``cmds`` (n, nu) in ctrl order, ``sub`` substeps each, by batch rollouts of one
+    simulation on the calling thread. Returns the record and the wall time of the rollouts, s.
+
+    The batch starts from the rest state :meth:`Simulator.reset` makes (the same calls on the
+    batch's row) and runs ``mj_step`` at every substep with ctrl set from ``cmds``; it records
+    after each substep the state and the forward pass's ``qacc`` and ``actuator_force`` (which
+    describe the state before that substep, the instant t_k for a command's first). It stops
+    stepping when a warning counter rises, which is then raised as in :func:`check_warnings`.
+    """
+    m = scene.model
+    n, nq, nv = cmds.shape[0], m.nq, m.nv
+    b = mujoco.batch.Batch(m, 1, 1)
+    b._data = _FieldShapes(m)
+    b.reset(keyframe=_home_keyframe(m), stage=int(mujoco.mjtStage.mjSTAGE_NONE))
+    qpos, qvel = b.bind("qpos")[0], b.bind("qvel")[0]
+    _place_at_rest(m, scene.qpos_adr[scene.actuator_joint], qpos, b.bind("ctrl")[0],
+                   _checked_command(cmds[0], scene))
+    qvel[:] = 0.0
+    b.bind("time")[:] = 0.0
+    # row j of ``states`` is the state after j substeps: the rest state, then the records
+    states = np.empty((n * sub + 1, nq + nv))
+    states[0, :nq], states[0, nq:] = qpos, qvel
+    u = np.repeat(cmds, sub, axis=0)[None]
+    out = {_QPOS_QVEL: states[1:].reshape(1, n * sub, nq + nv), "qacc": np.empty((1, n * sub, nv)),
+           "actuator_force": np.empty((1, n * sub, m.nu))}
+    warning = b.warning
+    t0 = time.perf_counter()
+    for a, e in _progress_blocks(n, progress is not None):
+        if progress is not None:  # the blocks start at the progress points
+            progress(a / n)
+        sl = slice(a * sub, e * sub)
+        try:
+            b.rollout((e - a) * sub, u[:, sl], record=tuple(out),
+                      out={k: v[:, sl] for k, v in out.items()})
+        except mujoco.batch.SimulationError as err:  # an mju_error, as mj_step raises it
+            raise mujoco.FatalError(f"{err} {where}") from None
+        if warning.any():
+            _raise_warned(b, m, where)
+    wall = time.perf_counter() - t0
+    rec = _Record(states[:n * sub:sub], out["qacc"][0, ::sub], out["actuator_force"][0, ::sub])
+    return rec, wall
+
+
+def _raise_warned(b: mujoco.batch.Batch, m: mujoco.MjModel, where: str) -> None:
+    """The batch's simulation warned: raise :class:`SimulationError` from its data."""
+    d = mujoco.MjData(m)
+    b.get_data(0, d)
+    check_warnings(d, where)
+
+
+def _play_loop(scene: Scene, cmds: np.ndarray, ts: float, where: str,
+               progress: Callable[[float], None] | None) -> tuple[_Record, float]:
+    """Play ``cmds`` (n, nu) in ctrl order through a :class:`Simulator` with RK4.
+
+    Per command: ctrl, (checkPos, checkVel when a command is one substep), forward and
+    checkAcc, whose state, accelerations and forces are recorded, then ``mj_RungeKutta`` and
+    ``mj_step`` for the other substeps: exactly ``mj_step`` without computing the forward
+    pass twice (mj_step's checkPos/checkVel of the state at a command instant are left to the
+    next substep's). The warning counters are read every :data:`WARNING_CHECK_EVERY`
+    commands and at the end.
+    """
+    sim = Simulator(scene, ts)
+    sim.reset(cmds[0])
+    m, d, sub = sim.model, sim.data, sim.substeps
+    if int(m.opt.integrator) != _RK4:
+        raise SceneError(f"the stepwise loop is for RK4, scene {scene.name!r} uses "
+                         f"{mujoco.mjtIntegrator(m.opt.integrator).name}")
+    n, nq, nv, nu = cmds.shape[0], m.nq, m.nv, m.nu
+    # One row per command: qpos, qvel, qacc, actuator_force. The loop copies through flat
+    # memoryviews with offsets from ranges: for a few doubles that costs about half of numpy's
+    # row assignment, and the loop does nothing else but call MuJoCo.
+    e1, e2, e3, width = nq, nq + nv, nq + 2 * nv, nq + 2 * nv + nu
+    rows = np.empty((n, width))
+    rec_mv, cmd_mv = (memoryview(a).cast("B").cast("d") for a in (rows, np.ascontiguousarray(cmds)))
+    ctrl, qpos, qvel, qacc, force = (memoryview(a) for a in (d.ctrl, d.qpos, d.qvel, d.qacc,
+                                                               d.actuator_force))
+    forward, check_acc, step = mujoco.mj_forward, mujoco.mj_checkAcc, mujoco.mj_step
+    check_pos, check_vel, rk = mujoco.mj_checkPos, mujoco.mj_checkVel, mujoco.mj_RungeKutta
+    warned = d.warning.number  # a live view of the counters
+    single, more = sub == 1, sub - 1
+    chunk = _progress_chunk(n)
+    # after command k: the warning counters when k % WARNING_CHECK_EVERY == 0, progress(k/n)
+    # when k % chunk == 0, as a loop testing k at every command would
+    events = set(range(0, n, WARNING_CHECK_EVERY))
+    if progress is not None:
+        events |= set(range(0, n, chunk))
+    ends = sorted({k + 1 for k in events} | {n})
+    t0 = time.perf_counter()
+    a = 0
+    for e in ends:
+        for o, c in zip(range(a * width, e * width, width), range(a * nu, e * nu, nu)):
+            ctrl[:] = cmd_mv[c:c + nu]
+            if single:
+                check_pos(m, d)
+                check_vel(m, d)
+            forward(m, d)
+            check_acc(m, d)
+            rec_mv[o:o + e1] = qpos
+            rec_mv[o + e1:o + e2] = qvel
+            rec_mv[o + e2:o + e3] = qacc
+            rec_mv[o + e3:o + width] = force
+            rk(m, d, 4)
+            if more:
+                step(m, d, more)
+        k, a = e - 1, e
+        if (k % WARNING_CHECK_EVERY == 0 or e == n) and warned.any():
+            check_warnings(d, where)
+        if progress is not None and k % chunk == 0:
+            progress(k / n)
+    wall = time.perf_counter() - t0
+    return _Record(rows[:, :e2], rows[:, e2:e3], rows[:, e3:]), wall
+
+
 def simulate(scene: Scene, plan: Plan, settle: float = 0.0,
              progress: Callable[[float], None] | None = None) -> Run:
     """Play ``plan`` into ``scene`` and return the :class:`Run`.
@@ -210,57 +409,20 @@ def simulate(scene: Scene, plan: Plan, settle: float = 0.0,
         missing = set(scene.actuator_names) - set(plan.joints)
         raise SceneError(f"plan gives no command for actuators {sorted(missing)} of scene "
                          f"{scene.name!r}")
-    cmds = np.empty((plan.n, len(order)))
-    cmds[:, order] = plan.commands()
     check_sample_count("the run (plan + settle)", plan.duration + settle, plan.ts)
     n_settle = int(math.ceil(settle / plan.ts - 1e-9))
-    if n_settle:
-        cmds = np.vstack([cmds, np.repeat(cmds[-1:], n_settle, axis=0)])
-    sim = Simulator(scene, plan.ts)
-    n = cmds.shape[0]
+    cmds = np.empty((plan.n + n_settle, len(order)))  # ctrl order; the last one held to the end
+    cmds[:plan.n, order] = plan.commands()
+    cmds[plan.n:] = cmds[plan.n - 1]
     m = scene.model
-    # The hot loop: whole rows are copied through views bound once (no fancy indexing, no
-    # attribute look-ups), positions and velocities in one mj_getState call; the joints'
-    # columns are picked out afterwards. Each command runs checkAcc + forward (whose
-    # accelerations and forces are recorded) and then the integrator, i.e. exactly mj_step
-    # without computing the forward pass twice. mj_step's checkPos/checkVel of the state at a
-    # command instant are left to the next substep's mj_step (done here directly when a
-    # command has a single substep).
-    nq, nv = m.nq, m.nv
-    S = np.empty((n, nq + nv))
-    QDD = np.empty((n, nv))
-    F = np.empty((n, m.nu))
-    sim.reset(cmds[0])
-    d = sim.data
-    sub = sim.substeps
-    state_spec = int(mujoco.mjtState.mjSTATE_QPOS) | int(mujoco.mjtState.mjSTATE_QVEL)
-    forward, check_acc, get_state = mujoco.mj_forward, mujoco.mj_checkAcc, mujoco.mj_getState
-    integrate, step = sim._integrate, mujoco.mj_step
-    check_pos, check_vel = mujoco.mj_checkPos, mujoco.mj_checkVel
-    ctrl, qacc, force = d.ctrl, d.qacc, d.actuator_force
-    t0 = time.perf_counter()
-    chunk = max(1, n // 20)
-    for k in range(n):
-        ctrl[:] = cmds[k]
-        if sub == 1:
-            check_pos(m, d)
-            check_vel(m, d)
-        forward(m, d)
-        check_acc(m, d)
-        get_state(m, d, S[k], state_spec)
-        QDD[k] = qacc
-        F[k] = force
-        integrate(m, d)
-        if sub > 1:
-            step(m, d, sub - 1)
-        if k % WARNING_CHECK_EVERY == 0:
-            check_warnings(d, f"in scene {scene.name!r}")
-        if progress is not None and k % chunk == 0:
-            progress(k / n)
-    check_warnings(d, f"in scene {scene.name!r}")
-    Q, QD = S[:, :nq], S[:, nq:]
-    Q, QD, QDD = Q[:, scene.qpos_adr], QD[:, scene.dof_adr], QDD[:, scene.dof_adr]
-    wall = time.perf_counter() - t0
+    sub = substeps_for(plan.ts, scene.physics_dt)
+    _integrator(m)  # an unsupported integrator is refused before anything runs
+    where = f"in scene {scene.name!r}"
+    if int(m.opt.integrator) in _ROLLOUT_INTEGRATORS:
+        rec, wall = _play_rollout(scene, cmds, sub, where, progress)
+    else:  # RK4
+        rec, wall = _play_loop(scene, cmds, plan.ts, where, progress)
+    n, nq = cmds.shape[0], m.nq
     t = np.arange(n) * plan.ts
     joints = {}
     act_joint_names = [scene.joint_names[i] for i in scene.actuator_joint]
@@ -268,8 +430,10 @@ def simulate(scene: Scene, plan: Plan, settle: float = 0.0,
         cmd = None
         if name in act_joint_names:
             cmd = cmds[:, act_joint_names.index(name)].copy()
-        joints[name] = JointTrace(Q[:, i].copy(), QD[:, i].copy(), QDD[:, i].copy(), cmd)
-    extra = {f"{a}.force": F[:, i].copy() for i, a in enumerate(scene.actuator_names)}
+        qa, da = scene.qpos_adr[i], scene.dof_adr[i]
+        joints[name] = JointTrace(rec.state[:, qa].copy(), rec.state[:, nq + da].copy(),
+                                  rec.qacc[:, da].copy(), cmd)
+    extra = {f"{a}.force": rec.force[:, i].copy() for i, a in enumerate(scene.actuator_names)}
     meta = {"backend": "sim", "scene": scene.name, "physics_dt": scene.physics_dt,
             "substeps": sub, "integrator": mujoco.mjtIntegrator(m.opt.integrator).name,
             "control_period": plan.ts, "settle": settle, "wall_time": wall,
