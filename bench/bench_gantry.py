@@ -50,8 +50,9 @@ def main() -> None:
     args = ap.parse_args()
     for title, name, a in CASES.values():
         loc, rig = make_locus(name), make_rig(a)
-        w_opt, opt = best_of(lambda: plan_optimal(rig, loc), args.repeat)
-        w_sing, sing = best_of(lambda: plan_optimal(rig, loc, single=True), args.repeat)
+        w_opt, opt = best_of(lambda rig=rig, loc=loc: plan_optimal(rig, loc), args.repeat)
+        w_sing, sing = best_of(lambda rig=rig, loc=loc: plan_optimal(rig, loc, single=True),
+                               args.repeat)
         t0 = time.perf_counter()
         th = plan_thesis(rig, loc)
         w_th = time.perf_counter() - t0

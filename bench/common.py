@@ -80,8 +80,10 @@ class Throughput:
             f"  raw mj_step(m, d, {s}) once         {s / self.t_raw_once:12.0f} steps/s  "
             f"({self.t_raw_once * 1e3:.1f} ms)",
             f"  ratio simulate / raw loop           {self.ratio:12.2f}   (goal >= {THROUGHPUT_GOAL:g})",
-            f"  ratio simulate / single call        {self.t_raw_once / self.t_simulate:12.2f}   (information)",
-            f"  real-time factor of simulate()      {self.commands * control_period / self.t_simulate:12.0f}×",
+            f"  ratio simulate / single call        "
+            f"{self.t_raw_once / self.t_simulate:12.2f}   (information)",
+            f"  real-time factor of simulate()      "
+            f"{self.commands * control_period / self.t_simulate:12.0f}×",
         ])
 
 

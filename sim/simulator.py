@@ -352,7 +352,8 @@ def _play_loop(scene: Scene, cmds: np.ndarray, ts: float, where: str,
     # row assignment, and the loop does nothing else but call MuJoCo.
     e1, e2, e3, width = nq, nq + nv, nq + 2 * nv, nq + 2 * nv + nu
     rows = np.empty((n, width))
-    rec_mv, cmd_mv = (memoryview(a).cast("B").cast("d") for a in (rows, np.ascontiguousarray(cmds)))
+    rec_mv, cmd_mv = (memoryview(a).cast("B").cast("d")  # type: ignore[arg-type]  # ndarray is a Buffer
+                      for a in (rows, np.ascontiguousarray(cmds)))
     ctrl, qpos, qvel, qacc, force = (memoryview(a) for a in (d.ctrl, d.qpos, d.qvel, d.qacc,
                                                                d.actuator_force))
     forward, check_acc, step = mujoco.mj_forward, mujoco.mj_checkAcc, mujoco.mj_step
