@@ -619,6 +619,10 @@ class ThesisGantryPlanner:
                 return out
             if out == "over":
                 continue
+            if len(st.s) <= start + 1:   # the deceleration found no step at all from here
+                raise InfeasibleError(
+                    f"the thesis planner cannot decelerate to the end of the locus (s = "
+                    f"{L:.6g} m) from t = {start * self.T:.6g} s: no feasible step")
             lo_ds = st.s[start + 1] - st.s[start]               # smallest increment: short
             short_ds = None                                     # a verified "short" start
             hi = self._next_increment(start, fold_a, False).step  # largest increment
