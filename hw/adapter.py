@@ -471,12 +471,9 @@ class UdpActuators(Actuators):
         unacknowledged stop, ask for feedback holes, heartbeat, and check the loss window."""
         now = time.monotonic()
         if self._window is not None and self._life.value == "active" and self._local is None:
-            gap = self._window.lost_run(now)
-            if gap > self.opt.max_seq_gap:
-                self._local_stop(P.Reason.SEQUENCE_GAP,
-                                 f"{gap} datagrams from the rig lost in a row (more than "
-                                 f"{self.opt.max_seq_gap}, none arrived within the "
-                                 f"{self.opt.reorder_timeout:g} s reordering window)")
+            gap = self._window.gap_report(now, self.opt.max_seq_gap, "the rig")
+            if gap is not None:
+                self._local_stop(P.Reason.SEQUENCE_GAP, gap)
         if self._stop_msg is not None:
             self._repeat_stop(now)
         if self._stopped():

@@ -237,7 +237,6 @@ class Emulator:
             if u0.shape != (spec.n_joints,):
                 raise ParameterError(f"initial position must have {spec.n_joints} values "
                                      f"({', '.join(spec.joints)}), got {u0.size}")
-            SetpointGuard(spec, u0)  # finite
             for j, lim in enumerate(spec.limits):
                 if not lim.lower <= u0[j] <= lim.upper:
                     raise ParameterError(f"initial {lim.name} = {u0[j]:.6g} {lim.unit} must lie "
@@ -734,8 +733,7 @@ class Emulator:
             guard = s.guard
             assert guard is not None   # made with the first set-point (end > 0)
             try:
-                guard.check(s.end, np.zeros((0, self._nj)))
-                self._check_hold(s)
+                guard.check_hold()
             except LimitViolation as e:
                 self._begin_stop(P.Reason.LIMIT, str(e))
                 return
@@ -746,17 +744,6 @@ class Emulator:
         self._u_prev = self._u_last = None
         self._log_event("start", total=m.total, aim=list(m.aim))
         self._send_status()
-
-    def _check_hold(self, s: _Session) -> None:
-        g = s.guard
-        assert g is not None   # a session with set-points (end > 0) has its guard
-        v = (g.last_accepted - g._p2) / self.spec.period
-        for j, lim in enumerate(self.spec.limits):
-            if abs(v[j]) / self.spec.period > lim.acceleration * (1 + 1e-9):
-                raise LimitViolation(lim.name, s.end - 1, "acceleration",
-                                     float(v[j] / self.spec.period), lim.acceleration,
-                                     what="emulator", ts=self.spec.period, unit=lim.unit,
-                                     rule="holding the last set-point must be possible")
 
     # ------------------------------------------------------------------ servo loop
     def _tick(self, u: np.ndarray) -> None:
@@ -899,12 +886,9 @@ class Emulator:
                                  f"nothing authentic from the adapter for {quiet:.3g} s "
                                  f"(supervision timeout {self.opt.supervision_timeout:g} s)")
             else:
-                gap = s.window.lost_run(now)
-                if gap > self.opt.max_seq_gap:
-                    self._begin_stop(P.Reason.SEQUENCE_GAP,
-                                     f"{gap} datagrams from the adapter lost in a row (more "
-                                     f"than {self.opt.max_seq_gap}, none arrived within the "
-                                     f"{self.opt.reorder_timeout:g} s reordering window)")
+                gap = s.window.gap_report(now, self.opt.max_seq_gap, "the adapter")
+                if gap is not None:
+                    self._begin_stop(P.Reason.SEQUENCE_GAP, gap)
         if (self.state in (P.RigState.STOPPED, P.RigState.ESTOPPED, P.RigState.DONE)
                 and quiet > self.opt.linger):
             self._end_session()

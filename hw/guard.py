@@ -150,12 +150,25 @@ class SetpointGuard:
                     rule=f"|acceleration| (second difference (u[k] − 2u[k−1] + u[k−2])/T²"
                          f"{', from rest on the held set-point' if k < 2 else ''}) must be <= "
                          f"{lim.acceleration:.6g} {lim.unit}/s²")
-            raise LimitViolation(
-                lim.name, k, "acceleration", float(v[i, j] / self.T), lim.acceleration,
-                what=self.what, ts=self.T, unit=lim.unit,
-                rule=f"holding the last set-point must be possible: |u[k] − u[k−1]|/T² must be "
-                     f"<= {lim.acceleration:.6g} {lim.unit}/s²")
+            raise self._hold_violation(k, j, float(v[i, j]))
         self._accept(values, first)
+
+    def check_hold(self) -> None:
+        """The last set-point accepted is the run's last (its total became known after it
+        was checked): holding there must be within the acceleration limit."""
+        v = (self._p1 - self._p2) / self.T
+        bad = np.flatnonzero(np.abs(v) / self.T > self.a + self._slack(self._p1))
+        if bad.size:
+            j = int(bad[0])
+            raise self._hold_violation(self.next_index - 1, j, float(v[j]))
+
+    def _hold_violation(self, k: int, j: int, v: float) -> LimitViolation:
+        lim = self.spec.limits[j]
+        return LimitViolation(
+            lim.name, k, "acceleration", v / self.T, lim.acceleration, what=self.what,
+            ts=self.T, unit=lim.unit,
+            rule=f"holding the last set-point must be possible: |u[k] − u[k−1]|/T² must be "
+                 f"<= {lim.acceleration:.6g} {lim.unit}/s²")
 
     def _accept(self, values: np.ndarray, first: int) -> None:
         if values.shape[0] >= 2:

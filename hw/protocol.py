@@ -761,6 +761,15 @@ class SeqWindow:
         self.longest_lost_run = max(self.longest_lost_run, n)
         self._unreported = max(self._unreported, n)
 
+    def gap_report(self, now: float, max_gap: int, sender: str) -> str | None:
+        """The stop text when more than ``max_gap`` consecutive datagrams from ``sender``
+        were declared lost now (:meth:`lost_run`), else None."""
+        gap = self.lost_run(now)
+        if gap <= max_gap:
+            return None
+        return (f"{gap} datagrams from {sender} lost in a row (more than {max_gap}, none "
+                f"arrived within the {self.reorder_timeout:g} s reordering window)")
+
     def lost_run(self, now: float) -> int:
         """Expire holes open longer than the reordering timeout (or out of the window) and
         return the longest run of consecutive lost numbers declared now (0 if none)."""
