@@ -249,3 +249,76 @@ def test_a_flood_from_another_process_costs_the_run_nothing(junk, tmp_path):
     assert run.n == PLAN.n
     pulse = 1.0 / SPEC.encoder("belt.motor").counts_per_unit
     assert np.abs(run.position("belt.motor") - ref.position("belt.motor")).max() <= pulse
+
+
+HOSTILE = """
+import signal, socket, sys, time
+stop = []
+signal.signal(signal.SIGTERM, lambda *a: stop.append(1))
+addr = ("127.0.0.1", int(sys.argv[1]))
+grams = [bytes.fromhex(h) for h in sys.argv[2:4]]
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+t_end = time.monotonic() + float(sys.argv[4])
+n = 0
+while time.monotonic() < t_end and not stop:
+    for g in grams:
+        s.sendto(g, addr)
+        n += 1
+    time.sleep(0.001)
+print(n, flush=True)
+"""
+
+
+def test_all_at_once_rig_elsewhere_jitter_and_a_hostile_peer_in_separate_processes(tmp_path):
+    """The rig (its own process) stands at 0.5 rad; the adapter reaches it through a relay
+    process adding 4 ms of jitter (datagrams overtake each other); a third process sends the
+    rig forged HELLOs and STOPs (wrong key) about 2 000 a second all along (a flood that fills
+    the port's queue is a denial of service, tested on its own above). The plan from 0 is
+    refused with nothing played; with --approach the rig is moved to 0 first and the plan
+    runs to its end."""
+    import subprocess
+    import sys
+    from hw import protocol as P
+    from hw.testing import RawPeer
+    from twinrig.commands_hw import main
+    key = write_test_key(tmp_path)
+    plan = plan_belt(BeltMoveSpec(q_to=1.0))
+    plan.save(tmp_path / "plan")
+    emu_log = tmp_path / "emu.jsonl"
+    emu, port = spawn_emulator("belt", "--initial", "0.5", "--log", str(emu_log),
+                               "--max-wall", "120", key_file=key)
+    forger = RawPeer(("127.0.0.1", port), key=b"\x09" * 32, spec=SPEC, session=4242)
+    forged = forger.datagram(P.Hello("belt", 1, 2, P.period_ns(SPEC.period), b"\x01" * 16))
+    forger.skey = b"\x08" * 32
+    stop = forger.datagram(P.Stop(P.Reason.REQUESTED, "forged"))
+    hostile = subprocess.Popen([sys.executable, "-c", HOSTILE, str(port), forged.hex(),
+                                stop.hex(), "60"], stdout=subprocess.PIPE, text=True)
+
+    def run(out: str, *extra: str) -> tuple[int, dict]:
+        # a relay per adapter: it answers the first address that sent it anything
+        relay, raddr = spawn_relay(("127.0.0.1", port), "--jitter", "0.004", "--seed", "3",
+                                   "--max-wall", "120")
+        try:
+            rc = main(["run", "belt", "--plan", str(tmp_path / "plan"), "--backend",
+                       f"udp://{raddr[0]}:{raddr[1]}", "--key", str(key), "--no-record",
+                       "--out", str(tmp_path / out), *extra])
+        finally:
+            stats = stop_relay(relay)
+        return rc, stats
+    try:
+        rc, _ = run("refused")
+        assert rc == 2
+        assert count_lines(emu_log) == 0, "nothing was played"
+        rc, stats = run("ok", "--approach", "--yes")
+        assert rc == 0
+    finally:
+        hostile.terminate()
+        sent = int(hostile.communicate(timeout=10)[0] or 0)
+        forger.close()
+        _stop(emu)
+    assert stats["forwarded"] > 0 and sent > 1000
+    a = read_log(tmp_path / "ok" / "approach" / "run.log.jsonl")
+    assert a.cmd[0, 0] == 0.5 and a.cmd[-1, 0] == 0.0
+    run_log = read_log(tmp_path / "ok" / "run.log.jsonl")
+    assert run_log.event("end") is not None and run_log.event("stop") is None
+    assert np.array_equal(run_log.cmd[:plan.n, 0], plan["belt.motor"])
