@@ -2,14 +2,14 @@
 
 Every series is sent with ``rr.send_columns`` in one call per entity (never one call per
 sample) on the ``time`` timeline (simulated time, as a duration). Recordings are written to a
-``.rrd`` file headless; ``spawn=True`` also opens the viewer when one is installed.
+``.rrd`` file headless; ``spawn=True`` then opens that file in the viewer (:mod:`sim.viewer`).
 """
 
 from __future__ import annotations
 
-import shutil
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable, Mapping, Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 import rerun as rr
@@ -26,17 +26,32 @@ class RecordingError(TwinrigError):
 
 def open_recording(app_id: str, path: str | Path | None, spawn: bool = False,
                    blueprint: rrb.Blueprint | None = None) -> rr.RecordingStream:
-    """A new recording stream writing to ``path`` (if given) and/or the viewer (if ``spawn``)."""
+    """A new recording stream writing to ``path`` with ``blueprint`` as its default layout.
+
+    ``spawn`` asks :func:`close_recording` to open the finished file in the viewer
+    (:mod:`sim.viewer`: detached, never waited on, not at all without a display), so it needs
+    ``path``: the viewer is never streamed to directly (a viewer that dies must not leave the
+    recording waiting).
+    """
+    if spawn and path is None:
+        raise RecordingError("spawn=True opens the recording's file in the viewer: pass a path")
     rec = rr.RecordingStream(app_id)
     if path is not None:
         Path(path).parent.mkdir(parents=True, exist_ok=True)
         rec.save(str(path), default_blueprint=blueprint)
-    if spawn:
-        if shutil.which("rerun") is None:
-            raise RecordingError("--spawn needs the Rerun viewer ('rerun' on PATH); none is "
-                                 "installed here — open the .rrd file on a machine that has it")
-        rec.spawn(default_blueprint=blueprint)
     return rec
+
+
+def close_recording(rec: rr.RecordingStream, path: str | Path | None,
+                    spawn: bool = False) -> None:
+    """Flush and close ``rec``; with ``spawn``, open ``path`` in the viewer
+    (:func:`sim.viewer.show`: it says on stderr what it did, or what to do instead)."""
+    rec.flush()
+    rec.disconnect()
+    if spawn and path is not None:
+        from sim.viewer import show
+
+        show(path)
 
 
 def time_column(t: np.ndarray) -> rr.TimeColumn:
@@ -81,11 +96,44 @@ GREY, BLUE, ORANGE, GREEN, RED = (150, 150, 150), (31, 119, 180), (255, 127, 14)
 def send_strip2d(rec: rr.RecordingStream, entity: str, x: np.ndarray, y: np.ndarray,
                  color: Sequence[int], label: str, radius: float = 0.0001,
                  max_points: int = 4000) -> None:
-    """A static 2-D polyline (x, y in m; drawn with y up, as Rerun's 2-D view has y down)."""
+    """A static planar polyline (x, y in m, their true values) in the z = 0 plane, for a
+    :func:`plane_view` (Rerun's 2-D views draw y down and cannot be turned: rerun-io/rerun
+    #1387, so a plane is drawn in 3-D, seen from +z with y up on the screen)."""
     idx = decimate(np.asarray(x).size, max_points)
-    pts = np.column_stack([np.asarray(x)[idx], -np.asarray(y)[idx]])
-    rec.log(entity, rr.LineStrips2D([pts], colors=[color], labels=[label], radii=[radius]),
+    x, y = np.asarray(x, float)[idx], np.asarray(y, float)[idx]
+    pts = np.column_stack([x, y, np.zeros_like(x)])
+    rec.log(entity, rr.LineStrips3D([pts], colors=[color], labels=[label], radii=[radius]),
             static=True)
+
+
+def plane_view(origin: str, name: str, x_range: tuple[float, float],
+               y_range: tuple[float, float]) -> rrb.Spatial3DView:
+    """A 3-D view of the x–y plane seen from +z, x to the right and y up on the screen, framing
+    the box ``x_range`` × ``y_range`` (m): planar loci drawn by :func:`send_strip2d` keep their
+    true coordinates (hovering a point shows them) and the world's y points up."""
+    cx, cy = 0.5 * (x_range[0] + x_range[1]), 0.5 * (y_range[0] + y_range[1])
+    span = max(x_range[1] - x_range[0], y_range[1] - y_range[0], 1e-6)
+    return rrb.Spatial3DView(
+        origin=origin, name=name,
+        eye_controls=rrb.EyeControls3D(kind=rrb.components.Eye3DKind.Orbital,
+                                       position=(cx, cy, 2.0 * span), look_target=(cx, cy, 0.0),
+                                       eye_up=(0.0, 1.0, 0.0)),
+        line_grid=rrb.LineGrid3D(visible=True, spacing=10 ** np.floor(np.log10(span / 2)),
+                                 plane=rr.components.Plane3D.XY))
+
+
+def unit_label(text: str, unit: str) -> str:
+    """``text`` with its unit, the way every series and time-series view names it:
+    ``"motor θ_M (rad)"``; :func:`label_unit` reads it back."""
+    return f"{text} ({unit})"
+
+
+def label_unit(label: str) -> str | None:
+    """The unit at the end of a :func:`unit_label` (None when it names none)."""
+    label = label.rstrip()
+    if not label.endswith(")") or "(" not in label:
+        return None
+    return label[label.rindex("(") + 1:-1].strip() or None
 
 
 def planned_derivatives(q: np.ndarray, ts: float) -> tuple[np.ndarray, np.ndarray]:
@@ -302,6 +350,102 @@ def list_entities(path: str | Path) -> list[str]:
     return sorted({ch.entity_path for ch in RrdReader(Path(path)).stream()})
 
 
-def series_views(origins: Iterable[tuple[str, str]]) -> list[rrb.TimeSeriesView]:
-    """Time-series views from ``(origin, name)`` pairs."""
-    return [rrb.TimeSeriesView(origin=o, name=n) for o, n in origins]
+@dataclass(frozen=True)
+class ViewInfo:
+    """One view of a recording's stored blueprint (:func:`read_views`).
+
+    Attributes:
+        kind: Rerun's view class (``TimeSeries``, ``3D``, ``2D``, ``TextDocument``, ...).
+        name: the title shown. origin: its space origin.
+        query: its content rules (``$origin/**``, ``+ /a/**``, ``- /a/b``).
+    """
+
+    kind: str
+    name: str
+    origin: str
+    query: tuple[str, ...]
+
+    def contains(self, entity: str) -> bool:
+        """Whether the view shows ``entity``: some inclusion rule matches it and no exclusion
+        does (a rule ``P/**`` matches P and everything under it, any other rule P itself)."""
+        inc = exc = False
+        for rule in self.query:
+            rule = rule.strip()
+            sign = "+"
+            if rule[:1] in "+-":
+                sign, rule = rule[0], rule[1:].strip()
+            rule = rule.replace("$origin", self.origin.rstrip("/") or "")
+            hit = _rule_matches(rule, entity)
+            if hit and sign == "+":
+                inc = True
+            elif hit:
+                exc = True
+        return inc and not exc
+
+
+def _rule_matches(rule: str, entity: str) -> bool:
+    rule = "/" + rule.strip("/") if rule.strip("/") else "/"
+    entity = "/" + entity.strip("/")
+    if rule.endswith("/**"):
+        base = rule[:-3] or "/"
+        return base == "/" or entity == base or entity.startswith(base + "/")
+    return entity == rule
+
+
+def read_views(path: str | Path) -> list[ViewInfo]:
+    """The views of the default blueprint stored in a ``.rrd`` file that its layout shows
+    (reachable from the viewport's root container), in no particular order."""
+    import uuid
+
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(Path(path))
+    stores = reader.blueprints()
+    if not stores:
+        raise RecordingError(f"{path}: holds no blueprint")
+    cols: dict[str, dict[str, object]] = {}
+    for ch in reader.stream(store=stores[0]):
+        rb = ch.to_record_batch()
+        d = cols.setdefault(ch.entity_path, {})
+        for n in rb.schema.names:
+            if ":" in n:
+                v = rb.column(n).to_pylist()[-1]
+                d[n] = v
+    root = cols.get("/viewport", {}).get("ViewportBlueprint:root_container")
+    if not root:
+        raise RecordingError(f"{path}: its blueprint has no root container")
+    todo = [f"container/{uuid.UUID(bytes=bytes(root[0]))}"]  # type: ignore[index]
+    views: list[ViewInfo] = []
+    while todo:
+        item = todo.pop()
+        d = cols.get("/" + item, {})
+        if item.startswith("container/"):
+            todo.extend(d.get("ContainerBlueprint:contents") or [])  # type: ignore[arg-type]
+            continue
+        q = cols.get(f"/{item}/ViewContents", {}).get("ViewContents:query")
+        rules = [str(r) for r in q] if isinstance(q, list) and q else ["$origin/**"]
+        views.append(ViewInfo(_first(d, "ViewBlueprint:class_identifier"),
+                              _first(d, "ViewBlueprint:display_name"),
+                              _first(d, "ViewBlueprint:space_origin"),
+                              tuple(rules)))
+    return views
+
+
+def _first(d: Mapping[str, object], key: str) -> str:
+    """The first value of a blueprint component read back, as text ("" when absent)."""
+    v = d.get(key)
+    return str(v[0]) if isinstance(v, list) and v else ""
+
+
+def series_labels(path: str | Path) -> dict[str, str]:
+    """The legend name of every scalar series of a ``.rrd`` file: ``{entity: name}``."""
+    from rerun.chunk import RrdReader
+
+    out: dict[str, str] = {}
+    for ch in RrdReader(Path(path)).stream():
+        rb = ch.to_record_batch()
+        if "SeriesLines:names" in rb.schema.names:
+            v = rb.column("SeriesLines:names").to_pylist()[-1]
+            if v:
+                out[ch.entity_path] = str(v[0])
+    return out

@@ -3,7 +3,8 @@
 The shared parts are :class:`sim.recording_coop.CoopRecorder`'s; entities (all series in bulk
 with ``rr.send_columns`` on the ``time`` timeline):
 
-- ``/arms/workpiece/objective``, ``/planned``, ``/achieved``, ``/rigid_plate`` (2D, static):
+- ``/arms/workpiece/objective``, ``/planned``, ``/achieved``, ``/rigid_plate`` (static, the
+  plane z = 0 seen from +z with y up):
   the objective locus, the planned and the achieved relative locus P_A − P_B on the
   translation-only workpiece, and the locus a plate rigidly fixed to B's last link would carry.
 - ``/arms/world``: the arms animated in 3D from the MuJoCo scene's geometry (``world/mujoco``)
@@ -14,7 +15,8 @@ with ``rr.send_columns`` on the ``time`` timeline):
 - ``/arms/joints/<joint>/{position,velocity,acceleration}``: planned (the velocity and
   acceleration by central and second differences of the commands, rad/s and rad/s²; see
   :func:`sim.recording.planned_derivatives`) and measured, with ±a_max lines on the
-  accelerations.
+  accelerations; ``/arms/joints/<joint>/torque``: the actuator's torque (N·m) and its force
+  range (gravity compensation comes on top of it). One tab per quantity, one plot per joint.
 - ``/arms/error/{x,y,contour}``: the error in X and Y and the contour error over time.
 """
 
@@ -30,8 +32,7 @@ import rerun.blueprint as rrb
 from models.arm import DualArmParams
 from planners.locus import Locus
 from planners.plan import Plan
-from sim.recording import (BLUE, GREEN, ORANGE, send_scalars, send_strip2d,
-                           send_strips_over_time, send_translations)
+from sim.recording import GREEN, send_strip2d, send_strips_over_time, send_translations
 from sim.recording_coop import ROBOTS, CoopRecorder, Signals
 from sim.run import Run
 
@@ -48,8 +49,12 @@ class ArmsRecorder(CoopRecorder[DualArmParams]):
     locus_group = "workpiece"
     bodies = ("{r}.link2", "{r}.link3", "{r}.tip_body")
     path_radius = 0.0003
+    unit = "rad"
+    force_group = "torque"
+    force_unit = "N·m"
+    world_up = rr.ViewCoordinates.RIGHT_HAND_Y_UP
     world_name = "arms (MuJoCo geometry)"
-    locus_name = "locus on the workpiece"
+    locus_name = "locus on the workpiece (m)"
     left_shares = (3, 3, 2)
 
     def a_max(self, joint: str) -> float:
@@ -75,24 +80,26 @@ class ArmsRecorder(CoopRecorder[DualArmParams]):
     def run_series(self, rec: rr.RecordingStream, t: np.ndarray, signals: Signals) -> None:
         send_strip2d(rec, "/arms/workpiece/rigid_plate", signals["rigid_plate.rel_x"],
                      signals["rigid_plate.rel_y"], GREEN, "on a plate fixed to B's last link")
-        send_scalars(rec, "/arms/error/x", t, signals["err_x"], "error in X", BLUE)
-        send_scalars(rec, "/arms/error/y", t, signals["err_y"], "error in Y", ORANGE)
 
-    @classmethod
-    def side_views(cls) -> tuple[rrb.View, ...]:
-        return (rrb.TimeSeriesView(origin="/arms/error", name="error in X, Y and contour error"),
-                rrb.TextDocumentView(origin="/arms/info", name="info"))
+    def side_views(self, plan: Plan | None, measured: bool) -> tuple[rrb.View, ...]:
+        info = rrb.TextDocumentView(origin="/arms/info", name="info")
+        if not measured:
+            return (info,)
+        return (rrb.TimeSeriesView(origin="/arms/error",
+                                   name="error in X, Y and contour error (m)"), info)
 
 
 def record_arms(plan: Plan, run: Run | None, path: str | Path | None, spawn: bool,
                 rig: DualArmParams, locus: Locus,
-                signals: Mapping[str, np.ndarray] | None = None) -> None:
-    """Write the recording of ``plan`` (and ``run`` if given) to ``path`` and/or the viewer.
+                signals: Mapping[str, np.ndarray] | None = None, camera: bool = False
+                ) -> None:
+    """Write the recording of ``plan`` (and ``run`` if given) to ``path``; ``spawn``: then
+    open it in the viewer; ``camera``: lay out the camera panel (``twinrig sim --video``).
 
     ``signals``: ``twinrig.rigs.arms.run_signals(plan, run)`` (achieved relative position,
     errors, rigid plate) when ``run`` is given.
     """
-    ArmsRecorder(rig, locus).record(plan, run, path, spawn, signals)
+    ArmsRecorder(rig, locus).record(plan, run, path, spawn, signals, camera)
 
 
 __all__ = ["JOINTS", "ArmsRecorder", "record_arms"]

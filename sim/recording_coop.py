@@ -2,15 +2,25 @@
 
 A :class:`CoopRecorder` writes, under the rig's root ``/<name>`` (``/arms``, ``/gantry``):
 
-- ``/<name>/<locus_group>/{objective,planned,achieved}`` (2D, static): the objective locus and
-  the planned and achieved (MuJoCo) relative locus P_A − P_B;
+- ``/<name>/<locus_group>/{objective,planned,achieved}`` (static, in the z = 0 plane, drawn
+  in a 3-D view seen from +z with y up: :func:`sim.recording.plane_view`, so the coordinates
+  read in the viewer are the true ones): the objective locus and the planned and achieved
+  (MuJoCo) relative locus P_A − P_B;
 - ``/<name>/world``: the scene's own MuJoCo geometry under ``world/mujoco``, each end
   effector's planned and achieved path in the global frame (``world/paths/<robot>.planned``,
   ``.achieved``) and what the rig draws itself (:meth:`CoopRecorder.send_world`);
 - ``/<name>/<joint_group>/<joint>/{position,velocity,acceleration}/{planned,measured}`` with
   ±a_max lines ``acceleration/limit_hi``, ``limit_lo``; the planned velocity and acceleration
   are :func:`sim.recording.planned_derivatives` of the planned positions at the plan's ``ts``;
-- ``/<name>/error/contour``: the contour error of the run; ``/<name>/info``: a text panel.
+  ``<joint>/<force_group>/{measured,limit_hi,limit_lo}``: the actuator's force (its torque for
+  a hinge) and the scene's force range, when the run has it;
+- ``/<name>/error/{x,y,contour}``: the error in X and Y at the same instants and the contour
+  error of the run; ``/<name>/info``: a text panel.
+
+The layout has one unit per plot: a tab per quantity (position, velocity, acceleration,
+force or torque) holding one plot per joint; every series' legend name ends with its unit
+(:func:`sim.recording.unit_label`). The camera panel is laid out only for a run recorded with
+``camera=True`` (``twinrig sim --video``).
 
 A rig supplies the rest as class attributes and small hooks (its links or axes, its own
 series and views): ``sim.recording_arms.ArmsRecorder``, ``sim.recording_gantry.GantryRecorder``.
@@ -28,10 +38,11 @@ import rerun.blueprint as rrb
 
 from planners.locus import Locus
 from planners.plan import Plan
-from sim.recording import (BLUE, GREY, ORANGE, RED, body_positions, decimate, metrics_lines,
-                           open_recording, planned_derivatives, send_limit, send_mujoco_geometry,
-                           send_path3d, send_points_over_time, send_scalars, send_strip2d,
-                           send_text, time_column)
+from sim.recording import (BLUE, GREY, ORANGE, RED, body_positions, close_recording,
+                           decimate, metrics_lines, open_recording, plane_view,
+                           planned_derivatives, send_limit, send_mujoco_geometry, send_path3d,
+                           send_points_over_time, send_scalars, send_strip2d, send_text,
+                           time_column, unit_label)
 from sim.run import Run
 
 #: At most this many animation frames of the 3-D world.
@@ -61,8 +72,12 @@ class CoopRecorder(Generic[R]):
             :meth:`send_world` gets, in this order.
         path_radius: the line radius of the global end-effector paths, m.
         duration_label: what the info panel calls the plan's duration.
-        world_name, locus_name, left_shares: the 3-D and 2-D views' titles, and the row
-            shares of the left column (3-D, 2-D, camera).
+        unit, force_group, force_unit: the joints' position unit (``rad``, ``m``), what the
+            actuator exerts (``torque``, ``force``) and its unit (``N·m``, ``N``).
+        world_up: the world's up axis as Rerun view coordinates (the arms move in the
+            vertical x–y plane: ``RIGHT_HAND_Y_UP``; the gantries' table: ``RIGHT_HAND_Z_UP``).
+        world_name, locus_name, left_shares: the 3-D world's and the locus plane's titles, and
+            the row shares of the left column (world, locus, camera).
     """
 
     name: ClassVar[str]
@@ -73,8 +88,12 @@ class CoopRecorder(Generic[R]):
     bodies: ClassVar[tuple[str, ...]]
     path_radius: ClassVar[float]
     duration_label: ClassVar[str] = "duration"
+    unit: ClassVar[str]
+    force_group: ClassVar[str]
+    force_unit: ClassVar[str]
+    world_up: ClassVar[rr.components.ViewCoordinates] = rr.ViewCoordinates.RIGHT_HAND_Z_UP
     world_name: ClassVar[str]
-    locus_name: ClassVar[str] = "relative locus P_A − P_B"
+    locus_name: ClassVar[str] = "relative locus P_A − P_B (m)"
     left_shares: ClassVar[tuple[int, ...]] = (3, 2, 2)
 
     def __init__(self, rig: R, locus: Locus) -> None:
@@ -107,28 +126,49 @@ class CoopRecorder(Generic[R]):
         """Lines of the info panel after the rig, planner, duration and locus."""
         return []
 
-    @classmethod
-    def side_views(cls) -> tuple[rrb.Container | rrb.View, ...]:
-        """The rows of the right column below the joint grid (shares 2 and 1)."""
+    def side_views(self, plan: Plan | None, measured: bool) -> tuple[rrb.Container | rrb.View, ...]:
+        """The rows of the right column below the joint tabs (shares 2 and 1) for ``plan``
+        (None: any), ``measured``: with a run's series (no empty plot of a plan alone)."""
         raise NotImplementedError
 
     # ------------------------------------------------------------------ shared
-    @classmethod
-    def blueprint(cls) -> rrb.Blueprint:
-        root = f"/{cls.name}"
-        joint_views = [rrb.TimeSeriesView(origin=f"{root}/{cls.joint_group}/{j}", name=j)
-                       for j in cls.joints]
+    def quantities(self, forces: bool = True) -> tuple[tuple[str, str], ...]:
+        """The joint series' groups and their units: (entity folder, unit), one tab each;
+        ``forces``: with the actuators' forces (a run that has them)."""
+        u = self.unit
+        out = (("position", u), ("velocity", f"{u}/s"), ("acceleration", f"{u}/s²"))
+        return out + ((self.force_group, self.force_unit),) if forces else out
+
+    def locus_bounds(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """The objective locus's x and y extent with a 10 % margin, m."""
+        p = self.locus.sample(400)
+        lo, hi = p.min(axis=0), p.max(axis=0)
+        pad = 0.1 * max(float((hi - lo).max()), 1e-3)
+        return (float(lo[0] - pad), float(hi[0] + pad)), (float(lo[1] - pad), float(hi[1] + pad))
+
+    def blueprint(self, camera: bool = False, plan: Plan | None = None,
+                  run: Run | None = None) -> rrb.Blueprint:
+        """The layout (see the module docstring) of a recording of ``plan`` (and ``run``):
+        no panel that would stay empty; ``camera``: with the camera panel."""
+        root = f"/{self.name}"
+        tabs = [rrb.Grid(*(rrb.TimeSeriesView(origin=f"{root}/{self.joint_group}/{j}/{q}",
+                                               name=unit_label(f"{j} {q}", u))
+                           for j in self.joints), name=unit_label(q, u))
+                for q, u in self.quantities(self.has_forces(run))]
+        xr, yr = self.locus_bounds()
+        left: list[rrb.View] = [
+            rrb.Spatial3DView(origin=f"{root}/world", name=self.world_name),
+            plane_view(f"{root}/{self.locus_group}", self.locus_name, xr, yr)]
+        shares = list(self.left_shares[:2])
+        if camera:
+            left.append(rrb.Spatial2DView(origin="/camera", name="camera"))
+            shares.append(self.left_shares[2])
         return rrb.Blueprint(
             rrb.Horizontal(
+                rrb.Vertical(*left, row_shares=shares),
                 rrb.Vertical(
-                    rrb.Spatial3DView(origin=f"{root}/world", name=cls.world_name),
-                    rrb.Spatial2DView(origin=f"{root}/{cls.locus_group}", name=cls.locus_name),
-                    rrb.Spatial2DView(origin="/camera", name="camera (twinrig sim --video)"),
-                    row_shares=list(cls.left_shares),
-                ),
-                rrb.Vertical(
-                    rrb.Grid(*joint_views, name=cls.joint_group),
-                    *cls.side_views(),
+                    rrb.Tabs(*tabs, name=self.joint_group),
+                    *self.side_views(plan, run is not None),
                     row_shares=[3, 2, 1],
                 ),
                 column_shares=[1, 1],
@@ -157,34 +197,64 @@ class CoopRecorder(Generic[R]):
             base = f"{root}/{self.joint_group}/{j}"
             q = plan[j]
             v, a = planned_derivatives(q, plan.ts)
-            send_scalars(rec, f"{base}/position/planned", tp, q, f"{j} command", GREY)
-            send_scalars(rec, f"{base}/velocity/planned", tp, v, f"{j} planned velocity", GREY)
-            send_scalars(rec, f"{base}/acceleration/planned", tp, a,
-                         f"{j} planned acceleration", GREY)
+            u = self.unit
+            send_scalars(rec, f"{base}/position/planned", tp, q, f"{j} command ({u})", GREY)
+            send_scalars(rec, f"{base}/velocity/planned", tp, v, f"{j} planned ({u}/s)", GREY)
+            send_scalars(rec, f"{base}/acceleration/planned", tp, a, f"{j} planned ({u}/s²)",
+                         GREY)
             lim = self.a_max(j)
-            send_limit(rec, f"{base}/acceleration/limit_hi", t_end, lim, "+a_max")
-            send_limit(rec, f"{base}/acceleration/limit_lo", t_end, -lim, "−a_max")
+            send_limit(rec, f"{base}/acceleration/limit_hi", t_end, lim, f"+a_max ({u}/s²)")
+            send_limit(rec, f"{base}/acceleration/limit_lo", t_end, -lim, f"−a_max ({u}/s²)")
         self.plan_series(rec, plan)
 
     def send_measured(self, rec: rr.RecordingStream, run: Run,
                       signals: Signals | None) -> None:
         """The measured joint series, the achieved locus and paths, the run's errors."""
-        root, t = f"/{self.name}", run.t
+        root, t, u = f"/{self.name}", run.t, self.unit
+        forcerange = self.force_ranges()
         for j in self.joints:
             base, tr = f"{root}/{self.joint_group}/{j}", run.joints[j]
-            send_scalars(rec, f"{base}/position/measured", t, tr.position, j, BLUE)
-            send_scalars(rec, f"{base}/velocity/measured", t, tr.velocity, j, BLUE)
-            send_scalars(rec, f"{base}/acceleration/measured", t, tr.acceleration, j, BLUE)
+            send_scalars(rec, f"{base}/position/measured", t, tr.position, f"{j} ({u})", BLUE)
+            send_scalars(rec, f"{base}/velocity/measured", t, tr.velocity, f"{j} ({u}/s)", BLUE)
+            send_scalars(rec, f"{base}/acceleration/measured", t, tr.acceleration,
+                         f"{j} ({u}/s²)", BLUE)
+            force = run.extra.get(f"{j}.force")
+            if force is not None and self.has_forces(run):
+                fg, fu = self.force_group, self.force_unit
+                send_scalars(rec, f"{base}/{fg}/measured", t, force, f"{j} {fg} ({fu})", BLUE)
+                if j in forcerange:
+                    lo, hi = forcerange[j]
+                    send_limit(rec, f"{base}/{fg}/limit_hi", t, hi, f"force range ({fu})")
+                    send_limit(rec, f"{base}/{fg}/limit_lo", t, lo, f"force range ({fu})")
         if signals is not None:
             send_strip2d(rec, f"{root}/{self.locus_group}/achieved", signals["rel_x"],
                          signals["rel_y"], RED, "achieved P_A − P_B (MuJoCo)")
+            send_scalars(rec, f"{root}/error/x", t, signals["err_x"], "error in X (m)", BLUE)
+            send_scalars(rec, f"{root}/error/y", t, signals["err_y"], "error in Y (m)", ORANGE)
             send_scalars(rec, f"{root}/error/contour", t, signals["contour_error"],
-                         "contour error", RED)
+                         "contour error (m)", RED)
             self.run_series(rec, t, signals)
         for r, _ in ROBOTS:
             X, Y = self.to_global(r, *(run.position(j) for j in self.robot_joints(r)))
             send_path3d(rec, f"{root}/world/paths/{r}.achieved", X, Y, RED, self.path_radius,
                         f"{r} achieved")
+
+    def has_forces(self, run: Run | None) -> bool:
+        """Whether ``run`` holds every joint's actuator force (``<joint>.force``)."""
+        return run is not None and all(f"{j}.force" in run.extra for j in self.joints)
+
+    def force_ranges(self) -> dict[str, tuple[float, float]]:
+        """Each joint's actuator force range in the scene (N or N·m), where it has one."""
+        from sim.scene import load_scene
+
+        m = load_scene(self.scene).model
+        out = {}
+        for j in self.joints:
+            a = m.actuator(j).id
+            if m.actuator_forcelimited[a]:
+                lo, hi = m.actuator_forcerange[a]
+                out[j] = (float(lo), float(hi))
+        return out
 
     def send_animation(self, rec: rr.RecordingStream, t: np.ndarray,
                        q: Mapping[str, np.ndarray]) -> None:
@@ -222,11 +292,13 @@ class CoopRecorder(Generic[R]):
         return "\n\n".join(lines)
 
     def record(self, plan: Plan, run: Run | None, path: str | Path | None, spawn: bool,
-               signals: Signals | None = None) -> None:
-        """Write the recording of ``plan`` (and ``run`` if given) to ``path`` and/or the
-        viewer; ``signals``: the run's rig signals (achieved ``rel_x``, ``rel_y``,
-        ``contour_error`` and the rig's own), when ``run`` is given."""
-        rec = open_recording(f"twinrig_{self.name}", path, spawn, self.blueprint())
+               signals: Signals | None = None, camera: bool = False) -> None:
+        """Write the recording of ``plan`` (and ``run`` if given) to ``path``; ``spawn``: then
+        open it in the viewer (:mod:`sim.viewer`); ``signals``: the run's rig signals
+        (achieved ``rel_x``, ``rel_y``, ``err_x``, ``err_y``, ``contour_error`` and the rig's
+        own), when ``run`` is given; ``camera``: lay out the camera panel (``--video``)."""
+        rec = open_recording(f"twinrig_{self.name}", path, spawn, self.blueprint(camera, plan, run))
+        rec.log(f"/{self.name}/world", self.world_up, static=True)
         self.send_planned(rec, plan, run.t if run is not None else plan.t)
         if run is None:
             self.send_animation(rec, plan.t, {j: plan[j] for j in self.joints})
@@ -234,5 +306,4 @@ class CoopRecorder(Generic[R]):
             self.send_measured(rec, run, signals)
             self.send_animation(rec, run.t, {j: run.position(j) for j in self.joints})
         send_text(rec, f"/{self.name}/info", self.info(plan, run))
-        rec.flush()
-        rec.disconnect()
+        close_recording(rec, path, spawn)

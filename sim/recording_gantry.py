@@ -3,8 +3,8 @@
 The shared parts are :class:`sim.recording_coop.CoopRecorder`'s; entities (every series in
 bulk with ``rr.send_columns`` on the ``time`` timeline):
 
-- ``/gantry/locus/{objective,planned,achieved}`` (2D, static): the objective locus, the
-  planned and the achieved (MuJoCo) relative locus P_A − P_B.
+- ``/gantry/locus/{objective,planned,achieved}`` (static, the plane z = 0 seen from +z with
+  y up): the objective locus, the planned and the achieved (MuJoCo) relative locus P_A − P_B.
 - ``/gantry/world``: both gantries animated in 3D from the compiled ``dual_gantry`` scene
   (``world/mujoco``; and carriage beams and stages, ``world/{A,B}/{beam,stage}``, at every
   recorded frame), each end effector's planned and achieved path in the global frame, and the
@@ -13,13 +13,15 @@ bulk with ``rr.send_columns`` on the ``time`` timeline):
 - ``/gantry/axes/<joint>/{position,velocity,acceleration}``: planned (the velocity and
   acceleration by central and second differences of the commands, m/s and m/s²; see
   :func:`sim.recording.planned_derivatives`) and measured, with ±a_max lines on the
-  accelerations.
+  accelerations; ``/gantry/axes/<joint>/force``: the actuator's force (N) and its force range.
+  One tab per quantity, one plot per axis.
 - ``/gantry/speed/{planned,achieved}``: the tangential cooperative speed (Figs 4.12–4.13),
   both by central differences.
 - ``/gantry/contribution/A``: robot A's cumulative contribution — its path length over the sum
   of both robots' path lengths so far (Fig. 4.11) — and ``/gantry/share/A`` its share per step.
 - ``/gantry/mode``: 0 progressive, 1/2/3 robot A/B/both folding back (thesis planner only).
-- ``/gantry/error/contour``: the contour error of the MuJoCo run.
+- ``/gantry/error/{x,y,contour}``: the error in X and in Y at the same instants (the run
+  metrics' ``max_err_x``, ``max_err_y``) and the contour error of the MuJoCo run.
 """
 
 from __future__ import annotations
@@ -65,6 +67,9 @@ class GantryRecorder(CoopRecorder[DualGantryParams]):
     locus_group = "locus"
     bodies = ("{r}.carriage", "{r}.stage")
     path_radius = 0.0002
+    unit = "m"
+    force_group = "force"
+    force_unit = "N"
     duration_label = "completion time"
     world_name = "gantries (MuJoCo geometry)"
 
@@ -103,20 +108,21 @@ class GantryRecorder(CoopRecorder[DualGantryParams]):
         vx, _ = planned_derivatives(plan["rel_x"], plan.ts)
         vy, _ = planned_derivatives(plan["rel_y"], plan.ts)
         send_scalars(rec, "/gantry/speed/planned", tp, np.hypot(vx, vy),
-                     "planned tangential speed", BLUE)
+                     "planned tangential speed (m/s)", BLUE)
         cum, share = contribution(plan["A.ee_x"], plan["A.ee_y"], plan["B.ee_x"], plan["B.ee_y"])
         ok = np.isfinite(cum)
         send_scalars(rec, "/gantry/contribution/A", tp[ok], cum[ok],
-                     "A's cumulative contribution", BLUE)
+                     "A's cumulative contribution (1)", BLUE)
         ok = np.isfinite(share)
-        send_scalars(rec, "/gantry/share/A", tp[1:][ok], share[ok], "A's share per step", GREEN)
+        send_scalars(rec, "/gantry/share/A", tp[1:][ok], share[ok], "A's share per step (1)", GREEN)
         if "mode" in plan.columns:
             send_scalars(rec, "/gantry/mode", tp, plan["mode"],
-                         "mode: 0 progressive, 1 A / 2 B / 3 both folding back", ORANGE)
+                         "mode: 0 progressive, 1 A / 2 B / 3 both folding back (code)",
+                         ORANGE)
 
     def run_series(self, rec: rr.RecordingStream, t: np.ndarray, signals: Signals) -> None:
         send_scalars(rec, "/gantry/speed/achieved", t, signals["tangential_speed"],
-                     "achieved tangential speed", RED)
+                     "achieved tangential speed (m/s)", RED)
 
     def info_lines(self, plan: Plan) -> list[str]:
         m = plan.metrics
@@ -127,27 +133,31 @@ class GantryRecorder(CoopRecorder[DualGantryParams]):
             lines.append(f"**fold-backs** {m['fold_backs']} (deepest {m['max_fold_back_degree']})")
         return lines
 
-    @classmethod
-    def side_views(cls) -> tuple[rrb.Container, ...]:
-        return (rrb.Horizontal(
-                    rrb.TimeSeriesView(origin="/gantry/speed", name="tangential speed"),
-                    rrb.TimeSeriesView(origin="/gantry/contribution", name="A's contribution"),
-                    rrb.TimeSeriesView(origin="/gantry/mode", name="mode"),
-                ),
-                rrb.Horizontal(
-                    rrb.TimeSeriesView(origin="/gantry/error", name="contour error"),
-                    rrb.TextDocumentView(origin="/gantry/info", name="info"),
-                ))
+    def side_views(self, plan: Plan | None, measured: bool) -> tuple[rrb.Container, ...]:
+        top: list[rrb.View] = [
+            rrb.TimeSeriesView(origin="/gantry/speed", name="tangential speed (m/s)"),
+            rrb.TimeSeriesView(origin="/gantry", contents=["/gantry/contribution/**",
+                                                           "/gantry/share/**"],
+                               name="A's contribution and share per step (1)")]
+        if plan is None or "mode" in plan.columns:
+            top.append(rrb.TimeSeriesView(origin="/gantry/mode", name="planner mode (code)"))
+        bottom: list[rrb.View] = [rrb.TextDocumentView(origin="/gantry/info", name="info")]
+        if measured:
+            bottom.insert(0, rrb.TimeSeriesView(origin="/gantry/error",
+                                                name="error in X, Y and contour error (m)"))
+        return (rrb.Horizontal(*top), rrb.Horizontal(*bottom))
 
 
 def record_gantry(plan: Plan, run: Run | None, path: str | Path | None, spawn: bool,
                   rig: DualGantryParams, locus: Locus,
-                  signals: Mapping[str, np.ndarray] | None = None) -> None:
-    """Write the recording of ``plan`` (and ``run`` if given) to ``path`` and/or the viewer.
+                  signals: Mapping[str, np.ndarray] | None = None, camera: bool = False
+                  ) -> None:
+    """Write the recording of ``plan`` (and ``run`` if given) to ``path``; ``spawn``: then
+    open it in the viewer; ``camera``: lay out the camera panel (``twinrig sim --video``).
 
     ``signals``: ``twinrig.rigs.gantry.run_signals(plan, run)`` when ``run`` is given.
     """
-    GantryRecorder(rig, locus).record(plan, run, path, spawn, signals)
+    GantryRecorder(rig, locus).record(plan, run, path, spawn, signals, camera)
 
 
 __all__ = ["JOINTS", "GantryRecorder", "contribution", "record_gantry"]

@@ -59,10 +59,14 @@ def cmd_plan(args: argparse.Namespace) -> int:
             print(f"twinrig: warning: corner {c['vertex']} of the polyline got radius "
                   f"{c['radius_m']:.3g} m instead of {loc.get('corner_radius_m', 0):.3g} m "
                   "(its neighbouring segments are too short for the full arc)", file=sys.stderr)
-    if args.rerun:
-        mod.record(plan, None, Path(folder) / "plan.rrd", args.spawn)
+    if args.rerun or args.spawn:    # --spawn implies the recording it opens
+        mod.record(plan, None, Path(folder) / "plan.rrd", False)
         if (Path(folder) / "plan.rrd").is_file():
             print(f"  recording: {Path(folder) / 'plan.rrd'}")
+    if args.spawn:
+        from sim.viewer import show
+
+        show(Path(folder) / "plan.rrd")
     return 0
 
 
@@ -109,6 +113,9 @@ def commands_beyond_joint_ranges(scene, plan) -> list[str]:
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
+    if args.spawn and not args.rerun:
+        raise TwinrigError("--spawn opens run.rrd in the viewer: it needs the recording "
+                           "(drop --no-rerun)")
     mod, plan, run, scene, settle = simulate_plan(args.rig, args.plan, args.settle)
     out = Path(args.out)
     run.save(out)
@@ -116,9 +123,9 @@ def cmd_sim(args: argparse.Namespace) -> int:
           f"({run.meta['substeps']} × {run.meta['physics_dt']:g} s physics steps per command, "
           f"{run.meta['wall_time']:.2f} s wall) -> {out}")
     print_metrics(run.metrics)
-    if args.rerun or args.spawn:
-        mod.record(plan, run, out / "run.rrd" if args.rerun else None, args.spawn)
-        if args.rerun and (out / "run.rrd").is_file():
+    if args.rerun:
+        mod.record(plan, run, out / "run.rrd", False, camera=args.video)
+        if (out / "run.rrd").is_file():
             print(f"  recording: {out / 'run.rrd'}")
     if args.video:
         if not args.rerun:
@@ -132,6 +139,10 @@ def cmd_sim(args: argparse.Namespace) -> int:
         except RenderingError as e:
             raise TwinrigError(f"--video: {e}") from None
         print(f"  video: {nframes} camera frames added to {out / 'run.rrd'} (entity /camera)")
+    if args.spawn:   # last, so that the viewer opens the finished file
+        from sim.viewer import show
+
+        show(out / "run.rrd")
     return 0
 
 
@@ -196,7 +207,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
         mod.add_plan_arguments(pp)
         pp.add_argument("--out", required=True, metavar="DIR", help="plan folder to write")
         pp.add_argument("--rerun", action="store_true", help="also write plan.rrd (Rerun) into the folder")
-        pp.add_argument("--spawn", action="store_true", help="open the Rerun viewer (if installed)")
+        pp.add_argument("--spawn", action="store_true",
+                        help="write plan.rrd and open it in the Rerun viewer (detached; without "
+                             "a display it says how to open it instead)")
         pp.set_defaults(func=cmd_plan)
 
     p_sim = sub.add_parser("sim", help="run a plan folder through the rig's MuJoCo scene",
@@ -220,7 +233,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                         help="simulated time after the plan ends, s (default: the rig's own)")
         sp.add_argument("--no-rerun", dest="rerun", action="store_false",
                         help="do not write run.rrd")
-        sp.add_argument("--spawn", action="store_true", help="open the Rerun viewer (if installed)")
+        sp.add_argument("--spawn", action="store_true",
+                        help="open run.rrd in the Rerun viewer (detached; without a display it "
+                             "says how to open it instead)")
         sp.add_argument("--video", action="store_true",
                         help="render the run offscreen (dm_control; MUJOCO_GL=egl when headless) "
                              "and add camera frames to run.rrd at 25 frames per simulated second")

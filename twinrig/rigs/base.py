@@ -51,7 +51,7 @@ class RigModule(Protocol):
     def run_metrics(self, plan: Plan, run: Run) -> Mapping[str, Any]: ...
 
     def record(self, plan: Plan, run: Run | None, path: Path | None,
-               spawn: bool = False) -> None: ...
+               spawn: bool = False, camera: bool = False) -> None: ...
 
     def scenarios(self) -> list[Scenario]: ...
 
@@ -105,7 +105,9 @@ class Rig:
         return out
 
     def record(self, plan: Plan, run: Run | None, path: Path | None,
-               spawn: bool = False) -> None:
+               spawn: bool = False, camera: bool = False) -> None:
+        """Write the Rerun recording to ``path`` (``spawn``: then open it in the viewer;
+        ``camera``: lay out a panel for ``--video``'s frames); none by default."""
         return None
 
     def scenarios(self) -> list[Scenario]:

@@ -111,8 +111,9 @@ def run_signals(plan: Plan, run: Run) -> dict:
     return belt_run_signals(plan, run, params_of(plan))
 
 
-def record(plan: Plan, run: Run | None, path: Path | None, spawn: bool = False) -> None:
-    record_belt(plan, run, path, spawn, params_of(plan))
+def record(plan: Plan, run: Run | None, path: Path | None, spawn: bool = False,
+           camera: bool = False) -> None:
+    record_belt(plan, run, path, spawn, params_of(plan), camera)
 
 
 def summary(plan: Plan) -> list[str]:

@@ -37,9 +37,10 @@ __all__ = ["CoopRig", "error_figures", "extend", "locus_of", "make_locus", "prin
 R = TypeVar("R")
 M = TypeVar("M", bound="RunMetrics")
 
-#: ``record_<rig>(plan, run, path, spawn, rig, locus, signals)`` of ``sim.recording_<rig>``.
+#: ``record_<rig>(plan, run, path, spawn, rig, locus, signals, camera)`` of
+#: ``sim.recording_<rig>``.
 Recorder = Callable[[Plan, Run | None, Path | None, bool, R, Locus,
-                     Mapping[str, np.ndarray] | None], None]
+                     Mapping[str, np.ndarray] | None, bool], None]
 
 
 class RunMetrics(Protocol):
@@ -127,8 +128,9 @@ class CoopRig(Rig, Generic[R, M]):
         return self.metrics(plan, run).as_dict()
 
     def record(self, plan: Plan, run: Run | None, path: Path | None,
-               spawn: bool = False) -> None:
-        """The Rerun recording of ``plan`` (and ``run`` with its signals, if given); a plan
+               spawn: bool = False, camera: bool = False) -> None:
+        """The Rerun recording of ``plan`` (and ``run`` with its signals, if given; ``camera``:
+        with the camera panel of ``--video``); a plan
         without a locus has nothing for the cooperative views to draw (said, not an error:
         the run folder is written already)."""
         if not self.has_locus(plan):
@@ -138,4 +140,4 @@ class CoopRig(Rig, Generic[R, M]):
             return
         recorder: Recorder[R] = registry.resolve(self.RECORDER)
         sig = self.run_signals(plan, run) if run is not None else None
-        recorder(plan, run, path, spawn, self.rig_of(plan), self.locus_of(plan), sig)
+        recorder(plan, run, path, spawn, self.rig_of(plan), self.locus_of(plan), sig, camera)
