@@ -14,10 +14,19 @@ with dm_env agents and dm_control's viewer:
   plus ``settle``: ``plan.n - 1 + ceil(settle/ts)`` steps. Observation k is the state at
   t_k = k·ts, so a run has one observation per plan sample, like :class:`sim.run.Run`.
 - **Action**: (n_act,) position set-points in the scene's actuator order
-  (``task.actuator_names``; for the thesis rigs the same as ``plan.joints``), bounded by the
-  actuators' ``ctrlrange`` where limited (else ±``mjMAXVAL`` like dm_control). An action of
-  the wrong shape, not finite or outside the bounds is refused (:class:`ParameterError`),
-  never clipped.
+  (``task.actuator_names``; for the thesis rigs the same as ``plan.joints``), bounded per
+  actuator by the intersection of (:func:`action_bounds`, which says for each bound where it
+  comes from): the actuator's ``ctrlrange`` where ``ctrllimited``; for a position servo, its
+  joint's ``range`` where limited; and the rig's command range — the ``lower``/``upper`` of
+  its hardware description's joint limits (:func:`rig_limits`). For the thesis rigs: the
+  arms' and gantries' MJCF give each actuator a ``ctrlrange`` equal to its joint's range (the
+  gantries' travel [0, 0.4] m; the arms' joint ranges of ``models.arm``), which the rigs'
+  limits repeat; the belt's motor pulley turns without a range and its actuator has no
+  ``ctrlrange`` (MuJoCo would clamp ``twinrig sim``'s commands silently, and ``sim`` studies
+  plans a rig would refuse), so its bound is the rig's command range, ±100 rad
+  (``hw.rigs.belt_rig``). Only an actuator that none of these bounds gets ±``mjMAXVAL`` as in
+  dm_control. An action of the wrong shape, not finite or outside the bounds is refused
+  (:class:`ParameterError` naming the bound and its source), never clipped.
 - **Observation** (dict of float64 arrays):
   ``position``, ``velocity`` (n_act,): the actuated joints' state; ``reference`` (n_act,):
   the plan's next set-point (the command for [t_k, t_k+1); after the plan, its last one);
@@ -168,6 +177,81 @@ def find_end_effector_sites(model: mujoco.MjModel, robots: Sequence[str]) -> tup
 
 
 @dataclass(frozen=True)
+class ActionBounds:
+    """The bounds of an environment's action, per actuator in the scene's actuator order.
+
+    Attributes:
+        names: the actuators. lower, upper: (n_act,) bounds of the set-point, rad or m
+            (±``mjMAXVAL`` where nothing bounds it). units: each set-point's unit.
+        sources: where each actuator's bound comes from, e.g. ``"ctrlrange ∩ joint range ∩
+            rig limits"`` (the sources that bound it, intersected), or ``"unbounded"``.
+    """
+
+    names: tuple[str, ...]
+    lower: np.ndarray
+    upper: np.ndarray
+    units: tuple[str, ...]
+    sources: tuple[str, ...]
+
+
+def rig_limits(rig: str) -> dict[str, tuple[float, float]]:
+    """The command range (lower, upper), rad or m, of each joint of the registered ``rig``:
+    its hardware description's joint limits (``hw.rigs``, the ``RigSpec`` the emulator and the
+    pre-flight check enforce), reached through the registry's ``hw_spec`` path (resolved when
+    called: no module of ``sim`` imports ``hw``). ``{}`` for a rig that is not registered or
+    has no hardware description."""
+    from models import rigs as registry
+
+    try:
+        desc = registry.rig(rig)
+    except ParameterError:
+        return {}
+    if not desc.hw_spec:
+        return {}
+    spec = registry.resolve(desc.hw_spec)()
+    return {lim.name: (float(lim.lower), float(lim.upper)) for lim in spec.limits}
+
+
+def action_bounds(scene: Scene, limits: Mapping[str, tuple[float, float]] | None = None
+                  ) -> ActionBounds:
+    """The set-point bounds of ``scene``'s actuators: the intersection of the actuator's
+    ``ctrlrange`` (where ``ctrllimited``), its joint's ``range`` (where limited, for a position
+    servo, whose control is the joint's set-point) and ``limits[name]`` (the rig's command
+    range, rad or m); see the module docstring.
+
+    Raises:
+        SceneError: the sources leave an empty range for an actuator.
+    """
+    m = scene.model
+    limits = limits or {}
+    lo_all, hi_all, units, sources = [], [], [], []
+    for a, name in enumerate(scene.actuator_names):
+        lo, hi, src = -math.inf, math.inf, []
+        if m.actuator_ctrllimited[a]:
+            lo, hi = max(lo, m.actuator_ctrlrange[a, 0]), min(hi, m.actuator_ctrlrange[a, 1])
+            src.append("ctrlrange")
+        j = int(m.actuator_trnid[a, 0])
+        servo = (int(m.actuator_trntype[a]) == int(mujoco.mjtTrn.mjTRN_JOINT)
+                 and m.actuator_biasprm[a, 1] < 0)
+        slide = int(m.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_SLIDE)
+        if servo and m.jnt_limited[j]:
+            lo, hi = max(lo, m.jnt_range[j, 0]), min(hi, m.jnt_range[j, 1])
+            src.append("joint range")
+        if name in limits:
+            lo, hi = max(lo, float(limits[name][0])), min(hi, float(limits[name][1]))
+            src.append("rig limits")
+        if lo > hi:
+            raise SceneError(f"actuator {name!r} of scene {scene.name!r}: its bounds "
+                             f"({' ∩ '.join(src)}) leave no set-point: [{lo:g}, {hi:g}]")
+        lo_all.append(max(lo, -mujoco.mjMAXVAL))
+        hi_all.append(min(hi, mujoco.mjMAXVAL))
+        units.append(("m" if slide else "rad") if servo else "control unit")
+        sources.append(" ∩ ".join(src) or "unbounded")
+    return ActionBounds(tuple(scene.actuator_names), np.array(lo_all, float),
+                        np.array(hi_all, float), tuple(units), tuple(sources))
+
+
+@dataclass(frozen=True)
 class _Schedule:
     """What the task plays, per step k = 0 .. n_steps (arrays have n_steps + 1 rows)."""
 
@@ -187,10 +271,13 @@ class TrackingTask(control.Task):
             plan; found by name when None.
         output_joint: the passive joint tracked against ``<prefix>.reference``; found when
             None.
+        limits: the rig's command range per joint name, (lower, upper) in rad or m
+            (:func:`rig_limits` of the plan's rig when None; ``{}`` for none).
     """
 
     def __init__(self, plan: Plan, scene: Scene, settle: float = 0.0,
-                 ee_sites: Sequence[str] | None = None, output_joint: str | None = None) -> None:
+                 ee_sites: Sequence[str] | None = None, output_joint: str | None = None,
+                 limits: Mapping[str, tuple[float, float]] | None = None) -> None:
         self.plan = plan
         self.scene = scene
         self.settle = non_negative("settle", settle, "s")
@@ -215,11 +302,8 @@ class TrackingTask(control.Task):
         act_jnt = [scene.joint_names[i] for i in scene.actuator_joint]
         self._act_qadr = scene.qpos_adr[scene.actuator_joint]
         self._act_dadr = scene.dof_adr[scene.actuator_joint]
-        lo = np.full(m.nu, -mujoco.mjMAXVAL)
-        hi = np.full(m.nu, mujoco.mjMAXVAL)
-        lim = m.actuator_ctrllimited.astype(bool)
-        lo[lim], hi[lim] = m.actuator_ctrlrange[lim].T
-        self._lo, self._hi = lo, hi
+        self.bounds = action_bounds(scene, rig_limits(plan.rig) if limits is None else limits)
+        self._lo, self._hi = self.bounds.lower, self.bounds.upper
 
         self.kind = "joints"
         out_ref = rel_ref = None
@@ -340,7 +424,8 @@ class TrackingTask(control.Task):
             i = int(np.argmax(bad))
             raise ParameterError(
                 f"action for actuator {self.actuator_names[i]!r} must be a finite set-point in "
-                f"[{self._lo[i]:g}, {self._hi[i]:g}] (its ctrlrange, rad or m), got {a[i]!r}")
+                f"[{self._lo[i]:g}, {self._hi[i]:g}] {self.bounds.units[i]} "
+                f"({self.bounds.sources[i]}), got {float(a[i])!r}")
         return a
 
     # ------------------------------------------------------- observation
@@ -413,7 +498,8 @@ def make_physics(scene: Scene) -> dm_mujoco.Physics:
 
 def make_env(plan: Plan, scene: Scene | str | None = None, *, settle: float = 0.0,
              ee_sites: Sequence[str] | None = None, output_joint: str | None = None,
-             flat_observation: bool = False) -> control.Environment:
+             flat_observation: bool = False,
+             limits: Mapping[str, tuple[float, float]] | None = None) -> control.Environment:
     """A dm_control environment that tracks ``plan`` on ``scene`` (see the module docstring).
 
     Args:
@@ -426,6 +512,9 @@ def make_env(plan: Plan, scene: Scene | str | None = None, *, settle: float = 0.
         output_joint: the passive joint tracked against the plan's ``*.reference`` column
             (the belt's ``belt.load``); found when None.
         flat_observation: dm_control's option to concatenate the observation into one array.
+        limits: the rig's command range per joint, (lower, upper) rad or m, intersected with
+            the scene's bounds (:func:`action_bounds`); None: the plan's registered rig's
+            (:func:`rig_limits`), ``{}``: the scene's alone.
     Returns:
         ``control.Environment`` with ``control_timestep() == plan.ts``; ``env.task`` is the
         :class:`TrackingTask` (``actuator_names``, ``n_steps``, ``reference()``, ``error()``).
@@ -437,7 +526,8 @@ def make_env(plan: Plan, scene: Scene | str | None = None, *, settle: float = 0.
         scene = default_scene(plan)
     elif not isinstance(scene, Scene):
         scene = load_scene(scene)
-    task = TrackingTask(plan, scene, settle=settle, ee_sites=ee_sites, output_joint=output_joint)
+    task = TrackingTask(plan, scene, settle=settle, ee_sites=ee_sites, output_joint=output_joint,
+                        limits=limits)
     physics = make_physics(scene)
     return control.Environment(physics, task, n_sub_steps=task.substeps,
                                flat_observation=flat_observation)

@@ -141,7 +141,10 @@ def test_action_bounds_from_ctrlrange_and_bad_actions(belt_plan):
                       ("x", "numbers")):
         with pytest.raises(ParameterError, match=what):
             env.step(bad)
-    unlimited = make_env(belt_plan).action_spec()
+    # the belt's MJCF has no ctrlrange: the rig's command range bounds it (hw.rigs)
+    rig = make_env(belt_plan).action_spec()
+    assert rig.minimum.tolist() == [-100.0] and rig.maximum.tolist() == [100.0]
+    unlimited = make_env(belt_plan, limits={}).action_spec()
     assert unlimited.minimum[0] <= -1e10 and unlimited.maximum[0] >= 1e10
 
 
@@ -331,3 +334,60 @@ def test_no_renderer_is_reported_clearly():
                        text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert "ERR no offscreen OpenGL renderer (MUJOCO_GL=disable" in r.stdout
+
+
+# ------------------------------------------------------------------- action bounds
+def test_action_bounds_of_every_rig_come_from_its_ranges():
+    # independent of the MJCF: the parameter sets' travel and joint ranges, and the belt
+    # rig's command range in its hardware description
+    from hw.rigs import belt_rig
+    from models.gantry import DualGantryParams
+    from sim.dm_env import action_bounds, rig_limits
+
+    g = DualGantryParams()
+    b = action_bounds(load_scene("dual_gantry"), rig_limits("gantry"))
+    want = {f"{r}.{ax}": getattr(p, f"{ax}_range") for r, p in (("A", g.a), ("B", g.b))
+            for ax in ("x", "y")}
+    for i, name in enumerate(b.names):
+        assert (b.lower[i], b.upper[i]) == pytest.approx(want[name], abs=1e-12), name
+        assert b.units[i] == "m" and b.sources[i] == "ctrlrange ∩ joint range ∩ rig limits"
+    assert want["A.x"] == (0.0, 0.4)
+    arms = DualArmParams()
+    b = action_bounds(load_scene("dual_arm"), rig_limits("arms"))
+    for i, name in enumerate(b.names):
+        arm = arms.a if name.startswith("A.") else arms.b
+        rng = arm.alpha_range if name.endswith("alpha") else arm.beta_range
+        assert (b.lower[i], b.upper[i]) == pytest.approx(rng, abs=1e-9), name
+        assert b.units[i] == "rad"
+    lim = belt_rig().limits[0]
+    b = action_bounds(load_scene("belt_drive"), rig_limits("belt"))
+    assert (b.lower[0], b.upper[0]) == (lim.lower, lim.upper) and b.sources == ("rig limits",)
+    assert action_bounds(load_scene("belt_drive")).sources == ("unbounded",)
+
+
+def test_action_bounds_intersect_and_an_empty_one_is_refused():
+    from sim.dm_env import action_bounds
+
+    sc = load_scene("dual_gantry")
+    b = action_bounds(sc, {"A.x": (0.1, 0.9), "B.y": (-1.0, 0.25)})
+    i, k = b.names.index("A.x"), b.names.index("B.y")
+    assert (b.lower[i], b.upper[i]) == (0.1, pytest.approx(0.4))
+    assert (b.lower[k], b.upper[k]) == (pytest.approx(0.0), 0.25)
+    with pytest.raises(SceneError, match=r"actuator 'A.y'.*leave no set-point"):
+        action_bounds(sc, {"A.y": (0.5, 0.6)})
+
+
+def test_an_action_outside_the_gantry_travel_is_refused_naming_the_bound():
+    from twinrig.rigs import gantry
+
+    plan = gantry.make_plan(gantry.make_locus("s"), "optimal", gantry.make_rig(1.0))
+    env = make_env(plan)
+    spec = env.action_spec()
+    np.testing.assert_allclose(spec.minimum, 0.0, atol=1e-12)
+    np.testing.assert_allclose(spec.maximum, 0.4, atol=1e-12)
+    env.reset()
+    bad = np.asarray(plan.commands()[0], float).copy()
+    bad[0] = 0.41
+    with pytest.raises(ParameterError, match=r"'A.x'.*\[0, 0.4\] m \(ctrlrange ∩ joint range ∩ "
+                                             r"rig limits\), got 0.41"):
+        env.step(bad)

@@ -3,7 +3,8 @@
      Robot frame: slide joint x along MJCF x (carriage 5 kg + the y stage), slide joint y
      along MJCF y (stage 3 kg incl. its payload); so the x joint moves 8 kg.
      Actuators: PD position servos, kp = m Kp Kv, kv = m Kv (Kp = 15 1/s, Kv = 150 1/s),
-     force range +-2 m a_max (a_max = 1 m/s^2). Site ee = (x, y, 0). -->
+     force range +-2 m a_max (a_max = 1 m/s^2), set-points (ctrlrange) within
+     the axis's travel. Site ee = (x, y, 0). -->
 <mujoco model="gantry">
   <compiler angle="radian" autolimits="true"/>
   <option integrator="implicitfast" timestep="0.001"/>
@@ -13,7 +14,7 @@
       <joint type="slide" damping="0" armature="0"/>
       <geom contype="0" conaffinity="0" group="1" density="0"/>
       <site group="2"/>
-      <position ctrllimited="false"/>
+      <position ctrllimited="true"/>
       <default class="frame">
         <geom type="box" rgba="0.35 0.35 0.4 1"/>
       </default>
@@ -46,8 +47,8 @@
   </worldbody>
 
   <actuator>
-    <position name="x" joint="x" class="gantry" kp="18000" kv="1200" forcerange="-16 16"/>
-    <position name="y" joint="y" class="gantry" kp="6750" kv="450" forcerange="-6 6"/>
+    <position name="x" joint="x" class="gantry" kp="18000" kv="1200" forcerange="-16 16" ctrlrange="0 0.4"/>
+    <position name="y" joint="y" class="gantry" kp="6750" kv="450" forcerange="-6 6" ctrlrange="0 0.4"/>
   </actuator>
 
   <keyframe>

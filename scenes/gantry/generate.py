@@ -46,7 +46,8 @@ def mechanism_xml(g: GantryParams, stem: str, tool: bool, home: tuple[float, flo
      Robot frame: slide joint x along MJCF x (carriage {_g(m_car)} kg + the y stage), slide joint y
      along MJCF y (stage {_g(g.mass_y)} kg incl. its payload); so the x joint moves {_g(g.mass_x)} kg.
      Actuators: PD position servos, kp = m Kp Kv, kv = m Kv (Kp = {_g(g.k_p)} 1/s, Kv = {_g(g.k_v)} 1/s),
-     force range +-{_g(g.force_margin)} m a_max (a_max = {_g(g.a_max)} m/s^2). Site ee = (x, y, 0). -->
+     force range +-{_g(g.force_margin)} m a_max (a_max = {_g(g.a_max)} m/s^2), set-points (ctrlrange) within
+     the axis's travel. Site ee = (x, y, 0). -->
 <mujoco model="{stem}">
   <compiler angle="radian" autolimits="true"/>
   <option integrator="implicitfast" timestep="0.001"/>
@@ -56,7 +57,7 @@ def mechanism_xml(g: GantryParams, stem: str, tool: bool, home: tuple[float, flo
       <joint type="slide" damping="0" armature="0"/>
       <geom contype="0" conaffinity="0" group="1" density="0"/>
       <site group="2"/>
-      <position ctrllimited="false"/>
+      <position ctrllimited="true"/>
       <default class="frame">
         <geom type="box" rgba="0.35 0.35 0.4 1"/>
       </default>
@@ -89,8 +90,8 @@ def mechanism_xml(g: GantryParams, stem: str, tool: bool, home: tuple[float, flo
   </worldbody>
 
   <actuator>
-    <position name="x" joint="x" class="gantry" kp="{_g(g.servo_kp('x'))}" kv="{_g(g.servo_kv('x'))}" forcerange="{_g(-g.force_limit('x'))} {_g(g.force_limit('x'))}"/>
-    <position name="y" joint="y" class="gantry" kp="{_g(g.servo_kp('y'))}" kv="{_g(g.servo_kv('y'))}" forcerange="{_g(-g.force_limit('y'))} {_g(g.force_limit('y'))}"/>
+    <position name="x" joint="x" class="gantry" kp="{_g(g.servo_kp('x'))}" kv="{_g(g.servo_kv('x'))}" forcerange="{_g(-g.force_limit('x'))} {_g(g.force_limit('x'))}" ctrlrange="{_g(x0)} {_g(x1)}"/>
+    <position name="y" joint="y" class="gantry" kp="{_g(g.servo_kp('y'))}" kv="{_g(g.servo_kv('y'))}" forcerange="{_g(-g.force_limit('y'))} {_g(g.force_limit('y'))}" ctrlrange="{_g(y0)} {_g(y1)}"/>
   </actuator>
 
   <keyframe>

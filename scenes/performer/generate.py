@@ -45,6 +45,7 @@ def mechanism_xml(arm: ArmParams, stem: str) -> str:
      Links: uniform rods ({_g(arm.m2)} kg, {_g(arm.m3)} kg) plus a {_g(arm.m_tip)} kg point at the tip.
      Joints: armature = rotor inertia {_g(arm.rotor_inertia)} kg m^2 x gear^2 ({_g(arm.gear_alpha)}, {_g(arm.gear_beta)}).
      Actuators: PD position servos, kp = J Kp Kv, kv = J Kv (Kp = {_g(arm.k_p)} 1/s, Kv = {_g(arm.k_v)} 1/s),
+     set-points (ctrlrange) within the joint's range,
      J = effective inertia at home incl. armature; force range +-{_g(arm.force_margin)} J a_max.
      Gravity compensation: body gravcomp routed through the actuators (joint actuatorgravcomp). -->
 <mujoco model="performer_{stem}">
@@ -56,7 +57,7 @@ def mechanism_xml(arm: ArmParams, stem: str) -> str:
       <joint type="hinge" axis="0 0 -1" actuatorgravcomp="true" damping="0"/>
       <geom type="capsule" contype="0" conaffinity="0" group="1" density="0"/>
       <site group="2"/>
-      <position ctrllimited="false"/>
+      <position ctrllimited="true"/>
       <default class="link">
         <geom rgba="0.85 0.55 0.15 1"/>
       </default>
@@ -87,8 +88,8 @@ def mechanism_xml(arm: ArmParams, stem: str) -> str:
   </worldbody>
 
   <actuator>
-    <position name="alpha" joint="alpha" class="performer" kp="{_g(kpa)}" kv="{_g(kva)}" forcerange="{_g(-fa)} {_g(fa)}"/>
-    <position name="beta" joint="beta" class="performer" kp="{_g(kpb)}" kv="{_g(kvb)}" forcerange="{_g(-fb)} {_g(fb)}"/>
+    <position name="alpha" joint="alpha" class="performer" kp="{_g(kpa)}" kv="{_g(kva)}" forcerange="{_g(-fa)} {_g(fa)}" ctrlrange="{_g(arm.alpha_range[0])} {_g(arm.alpha_range[1])}"/>
+    <position name="beta" joint="beta" class="performer" kp="{_g(kpb)}" kv="{_g(kvb)}" forcerange="{_g(-fb)} {_g(fb)}" ctrlrange="{_g(arm.beta_range[0])} {_g(arm.beta_range[1])}"/>
   </actuator>
 
   <keyframe>

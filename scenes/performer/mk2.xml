@@ -4,6 +4,7 @@
      Links: uniform rods (1.2 kg, 0.9 kg) plus a 0.1 kg point at the tip.
      Joints: armature = rotor inertia 2.5e-05 kg m^2 x gear^2 (160, 160).
      Actuators: PD position servos, kp = J Kp Kv, kv = J Kv (Kp = 15 1/s, Kv = 150 1/s),
+     set-points (ctrlrange) within the joint's range,
      J = effective inertia at home incl. armature; force range +-1.5 J a_max.
      Gravity compensation: body gravcomp routed through the actuators (joint actuatorgravcomp). -->
 <mujoco model="performer_mk2">
@@ -15,7 +16,7 @@
       <joint type="hinge" axis="0 0 -1" actuatorgravcomp="true" damping="0"/>
       <geom type="capsule" contype="0" conaffinity="0" group="1" density="0"/>
       <site group="2"/>
-      <position ctrllimited="false"/>
+      <position ctrllimited="true"/>
       <default class="link">
         <geom rgba="0.85 0.55 0.15 1"/>
       </default>
@@ -46,8 +47,8 @@
   </worldbody>
 
   <actuator>
-    <position name="alpha" joint="alpha" class="performer" kp="1722.4425" kv="114.8295" forcerange="-0.3444885 0.3444885"/>
-    <position name="beta" joint="beta" class="performer" kp="1487.61" kv="99.174" forcerange="-0.297522 0.297522"/>
+    <position name="alpha" joint="alpha" class="performer" kp="1722.4425" kv="114.8295" forcerange="-0.3444885 0.3444885" ctrlrange="-1.57079632679 1.57079632679"/>
+    <position name="beta" joint="beta" class="performer" kp="1487.61" kv="99.174" forcerange="-0.297522 0.297522" ctrlrange="-2.6 2.6"/>
   </actuator>
 
   <keyframe>
