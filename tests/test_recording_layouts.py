@@ -220,3 +220,22 @@ def test_a_plan_alone_gets_no_empty_plot(recordings, rig, tmp_path):
         if v.kind == "TimeSeries":
             units = {label_unit(labels[e]) for e in scalars if v.contains(e)}
             assert len(units) == 1, (rig, v.name, units)
+
+
+def test_sim_video_lays_out_the_camera_panel_it_fills(tmp_path, capsys):
+    from sim.video import renderer_status
+
+    why = renderer_status()
+    if why is not None:
+        pytest.skip(f"no offscreen renderer here: {why}")
+    from twinrig.cli import main
+
+    plan_belt(BeltMoveSpec(q_to=0.05)).save(tmp_path / "plan")
+    assert main(["sim", "belt", "--plan", str(tmp_path / "plan"), "--out", str(tmp_path / "run"),
+                 "--settle", "0.01", "--video"]) == 0
+    path = tmp_path / "run" / "run.rrd"
+    cams = [v for v in read_views(path) if v.origin == "/camera"]
+    assert len(cams) == 1 and cams[0].contains("/camera")
+    ents = [e for e in list_entities(path) if not e.startswith(INTERNAL)]
+    assert "/camera" in ents
+    assert all(any(v.contains(e) for v in read_views(path)) for e in ents)
