@@ -13,7 +13,8 @@ written (``--spawn`` implies the recording):
    ``rerun --web-viewer --bind 127.0.0.1 FILE`` and the URL it serves (bound to loopback: a
    viewer's ports are reachable from the whole network otherwise; from another machine
    forward both ports over ssh).
-3. **Start it detached**: its own session (``start_new_session``), stdin/stdout closed, stderr
+3. **Start it detached**: its own session (``start_new_session``; on Windows a detached
+   process group), stdin/stdout closed, stderr
    to an unlinked temporary file; twinrig never waits on it. It only watches for
    ``grace`` seconds (default 1 s) whether the viewer dies at once, to report its exit
    status and last line of stderr (an unusable display, a broken install) instead of
@@ -129,9 +130,11 @@ def open_viewer(path: str | Path, *, viewer: Path | None = None,
                             + instead(path, viewer))
     err = tempfile.TemporaryFile()
     try:
+        detach = (getattr(subprocess, "DETACHED_PROCESS", 0)
+                  | getattr(subprocess, "CREATE_NEW_PROCESS_GROUP", 0)) if os.name == "nt" else 0
         proc = subprocess.Popen([str(viewer), str(path)], stdin=subprocess.DEVNULL,
                                 stdout=subprocess.DEVNULL, stderr=err, env=env,
-                                start_new_session=True, close_fds=True)
+                                start_new_session=True, close_fds=True, creationflags=detach)
     except OSError as e:
         err.close()
         return ViewerLaunch(False, None, viewer, f"the viewer {viewer} could not be started "
