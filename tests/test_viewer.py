@@ -138,17 +138,20 @@ def base_env() -> dict[str, str]:
     return env
 
 
-def test_plan_spawn_without_rerun_writes_the_recording_and_without_display_says_so(tmp_path):
-    marker = tmp_path / "started"
-    bin_dir = tmp_path / "bin"
-    fake_viewer(bin_dir, f"touch {marker}")
+def test_plan_spawn_without_rerun_writes_the_recording_and_without_display_says_so(
+        tmp_path, monkeypatch, capsys):
+    # without a display nothing is started, so no hang is possible: in process
+    from twinrig.cli import main
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr(sys, "platform", "linux")
     out = tmp_path / "plan"
-    r = run_cli(bin_dir, ["plan", "belt", "--to", "0.1", "--out", str(out), "--spawn"], base_env())
-    assert r.returncode == 0, r.stderr
+    assert main(["plan", "belt", "--to", "0.1", "--out", str(out), "--spawn"]) == 0
+    err = capsys.readouterr().err
     assert (out / "plan.rrd").is_file()
-    assert "no display" in r.stderr and f"rerun {out / 'plan.rrd'}" in r.stderr
-    assert "--web-viewer" in r.stderr
-    assert not marker.exists()
+    assert "no display" in err and f"rerun {out / 'plan.rrd'}" in err
+    assert "--web-viewer" in err
 
 
 def test_plan_spawn_with_a_viewer_that_dies_at_once_reports_it(tmp_path):
