@@ -118,7 +118,7 @@ def plane_view(origin: str, name: str, x_range: tuple[float, float],
         eye_controls=rrb.EyeControls3D(kind=rrb.components.Eye3DKind.Orbital,
                                        position=(cx, cy, 2.0 * span), look_target=(cx, cy, 0.0),
                                        eye_up=(0.0, 1.0, 0.0)),
-        line_grid=rrb.LineGrid3D(visible=True, spacing=10 ** np.floor(np.log10(span / 2)),
+        line_grid=rrb.LineGrid3D(visible=True, spacing=float(10 ** np.floor(np.log10(span / 2))),
                                  plane=rr.components.Plane3D.XY))
 
 

@@ -159,6 +159,7 @@ class CoopRecorder(Generic[R]):
         left: list[rrb.View] = [
             rrb.Spatial3DView(origin=f"{root}/world", name=self.world_name),
             plane_view(f"{root}/{self.locus_group}", self.locus_name, xr, yr)]
+        side = self.side_views(plan, run is not None)
         shares = list(self.left_shares[:2])
         if camera:
             left.append(rrb.Spatial2DView(origin="/camera", name="camera"))
@@ -168,8 +169,8 @@ class CoopRecorder(Generic[R]):
                 rrb.Vertical(*left, row_shares=shares),
                 rrb.Vertical(
                     rrb.Tabs(*tabs, name=self.joint_group),
-                    *self.side_views(plan, run is not None),
-                    row_shares=[3, 2, 1],
+                    *side,
+                    row_shares=[3, 2, 1][:1 + len(side)],
                 ),
                 column_shares=[1, 1],
             ),
