@@ -93,7 +93,7 @@ def decimate(n: int, max_points: int) -> np.ndarray:
 GREY, BLUE, ORANGE, GREEN, RED = (150, 150, 150), (31, 119, 180), (255, 127, 14), (44, 160, 44), (214, 39, 40)
 
 
-def send_strip2d(rec: rr.RecordingStream, entity: str, x: np.ndarray, y: np.ndarray,
+def send_planar_strip(rec: rr.RecordingStream, entity: str, x: np.ndarray, y: np.ndarray,
                  color: Sequence[int], label: str, radius: float = 0.0001,
                  max_points: int = 4000) -> None:
     """A static planar polyline (x, y in m, their true values) in the z = 0 plane, for a
@@ -109,8 +109,8 @@ def send_strip2d(rec: rr.RecordingStream, entity: str, x: np.ndarray, y: np.ndar
 def plane_view(origin: str, name: str, x_range: tuple[float, float],
                y_range: tuple[float, float]) -> rrb.Spatial3DView:
     """A 3-D view of the x–y plane seen from +z, x to the right and y up on the screen, framing
-    the box ``x_range`` × ``y_range`` (m): planar loci drawn by :func:`send_strip2d` keep their
-    true coordinates (hovering a point shows them) and the world's y points up."""
+    the box ``x_range`` × ``y_range`` (m): planar loci drawn by :func:`send_planar_strip` keep
+    their true coordinates (hovering a point shows them) and the world's y points up."""
     cx, cy = 0.5 * (x_range[0] + x_range[1]), 0.5 * (y_range[0] + y_range[1])
     span = max(x_range[1] - x_range[0], y_range[1] - y_range[0], 1e-6)
     return rrb.Spatial3DView(
@@ -372,7 +372,7 @@ class ViewInfo:
         for rule in self.query:
             rule = rule.strip()
             sign = "+"
-            if rule[:1] in "+-":
+            if rule and rule[0] in "+-":
                 sign, rule = rule[0], rule[1:].strip()
             rule = rule.replace("$origin", self.origin.rstrip("/") or "")
             hit = _rule_matches(rule, entity)

@@ -32,7 +32,7 @@ import rerun.blueprint as rrb
 from models.arm import DualArmParams
 from planners.locus import Locus
 from planners.plan import Plan
-from sim.recording import GREEN, send_strip2d, send_strips_over_time, send_translations
+from sim.recording import GREEN, send_planar_strip, send_strips_over_time, send_translations
 from sim.recording_coop import ROBOTS, CoopRecorder, Signals
 from sim.run import Run
 
@@ -78,8 +78,8 @@ class ArmsRecorder(CoopRecorder[DualArmParams]):
                             tool_radius=0.0015)
 
     def run_series(self, rec: rr.RecordingStream, t: np.ndarray, signals: Signals) -> None:
-        send_strip2d(rec, "/arms/workpiece/rigid_plate", signals["rigid_plate.rel_x"],
-                     signals["rigid_plate.rel_y"], GREEN, "on a plate fixed to B's last link")
+        send_planar_strip(rec, "/arms/workpiece/rigid_plate", signals["rigid_plate.rel_x"],
+                          signals["rigid_plate.rel_y"], GREEN, "on a plate fixed to B's last link")
 
     def side_views(self, plan: Plan | None, measured: bool) -> tuple[rrb.View, ...]:
         info = rrb.TextDocumentView(origin="/arms/info", name="info")

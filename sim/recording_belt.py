@@ -17,8 +17,8 @@ import rerun.blueprint as rrb
 from models.belt import BeltDriveParams
 from planners.plan import Plan
 from sim.belt_metrics import belt_run_signals
-from sim.recording import (close_recording, decimate, open_recording, send_limit, send_mujoco_geometry,
-                           send_scalars, send_text)
+from sim.recording import (close_recording, decimate, open_recording, send_limit,
+                           send_mujoco_geometry, send_scalars, send_text)
 from sim.run import Run
 
 BLUE, ORANGE, GREEN = (31, 119, 180), (255, 127, 14), (44, 160, 44)

@@ -41,7 +41,7 @@ from planners.plan import Plan
 from sim.recording import (BLUE, GREY, ORANGE, RED, body_positions, close_recording,
                            decimate, metrics_lines, open_recording, plane_view,
                            planned_derivatives, send_limit, send_mujoco_geometry, send_path3d,
-                           send_points_over_time, send_scalars, send_strip2d, send_text,
+                           send_planar_strip, send_points_over_time, send_scalars, send_text,
                            time_column, unit_label)
 from sim.run import Run
 
@@ -186,10 +186,10 @@ class CoopRecorder(Generic[R]):
         """The objective and planned loci, the planned paths and the planned joint series."""
         root = f"/{self.name}"
         lp = self.locus.sample(800)
-        send_strip2d(rec, f"{root}/{self.locus_group}/objective", lp[:, 0], lp[:, 1], GREY,
-                     "objective locus")
-        send_strip2d(rec, f"{root}/{self.locus_group}/planned", plan["rel_x"], plan["rel_y"],
-                     BLUE, "planned P_A − P_B")
+        send_planar_strip(rec, f"{root}/{self.locus_group}/objective", lp[:, 0], lp[:, 1],
+                          GREY, "objective locus")
+        send_planar_strip(rec, f"{root}/{self.locus_group}/planned", plan["rel_x"],
+                          plan["rel_y"], BLUE, "planned P_A − P_B")
         for r, color in ROBOTS:
             send_path3d(rec, f"{root}/world/paths/{r}.planned", plan[f"{r}.ee_x"],
                         plan[f"{r}.ee_y"], color, self.path_radius, f"{r} planned")
@@ -228,8 +228,8 @@ class CoopRecorder(Generic[R]):
                     send_limit(rec, f"{base}/{fg}/limit_hi", t, hi, f"force range ({fu})")
                     send_limit(rec, f"{base}/{fg}/limit_lo", t, lo, f"force range ({fu})")
         if signals is not None:
-            send_strip2d(rec, f"{root}/{self.locus_group}/achieved", signals["rel_x"],
-                         signals["rel_y"], RED, "achieved P_A − P_B (MuJoCo)")
+            send_planar_strip(rec, f"{root}/{self.locus_group}/achieved", signals["rel_x"],
+                              signals["rel_y"], RED, "achieved P_A − P_B (MuJoCo)")
             send_scalars(rec, f"{root}/error/x", t, signals["err_x"], "error in X (m)", BLUE)
             send_scalars(rec, f"{root}/error/y", t, signals["err_y"], "error in Y (m)", ORANGE)
             send_scalars(rec, f"{root}/error/contour", t, signals["contour_error"],
