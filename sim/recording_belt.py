@@ -25,15 +25,18 @@ BLUE, ORANGE, GREEN = (31, 119, 180), (255, 127, 14), (44, 160, 44)
 GREY, PURPLE = (127, 127, 127), (148, 103, 189)
 
 
-def belt_blueprint(camera: bool = False, measured: bool = True) -> rrb.Blueprint:
+def belt_blueprint(camera: bool = False, measured: bool = True,
+                   torque: bool = True) -> rrb.Blueprint:
     """The belt's layout: one unit per plot; the run's plots and the pulleys only when
-    ``measured`` (a plan alone has none of them); the camera panel only with ``camera``
-    (``twinrig sim --video``)."""
-    right: list[rrb.View] = [
-        rrb.TimeSeriesView(origin="/belt/load_error", name="load error θ_L − target (rad)"),
-        rrb.TimeSeriesView(origin="/belt/torque", name="motor torque (N·m)"),
-        rrb.Spatial3DView(origin="/belt/world", name="belt drive"),
-    ] if measured else []
+    ``measured`` (a plan alone has none of them), the motor torque only with ``torque`` (a
+    run that has it); the camera panel only with ``camera`` (``twinrig sim --video``)."""
+    right: list[rrb.View] = []
+    if measured:
+        right.append(rrb.TimeSeriesView(origin="/belt/load_error",
+                                        name="load error θ_L − target (rad)"))
+        if torque:
+            right.append(rrb.TimeSeriesView(origin="/belt/torque", name="motor torque (N·m)"))
+        right.append(rrb.Spatial3DView(origin="/belt/world", name="belt drive"))
     if camera:
         right.append(rrb.Spatial2DView(origin="/camera", name="camera"))
     right.append(rrb.TextDocumentView(origin="/belt/info", name="plan"))
@@ -56,7 +59,8 @@ def record_belt(plan: Plan, run: Run | None, path: str | Path | None, spawn: boo
     open it in the viewer (:mod:`sim.viewer`); ``camera``: lay out a camera panel for the
     frames ``twinrig sim --video`` adds. Every series' legend name ends with its unit."""
     params = params or BeltDriveParams()
-    rec = open_recording("twinrig_belt", path, spawn, belt_blueprint(camera, run is not None))
+    torque = run is not None and "belt.motor.force" in run.extra
+    rec = open_recording("twinrig_belt", path, spawn, belt_blueprint(camera, run is not None, torque))
     ts = plan.ts
     tp = plan.t
     r = plan["belt.reference"]
@@ -101,8 +105,9 @@ def record_belt(plan: Plan, run: Run | None, path: str | Path | None, spawn: boo
                      ORANGE)
         send_scalars(rec, "/belt/load_error", t, sig["belt.load_error"], "θ_L − target (rad)",
                      ORANGE)
-        send_scalars(rec, "/belt/torque/motor", t, run.extra["belt.motor.force"], "τ_M (N·m)",
-                     BLUE)
+        if torque:
+            send_scalars(rec, "/belt/torque/motor", t, run.extra["belt.motor.force"],
+                         "τ_M (N·m)", BLUE)
         send_mujoco_geometry(rec, "/belt/world", "belt_drive",
                              {"belt.motor": m.position, "belt.load": ld.position}, t,
                              decimate(t.size, 2000))

@@ -239,3 +239,21 @@ def test_sim_video_lays_out_the_camera_panel_it_fills(tmp_path, capsys):
     ents = [e for e in list_entities(path) if not e.startswith(INTERNAL)]
     assert "/camera" in ents
     assert all(any(v.contains(e) for v in read_views(path)) for e in ents)
+
+
+def test_a_run_without_actuator_forces_gets_no_force_plot(recordings, tmp_path):
+    # a rig's run over the network reports positions, not forces: no empty torque plot
+    from dataclasses import replace
+
+    for rig in RIGS:
+        plan, run, _ = recordings[rig]
+        bare = replace(run, extra={k: v for k, v in run.extra.items() if not k.endswith(".force")})
+        path = tmp_path / f"{rig}.rrd"
+        if rig == "belt":
+            record_belt(plan, bare, path)
+        else:
+            (arms if rig == "arms" else gantry).record(plan, bare, path)
+        labels, scalars = series_labels(path), read_scalars(path)
+        for v in read_views(path):
+            if v.kind == "TimeSeries":
+                assert {label_unit(labels[e]) for e in scalars if v.contains(e)}, (rig, v.name)
