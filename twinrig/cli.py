@@ -124,7 +124,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
           f"{run.meta['wall_time']:.2f} s wall) -> {out}")
     print_metrics(run.metrics)
     if args.rerun:
-        mod.record(plan, run, out / "run.rrd", False, camera=args.video)
+        # camera only when asked: a rig's own record() may predate the keyword
+        mod.record(plan, run, out / "run.rrd", False, **({"camera": True} if args.video else {}))
         if (out / "run.rrd").is_file():
             print(f"  recording: {out / 'run.rrd'}")
     if args.video:
