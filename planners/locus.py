@@ -432,31 +432,60 @@ def polyline_locus(points: Any, corner_radius: float, name: str = "polyline",
     return arc_chain(float(h[0]), pieces, name=name, params=info)
 
 
-def csv_locus(path: str | Path, corner_radius: float = 0.005) -> Locus:
-    """A user locus from a CSV file (SPEC.md §3): header ``x,y``, one point per row, metres.
+def csv_locus(path: str | Path, corner_radius: float = 0.005, units: str = "m",
+              corner_angle: float | None = None, fit_tol: float | None = None) -> Locus:
+    """A user locus from a CSV file (SPEC.md §3): header ``x,y``, one point per row.
 
-    The locus starts at the first point and is taken relative to it. Between points the
-    locus is straight; each interior corner is replaced by a tangent arc of
-    ``corner_radius`` (clipped to fit, see :func:`polyline_locus`), so the path has a tangent
-    everywhere and two robots with finite acceleration can follow it without stopping.
+    The locus starts at the first point and is taken relative to it. The points sample a
+    smooth curve except at corners (vertices turning by more than ``corner_angle``, default
+    30°), which are rounded with ``corner_radius``: see :func:`planners.locus_fit.points_locus`
+    (a polyline whose every vertex is a corner is :func:`polyline_locus`, as before).
+
+    Args:
+        units: ``"m"`` (default) or ``"mm"``: the unit of the file's numbers.
+        corner_angle: rad; fit_tol: the arc spline's distance from the spline, m.
 
     Raises:
         FileFormatError: missing file, bad header, a non-number, NaN/inf, fewer than 2 points,
             a repeated point or a reversal, each naming the row (the header is row 1).
     """
+    import hashlib
+
+    from planners.locus_fit import FitSettings, points_locus
     from planners.plan import read_numeric_csv  # local: keeps locus importable on its own
 
     path = Path(path)
+    scale = unit_scale(units)
     header, data = read_numeric_csv(path)
     if [h.lower() for h in header] != ["x", "y"]:
         raise FileFormatError(f"{path}: header must be 'x,y', got {','.join(header)!r}")
     if data.shape[0] < 2:
         raise FileFormatError(f"{path}: a locus needs at least 2 points, got {data.shape[0]}")
+    kw: dict[str, float] = {"corner_radius": corner_radius}
+    if corner_angle is not None:
+        kw["corner_angle"] = corner_angle
+    if fit_tol is not None:
+        kw["tol"] = fit_tol
+    settings = FitSettings(**kw)
+    source = {"file": path.name, "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
+              "kind": "csv", "units": units}
     try:
-        return polyline_locus(data, corner_radius, name=path.stem,
-                              params={"shape": "csv", "file": str(path)}, source="row")
+        return points_locus(data * scale, settings, name=path.stem,
+                            params={"shape": "csv", "file": str(path), "source": source},
+                            source="row")
     except ParameterError as e:
         raise FileFormatError(f"{path}: {e}") from None
+
+
+#: Length units a locus file may be given in, and their size in metres.
+UNITS = {"m": 1.0, "mm": 1e-3}
+
+
+def unit_scale(units: str) -> float:
+    """Metres per ``units`` (``"m"`` or ``"mm"``); ParameterError naming the choices otherwise."""
+    if units not in UNITS:
+        raise ParameterError(f"units must be one of {', '.join(UNITS)}, got {units!r}")
+    return UNITS[units]
 
 
 def _wrap(a: float) -> float:

@@ -1,0 +1,456 @@
+"""Loci from CAD drawings: SVG paths and DXF entities chained into one contour.
+
+What is read (everything converted to metres, y up):
+
+- **SVG** (``svgelements``, transforms applied): every shape's path segments — lines, circular
+  and elliptical arcs, quadratic and cubic Béziers (``<rect>``, ``<circle>``, ``<polyline>``…
+  are paths too). Units: the document's user units through its ``width``/``height`` and
+  ``viewBox`` (96 px per inch when it states none); ``units`` overrides them (the user units
+  are then taken to be that unit). SVG's y axis points down and is flipped.
+- **DXF** (``ezdxf``, modelspace): LINE, ARC, CIRCLE, LWPOLYLINE (bulges are arcs), SPLINE,
+  ELLIPSE, in the XY plane (an extrusion of (0, 0, −1) mirrors x, as DXF's OCS says). Units:
+  the header's ``$INSUNITS``; a drawing that states none (0) needs ``units``.
+
+Exact lines stay lines and exact circular arcs stay arcs (Locus primitives); Béziers, splines
+and ellipses become arc splines within the fit tolerance (:func:`planners.locus_fit.fit_arcs`).
+Pieces are chained end to start (reordered and reversed as needed) when their ends lie within
+``gap_tol`` (default 10 µm); a contour whose open end lies within 2 % of its size of another
+end, but farther than ``gap_tol``, is an error naming both places. A junction where the tangent
+turns is rounded with ``corner_radius`` (as a CSV's corners). A file with several contours
+needs ``contour`` (index) or ``layer``; otherwise :class:`FileFormatError` lists them.
+
+``svgelements`` and ``ezdxf`` are the optional extra ``[cad]``, imported only here, only when
+a drawing is read.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from models.errors import FileFormatError, ParameterError
+from planners.locus import Locus, unit_scale
+from planners.locus_fit import (BezierCurve, EllipseCurve, FitSettings, FunctionCurve,
+                                ReversedCurve, Seg, chain_to_locus, fit_arcs, join_with_corners,
+                                self_intersections)
+
+#: Default largest gap between two pieces that are chained, m.
+GAP_TOL = 1e-5
+#: A junction turning by less than this (rad) is smooth in a drawing (no rounding arc).
+CAD_SMOOTH_TOL = 1e-6
+#: DXF $INSUNITS codes → metres (0: unitless).
+INSUNITS = {1: 0.0254, 2: 0.3048, 4: 1e-3, 5: 1e-2, 6: 1.0, 8: 0.0254e-6, 9: 0.0254e-3,
+            10: 0.9144, 14: 0.1}
+
+
+def _need(module: str) -> Any:
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise FileFormatError(f"reading a CAD locus needs {module}: pip install 'twinrig[cad]'") \
+            from None
+
+
+@dataclass
+class Piece:
+    """One drawing entity: an exact line/arc (``seg``) or a smooth curve (``curve``), in m."""
+
+    label: str
+    layer: str
+    seg: Seg | None = None
+    curve: Any = None
+    reversed_: bool = False
+
+    def endpoints(self) -> tuple[np.ndarray, np.ndarray]:
+        if self.seg is not None:
+            return np.asarray(self.seg.start, dtype=float), np.asarray(self.seg.end, dtype=float)
+        p, _, _ = self.curve.eval(np.array([self.curve.u0, self.curve.u1]))
+        return p[0], p[1]
+
+    def flipped(self) -> "Piece":
+        if self.seg is not None:
+            return Piece(self.label, self.layer, seg=self.seg.reversed(), reversed_=not self.reversed_)
+        return Piece(self.label, self.layer, curve=ReversedCurve(self.curve),
+                     reversed_=not self.reversed_)
+
+    def length(self) -> float:
+        if self.seg is not None:
+            return self.seg.length
+        p, _, _ = self.curve.eval(np.linspace(self.curve.u0, self.curve.u1, 257))
+        return float(np.sum(np.hypot(*np.diff(p, axis=0).T)))
+
+
+@dataclass
+class Contour:
+    """Pieces chained end to start."""
+
+    pieces: list[Piece] = field(default_factory=list)
+
+    @property
+    def start(self) -> np.ndarray:
+        return self.pieces[0].endpoints()[0]
+
+    @property
+    def end(self) -> np.ndarray:
+        return self.pieces[-1].endpoints()[1]
+
+    @property
+    def layer(self) -> str:
+        return ",".join(sorted({p.layer for p in self.pieces}))
+
+    def length(self) -> float:
+        return sum(p.length() for p in self.pieces)
+
+    def closed(self, tol: float) -> bool:
+        return bool(np.hypot(*(self.end - self.start)) <= tol) and len(self.pieces) >= 1
+
+    def size(self) -> float:
+        pts = np.array([q for p in self.pieces for q in p.endpoints()])
+        return float(np.hypot(*(pts.max(axis=0) - pts.min(axis=0))))
+
+
+# --------------------------------------------------------------------------- pieces
+def _arc_seg(centre: np.ndarray, radius: float, a0: float, sweep: float) -> Seg:
+    """A circular arc around ``centre`` from angle ``a0`` sweeping ``sweep`` (signed, rad)."""
+    start = centre + radius * np.array([math.cos(a0), math.sin(a0)])
+    heading = a0 + math.copysign(0.5 * math.pi, sweep)
+    return Seg(start, heading, math.copysign(1.0 / radius, sweep), abs(sweep) * radius)
+
+
+def _line_seg(p: np.ndarray, q: np.ndarray) -> Seg | None:
+    d = q - p
+    L = float(np.hypot(*d))
+    return Seg(p.copy(), math.atan2(d[1], d[0]), 0.0, L) if L > 0 else None
+
+
+_LENGTH_UNITS = {"mm": 1e-3, "cm": 1e-2, "m": 1.0, "in": 0.0254, "pt": 0.0254 / 72,
+                 "pc": 0.0254 / 6, "px": 0.0254 / 96, "": 0.0254 / 96}
+
+
+def _physical_length(raw: str) -> float | None:
+    """An SVG length such as ``"100mm"`` in metres (None: a percentage or unreadable)."""
+    import re
+
+    m = re.fullmatch(r"([0-9.eE+-]+)\s*([a-z]*)", raw)
+    if not m or m.group(2) not in _LENGTH_UNITS:
+        return None
+    try:
+        return float(m.group(1)) * _LENGTH_UNITS[m.group(2)]
+    except ValueError:
+        return None
+
+
+def svg_pieces(path: Path, units: str | None) -> list[Piece]:
+    """The pieces of every shape in an SVG file, m, y up."""
+    se = _need("svgelements")
+    try:
+        svg = se.SVG.parse(str(path), reify=True)
+    except Exception as e:  # svgelements raises many types on a malformed file
+        raise FileFormatError(f"{path}: not a readable SVG ({type(e).__name__}: {e})") from None
+    # svgelements maps user units to px (96 per inch) through width/height and the viewBox;
+    # the scale is taken from the document's own width (its unit converted here, exactly)
+    vb = getattr(svg, "viewbox", None)
+    upx = 1.0                                           # svgelements' px per user unit
+    if vb is not None and getattr(vb, "width", None):
+        upx = float(svg.width) / float(vb.width)
+    if units is not None:
+        scale = unit_scale(units) / upx
+    else:
+        raw = str(svg.values.get("width", "") or "").strip()
+        w = _physical_length(raw)
+        if w is not None and vb is not None and getattr(vb, "width", None):
+            scale = w / float(vb.width) / upx           # metres per user unit / upx
+        else:
+            scale = 0.0254 / 96.0                       # CSS px
+    def P(z: Any) -> np.ndarray:
+        return np.array([float(z.x) * scale, -float(z.y) * scale])
+
+    pieces: list[Piece] = []
+    for ne, el in enumerate(svg.elements()):
+        if not isinstance(el, se.Shape):
+            continue
+        layer = str(getattr(el, "id", None) or "")
+        for ns, sg in enumerate(el.segments()):
+            label = f"{type(el).__name__} #{ne} segment {ns}"
+            if isinstance(sg, se.Move) or sg.start is None or sg.end is None:
+                continue
+            if isinstance(sg, (se.Line, se.Close)):
+                s = _line_seg(P(sg.start), P(sg.end))
+                if s is not None:
+                    pieces.append(Piece(label, layer, seg=s))
+            elif isinstance(sg, se.Arc):
+                c, a, b = P(sg.center), P(sg.prx) - P(sg.center), P(sg.pry) - P(sg.center)
+                ra, rb = float(np.hypot(*a)), float(np.hypot(*b))
+                st = P(sg.start)
+                if abs(ra - rb) <= 1e-9 * max(ra, rb):
+                    a0 = math.atan2(st[1] - c[1], st[0] - c[0])
+                    pieces.append(Piece(label, layer, seg=_arc_seg(c, ra, a0, -float(sg.sweep))))
+                else:   # elliptical: c + cos t·a + sin t·b from the start's t, y flipped
+                    t0 = float(sg.get_start_t())
+                    cur = EllipseCurve(tuple(c), tuple(a), tuple(b), t0, t0 + float(sg.sweep))
+                    p0 = cur.eval(np.array([t0]))[0][0]
+                    if np.hypot(*(p0 - st)) > 1e-6 * max(ra, rb):
+                        raise FileFormatError(f"{path}: {label}: cannot parameterise this "
+                                              "elliptical arc")
+                    pieces.append(Piece(label, layer, curve=cur))
+            elif isinstance(sg, se.QuadraticBezier):
+                pieces.append(Piece(label, layer, curve=BezierCurve(
+                    np.array([P(sg.start), P(sg.control), P(sg.end)]))))
+            elif isinstance(sg, se.CubicBezier):
+                pieces.append(Piece(label, layer, curve=BezierCurve(
+                    np.array([P(sg.start), P(sg.control1), P(sg.control2), P(sg.end)]))))
+    return pieces
+
+
+def dxf_pieces(path: Path, units: str | None) -> list[Piece]:
+    """The pieces of a DXF file's modelspace, m."""
+    ezdxf = _need("ezdxf")
+    try:
+        doc = ezdxf.readfile(str(path))
+    except (OSError, ezdxf.DXFError) as err:
+        raise FileFormatError(f"{path}: not a readable DXF ({err})") from None
+    if units is not None:
+        scale = unit_scale(units)
+    else:
+        code = int(doc.header.get("$INSUNITS", 0))
+        if code not in INSUNITS:
+            raise FileFormatError(f"{path}: the drawing states no usable units ($INSUNITS = "
+                                  f"{code}); give them with --units mm or --units m")
+        scale = INSUNITS[code]
+    pieces: list[Piece] = []
+    for k, ent in enumerate(doc.modelspace()):
+        e = ent
+        kind = e.dxftype()
+        label = f"{kind} #{k} (handle {e.dxf.handle})"
+        layer = str(e.dxf.get("layer", "0"))
+        ext = tuple(e.dxf.get("extrusion", (0.0, 0.0, 1.0))) if e.dxf.hasattr("extrusion") \
+            else (0.0, 0.0, 1.0)
+        if kind in ("ARC", "CIRCLE", "LWPOLYLINE"):
+            if abs(ext[0]) > 1e-9 or abs(ext[1]) > 1e-9:
+                raise FileFormatError(f"{path}: {label} is not in the XY plane "
+                                      f"(extrusion {ext})")
+        mir = -1.0 if ext[2] < 0 else 1.0      # OCS (0, 0, -1): x mirrored, turns reversed
+
+        def P(x: float, y: float, mir: float = mir) -> np.ndarray:
+            return np.array([mir * float(x) * scale, float(y) * scale])
+
+        if kind == "LINE":
+            s = _line_seg(np.array([e.dxf.start[0], e.dxf.start[1]]) * scale,
+                          np.array([e.dxf.end[0], e.dxf.end[1]]) * scale)
+            if s is not None:
+                pieces.append(Piece(label, layer, seg=s))
+        elif kind in ("ARC", "CIRCLE"):
+            c = P(e.dxf.center[0], e.dxf.center[1])
+            r = float(e.dxf.radius) * scale
+            if kind == "CIRCLE":
+                a0, sweep = 0.0, 2 * math.pi
+            else:
+                a0 = math.radians(float(e.dxf.start_angle))
+                sweep = math.radians((float(e.dxf.end_angle) - float(e.dxf.start_angle)) % 360.0)
+                sweep = sweep or 2 * math.pi
+            if mir < 0:
+                a0, sweep = math.pi - a0, -sweep
+            pieces.append(Piece(label, layer, seg=_arc_seg(c, r, a0, sweep)))
+        elif kind == "LWPOLYLINE":
+            v = [tuple(q) for q in e.get_points("xyb")]
+            if e.closed and len(v) > 1:
+                v.append(v[0])
+            for i in range(len(v) - 1):
+                p, q, bulge = P(v[i][0], v[i][1]), P(v[i + 1][0], v[i + 1][1]), float(v[i][2])
+                lab = f"{label} vertex {i}"
+                d = q - p
+                c_len = float(np.hypot(*d))
+                if c_len == 0:
+                    continue
+                if bulge == 0:
+                    pieces.append(Piece(lab, layer, seg=_line_seg(p, q)))
+                    continue
+                sweep = 4.0 * math.atan(bulge) * mir      # bulge = tan(θ/4), > 0 left
+                rad = c_len / (2.0 * abs(math.sin(0.5 * sweep)))
+                heading = math.atan2(d[1], d[0]) - 0.5 * sweep
+                pieces.append(Piece(lab, layer, seg=Seg(p, heading, math.copysign(1 / rad, sweep),
+                                                        abs(sweep) * rad)))
+        elif kind == "SPLINE":
+            bs = e.construction_tool()
+            tmax = float(bs.max_t)
+
+            def f(u: np.ndarray, bs: Any = bs, tmax: float = tmax) -> tuple[np.ndarray, ...]:
+                if bs.is_rational:      # derivatives by central differences of the NURBS
+                    h = 1e-6 * tmax
+                    pts = lambda t: np.array([[q[0], q[1]] for q in bs.points(  # noqa: E731
+                        np.clip(t, 0, tmax).tolist())]) * scale
+                    p0, pp, pm = pts(u), pts(u + h), pts(u - h)
+                    return p0, (pp - pm) / (2 * h), (pp - 2 * p0 + pm) / (h * h)
+                rows = [bs.derivative(float(t), 2) for t in u]
+                a = np.array([[[q[0], q[1]] for q in r] for r in rows]) * scale
+                return a[:, 0], a[:, 1], a[:, 2]
+            pieces.append(Piece(label, layer, curve=FunctionCurve(f, 0.0, tmax)))
+        elif kind == "ELLIPSE":
+            c = np.array([e.dxf.center[0], e.dxf.center[1]]) * scale
+            major = np.array([e.dxf.major_axis[0], e.dxf.major_axis[1]]) * scale
+            ez = tuple(e.dxf.get("extrusion", (0, 0, 1)))
+            minor = float(e.dxf.ratio) * np.array([-major[1], major[0]]) * (1 if ez[2] >= 0 else -1)
+            t0, t1 = float(e.dxf.start_param), float(e.dxf.end_param)
+            if t1 <= t0:
+                t1 += 2 * math.pi
+            pieces.append(Piece(label, layer, curve=EllipseCurve(tuple(c), tuple(major),
+                                                                 tuple(minor), t0, t1)))
+    return pieces
+
+
+# ------------------------------------------------------------------------- chaining
+def chain_pieces(pieces: list[Piece], gap_tol: float) -> list[Contour]:
+    """Chain pieces into contours: each contour grows at its end, then at its start, by the
+    unused piece whose nearer end lies closest (within ``gap_tol``), reversed if needed."""
+    free = list(pieces)
+    out: list[Contour] = []
+    while free:
+        c = Contour([free.pop(0)])
+        for forward in (True, False):
+            while free and not c.closed(gap_tol):
+                here = c.end if forward else c.start
+                best, bd, flip = -1, math.inf, False
+                for i, p in enumerate(free):
+                    a, b = p.endpoints()
+                    for d, fl in ((float(np.hypot(*(a - here))), not forward),
+                                  (float(np.hypot(*(b - here))), forward)):
+                        if d < bd:
+                            best, bd, flip = i, d, fl
+                if bd > gap_tol:
+                    break
+                p = free.pop(best)
+                p = p.flipped() if flip else p
+                if forward:
+                    c.pieces.append(p)
+                else:
+                    c.pieces.insert(0, p)
+        out.append(c)
+    return out
+
+
+def _mm(p: np.ndarray) -> str:
+    return f"({p[0] * 1e3:.3f}, {p[1] * 1e3:.3f}) mm"
+
+
+def _check_gaps(path: Path, c: Contour, others: list[Contour], gap_tol: float) -> None:
+    """Refuse a contour with an open end near another end (a gap larger than ``gap_tol``)."""
+    if c.closed(gap_tol):
+        return
+    near = 0.02 * max(c.size(), 1e-12)
+    ends = [(c.start, f"the start of {c.pieces[0].label}"), (c.end, f"the end of {c.pieces[-1].label}")]
+    cands = list(ends)
+    for o in others:
+        if o is not c:
+            cands += [(o.start, f"{o.pieces[0].label}"), (o.end, f"{o.pieces[-1].label}")]
+    for p, what in ends:
+        for q, other in cands:
+            if q is p:
+                continue
+            d = float(np.hypot(*(q - p)))
+            if gap_tol < d <= near:
+                raise FileFormatError(
+                    f"{path}: the contour has a gap of {d * 1e3:.4g} mm between {what} at "
+                    f"{_mm(p)} and {other} at {_mm(q)} (more than the gap tolerance "
+                    f"{gap_tol * 1e3:.4g} mm): close it in the drawing or raise --gap-tol")
+
+
+def describe_contours(contours: list[Contour], gap_tol: float) -> list[str]:
+    return [f"  {i}: layer {c.layer or '-'!r}, {'closed' if c.closed(gap_tol) else 'open'}, "
+            f"{c.length() * 1e3:.3f} mm, {len(c.pieces)} piece(s), starts at {_mm(c.start)}"
+            for i, c in enumerate(contours)]
+
+
+def cad_locus(path: str | Path, settings: FitSettings = FitSettings(), units: str | None = None,
+              contour: int | None = None, layer: str | None = None,
+              gap_tol: float = GAP_TOL) -> Locus:
+    """The locus of one contour of an SVG or DXF drawing (module docstring).
+
+    Args:
+        units: ``"m"`` or ``"mm"`` to override the drawing's units (None: the drawing's).
+        contour: index of the contour (as listed in the error when there are several).
+        layer: keep only the pieces on this layer (DXF layer, SVG element id).
+        gap_tol: largest gap between chained pieces, m.
+    Raises:
+        FileFormatError: unreadable file, no pieces, a gap, several contours and no choice.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileFormatError(f"{str(path)!r} does not exist")
+    kind = path.suffix.lower().lstrip(".")
+    if units is not None:
+        unit_scale(units)
+    pieces = svg_pieces(path, units) if kind == "svg" else dxf_pieces(path, units)
+    if layer is not None:
+        layers = sorted({p.layer for p in pieces})
+        pieces = [p for p in pieces if p.layer == layer]
+        if not pieces:
+            raise FileFormatError(f"{path}: no pieces on layer {layer!r} (layers: "
+                                  f"{', '.join(map(repr, layers)) or 'none'})")
+    if not pieces:
+        raise FileFormatError(f"{path}: no lines, arcs or curves to make a locus of")
+    contours = chain_pieces(pieces, gap_tol)
+    if contour is None:
+        if len(contours) > 1:
+            raise FileFormatError(
+                f"{path} holds {len(contours)} contours; choose one with --contour INDEX or "
+                f"--layer NAME:\n" + "\n".join(describe_contours(contours, gap_tol)))
+        contour = 0
+    if not 0 <= contour < len(contours):
+        raise FileFormatError(f"{path}: --contour must lie in 0 … {len(contours) - 1}, got "
+                              f"{contour}:\n" + "\n".join(describe_contours(contours, gap_tol)))
+    c = contours[contour]
+    _check_gaps(path, c, contours, gap_tol)
+    runs: list[list[Seg]] = []
+    dev = kerr = 0.0
+    tol_met = True
+    n_curves = 0
+    for p in c.pieces:
+        if p.seg is not None:
+            runs.append([p.seg])
+        else:
+            n_curves += 1
+            fit = fit_arcs(p.curve, settings.tol, settings.kappa_tol)
+            dev, kerr, tol_met = max(dev, fit.deviation), max(kerr, fit.kappa_error), \
+                tol_met and fit.tol_met
+            runs.append(fit.segs)
+    origin = c.start
+    runs = [[Seg(np.asarray(s.start, dtype=float) - origin, s.heading, s.kappa, s.length)
+             for s in r] for r in runs]
+    names = [p.label for p in c.pieces]
+    at = [(k + 1, (float(runs[k + 1][0].start[0]), float(runs[k + 1][0].start[1])))
+          for k in range(len(runs) - 1)]
+    try:
+        chain, corners = join_with_corners(runs, at, settings.corner_radius,
+                                           lambda k: f"the start of {names[k]}",
+                                           smooth_tol=CAD_SMOOTH_TOL)
+    except ParameterError as e:
+        raise FileFormatError(f"{path}: {e}") from None
+    gaps = [float(np.hypot(*(b.endpoints()[0] - a.endpoints()[1])))
+            for a, b in zip(c.pieces[:-1], c.pieces[1:])]
+    verts = np.array([p.endpoints()[0] for p in c.pieces] + [c.end]) - origin
+    info: dict[str, Any] = {
+        "shape": kind, "file": str(path), **settings.as_dict(),
+        "source": {"file": path.name, "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
+                   "kind": kind, "units": units or "drawing", "contour": int(contour),
+                   "layer": layer, "gap_tol_m": gap_tol, "contours_in_file": len(contours)},
+        "given_points_m": [[float(x), float(y)] for x, y in verts],
+        "given_points_stride": 1}
+    loc0 = chain_to_locus(chain, path.stem, info)
+    fit_info = {"kind": f"{kind} contour", "closed": c.closed(gap_tol),
+                "pieces": {"lines": sum(1 for p in c.pieces if p.seg is not None and p.seg.kappa == 0),
+                           "arcs": sum(1 for p in c.pieces if p.seg is not None and p.seg.kappa != 0),
+                           "curves": n_curves},
+                "max_gap_bridged_m": max(gaps) if gaps else 0.0,
+                "arc_spline_deviation_m": dev, "fit_tol_met": bool(tol_met),
+                "corners": [{"index": k.index, "point_m": list(k.point), "turn_deg": k.turn_deg,
+                             "radius_m": k.radius_m, "clipped": k.clipped} for k in corners],
+                "n_arcs": len(loc0.primitives),
+                "self_intersections": self_intersections(loc0)}
+    return Locus(loc0.primitives, name=path.stem, params={**info, "fit": fit_info})

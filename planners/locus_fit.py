@@ -1,0 +1,729 @@
+"""Smooth loci from points and curves: a C² spline held as an arc spline.
+
+A user's points (a CSV, a sampled CAD curve) sample a smooth curve except at the vertices
+where the contour turns sharply. :func:`points_locus` builds the :class:`planners.locus.Locus`
+of such points in three steps:
+
+1. **Corners.** The turning angle at every interior vertex (the angle between the incoming
+   and the outgoing chord) is compared with ``corner_angle`` (default 30°): a vertex that
+   turns by more is a corner, every other vertex lies on a smooth stretch. A closed contour
+   (first point = last point) whose closing vertex is not a corner is closed smoothly.
+2. **Smooth stretches.** The points between two corners (or the ends) are interpolated by a
+   chord-length C² cubic spline (``scipy.interpolate.CubicSpline``: periodic on a smoothly
+   closed contour, not-a-knot otherwise). A stretch of two points, or of collinear points, is
+   a straight segment.
+3. **Arc spline.** Every smooth stretch is represented by a chain of biarcs — two circular
+   arcs per knot interval, through the spline's points with the spline's unit tangents at
+   the knots (the equal-chord biarc) — refined until the chain lies within ``tol`` (default
+   1 µm) of the spline and each arc's curvature within ``kappa_tol`` (default 1 %) of the
+   spline's curvature there. Corners are rounded with arcs of ``corner_radius``.
+
+Why an arc spline rather than the spline itself: every consumer of a :class:`Locus` (the
+planners' fast paths, the exact distance, ``plan.json``) works on exact lines and arcs, so the
+new loci need no change anywhere; arc length is exact by construction (no numerical
+reparameterisation); and the curvature, though piecewise constant, follows the spline's
+continuous curvature within the stated tolerance — its largest step between neighbouring arcs
+is reported (``curvature_step_max``). A densely sampled circle is a chain of arcs of one
+curvature 1/r, not a polyline with a small arc at every vertex.
+
+What is reported (``Locus.params["fit"]``, also in ``plan.json``): the largest distance of the
+locus from the given points (corner points included: rounding cuts them) and from the
+polyline through them, the arc spline's distance from the spline, the corners found, and the
+self-intersections of the result (:func:`self_intersections`; a figure-8 is a real task, so
+they are reported, not refused).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable, Protocol, Sequence
+
+import numpy as np
+
+from models.errors import ParameterError
+from models.validate import as_float, finite_array, positive
+from planners.locus import SMOOTH_TOL, Locus, Primitive, _eval_points, _wrap, polyline_locus
+
+#: A turn at a vertex of more than this is a corner by default, rad.
+CORNER_ANGLE = math.radians(30.0)
+#: The arc spline's default largest distance from the spline it represents, m.
+FIT_TOL = 1e-6
+#: The default largest relative difference between an arc's and the spline's curvature.
+KAPPA_TOL = 0.01
+#: Most given points stored in ``params["given_points_m"]`` (for the Rerun view).
+MAX_STORED_POINTS = 2000
+#: Most arcs one smooth stretch may take before the fit gives up refining.
+MAX_ARCS = 20000
+
+
+@dataclass(frozen=True)
+class FitSettings:
+    """How points become a locus.
+
+    Attributes:
+        corner_angle: a vertex turning by more than this is a corner, rad, in (0, π).
+        corner_radius: radius of the arc that rounds each corner, m (> 0).
+        tol: largest distance of the arc spline from the C² spline, m (> 0).
+        kappa_tol: largest relative difference of an arc's curvature from the spline's
+            curvature (relative to max(|κ|, 1/length of the stretch)), in (0, 1).
+    """
+
+    corner_angle: float = CORNER_ANGLE
+    corner_radius: float = 0.005
+    tol: float = FIT_TOL
+    kappa_tol: float = KAPPA_TOL
+
+    def __post_init__(self) -> None:
+        a = as_float("corner_angle", self.corner_angle, "rad")
+        if not 0.0 < a < math.pi:
+            raise ParameterError(f"corner_angle must lie in (0, 180) degrees, got "
+                                 f"{math.degrees(a):g}")
+        positive("corner_radius", self.corner_radius, "m")
+        positive("fit tolerance", self.tol, "m")
+        k = as_float("kappa_tol", self.kappa_tol)
+        if not 0.0 < k < 1.0:
+            raise ParameterError(f"kappa_tol must lie in (0, 1), got {k:g}")
+
+    def as_dict(self) -> dict[str, float]:
+        return {"corner_angle_deg": math.degrees(self.corner_angle),
+                "corner_radius_m": self.corner_radius, "fit_tol_m": self.tol,
+                "kappa_tol": self.kappa_tol}
+
+
+# ----------------------------------------------------------------------------- curves
+class Curve(Protocol):
+    """A regular parametric plane curve on ``[u0, u1]``."""
+
+    u0: float
+    u1: float
+
+    def eval(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """P(u), P'(u), P''(u) at the parameters ``u`` (n,); each (n, 2), m."""
+        ...
+
+
+@dataclass(frozen=True)
+class SplineCurve:
+    """Chord-length C² cubic spline through ``points`` (n, 2), m; periodic if ``closed``."""
+
+    points: np.ndarray
+    closed: bool = False
+    #: the chord-length parameter of each point, (n,), m (computed)
+    u_points: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        from scipy.interpolate import CubicSpline
+
+        p = np.asarray(self.points, dtype=float)
+        u = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
+        if self.closed:
+            p = p.copy()
+            p[-1] = p[0]
+            bc = "periodic"
+        else:
+            bc = "not-a-knot" if p.shape[0] > 3 else "natural"
+        object.__setattr__(self, "_cs", CubicSpline(u, p, axis=0, bc_type=bc))
+        object.__setattr__(self, "u_points", u)
+
+    @property
+    def u0(self) -> float:
+        return 0.0
+
+    @property
+    def u1(self) -> float:
+        return float(self.u_points[-1])
+
+    def eval(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        cs = self._cs  # type: ignore[attr-defined]
+        return cs(u), cs(u, 1), cs(u, 2)
+
+
+@dataclass(frozen=True)
+class BezierCurve:
+    """A Bézier curve of any degree with control points ``ctrl`` (k+1, 2), m, on [0, 1]."""
+
+    ctrl: np.ndarray
+    u0: float = 0.0
+    u1: float = 1.0
+
+    def eval(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        c = np.asarray(self.ctrl, dtype=float)
+        d1 = (c.shape[0] - 1) * np.diff(c, axis=0)
+        d2 = (d1.shape[0] - 1) * np.diff(d1, axis=0) if d1.shape[0] > 1 else np.zeros((1, 2))
+        return _bernstein(c, u), _bernstein(d1, u), _bernstein(d2, u)
+
+
+def _bernstein(c: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """Σ_i c_i B_{i,n}(u), (len(u), 2)."""
+    n = c.shape[0] - 1
+    u = np.asarray(u, dtype=float)[:, None]
+    out = np.zeros((u.shape[0], 2))
+    for i in range(n + 1):
+        out += math.comb(n, i) * u ** i * (1 - u) ** (n - i) * c[i]
+    return out
+
+
+@dataclass(frozen=True)
+class EllipseCurve:
+    """``centre + cos(u)·major + sin(u)·minor`` for u in [u0, u1] (rad); vectors in m."""
+
+    centre: tuple[float, float]
+    major: tuple[float, float]
+    minor: tuple[float, float]
+    u0: float
+    u1: float
+
+    def eval(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        c, s = np.cos(u)[:, None], np.sin(u)[:, None]
+        a, b = np.array(self.major), np.array(self.minor)
+        return np.array(self.centre) + c * a + s * b, -s * a + c * b, -c * a - s * b
+
+
+@dataclass(frozen=True)
+class FunctionCurve:
+    """A curve given by a function ``f(u) -> (P, P', P'')`` (each (n, 2)) on [u0, u1]."""
+
+    f: Callable[..., tuple[np.ndarray, ...]]
+    u0: float
+    u1: float
+
+    def eval(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        p, d1, d2 = self.f(u)
+        return p, d1, d2
+
+
+@dataclass(frozen=True)
+class ReversedCurve:
+    """``curve`` travelled from its end to its start."""
+
+    curve: Any
+
+    @property
+    def u0(self) -> float:
+        return float(self.curve.u0)
+
+    @property
+    def u1(self) -> float:
+        return float(self.curve.u1)
+
+    def eval(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        p, d1, d2 = self.curve.eval(self.u0 + self.u1 - np.asarray(u, dtype=float))
+        return p, -d1, d2
+
+
+def curvature_of(d1: np.ndarray, d2: np.ndarray) -> np.ndarray:
+    """Signed curvature (x'y'' − y'x'')/|P'|³ of a parametric curve, 1/m; shape (n,)."""
+    sp = np.hypot(d1[:, 0], d1[:, 1])
+    return (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / np.maximum(sp, 1e-300) ** 3
+
+
+# ------------------------------------------------------------------------------ arcs
+@dataclass
+class Seg:
+    """One arc or line of a chain being built, in absolute coordinates (m, rad, 1/m)."""
+
+    start: np.ndarray
+    heading: float
+    kappa: float
+    length: float
+
+    @property
+    def end(self) -> np.ndarray:
+        return _eval_points(self.start, self.heading, self.kappa, np.array(self.length))
+
+    @property
+    def end_heading(self) -> float:
+        return self.heading + self.kappa * self.length
+
+    def at(self, u: float) -> tuple[np.ndarray, float]:
+        """Point and heading at local arc length ``u``."""
+        return _eval_points(self.start, self.heading, self.kappa, np.array(u)), \
+            self.heading + self.kappa * u
+
+    def reversed(self) -> "Seg":
+        return Seg(self.end, self.end_heading + math.pi, -self.kappa, self.length)
+
+
+def _arc_to(p: np.ndarray, th: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Arcs from points ``p`` (n, 2) with headings ``th`` (n,) to points ``q``: curvature,
+    length, end heading, each (n,). Half the sweep is the angle φ of the chord off the
+    tangent: κ = 2 sin φ / c, length = c φ / sin φ."""
+    d = q - p
+    c = np.hypot(d[:, 0], d[:, 1])
+    phi = np.mod(np.arctan2(d[:, 1], d[:, 0]) - th + np.pi, 2 * np.pi) - np.pi
+    kappa = 2.0 * np.sin(phi) / np.maximum(c, 1e-300)
+    small = np.abs(phi) < 1e-7
+    ratio = np.where(small, 1.0 + phi * phi / 6.0, phi / np.where(small, 1.0, np.sin(phi)))
+    return kappa, c * ratio, th + 2.0 * phi
+
+
+def biarcs(p0: np.ndarray, t0: np.ndarray, p1: np.ndarray, t1: np.ndarray
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Equal-chord biarcs from (p0, unit tangent t0) to (p1, t1), each (n, 2).
+
+    The two control points p0 + α t0 and p1 − α t1 lie 2α apart, so α solves
+    2(1 − t0·t1) α² + 2 (v·t) α − v·v = 0 with v = p1 − p0, t = t0 + t1; the joint J is their
+    midpoint. Returns (J (n, 2), κ1, L1, κ2, L2, ok (n,) bool); ``ok`` is False where no
+    such biarc exists (the tangents point against the chord).
+    """
+    v = p1 - p0
+    t = t0 + t1
+    a = 2.0 * (1.0 - np.einsum("ij,ij->i", t0, t1))
+    b = np.einsum("ij,ij->i", v, t)
+    c = np.einsum("ij,ij->i", v, v)
+    disc = np.sqrt(np.maximum(b * b + a * c, 0.0))
+    den = b + disc
+    ok = (den > 1e-300) & (c > 0)
+    alpha = np.where(ok, c / np.where(ok, den, 1.0), 0.0)
+    j = 0.5 * (p0 + alpha[:, None] * t0 + p1 - alpha[:, None] * t1)
+    th0 = np.arctan2(t0[:, 1], t0[:, 0])
+    k1, l1, thj = _arc_to(p0, th0, j)
+    k2, l2, _ = _arc_to(j, thj, p1)
+    ok &= (l1 > 0) & (l2 > 0)
+    return j, k1, l1, k2, l2, ok
+
+
+def _dist_to_arcs(x: np.ndarray, start: np.ndarray, th: np.ndarray, kappa: np.ndarray,
+                  length: np.ndarray) -> np.ndarray:
+    """Distance from each point x[i] (n, 2) to its own arc i (start, heading, κ, length), m."""
+    end = _eval_points(start, th, kappa, length)
+    d_ends = np.minimum(np.hypot(*(x - start).T), np.hypot(*(x - end).T))
+    straight = np.abs(kappa * length) < 1e-8
+    # straight: projection on the segment
+    tx, ty = np.cos(th), np.sin(th)
+    rel = x - start
+    u = np.clip(rel[:, 0] * tx + rel[:, 1] * ty, 0.0, length)
+    d_line = np.hypot(rel[:, 0] - u * tx, rel[:, 1] - u * ty)
+    # arcs: radial distance inside the swept angle, else the nearer end
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.where(straight, 1.0, 1.0 / np.where(straight, 1.0, kappa))
+    cx, cy = start[:, 0] - r * ty, start[:, 1] + r * tx
+    a0 = np.arctan2(start[:, 1] - cy, start[:, 0] - cx)
+    aq = np.arctan2(x[:, 1] - cy, x[:, 0] - cx)
+    sweep = kappa * length
+    d = np.mod(np.where(sweep > 0, aq - a0, a0 - aq), 2 * np.pi)
+    inside = d <= np.abs(sweep)
+    d_arc = np.where(inside, np.abs(np.hypot(x[:, 0] - cx, x[:, 1] - cy) - np.abs(r)), d_ends)
+    return np.where(straight, d_line, np.minimum(d_arc, d_ends))
+
+
+@dataclass(frozen=True)
+class ArcFit:
+    """The arc spline of one curve: its segments and how well it fits.
+
+    Attributes:
+        segs: the arcs in travel order (two per knot interval).
+        knots: the curve parameters of the knots, (m+1,).
+        deviation: largest distance of the arcs from the curve at the test points, m.
+        kappa_error: largest |κ_arc − κ_curve| at the test points, 1/m.
+        tol_met: whether both tolerances were met (else the refinement hit MAX_ARCS).
+    """
+
+    segs: list[Seg]
+    knots: np.ndarray
+    deviation: float
+    kappa_error: float
+    tol_met: bool
+
+
+def fit_arcs(curve: Any, tol: float = FIT_TOL, kappa_tol: float = KAPPA_TOL,
+             forced: Sequence[float] = (), n0: int = 16) -> ArcFit:
+    """The arc spline of ``curve`` (a :class:`Curve`): biarcs between knots, refined by
+    halving every knot interval that misses ``tol`` (distance at the interval's 1/4, 1/2, 3/4)
+    or ``kappa_tol`` (each arc against the curve's curvature at 1/4 and 3/4). ``forced``:
+    parameters that must be knots (a contour's start inside a stretch)."""
+    u0, u1 = float(curve.u0), float(curve.u1)
+    knots = np.unique(np.concatenate([np.linspace(u0, u1, max(int(n0), 1) + 1),
+                                      np.clip(np.asarray(forced, dtype=float), u0, u1)]))
+    probe = np.linspace(u0, u1, 65)
+    pp, _, _ = curve.eval(probe)
+    scale_len = float(np.sum(np.hypot(*np.diff(pp, axis=0).T)))
+    k_floor = 1.0 / max(scale_len, 1e-12)
+    fr = np.array([0.25, 0.5, 0.75])
+    while True:
+        p, d1, _ = curve.eval(knots)
+        sp = np.hypot(d1[:, 0], d1[:, 1])
+        if np.any(sp <= 0):
+            raise ParameterError("a smooth piece of the locus has a cusp (zero tangent) at "
+                                 f"({p[np.argmin(sp)][0]:.6g}, {p[np.argmin(sp)][1]:.6g}) m")
+        t = d1 / sp[:, None]
+        j, k1, l1, k2, l2, ok = biarcs(p[:-1], t[:-1], p[1:], t[1:])
+        du = np.diff(knots)
+        uq = knots[:-1, None] + du[:, None] * fr[None, :]
+        xq, dq1, dq2 = curve.eval(uq.ravel())
+        kq = curvature_of(dq1, dq2).reshape(-1, 3)
+        th0 = np.arctan2(t[:-1, 1], t[:-1, 0])
+        thj = th0 + k1 * l1
+        m = du.size
+        # distance of each test point to the nearer arc of its biarc
+        xr = xq.reshape(-1, 3, 2)
+        dev = np.full((m, 3), np.inf)
+        for q in range(3):
+            da = _dist_to_arcs(xr[:, q], p[:-1], th0, k1, l1)
+            db = _dist_to_arcs(xr[:, q], j, thj, k2, l2)
+            dev[:, q] = np.minimum(da, db)
+        kref = np.maximum(np.maximum(np.abs(kq[:, 0]), np.abs(kq[:, 2])), k_floor)
+        kerr = np.maximum(np.abs(k1 - kq[:, 0]), np.abs(k2 - kq[:, 2]))
+        dmax = dev.max(axis=1)
+        bad = ~ok | (dmax > tol) | (kerr > kappa_tol * kref)
+        if not bad.any() or 2 * (m + int(bad.sum())) > MAX_ARCS:
+            break
+        knots = np.sort(np.concatenate([knots, knots[:-1][bad] + 0.5 * du[bad]]))
+    if not ok.all():
+        k = int(np.flatnonzero(~ok)[0])
+        raise ParameterError(f"a smooth piece of the locus turns back on itself near "
+                             f"({p[k][0]:.6g}, {p[k][1]:.6g}) m: no tangent-continuous arcs "
+                             "fit there")
+    segs: list[Seg] = []
+    for i in range(m):
+        segs.append(Seg(p[i].copy(), float(th0[i]), float(k1[i]), float(l1[i])))
+        segs.append(Seg(j[i].copy(), float(thj[i]), float(k2[i]), float(l2[i])))
+    good = not bad.any()
+    return ArcFit(segs, knots, float(dev.max()), float(kerr.max()), good)
+
+
+# ------------------------------------------------------------------------ chains
+def chain_length(chain: Sequence[Seg]) -> float:
+    return float(sum(s.length for s in chain))
+
+
+def trim_start(chain: list[Seg], t: float) -> list[Seg]:
+    """``chain`` without its first ``t`` m of arc length."""
+    out = list(chain)
+    while out and t >= out[0].length - 1e-15:
+        t -= out.pop(0).length
+    if out and t > 0:
+        s = out[0]
+        p, th = s.at(t)
+        out[0] = Seg(p, th, s.kappa, s.length - t)
+    return out
+
+
+def trim_end(chain: list[Seg], t: float) -> list[Seg]:
+    """``chain`` without its last ``t`` m of arc length."""
+    out = list(chain)
+    while out and t >= out[-1].length - 1e-15:
+        t -= out.pop().length
+    if out and t > 0:
+        s = out[-1]
+        out[-1] = Seg(s.start, s.heading, s.kappa, s.length - t)
+    return out
+
+
+@dataclass(frozen=True)
+class Corner:
+    """A rounded corner: where it was, how much it turned and the radius it got."""
+
+    index: int          #: vertex index (points) or piece index (CAD)
+    point: tuple[float, float]
+    turn_deg: float
+    radius_m: float     #: the smallest radius of its rounding arcs
+    clipped: bool       #: whether the neighbours were too short for the full radius
+
+
+def join_with_corners(runs: list[list[Seg]], corner_at: list[tuple[int, tuple[float, float]]],
+                      radius: float, label: Callable[[int], str],
+                      smooth_tol: float = SMOOTH_TOL) -> tuple[list[Seg], list[Corner]]:
+    """Concatenate ``runs`` (each G1 inside), rounding the junction k (between run k and
+    run k+1, at ``corner_at[k]``) with arcs of ``radius``: each neighbour gives up
+    ``radius·tan(|φ|/2)`` (at most all of an end run, half of a run shared with another
+    corner), and a biarc joins the cut ends (one arc when the cut is symmetric). A junction
+    whose tangent turns by at most ``smooth_tol`` (rad) is left as it is; one that reverses
+    is refused."""
+    runs = [list(r) for r in runs]
+    n = len(runs)
+    corners: list[Corner] = []
+    cuts_in = [0.0] * n
+    cuts_out = [0.0] * n
+    joins: list[tuple[float, float] | None] = []
+    lens = [chain_length(r) for r in runs]
+    for k in range(n - 1):
+        phi = _wrap(runs[k + 1][0].heading - runs[k][-1].end_heading)
+        if abs(phi) >= math.pi - 1e-6:
+            raise ParameterError(f"the locus reverses at {label(corner_at[k][0])}: the path turns "
+                                 f"back on itself ({math.degrees(phi):.1f}°), which has no tangent")
+        if abs(phi) <= smooth_tol:
+            joins.append(None)
+            continue
+        want = radius * math.tan(0.5 * abs(phi))
+        left = lens[k] if k == 0 else 0.5 * lens[k]
+        right = lens[k + 1] if k + 1 == n - 1 else 0.5 * lens[k + 1]
+        cut = min(want, left, right)
+        cuts_out[k] = cut
+        cuts_in[k + 1] = cut
+        joins.append((phi, cut))
+    trimmed = [trim_end(trim_start(r, cuts_in[k]), cuts_out[k]) for k, r in enumerate(runs)]
+    out: list[Seg] = []
+    for k in range(n):
+        out.extend(trimmed[k])
+        if k == n - 1:
+            break
+        jn = joins[k]
+        if jn is None:
+            continue
+        phi, cut = jn
+        a_end = out[-1] if out else None
+        pa = a_end.end if a_end is not None else runs[k][-1].end
+        tha = a_end.end_heading if a_end is not None else runs[k][-1].end_heading
+        nb = trimmed[k + 1]
+        pb = nb[0].start if nb else runs[k + 1][-1].end
+        thb = nb[0].heading if nb else runs[k + 1][-1].end_heading
+        ta = np.array([[math.cos(tha), math.sin(tha)]])
+        tb = np.array([[math.cos(thb), math.sin(thb)]])
+        j, k1, l1, k2, l2, ok = biarcs(pa[None], ta, pb[None], tb)
+        if not ok[0]:
+            raise ParameterError(f"the corner at {label(corner_at[k][0])} cannot be rounded "
+                                 f"with radius {radius:g} m")
+        if abs(k1[0] - k2[0]) <= 1e-9 * max(abs(k1[0]), 1.0):
+            arcs = [Seg(pa, tha, float(k1[0]), float(l1[0] + l2[0]))]
+        else:
+            arcs = [Seg(pa, tha, float(k1[0]), float(l1[0])),
+                    Seg(j[0], tha + float(k1[0] * l1[0]), float(k2[0]), float(l2[0]))]
+        out.extend(arcs)
+        r_min = min(1.0 / abs(a.kappa) for a in arcs)
+        corners.append(Corner(corner_at[k][0], corner_at[k][1], math.degrees(phi), r_min,
+                              cut < radius * math.tan(0.5 * abs(phi)) * (1 - 1e-12)))
+    return out, corners
+
+
+def chain_to_locus(chain: Sequence[Seg], name: str, params: dict) -> Locus:
+    """The locus of a G1 chain, relative to its start: each piece starts where the previous
+    one ends (recomputed, so rounding does not accumulate into gaps), headings as given."""
+    prims: list[Primitive] = []
+    origin = np.asarray(chain[0].start, dtype=float)
+    p = (0.0, 0.0)
+    for s in chain:
+        if s.length <= 0:
+            continue
+        q = Primitive(start=p, heading=float(s.heading), curvature=float(s.kappa),
+                      length=float(s.length))
+        prims.append(q)
+        p = q.end
+    del origin
+    return Locus(tuple(prims), name=name, params=params)
+
+
+# ----------------------------------------------------------------- self-intersection
+def self_intersections(locus: Locus, n: int = 4000, limit: int = 20) -> list[dict[str, Any]]:
+    """Where the locus crosses itself: ``[{"s1_m", "s2_m", "x_m", "y_m"}, ...]`` (s1 < s2,
+    point relative to the start), at most ``limit``. Found on ``n`` samples evenly spaced in
+    arc length (segments intersected pairwise), so the place is exact to about
+    ``length / n``; the touching ends of a closed locus are not a crossing."""
+    s = np.linspace(0.0, locus.length, max(int(n), 8))
+    p = locus.point(s)
+    a, b = p[:-1], p[1:]
+    m = a.shape[0]
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    found: list[tuple[float, float, float, float]] = []
+    closed = bool(np.hypot(*(p[-1] - p[0])) <= 1e-9 * max(locus.length, 1e-12))
+    block = 256
+    for i0 in range(0, m, block):
+        i = np.arange(i0, min(m, i0 + block))
+        jj = np.arange(m)
+        ov = ((lo[i, None, 0] <= hi[None, :, 0]) & (hi[i, None, 0] >= lo[None, :, 0])
+              & (lo[i, None, 1] <= hi[None, :, 1]) & (hi[i, None, 1] >= lo[None, :, 1])
+              & (jj[None, :] > i[:, None] + 1))
+        if closed:
+            ov &= ~((i[:, None] == 0) & (jj[None, :] == m - 1))
+        ii, jx = np.nonzero(ov)
+        if ii.size == 0:
+            continue
+        ii = i[ii]
+        r, q = b[ii] - a[ii], b[jx] - a[jx]
+        den = r[:, 0] * q[:, 1] - r[:, 1] * q[:, 0]
+        w = a[jx] - a[ii]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            tt = (w[:, 0] * q[:, 1] - w[:, 1] * q[:, 0]) / den
+            uu = (w[:, 0] * r[:, 1] - w[:, 1] * r[:, 0]) / den
+        hit = (np.abs(den) > 0) & (tt >= 0) & (tt < 1) & (uu >= 0) & (uu < 1)
+        for k in np.flatnonzero(hit):
+            x = a[ii[k]] + tt[k] * r[k]
+            found.append((float(s[ii[k]] + tt[k] * (s[1] - s[0])),
+                          float(s[jx[k]] + uu[k] * (s[1] - s[0])), float(x[0]), float(x[1])))
+    found.sort()
+    return [{"s1_m": a1, "s2_m": a2, "x_m": x, "y_m": y} for a1, a2, x, y in found[:limit]]
+
+
+# ------------------------------------------------------------------------ points
+def turning_angles(pts: np.ndarray) -> np.ndarray:
+    """Turning angle at each interior vertex of the polyline ``pts`` (n, 2), rad, (n−2,)."""
+    seg = np.diff(pts, axis=0)
+    h = np.arctan2(seg[:, 1], seg[:, 0])
+    return np.mod(np.diff(h) + np.pi, 2 * np.pi) - np.pi
+
+
+def _collinear(p: np.ndarray) -> bool:
+    """Whether every interior vertex of ``p`` turns by at most SMOOTH_TOL."""
+    return p.shape[0] <= 2 or bool(np.all(np.abs(turning_angles(p)) <= SMOOTH_TOL))
+
+
+def _polyline_deviation(curve: SplineCurve, pts: np.ndarray) -> float:
+    """Largest distance of the spline between consecutive points from the chord between
+    them, m (sampled at 1/8 … 7/8 of each chord's parameter interval)."""
+    u = curve.u_points
+    f = np.arange(1, 8) / 8.0
+    uq = (u[:-1, None] + np.diff(u)[:, None] * f[None, :]).ravel()
+    x = curve.eval(uq)[0].reshape(-1, f.size, 2)
+    a, b = pts[:-1], pts[1:]
+    d = b - a
+    L2 = np.maximum(np.einsum("ij,ij->i", d, d), 1e-300)
+    t = np.clip(np.einsum("ikj,ij->ik", x - a[:, None], d) / L2[:, None], 0.0, 1.0)
+    foot = a[:, None] + t[..., None] * d[:, None]
+    return float(np.hypot(*(x - foot).transpose(2, 0, 1)).max())
+
+
+def _point_deviation(fit: ArcFit, curve: SplineCurve, pts: np.ndarray) -> float:
+    """Largest distance of the arc spline from the points the spline interpolates, m (each
+    point against the biarc of the knot interval it falls in)."""
+    u = curve.u_points
+    k = np.clip(np.searchsorted(fit.knots, u, side="right") - 1, 0, fit.knots.size - 2)
+    best = np.full(u.size, np.inf)
+    for off in (0, 1):
+        segs = [fit.segs[2 * int(i) + off] for i in k]
+        st = np.array([s.start for s in segs])
+        th = np.array([s.heading for s in segs])
+        ka = np.array([s.kappa for s in segs])
+        le = np.array([s.length for s in segs])
+        best = np.minimum(best, _dist_to_arcs(pts, st, th, ka, le))
+    return float(best.max())
+
+
+def points_locus(points: Any, settings: FitSettings = FitSettings(), name: str = "points",
+                 params: dict | None = None, source: str = "points") -> Locus:
+    """The smooth locus through ``points`` (N, 2), m (see the module docstring).
+
+    A polyline all of whose vertices are corners or exactly straight is
+    :func:`planners.locus.polyline_locus` (lines with rounded corners), unchanged.
+
+    Args:
+        points: shape (N, 2), N ≥ 2; taken relative to the first point.
+        settings: corner threshold and radius, fit tolerances.
+        source: ``"row"`` names points by CSV row in messages (header = row 1).
+    Returns:
+        the locus; ``params["fit"]`` reports the fit (module docstring).
+    """
+    pts = finite_array("locus points", points, "m", ndim=2)
+    if pts.shape[1] != 2 or pts.shape[0] < 2:
+        raise ParameterError(f"a locus needs at least 2 points (x, y), got shape {pts.shape}")
+    pts = pts - pts[0]
+
+    def label(jx: int) -> str:
+        return f"row {jx + 2}" if source == "row" else f"point {jx}"
+
+    seg = np.diff(pts, axis=0)
+    lens = np.hypot(seg[:, 0], seg[:, 1])
+    scale = max(1e-300, float(np.abs(pts).max()))
+    for k, L in enumerate(lens):
+        if L <= 1e-12 * max(1.0, scale):
+            raise ParameterError(f"locus {label(k + 1)} repeats the point of {label(k)} "
+                                 f"({pts[k + 1][0]:g}, {pts[k + 1][1]:g}) m relative to the start")
+    n = pts.shape[0]
+    closed = n >= 4 and float(np.hypot(*(pts[-1] - pts[0]))) <= 1e-9 * scale
+    turns = turning_angles(pts)
+    corner_idx = [int(k) + 1 for k in np.flatnonzero(np.abs(turns) > settings.corner_angle)]
+    close_turn = float(turning_angles(np.vstack([pts[-2], pts[0], pts[1]]))[0]) if closed else 0.0
+    smooth_close = closed and abs(close_turn) <= settings.corner_angle
+    info: dict[str, Any] = dict(params or {})
+    info.update(settings.as_dict())
+    info["n_points"] = int(n)
+    stride = max(1, math.ceil(n / MAX_STORED_POINTS))
+    given = pts[::stride]
+    info["given_points_m"] = [[float(x), float(y)] for x, y in given]
+    info["given_points_stride"] = int(stride)
+    # runs of points between corners
+    bounds = [0] + corner_idx + [n - 1]
+    runs_idx = [(bounds[i], bounds[i + 1]) for i in range(len(bounds) - 1)]
+    wrap = smooth_close and bool(corner_idx)
+    all_straight = all(_collinear(pts[a:b + 1]) for a, b in runs_idx)
+    if all_straight and not smooth_close:
+        loc = polyline_locus(pts, settings.corner_radius, name=name, params=info, source=source)
+        poly = {"kind": "polyline", "closed": bool(closed), "smooth_close": False,
+               "corners": [{"index": int(c), "turn_deg": float(math.degrees(turns[c - 1]))}
+                           for c in corner_idx],
+               "max_point_deviation_m": float(np.max(loc.distance(pts))),
+               "max_polyline_deviation_m": 0.0, "arc_spline_deviation_m": 0.0,
+               "curvature_step_max_1_per_m": None,
+               "self_intersections": self_intersections(loc)}
+        return Locus(loc.primitives, name=name, params={**loc.params, "fit": poly})
+    stretches: list[tuple[np.ndarray, bool, float | None]] = []  # points, periodic, forced u
+    if smooth_close and not corner_idx:
+        stretches.append((pts, True, None))
+    elif wrap:   # the stretch through the start: from the last corner round to the first
+        c_first, c_last = corner_idx[0], corner_idx[-1]
+        stretches.append((np.vstack([pts[c_last:n - 1], pts[0:c_first + 1]]), False,
+                          float(n - 1 - c_last)))      # index of the start in it
+        stretches.extend((pts[a:b + 1], False, None) for a, b in runs_idx[1:-1])
+    else:
+        stretches.extend((pts[a:b + 1], False, None) for a, b in runs_idx)
+    chains: list[list[Seg]] = []
+    tail: list[Seg] = []
+    dev_fit = dev_pts = dev_poly = 0.0
+    tol_met = True
+    for p, periodic, start_index in stretches:
+        if _collinear(p) and not periodic and start_index is None:
+            d = p[-1] - p[0]
+            chains.append([Seg(p[0].copy(), math.atan2(d[1], d[0]), 0.0, float(np.hypot(*d)))])
+            continue
+        curve = SplineCurve(p, closed=periodic)
+        forced = [] if start_index is None else [float(curve.u_points[int(start_index)])]
+        n0 = int(min(max(p.shape[0] - 1, 4), 64))
+        fit = fit_arcs(curve, settings.tol, settings.kappa_tol, forced=forced, n0=n0)
+        tol_met &= fit.tol_met
+        dev_fit = max(dev_fit, fit.deviation)
+        dev_pts = max(dev_pts, _point_deviation(fit, curve, p))
+        dev_poly = max(dev_poly, _polyline_deviation(curve, p))
+        if start_index is None:
+            chains.append(fit.segs)
+        else:   # the wrap stretch: split at the contour's start
+            ks = int(np.argmin(np.abs(fit.knots - forced[0])))
+            chains.append(fit.segs[2 * ks:])
+            tail = fit.segs[:2 * ks]
+    if tail:
+        chains.append(tail)
+    corner_at = [(c, (float(pts[c][0]), float(pts[c][1]))) for c in corner_idx]
+    chain, corners = join_with_corners(chains, corner_at, settings.corner_radius, label)
+    steps = [abs(b.kappa - a.kappa) for a, b in zip(chain[:-1], chain[1:])]
+    corner_dev = 0.0
+    loc0 = chain_to_locus(chain, name, info)
+    if corner_idx:
+        corner_dev = float(np.max(loc0.distance(pts[corner_idx])))
+    fit_info = {"kind": "arc spline of a C2 chord-length cubic spline",
+                "closed": bool(closed), "smooth_close": bool(smooth_close),
+                "corners": [{"index": c.index, "point_m": list(c.point), "turn_deg": c.turn_deg,
+                             "radius_m": c.radius_m, "clipped": c.clipped} for c in corners],
+                "max_point_deviation_m": max(dev_pts, corner_dev),
+                "max_polyline_deviation_m": dev_poly, "arc_spline_deviation_m": dev_fit,
+                "fit_tol_met": bool(tol_met), "n_arcs": len(loc0.primitives),
+                "curvature_step_max_1_per_m": float(max(steps)) if steps else 0.0,
+                "self_intersections": self_intersections(loc0)}
+    return Locus(loc0.primitives, name=name, params={**info, "fit": fit_info})
+
+
+def fit_summary(params: dict) -> list[str]:
+    """Human lines about a locus's fit (``params`` of a locus or its plan.json entry)."""
+    f = params.get("fit")
+    if not isinstance(f, dict):
+        return []
+    src = params.get("source") or {}
+    head = f"locus {params.get('name', '')}"
+    if src:
+        head += f" from {src.get('file', '?')} ({src.get('kind', '?')}, {src.get('units', '?')})"
+    lines = [head + f": {f.get('kind')}, {params.get('length_m', float('nan')) * 1e3:.3f} mm"
+             + (", closed" if f.get("closed") else "")]
+    if "max_point_deviation_m" in f:
+        lines.append(f"largest distance from the given points {f['max_point_deviation_m'] * 1e6:.3g} µm,"
+                     f" from their polyline {f['max_polyline_deviation_m'] * 1e6:.3g} µm "
+                     f"(arc spline within {f.get('arc_spline_deviation_m', 0.0) * 1e6:.3g} µm of "
+                     f"the spline)")
+    cs = f.get("corners") or []
+    if cs:
+        lines.append(f"{len(cs)} corner(s) rounded (turn > {params.get('corner_angle_deg', 0):.3g}°): "
+                     + ", ".join(f"#{c['index']} {c['turn_deg']:.1f}°" for c in cs[:8])
+                     + (" …" if len(cs) > 8 else ""))
+    xs = f.get("self_intersections") or []
+    if xs:
+        lines.append(f"the locus crosses itself {len(xs)} time(s): " + "; ".join(
+            f"s = {x['s1_m'] * 1e3:.2f} and {x['s2_m'] * 1e3:.2f} mm at "
+            f"({x['x_m'] * 1e3:.2f}, {x['y_m'] * 1e3:.2f}) mm" for x in xs[:4]))
+    return lines
