@@ -505,7 +505,7 @@ def chain_to_locus(chain: Sequence[Seg], name: str, params: dict) -> Locus:
 
 
 # ----------------------------------------------------------------- self-intersection
-def self_intersections(locus: Locus, n: int = 4000, limit: int = 20) -> list[dict[str, Any]]:
+def self_intersections(locus: Locus, n: int = 2000, limit: int = 20) -> list[dict[str, Any]]:
     """Where the locus crosses itself: ``[{"s1_m", "s2_m", "x_m", "y_m"}, ...]`` (s1 < s2,
     point relative to the start), at most ``limit``. Found on ``n`` samples evenly spaced in
     arc length (segments intersected pairwise), so the place is exact to about

@@ -149,6 +149,12 @@ class CoopRecorder(Generic[R]):
                      "objective locus")
         send_strip2d(rec, f"{root}/{self.locus_group}/planned", plan["rel_x"], plan["rel_y"],
                      BLUE, "planned P_A − P_B")
+        given = self.locus.params.get("given_points_m")   # a user locus: the points it was
+        if given:                                          # fitted to (CSV points, CAD vertices)
+            g = np.asarray(given, dtype=float).reshape(-1, 2)
+            rec.log(f"{root}/{self.locus_group}/given",
+                    rr.Points2D(np.column_stack([g[:, 0], -g[:, 1]]), colors=[ORANGE],
+                                radii=[0.0003]), static=True)
         for r, color in ROBOTS:
             send_path3d(rec, f"{root}/world/paths/{r}.planned", plan[f"{r}.ee_x"],
                         plan[f"{r}.ee_y"], color, self.path_radius, f"{r} planned")

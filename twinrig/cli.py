@@ -59,6 +59,10 @@ def cmd_plan(args: argparse.Namespace) -> int:
             print(f"twinrig: warning: corner {c['vertex']} of the polyline got radius "
                   f"{c['radius_m']:.3g} m instead of {loc.get('corner_radius_m', 0):.3g} m "
                   "(its neighbouring segments are too short for the full arc)", file=sys.stderr)
+        from planners.locus_fit import fit_summary   # a user locus: how it was fitted
+
+        for line in fit_summary(loc):
+            print("  " + line)
     if args.rerun:
         mod.record(plan, None, Path(folder) / "plan.rrd", args.spawn)
         if (Path(folder) / "plan.rrd").is_file():

@@ -1,6 +1,6 @@
 """The two Performer-style arms in the CLI (thesis ch. 3): planning, run metrics, Table 3.2.
 
-``twinrig plan arms --locus {s,v,FILE.csv} --planner {two-stage,single-appendix-e,
+``twinrig plan arms --locus {s,v,FILE.csv,FILE.svg,FILE.dxf} --planner {two-stage,single-appendix-e,
 single-optimal,single-specified}``; ``twinrig sim arms``; ``twinrig compare arms`` reproduces
 Table 3.2 as SPEC.md §1.2 defines it (:mod:`twinrig.tables.table_3_2`).
 
@@ -34,7 +34,8 @@ from planners.specs import SingleSpecifiedSpec
 from sim.arm_metrics import ArmRunMetrics, arm_metrics, arm_run_signals
 from sim.run import Run
 from twinrig.report import end_line
-from twinrig.rigs.coop import CoopRig, make_locus, print_progress
+from twinrig.rigs.coop import CoopRig, print_progress
+from twinrig.rigs.locus_args import add_locus_arguments, arms_room, check_locus_size, locus_from_args
 from twinrig.scenario import Scenario, Tolerance
 from twinrig.tables import write_json
 from twinrig.tables.table_3_2 import fastest_cooperative, peaks, render, table_3_2, two_stage_plan
@@ -111,17 +112,13 @@ class ArmsRig(CoopRig[DualArmParams, ArmRunMetrics]):
     RECORDER = "sim.recording_arms:record_arms"
 
     def add_plan_arguments(self, p: argparse.ArgumentParser) -> None:
-        p.add_argument("--locus", default="s", metavar="{s,v,FILE.csv}",
-                       help="objective locus: the S (SPEC §1.4), the V (§1.3) or a CSV of points "
-                            "(header x,y, metres; taken relative to its first point) (default s)")
+        add_locus_arguments(p)
         p.add_argument("--planner", choices=PLANNERS, default="two-stage",
                        help="two-stage cooperative planner (sec. 3.4), single-robot minimum time "
                             "(Appendix E), its exact optimum (toppra), or robot A alone on the "
                             "specified trajectory (default two-stage)")
         p.add_argument("--radius", type=float, default=0.01, metavar="M",
                        help="S-locus arc radius r_s, m (default 0.01)")
-        p.add_argument("--corner-radius", type=float, default=0.005, metavar="M",
-                       help="CSV locus: radius of the arc that replaces each corner, m (default 0.005)")
         p.add_argument("--vmax", type=float, default=V_MAX_C, metavar="M/S",
                        help=f"cooperative speed limit v_max^c (and the single arm's end-effector "
                             f"speed limit), m/s (default {V_MAX_C:g})")
@@ -155,9 +152,11 @@ class ArmsRig(CoopRig[DualArmParams, ArmRunMetrics]):
                         help="toppra grid intervals for single-optimal (default 2000)")
 
     def plan_from_args(self, args: argparse.Namespace) -> Plan:
-        loc = make_locus(args.locus, args.radius, args.corner_radius)
+        loc = locus_from_args(args)
         info = planner(NAME, args.planner)
-        spec = info.spec_from(spec_values(args, loc, rig_with_limit(args.joint_amax)))
+        rig = rig_with_limit(args.joint_amax)
+        check_locus_size(loc, arms_room(rig), "what the two arms can reach together")
+        spec = info.spec_from(spec_values(args, loc, rig))
         try:
             return info.plan(spec, progress=print_progress).plan
         finally:

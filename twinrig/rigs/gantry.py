@@ -1,6 +1,6 @@
 """The two XY gantries in the CLI (thesis ch. 4): minimum-time cooperative planning.
 
-``twinrig plan gantry --locus {s,v,FILE.csv} --planner {thesis,optimal,single,thesis-single}
+``twinrig plan gantry --locus {s,v,FILE.csv,FILE.svg,FILE.dxf} --planner {thesis,optimal,single,thesis-single}
 [--amax A [--amax-b B]] [--fairness LO:HI|off] [--ts ...] --out DIR``; ``twinrig sim gantry``;
 ``twinrig compare gantry`` (Table 4.3 as the issue defines it, :mod:`twinrig.tables.table_4_3`).
 
@@ -37,6 +37,8 @@ from sim.gantry_metrics import GantryRunMetrics, gantry_metrics, gantry_run_sign
 from sim.run import Run
 from twinrig.report import end_line
 from twinrig.rigs.coop import CoopRig, make_locus, print_progress
+from twinrig.rigs.locus_args import (add_locus_arguments, check_locus_size, gantry_room,
+                                     locus_from_args)
 from twinrig.scenario import Scenario, Tolerance
 from twinrig.tables import write_json
 from twinrig.tables.table_4_3 import CASES, render, table_4_3
@@ -116,10 +118,7 @@ class GantryRig(CoopRig[DualGantryParams, GantryRunMetrics]):
     RECORDER = "sim.recording_gantry:record_gantry"
 
     def add_plan_arguments(self, p: argparse.ArgumentParser) -> None:
-        p.add_argument("--locus", default="s", metavar="{s,v,FILE.csv}",
-                       help="objective relative locus: the S (SPEC §1.4), the V (§1.3) or a CSV of "
-                            "points (header x,y, metres; taken relative to its first point) "
-                            "(default s)")
+        add_locus_arguments(p)
         p.add_argument("--planner", choices=PLANNERS, default="thesis",
                        help="thesis: fold-back planner of sec. 4.3.2; optimal: exact cooperative "
                             "optimum; single: exact optimum of robot A alone; thesis-single: the "
@@ -136,15 +135,14 @@ class GantryRig(CoopRig[DualGantryParams, GantryRunMetrics]):
                        help="sampling (= segmentation) time T_s, s (default 0.002)")
         p.add_argument("--radius", type=float, default=0.01, metavar="M",
                        help="S-locus arc radius r, m (default 0.01)")
-        p.add_argument("--corner-radius", type=float, default=0.005, metavar="M",
-                       help="CSV locus: radius of the arc that replaces each corner, m (default 0.005)")
         p.add_argument("--n-grid", type=int, default=3000, metavar="N",
                        help="optimal/single: phase-plane grid intervals (default 3000)")
 
     def plan_from_args(self, args: argparse.Namespace) -> Plan:
-        loc = make_locus(args.locus, args.radius, args.corner_radius)
+        loc = locus_from_args(args)
         a = args.amax if args.amax is not None else DEFAULT_AMAX.get(args.locus, 1.0)
         rig = make_rig(a, args.amax_b, args.ts)
+        check_locus_size(loc, gantry_room(rig), "what the two gantries' travels allow together")
         try:
             return make_plan(loc, args.planner, rig, FairnessBand.parse(args.fairness),
                              args.n_grid, progress=print_progress)
