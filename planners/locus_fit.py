@@ -331,16 +331,22 @@ def fit_arcs(curve: Any, tol: float = FIT_TOL, kappa_tol: float = KAPPA_TOL,
              forced: Sequence[float] = (), n0: int = 16) -> ArcFit:
     """The arc spline of ``curve`` (a :class:`Curve`): biarcs between knots, refined by
     halving every knot interval that misses ``tol`` (distance at the interval's 1/4, 1/2, 3/4)
-    or ``kappa_tol`` (each arc against the curve's curvature at 1/4 and 3/4). ``forced``:
+    or ``kappa_tol`` (the first arc against the curve's curvature at 0, 1/4, 1/2 of the
+    interval, the second at 1/2, 3/4, 1). ``forced``:
     parameters that must be knots (a contour's start inside a stretch)."""
     u0, u1 = float(curve.u0), float(curve.u1)
-    knots = np.unique(np.concatenate([np.linspace(u0, u1, max(int(n0), 1) + 1),
-                                      np.clip(np.asarray(forced, dtype=float), u0, u1)]))
+    base = np.linspace(u0, u1, max(int(n0), 1) + 1)
+    fk = np.clip(np.asarray(forced, dtype=float), u0, u1)
+    if fk.size:     # a forced knot replaces the uniform knots within 1/4 interval of it
+        near = np.abs(base[:, None] - fk[None, :]).min(axis=1) < 0.25 * (u1 - u0) / max(n0, 1)
+        near[0] = near[-1] = False
+        base = base[~near]
+    knots = np.unique(np.concatenate([base, fk]))
     probe = np.linspace(u0, u1, 65)
     pp, _, _ = curve.eval(probe)
     scale_len = float(np.sum(np.hypot(*np.diff(pp, axis=0).T)))
     k_floor = 1.0 / max(scale_len, 1e-12)
-    fr = np.array([0.25, 0.5, 0.75])
+    fr = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
     while True:
         p, d1, _ = curve.eval(knots)
         sp = np.hypot(d1[:, 0], d1[:, 1])
@@ -352,19 +358,21 @@ def fit_arcs(curve: Any, tol: float = FIT_TOL, kappa_tol: float = KAPPA_TOL,
         du = np.diff(knots)
         uq = knots[:-1, None] + du[:, None] * fr[None, :]
         xq, dq1, dq2 = curve.eval(uq.ravel())
-        kq = curvature_of(dq1, dq2).reshape(-1, 3)
+        kq = curvature_of(dq1, dq2).reshape(-1, fr.size)
         th0 = np.arctan2(t[:-1, 1], t[:-1, 0])
         thj = th0 + k1 * l1
         m = du.size
         # distance of each test point to the nearer arc of its biarc
-        xr = xq.reshape(-1, 3, 2)
+        xr = xq.reshape(-1, fr.size, 2)
         dev = np.full((m, 3), np.inf)
         for q in range(3):
-            da = _dist_to_arcs(xr[:, q], p[:-1], th0, k1, l1)
-            db = _dist_to_arcs(xr[:, q], j, thj, k2, l2)
+            da = _dist_to_arcs(xr[:, q + 1], p[:-1], th0, k1, l1)
+            db = _dist_to_arcs(xr[:, q + 1], j, thj, k2, l2)
             dev[:, q] = np.minimum(da, db)
-        kref = np.maximum(np.maximum(np.abs(kq[:, 0]), np.abs(kq[:, 2])), k_floor)
-        kerr = np.maximum(np.abs(k1 - kq[:, 0]), np.abs(k2 - kq[:, 2]))
+        # each arc against the curve's curvature over its half: start, quarter, middle
+        kref = np.maximum(np.abs(kq).max(axis=1), k_floor)
+        kerr = np.maximum(np.abs(k1[:, None] - kq[:, :3]).max(axis=1),
+                          np.abs(k2[:, None] - kq[:, 2:]).max(axis=1))
         dmax = dev.max(axis=1)
         bad = ~ok | (dmax > tol) | (kerr > kappa_tol * kref)
         if not bad.any() or 2 * (m + int(bad.sum())) > MAX_ARCS:
@@ -579,13 +587,13 @@ def _point_deviation(fit: ArcFit, curve: SplineCurve, pts: np.ndarray) -> float:
     u = curve.u_points
     k = np.clip(np.searchsorted(fit.knots, u, side="right") - 1, 0, fit.knots.size - 2)
     best = np.full(u.size, np.inf)
+    st = np.array([s.start for s in fit.segs])
+    th = np.array([s.heading for s in fit.segs])
+    ka = np.array([s.kappa for s in fit.segs])
+    le = np.array([s.length for s in fit.segs])
     for off in (0, 1):
-        segs = [fit.segs[2 * int(i) + off] for i in k]
-        st = np.array([s.start for s in segs])
-        th = np.array([s.heading for s in segs])
-        ka = np.array([s.kappa for s in segs])
-        le = np.array([s.length for s in segs])
-        best = np.minimum(best, _dist_to_arcs(pts, st, th, ka, le))
+        i = 2 * k + off
+        best = np.minimum(best, _dist_to_arcs(pts, st[i], th[i], ka[i], le[i]))
     return float(best.max())
 
 

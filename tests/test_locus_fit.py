@@ -1,0 +1,196 @@
+"""Points → smooth loci (planners.locus_fit), checked against analytic curves and planners."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy.special import ellipe
+
+from models.errors import FileFormatError, ParameterError
+from planners.gantry_optimal import plan_optimal
+from planners.locus import arc_chain, csv_locus, locus_from_description, polyline_locus
+from planners.locus_fit import FitSettings, biarcs, points_locus
+from twinrig.rigs.gantry import make_rig
+
+R = 0.02
+
+
+def circle_points(n: int, r: float = R) -> np.ndarray:
+    th = np.linspace(0.0, 2 * np.pi, n + 1)
+    return np.c_[r * np.cos(th), r * np.sin(th)]
+
+
+def _headings_continuous(loc) -> float:
+    """Largest tangent jump at a junction between pieces, rad."""
+    p = loc.primitives
+    return max((abs((b.heading - a.end_heading + math.pi) % (2 * math.pi) - math.pi)
+                for a, b in zip(p[:-1], p[1:])), default=0.0)
+
+
+@pytest.fixture(scope="module")
+def circle_optimum():
+    """The exact cooperative gantry optimum (1 m/s²) on the analytic 20 mm circle."""
+    ref = arc_chain(math.pi / 2, [(1 / R, 2 * math.pi * R)])
+    return plan_optimal(make_rig(1.0), ref).metrics["continuous_time"]
+
+
+@pytest.mark.parametrize("n", [50, 200, 4000])
+def test_sampled_circle_plans_like_the_circle(n, circle_optimum):
+    loc = points_locus(circle_points(n))
+    # the curve itself: curvature 1/r everywhere, length 2πr, closed smoothly
+    s = np.linspace(0, loc.length, 5001)
+    np.testing.assert_allclose(loc.curvature(s), 1 / R, rtol=2e-3)
+    assert loc.length == pytest.approx(2 * math.pi * R, rel=1e-6)
+    np.testing.assert_allclose(loc.end_point, [0, 0], atol=1e-12)
+    assert _headings_continuous(loc) < 1e-9
+    np.testing.assert_allclose(loc.tangent(0.0), loc.tangent(loc.length), atol=1e-9)
+    # the same time as the analytic circle's, within 0.5 % (it was 64 % off as a polyline)
+    t = plan_optimal(make_rig(1.0), loc).metrics["continuous_time"]
+    assert t == pytest.approx(circle_optimum, rel=5e-3)
+    f = loc.params["fit"]
+    assert f["closed"] and f["smooth_close"] and f["corners"] == []
+    assert f["self_intersections"] == []
+    # reported deviations: the curve passes through the points, bulges by the sagitta
+    assert f["max_point_deviation_m"] <= 1e-6
+    sagitta = R * (1 - math.cos(math.pi / n))
+    assert f["max_polyline_deviation_m"] == pytest.approx(sagitta, rel=0.02)
+
+
+def test_the_old_polyline_reading_is_what_the_issue_measured(circle_optimum):
+    """The control: the same points read as a polyline (5 mm arc at each vertex) are far off,
+    so the test above can tell the two readings apart."""
+    poly = polyline_locus(circle_points(200), 0.005)
+    t = plan_optimal(make_rig(1.0), poly).metrics["continuous_time"]
+    assert t > 1.3 * circle_optimum
+
+
+def test_ellipse_points_length_and_curvature():
+    a, b = 0.04, 0.02
+    t = np.linspace(0, 2 * np.pi, 301)
+    loc = points_locus(np.c_[a * np.cos(t), b * np.sin(t)])
+    perimeter = 4 * a * ellipe(1 - (b / a) ** 2)
+    assert loc.length == pytest.approx(perimeter, rel=1e-5)     # the spline's own error
+    s = np.linspace(0, loc.length, 2001)
+    p = loc.point(s) + [a, 0.0]                       # back to the ellipse's frame
+    tt = np.arctan2(p[:, 1] / b, p[:, 0] / a)
+    k_exact = a * b / (a * a * np.sin(tt) ** 2 + b * b * np.cos(tt) ** 2) ** 1.5
+    np.testing.assert_allclose(loc.curvature(s), k_exact, rtol=0.015)
+    # curvature continuous up to the stated tolerance: steps between neighbours are small
+    f = loc.params["fit"]
+    assert f["curvature_step_max_1_per_m"] <= 0.03 * k_exact.max()
+    assert _headings_continuous(loc) < 1e-9
+
+
+def test_corners_only_where_the_contour_turns_sharply():
+    """A 'D': a sampled semicircle and a straight side; the two 90° vertices are corners, the
+    semicircle stays smooth with curvature 1/R."""
+    th = np.linspace(-np.pi / 2, np.pi / 2, 61)
+    arc = np.c_[R * np.cos(th), R + R * np.sin(th)]
+    side = np.c_[np.zeros(4), np.linspace(2 * R, 0, 5)[1:]]
+    pts = np.vstack([arc, side])          # closed: ends where it started, at a corner
+    rc = 0.001
+    loc = points_locus(pts, FitSettings(corner_radius=rc))
+    f = loc.params["fit"]
+    assert [c["index"] for c in f["corners"]] == [60]     # the top; the start/end is a free end
+    assert f["corners"][0]["turn_deg"] == pytest.approx(90.0, abs=1.0)
+    assert _headings_continuous(loc) < 1e-9
+    # away from the rounded corner every point lies on the curve, on the arc at curvature 1/R
+    far = np.hypot(*(pts - pts[60]).T) > 3 * rc
+    assert loc.distance(pts[far] - pts[0]).max() < 2e-6
+    s = np.linspace(0, loc.length, 4001)
+    on_arc = (s > 0.1 * math.pi * R) & (s < 0.9 * math.pi * R)
+    np.testing.assert_allclose(loc.curvature(s[on_arc]), 1 / R, rtol=5e-3)
+    # the straight side is one exact line
+    assert loc.primitives[-1].kind == "line"
+    assert loc.primitives[-1].length == pytest.approx(2 * R - rc, rel=1e-3)
+
+
+def test_closed_smoothly_through_a_start_between_corners():
+    """A closed 'D' that starts in the middle of its semicircle: both corners rounded, and the
+    start joined smoothly (same point and tangent at s = 0 and s = length)."""
+    th = np.linspace(0.0, np.pi / 2, 31)
+    top = np.c_[R * np.cos(th), R + R * np.sin(th)]          # right-middle → top
+    side = np.c_[np.zeros(4), np.linspace(2 * R, 0, 5)[1:]]   # down the straight side
+    th2 = np.linspace(-np.pi / 2, 0.0, 31)[1:]
+    bottom = np.c_[R * np.cos(th2), R + R * np.sin(th2)]      # bottom → right-middle
+    pts = np.vstack([top, side, bottom])
+    loc = points_locus(pts, FitSettings(corner_radius=0.001))
+    f = loc.params["fit"]
+    assert f["closed"] and f["smooth_close"] and len(f["corners"]) == 2
+    np.testing.assert_allclose(loc.end_point, [0, 0], atol=1e-12)
+    np.testing.assert_allclose(loc.tangent(0.0), loc.tangent(loc.length), atol=1e-6)
+    assert _headings_continuous(loc) < 1e-9
+    np.testing.assert_allclose(loc.curvature(0.0), 1 / R, rtol=5e-3)
+
+
+def test_a_polyline_of_corners_is_the_polyline_as_before():
+    pts = [[0, 0], [0.03, 0.01], [0.02, 0.05], [0.06, 0.04]]
+    new = points_locus(pts, FitSettings(corner_radius=0.004))
+    old = polyline_locus(pts, 0.004)
+    assert new.primitives == old.primitives
+    assert new.params["fit"]["kind"] == "polyline"
+
+
+def test_figure_eight_is_planned_and_its_crossing_reported():
+    t = np.linspace(0.4, 0.4 + 2 * np.pi, 401)
+    pts = np.c_[0.03 * np.sin(t), 0.015 * np.sin(2 * t)]
+    loc = points_locus(pts)
+    xs = loc.params["fit"]["self_intersections"]
+    assert len(xs) == 1
+    # the analytic crossing is the origin of the figure, relative to the first point
+    origin = -pts[0]
+    assert math.hypot(xs[0]["x_m"] - origin[0], xs[0]["y_m"] - origin[1]) < 1e-4
+    np.testing.assert_allclose(loc.point(xs[0]["s1_m"]), origin, atol=2e-4)
+    np.testing.assert_allclose(loc.point(xs[0]["s2_m"]), origin, atol=2e-4)
+    assert plan_optimal(make_rig(1.0), loc).duration > 0
+
+
+def test_round_trip_through_plan_json(tmp_path):
+    f = tmp_path / "c.csv"
+    f.write_text("x,y\n" + "\n".join(f"{x:.17g},{y:.17g}" for x, y in circle_points(120) * 1e3))
+    loc = csv_locus(f, units="mm")
+    d = json.loads(json.dumps(loc.describe()))
+    back = locus_from_description(d)
+    assert back.primitives == loc.primitives
+    src = back.params["source"]
+    assert src["units"] == "mm" and src["kind"] == "csv" and len(src["sha256"]) == 64
+    assert back.params["fit"]["max_point_deviation_m"] == loc.params["fit"]["max_point_deviation_m"]
+    assert back.length == pytest.approx(2 * math.pi * R, rel=1e-6)
+    assert len(back.params["given_points_m"]) == 121
+
+
+def test_biarc_of_a_circle_is_the_circle():
+    """Two points on a circle with the circle's tangents: both arcs have curvature 1/r."""
+    a0, a1 = 0.3, 1.1
+    p0 = np.array([[math.cos(a0), math.sin(a0)]]) * R
+    p1 = np.array([[math.cos(a1), math.sin(a1)]]) * R
+    t0 = np.array([[-math.sin(a0), math.cos(a0)]])
+    t1 = np.array([[-math.sin(a1), math.cos(a1)]])
+    j, k1, l1, k2, l2, ok = biarcs(p0, t0, p1, t1)
+    assert ok[0]
+    np.testing.assert_allclose([k1[0], k2[0]], 1 / R, rtol=1e-12)
+    assert l1[0] + l2[0] == pytest.approx((a1 - a0) * R, rel=1e-12)
+    assert math.hypot(*j[0]) == pytest.approx(R, rel=1e-12)
+
+
+@pytest.mark.parametrize("kw,match", [
+    ({"corner_angle": 0.0}, "corner_angle must lie in"),
+    ({"corner_radius": -1.0}, "corner_radius must be > 0"),
+    ({"tol": 0.0}, "fit tolerance must be > 0"),
+])
+def test_bad_settings(kw, match):
+    with pytest.raises(ParameterError, match=match):
+        FitSettings(**kw)
+
+
+def test_bad_units_and_files(tmp_path):
+    f = tmp_path / "c.csv"
+    f.write_text("x,y\n0,0\n1,0\n1,1\n")
+    with pytest.raises(ParameterError, match="units must be one of m, mm, got 'in'"):
+        csv_locus(f, units="in")
+    f.write_text("x,y\n0,0\n1,0\n0,0\n")
+    with pytest.raises(FileFormatError, match="reverses at row 3"):
+        csv_locus(f)
