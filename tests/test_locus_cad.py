@@ -1,0 +1,174 @@
+"""Loci from SVG and DXF drawings (planners.locus_cad), against the figures' analytic values."""
+
+from __future__ import annotations
+
+import math
+import sys
+
+import numpy as np
+import pytest
+from scipy.integrate import quad
+from scipy.special import ellipe
+
+from models.errors import FileFormatError
+from planners.locus_cad import cad_locus
+from planners.locus_fit import FitSettings
+
+ezdxf = pytest.importorskip("ezdxf")
+pytest.importorskip("svgelements")
+
+
+def svg(tmp_path, body: str, size: str = 'width="100mm" height="100mm" viewBox="0 0 100 100"',
+        name: str = "d.svg"):
+    f = tmp_path / name
+    f.write_text(f'<svg xmlns="http://www.w3.org/2000/svg" {size}>{body}</svg>')
+    return f
+
+
+def _g1(loc) -> float:
+    p = loc.primitives
+    return max((abs((b.heading - a.end_heading + math.pi) % (2 * math.pi) - math.pi)
+                for a, b in zip(p[:-1], p[1:])), default=0.0)
+
+
+def test_svg_circle_from_two_arcs_is_exact(tmp_path):
+    f = svg(tmp_path, '<path d="M 70 50 A 20 20 0 0 1 30 50 A 20 20 0 0 1 70 50 Z"/>')
+    loc = cad_locus(f)
+    assert [p.kind for p in loc.primitives] == ["arc", "arc"]
+    assert loc.length == pytest.approx(2 * math.pi * 0.02, rel=1e-12)
+    # sweep-flag 1 turns clockwise on the y-down page; with y flipped up it stays clockwise
+    np.testing.assert_allclose([p.curvature for p in loc.primitives], -50.0, rtol=1e-12)
+    np.testing.assert_allclose(loc.end_point, [0, 0], atol=1e-15)
+    assert loc.params["source"]["kind"] == "svg" and loc.params["fit"]["closed"]
+
+
+def test_svg_units_transform_and_y_flip(tmp_path):
+    body = '<g transform="scale(2)"><path d="M 0 0 L 10 0 L 10 10"/></g>'
+    # viewBox 50 wide over 100 mm: one user unit is 2 mm; the group scales by 2 more
+    f = svg(tmp_path, body, 'width="100mm" height="100mm" viewBox="0 0 50 50"')
+    loc = cad_locus(f, FitSettings(corner_radius=1e-4))
+    pts = loc.point(np.array([0.0, loc.length]))
+    np.testing.assert_allclose(pts[1], [0.04, -0.04], atol=1e-12)   # page y down → world y up
+    assert [p.kind for p in loc.primitives] == ["line", "arc", "line"]
+    # --units mm: the user units are millimetres (the document's width ignored)
+    loc_mm = cad_locus(f, FitSettings(corner_radius=1e-4), units="mm")
+    np.testing.assert_allclose(loc_mm.end_point, [0.02, -0.02], atol=1e-12)
+    # no width at all: CSS px, 96 per inch
+    f2 = svg(tmp_path, '<path d="M 0 0 L 96 0"/>', size="", name="px.svg")
+    assert cad_locus(f2).length == pytest.approx(0.0254, rel=1e-12)
+
+
+def test_svg_beziers_match_their_integrated_length(tmp_path):
+    c = np.array([[0, 0], [10, 20], [30, 20], [40, 0]], dtype=float)   # cubic, page units = mm
+    q = np.array([[40, 0], [50, 10], [60, 0]], dtype=float)             # quadratic, tangent-on
+    q[1] = c[3] + (c[3] - c[2]) * 0.5                                    # G1 with the cubic
+    f = svg(tmp_path, f'<path d="M 0 0 C 10 20 30 20 40 0 Q {q[1][0]} {q[1][1]} 60 0"/>')
+    loc = cad_locus(f)
+
+    def speed(ctrl, t):
+        n = len(ctrl) - 1
+        d = n * np.diff(ctrl, axis=0)
+        b = sum(math.comb(n - 1, i) * t ** i * (1 - t) ** (n - 1 - i) * d[i] for i in range(n))
+        return math.hypot(*b)
+    exact = (quad(lambda t: speed(c, t), 0, 1, epsabs=1e-13)[0]
+             + quad(lambda t: speed(q, t), 0, 1, epsabs=1e-13)[0]) * 1e-3
+    assert loc.length == pytest.approx(exact, rel=1e-6)
+    assert loc.params["fit"]["pieces"] == {"lines": 0, "arcs": 0, "curves": 2}
+    assert loc.params["fit"]["corners"] == []          # G1 at the junction: no rounding
+    assert _g1(loc) < 1e-9
+    # curvature of the cubic at its middle (t = 1/2, by symmetry at s = half its length)
+    b1 = 0.75 * (c[3] + c[2] - c[1] - c[0])                          # B'(1/2)
+    b2 = 3.0 * ((c[2] - 2 * c[1] + c[0]) + (c[3] - 2 * c[2] + c[1]))  # B''(1/2)
+    k_mid = (b1[0] * b2[1] - b1[1] * b2[0]) / math.hypot(*b1) ** 3 * 1e3   # 1/m
+    s_mid = quad(lambda t: speed(c, t), 0, 0.5)[0] * 1e-3
+    assert loc.curvature(s_mid) == pytest.approx(-k_mid, rel=0.01)     # y flipped: sign too
+
+
+def _slot_doc(units: int = 4):
+    doc = ezdxf.new()
+    doc.header["$INSUNITS"] = units
+    m = doc.modelspace()
+    m.add_line((0, 0), (40, 0))
+    m.add_line((0, 20), (40, 20))                      # drawn the "wrong" way: reversed
+    m.add_arc((40, 10), 10, -90, 90)
+    m.add_lwpolyline([(0, 20, 0, 0, 1.0), (0, 0)], format="xyseb")   # bulge 1: a semicircle
+    return doc
+
+
+def test_dxf_slot_lines_and_arcs_stay_exact(tmp_path):
+    f = tmp_path / "slot.dxf"
+    _slot_doc().saveas(f)
+    loc = cad_locus(f)
+    assert sorted(p.kind for p in loc.primitives) == ["arc", "arc", "line", "line"]
+    assert loc.length == pytest.approx(0.08 + 2 * math.pi * 0.01, rel=1e-12)
+    np.testing.assert_allclose(sorted(abs(p.curvature) for p in loc.primitives), [0, 0, 100, 100],
+                               rtol=1e-12)
+    assert _g1(loc) < 1e-9 and loc.params["fit"]["closed"]
+    assert loc.params["fit"]["corners"] == []
+    # in metres the same drawing is 1000 times larger
+    _slot_doc(6).saveas(f)
+    assert cad_locus(f).length == pytest.approx(1000 * (0.08 + 2 * math.pi * 0.01), rel=1e-12)
+
+
+def test_dxf_circle_ellipse_spline_and_the_contour_choice(tmp_path):
+    doc = ezdxf.new()
+    doc.header["$INSUNITS"] = 4
+    m = doc.modelspace()
+    m.add_circle((100, 100), 5, dxfattribs={"layer": "holes"})
+    m.add_ellipse((200, 0), major_axis=(20, 0), ratio=0.5, dxfattribs={"layer": "ell"})
+    fit_pts = [(300, 0), (310, 10), (320, 0), (330, 10)]
+    m.add_spline(fit_points=fit_pts, dxfattribs={"layer": "spl"})
+    f = tmp_path / "parts.dxf"
+    doc.saveas(f)
+    with pytest.raises(FileFormatError, match=r"holds 3 contours; choose one with --contour") as e:
+        cad_locus(f)
+    assert "1: layer 'ell', closed, 96.88" in str(e.value)
+    circle = cad_locus(f, layer="holes")
+    assert [p.kind for p in circle.primitives] == ["arc"]
+    assert circle.length == pytest.approx(2 * math.pi * 0.005, rel=1e-12)
+    ell = cad_locus(f, contour=1)
+    assert ell.length == pytest.approx(4 * 0.02 * ellipe(1 - 0.25), rel=1e-7)
+    s = np.linspace(0, ell.length, 1001)
+    p = ell.point(s) + [0.02, 0.0]
+    t = np.arctan2(p[:, 1] / 0.01, p[:, 0] / 0.02)
+    k = 0.02 * 0.01 / (0.02 ** 2 * np.sin(t) ** 2 + 0.01 ** 2 * np.cos(t) ** 2) ** 1.5
+    np.testing.assert_allclose(ell.curvature(s), k, rtol=0.012)
+    spl = cad_locus(f, layer="spl")
+    bs = doc.modelspace().query("SPLINE")[0].construction_tool()
+    dense = np.array([[v[0], v[1]] for v in bs.points(np.linspace(0, bs.max_t, 50001))])
+    assert spl.length == pytest.approx(np.sum(np.hypot(*np.diff(dense, axis=0).T)) * 1e-3,
+                                       rel=1e-6)
+    # the spline passes through its fit points (relative to the first one)
+    fp = (np.array(fit_pts, dtype=float) - fit_pts[0]) * 1e-3
+    assert spl.distance(fp).max() < 2e-6
+    with pytest.raises(FileFormatError, match="no pieces on layer 'nope'"):
+        cad_locus(f, layer="nope")
+
+
+def test_dxf_gap_and_units(tmp_path):
+    doc = ezdxf.new()
+    doc.header["$INSUNITS"] = 4
+    m = doc.modelspace()
+    m.add_line((0, 0), (10, 0))
+    m.add_line((10.2, 0), (20, 5))
+    f = tmp_path / "gap.dxf"
+    doc.saveas(f)
+    with pytest.raises(FileFormatError, match=r"gap of 0.2 mm between the end of LINE #0.*"
+                                              r"\(10.000, 0.000\) mm"):
+        cad_locus(f, contour=0)
+    loc = cad_locus(f, gap_tol=3e-4, settings=FitSettings(corner_radius=1e-3))
+    assert loc.params["fit"]["max_gap_bridged_m"] == pytest.approx(2e-4, rel=1e-9)
+    assert len(loc.params["fit"]["corners"]) == 1
+    doc.header["$INSUNITS"] = 0
+    doc.saveas(f)
+    with pytest.raises(FileFormatError, match=r"states no usable units.*--units mm"):
+        cad_locus(f, gap_tol=3e-4)
+    assert cad_locus(f, gap_tol=3e-4, units="mm").params["source"]["units"] == "mm"
+
+
+def test_missing_cad_extra_names_the_install(tmp_path, monkeypatch):
+    f = tmp_path / "x.dxf"
+    _slot_doc().saveas(f)
+    monkeypatch.setitem(sys.modules, "ezdxf", None)     # import ezdxf → ImportError
+    with pytest.raises(FileFormatError, match=r"pip install 'twinrig\[cad\]'"):
+        cad_locus(f)
