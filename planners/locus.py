@@ -120,13 +120,17 @@ class Locus:
         prims = tuple(self.primitives)
         if not prims:
             raise ParameterError("a locus needs at least one primitive, got none")
-        for k in range(1, len(prims)):
-            pe = np.array(prims[k - 1].end)
-            ps = np.array(prims[k].start)
-            gap = float(np.hypot(*(pe - ps)))
-            if gap > 1e-9 * max(1.0, float(np.hypot(*ps))):
-                raise ParameterError(
-                    f"locus primitive {k} starts {gap:g} m away from the end of primitive {k - 1}")
+        if len(prims) > 1:   # every end at once (the same formula as Primitive.end)
+            st = np.array([p.start for p in prims], dtype=float)
+            ends = _eval_points(st[:-1], np.array([p.heading for p in prims[:-1]]),
+                                np.array([p.curvature for p in prims[:-1]]),
+                                np.array([p.length for p in prims[:-1]]))
+            gaps = np.hypot(*(ends - st[1:]).T)
+            bad = np.flatnonzero(gaps > 1e-9 * np.maximum(1.0, np.hypot(*st[1:].T)))
+            if bad.size:
+                k = int(bad[0]) + 1
+                raise ParameterError(f"locus primitive {k} starts {gaps[k - 1]:g} m away from "
+                                     f"the end of primitive {k - 1}")
         if np.hypot(*prims[0].start) > 1e-12:
             raise ParameterError(f"a locus starts at (0, 0), got {prims[0].start}")
         breaks = np.concatenate([[0.0], np.cumsum([p.length for p in prims])])

@@ -453,4 +453,5 @@ def cad_locus(path: str | Path, settings: FitSettings = FitSettings(), units: st
                              "radius_m": k.radius_m, "clipped": k.clipped} for k in corners],
                 "n_arcs": len(loc0.primitives),
                 "self_intersections": self_intersections(loc0)}
-    return Locus(loc0.primitives, name=path.stem, params={**info, "fit": fit_info})
+    loc0.params["fit"] = fit_info     # the locus's own params dict, filled in before it is returned
+    return loc0

@@ -16,7 +16,9 @@ of such points in three steps:
    arcs per knot interval, through the spline's points with the spline's unit tangents at
    the knots (the equal-chord biarc) — refined until the chain lies within ``tol`` (default
    1 µm) of the spline and each arc's curvature within ``kappa_tol`` (default 1 %) of the
-   spline's curvature there. Corners are rounded with arcs of ``corner_radius``.
+   spline's curvature over the arc, relative to the stretch's largest curvature (what a
+   curvature error costs a planner is κ_err·v², against the κ_max·v² that limits its speed).
+   Corners are rounded with arcs of ``corner_radius``.
 
 Why an arc spline rather than the spline itself: every consumer of a :class:`Locus` (the
 planners' fast paths, the exact distance, ``plan.json``) works on exact lines and arcs, so the
@@ -49,7 +51,8 @@ from planners.locus import SMOOTH_TOL, Locus, Primitive, _eval_points, _wrap, po
 CORNER_ANGLE = math.radians(30.0)
 #: The arc spline's default largest distance from the spline it represents, m.
 FIT_TOL = 1e-6
-#: The default largest relative difference between an arc's and the spline's curvature.
+#: The default largest difference between an arc's and the spline's curvature, relative to the
+#: stretch's largest curvature.
 KAPPA_TOL = 0.01
 #: Most given points stored in ``params["given_points_m"]`` (for the Rerun view).
 MAX_STORED_POINTS = 2000
@@ -65,8 +68,8 @@ class FitSettings:
         corner_angle: a vertex turning by more than this is a corner, rad, in (0, π).
         corner_radius: radius of the arc that rounds each corner, m (> 0).
         tol: largest distance of the arc spline from the C² spline, m (> 0).
-        kappa_tol: largest relative difference of an arc's curvature from the spline's
-            curvature (relative to max(|κ|, 1/length of the stretch)), in (0, 1).
+        kappa_tol: largest difference of an arc's curvature from the spline's curvature,
+            relative to the stretch's largest curvature (at least 1/its length), in (0, 1).
     """
 
     corner_angle: float = CORNER_ANGLE
@@ -343,9 +346,11 @@ def fit_arcs(curve: Any, tol: float = FIT_TOL, kappa_tol: float = KAPPA_TOL,
         base = base[~near]
     knots = np.unique(np.concatenate([base, fk]))
     probe = np.linspace(u0, u1, 65)
-    pp, _, _ = curve.eval(probe)
+    pp, pd1, pd2 = curve.eval(probe)
     scale_len = float(np.sum(np.hypot(*np.diff(pp, axis=0).T)))
-    k_floor = 1.0 / max(scale_len, 1e-12)
+    # curvature errors are relative to the stretch's largest curvature (or 1/its length):
+    # what an error costs a planner is κ_err·v², against the κ_max·v² that limits the speed
+    k_ref = max(1.0 / max(scale_len, 1e-12), float(np.abs(curvature_of(pd1, pd2)).max()))
     fr = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
     while True:
         p, d1, _ = curve.eval(knots)
@@ -370,11 +375,11 @@ def fit_arcs(curve: Any, tol: float = FIT_TOL, kappa_tol: float = KAPPA_TOL,
             db = _dist_to_arcs(xr[:, q + 1], j, thj, k2, l2)
             dev[:, q] = np.minimum(da, db)
         # each arc against the curve's curvature over its half: start, quarter, middle
-        kref = np.maximum(np.abs(kq).max(axis=1), k_floor)
+        k_ref = max(k_ref, float(np.abs(kq).max()))
         kerr = np.maximum(np.abs(k1[:, None] - kq[:, :3]).max(axis=1),
                           np.abs(k2[:, None] - kq[:, 2:]).max(axis=1))
         dmax = dev.max(axis=1)
-        bad = ~ok | (dmax > tol) | (kerr > kappa_tol * kref)
+        bad = ~ok | (dmax > tol) | (kerr > kappa_tol * k_ref)
         if not bad.any() or 2 * (m + int(bad.sum())) > MAX_ARCS:
             break
         knots = np.sort(np.concatenate([knots, knots[:-1][bad] + 0.5 * du[bad]]))
@@ -497,19 +502,17 @@ def join_with_corners(runs: list[list[Seg]], corner_at: list[tuple[int, tuple[fl
 
 def chain_to_locus(chain: Sequence[Seg], name: str, params: dict) -> Locus:
     """The locus of a G1 chain, relative to its start: each piece starts where the previous
-    one ends (recomputed, so rounding does not accumulate into gaps), headings as given."""
-    prims: list[Primitive] = []
-    origin = np.asarray(chain[0].start, dtype=float)
-    p = (0.0, 0.0)
-    for s in chain:
-        if s.length <= 0:
-            continue
-        q = Primitive(start=p, heading=float(s.heading), curvature=float(s.kappa),
-                      length=float(s.length))
-        prims.append(q)
-        p = q.end
-    del origin
-    return Locus(tuple(prims), name=name, params=params)
+    one ends (recomputed: the chords summed, so rounding does not open gaps), headings as
+    given."""
+    segs = [s for s in chain if s.length > 0]
+    th = np.array([s.heading for s in segs], dtype=float)
+    ka = np.array([s.kappa for s in segs], dtype=float)
+    le = np.array([s.length for s in segs], dtype=float)
+    chords = _eval_points(np.zeros((len(segs), 2)), th, ka, le)
+    starts = np.vstack([[0.0, 0.0], np.cumsum(chords, axis=0)[:-1]])
+    prims = tuple(Primitive(start=(float(p[0]), float(p[1])), heading=float(h), curvature=float(k),
+                            length=float(L)) for p, h, k, L in zip(starts, th, ka, le))
+    return Locus(prims, name=name, params=params)
 
 
 # ----------------------------------------------------------------- self-intersection
@@ -568,9 +571,9 @@ def _collinear(p: np.ndarray) -> bool:
 
 def _polyline_deviation(curve: SplineCurve, pts: np.ndarray) -> float:
     """Largest distance of the spline between consecutive points from the chord between
-    them, m (sampled at 1/8 … 7/8 of each chord's parameter interval)."""
+    them, m (sampled at 1/4, 1/2 and 3/4 of each chord's parameter interval)."""
     u = curve.u_points
-    f = np.arange(1, 8) / 8.0
+    f = np.array([0.25, 0.5, 0.75])
     uq = (u[:-1, None] + np.diff(u)[:, None] * f[None, :]).ravel()
     x = curve.eval(uq)[0].reshape(-1, f.size, 2)
     a, b = pts[:-1], pts[1:]
@@ -622,10 +625,11 @@ def points_locus(points: Any, settings: FitSettings = FitSettings(), name: str =
     seg = np.diff(pts, axis=0)
     lens = np.hypot(seg[:, 0], seg[:, 1])
     scale = max(1e-300, float(np.abs(pts).max()))
-    for k, L in enumerate(lens):
-        if L <= 1e-12 * max(1.0, scale):
-            raise ParameterError(f"locus {label(k + 1)} repeats the point of {label(k)} "
-                                 f"({pts[k + 1][0]:g}, {pts[k + 1][1]:g}) m relative to the start")
+    rep = np.flatnonzero(lens <= 1e-12 * max(1.0, scale))
+    if rep.size:
+        k = int(rep[0])
+        raise ParameterError(f"locus {label(k + 1)} repeats the point of {label(k)} "
+                             f"({pts[k + 1][0]:g}, {pts[k + 1][1]:g}) m relative to the start")
     n = pts.shape[0]
     closed = n >= 4 and float(np.hypot(*(pts[-1] - pts[0]))) <= 1e-9 * scale
     turns = turning_angles(pts)
@@ -653,7 +657,8 @@ def points_locus(points: Any, settings: FitSettings = FitSettings(), name: str =
                "max_polyline_deviation_m": 0.0, "arc_spline_deviation_m": 0.0,
                "curvature_step_max_1_per_m": None,
                "self_intersections": self_intersections(loc)}
-        return Locus(loc.primitives, name=name, params={**loc.params, "fit": poly})
+        loc.params["fit"] = poly
+        return loc
     stretches: list[tuple[np.ndarray, bool, float | None]] = []  # points, periodic, forced u
     if smooth_close and not corner_idx:
         stretches.append((pts, True, None))
@@ -705,7 +710,8 @@ def points_locus(points: Any, settings: FitSettings = FitSettings(), name: str =
                 "fit_tol_met": bool(tol_met), "n_arcs": len(loc0.primitives),
                 "curvature_step_max_1_per_m": float(max(steps)) if steps else 0.0,
                 "self_intersections": self_intersections(loc0)}
-    return Locus(loc0.primitives, name=name, params={**info, "fit": fit_info})
+    loc0.params["fit"] = fit_info     # the locus's own params dict, filled in before it is returned
+    return loc0
 
 
 def fit_summary(params: dict) -> list[str]:

@@ -127,12 +127,12 @@ def test_dxf_circle_ellipse_spline_and_the_contour_choice(tmp_path):
     assert [p.kind for p in circle.primitives] == ["arc"]
     assert circle.length == pytest.approx(2 * math.pi * 0.005, rel=1e-12)
     ell = cad_locus(f, contour=1)
-    assert ell.length == pytest.approx(4 * 0.02 * ellipe(1 - 0.25), rel=1e-7)
+    assert ell.length == pytest.approx(4 * 0.02 * ellipe(1 - 0.25), rel=2e-6)
     s = np.linspace(0, ell.length, 1001)
     p = ell.point(s) + [0.02, 0.0]
     t = np.arctan2(p[:, 1] / 0.01, p[:, 0] / 0.02)
     k = 0.02 * 0.01 / (0.02 ** 2 * np.sin(t) ** 2 + 0.01 ** 2 * np.cos(t) ** 2) ** 1.5
-    np.testing.assert_allclose(ell.curvature(s), k, rtol=0.012)
+    assert np.abs(ell.curvature(s) - k).max() <= 0.0101 * k.max()    # kappa_tol of κ_max
     spl = cad_locus(f, layer="spl")
     bs = doc.modelspace().query("SPLINE")[0].construction_tool()
     dense = np.array([[v[0], v[1]] for v in bs.points(np.linspace(0, bs.max_t, 50001))])

@@ -77,7 +77,8 @@ def test_ellipse_points_length_and_curvature():
     p = loc.point(s) + [a, 0.0]                       # back to the ellipse's frame
     tt = np.arctan2(p[:, 1] / b, p[:, 0] / a)
     k_exact = a * b / (a * a * np.sin(tt) ** 2 + b * b * np.cos(tt) ** 2) ** 1.5
-    np.testing.assert_allclose(loc.curvature(s), k_exact, rtol=0.015)
+    # within the stated tolerance: 1 % of the largest curvature (plus the spline's own error)
+    assert np.abs(loc.curvature(s) - k_exact).max() <= 0.012 * k_exact.max()
     # curvature continuous up to the stated tolerance: steps between neighbours are small
     f = loc.params["fit"]
     assert f["curvature_step_max_1_per_m"] <= 0.03 * k_exact.max()
