@@ -18,8 +18,10 @@ nothing here is a pass/fail test.
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import time
+from typing import Callable, TypeVar
 
 import numpy as np
 
@@ -29,6 +31,7 @@ from planners.locus_fit import points_locus, self_intersections
 from twinrig.rigs.gantry import make_rig
 
 R = 0.02
+T = TypeVar("T")
 
 
 def wobble(n: int) -> np.ndarray:
@@ -42,8 +45,10 @@ def circle(n: int) -> np.ndarray:
     return np.c_[R * np.cos(th), R * np.sin(th)]
 
 
-def best(fn, repeat: int) -> tuple[float, object]:
-    t_best, out = math.inf, None
+def best(fn: Callable[[], T], repeat: int) -> tuple[float, T]:
+    """The shortest wall time of ``repeat`` calls (s) and the last result."""
+    t_best = math.inf
+    out = fn()          # warm call, not timed
     for _ in range(repeat):
         t0 = time.perf_counter()
         out = fn()
@@ -61,8 +66,8 @@ def main() -> None:
           f"{'from points µm':>15} {'from polyline µm':>17}")
     for n in (1_000, 10_000, 100_000):
         pts = wobble(n)
-        t, loc = best(lambda pts=pts: points_locus(pts), a.repeat)
-        tx, _ = best(lambda loc=loc: self_intersections(loc), a.repeat)
+        t, loc = best(functools.partial(points_locus, pts), a.repeat)
+        tx, _ = best(functools.partial(self_intersections, loc), a.repeat)
         f = loc.params["fit"]
         print(f"{n:>8,} {t * 1e3:9.1f} {tx * 1e3:20.1f} {f['n_arcs']:6d} "
               f"{f['max_point_deviation_m'] * 1e6:15.3g} {f['max_polyline_deviation_m'] * 1e6:17.3g}")
@@ -72,7 +77,7 @@ def main() -> None:
     print(f"\nexact cooperative optimum, 1 m/s², 20 mm circle: analytic {t_ref:.5f} s")
     print(f"{'points':>8} {'fitted ratio':>13} {'polyline ratio':>15} {'fit ms':>8}")
     for n in (50, 200, 4000):
-        t_fit, loc = best(lambda n=n: points_locus(circle(n)), 1)
+        t_fit, loc = best(functools.partial(points_locus, circle(n)), 1)
         r_fit = plan_optimal(rig, loc).metrics["continuous_time"] / t_ref
         r_poly = plan_optimal(rig, polyline_locus(circle(n), 0.005)).metrics[
             "continuous_time"] / t_ref
