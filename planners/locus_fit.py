@@ -733,7 +733,9 @@ def fit_summary(params: dict) -> list[str]:
     cs = f.get("corners") or []
     if cs:
         lines.append(f"{len(cs)} corner(s) rounded (turn > {params.get('corner_angle_deg', 0):.3g}°): "
-                     + ", ".join(f"#{c['index']} {c['turn_deg']:.1f}°" for c in cs[:8])
+                     + ", ".join(f"#{c['index']} {c['turn_deg']:.1f}°"
+                                 + (f" (clipped to r = {c['radius_m'] * 1e3:.3g} mm)"
+                                    if c.get("clipped") else "") for c in cs[:8])
                      + (" …" if len(cs) > 8 else ""))
     xs = f.get("self_intersections") or []
     if xs:

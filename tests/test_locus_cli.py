@@ -82,3 +82,16 @@ def test_dxf_contour_through_the_cli(tmp_path):
     plan = gantry.plan_from_args(_args(gantry, locus=f, planner="optimal", layer="b"))
     assert plan.params["locus"]["length_m"] == pytest.approx(2 * math.pi * 0.01, rel=1e-12)
     assert plan.params["locus"]["source"]["layer"] == "b"
+
+
+def test_recording_shows_the_given_points(tmp_path):
+    from sim.recording import list_entities
+
+    f = tmp_path / "c.csv"
+    _circle_csv(f, 0.02, 40)
+    plan = gantry.plan_from_args(_args(gantry, locus=f, planner="optimal"))
+    path = tmp_path / "plan.rrd"
+    gantry.record(plan, None, path)
+    ents = set(list_entities(path))
+    assert "/gantry/locus/given" in ents and "/gantry/locus/objective" in ents
+    assert len(plan.params["locus"]["given_points_m"]) == 41
