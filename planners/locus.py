@@ -437,7 +437,8 @@ def polyline_locus(points: Any, corner_radius: float, name: str = "polyline",
 
 
 def csv_locus(path: str | Path, corner_radius: float = 0.005, units: str = "m",
-              corner_angle: float | None = None, fit_tol: float | None = None) -> Locus:
+              corner_angle: float | None = None, fit_tol: float | None = None,
+              smooth: float = 0.0) -> Locus:
     """A user locus from a CSV file (SPEC.md §3): header ``x,y``, one point per row.
 
     The locus starts at the first point and is taken relative to it. The points sample a
@@ -448,6 +449,8 @@ def csv_locus(path: str | Path, corner_radius: float = 0.005, units: str = "m",
     Args:
         units: ``"m"`` (default) or ``"mm"``: the unit of the file's numbers.
         corner_angle: rad; fit_tol: the arc spline's distance from the spline, m.
+        smooth: 0 (the curve through every point) or the RMS distance from the points a
+            smoothing spline may take, m (for noisy, measured points).
 
     Raises:
         FileFormatError: missing file, bad header, a non-number, NaN/inf, fewer than 2 points,
@@ -465,7 +468,7 @@ def csv_locus(path: str | Path, corner_radius: float = 0.005, units: str = "m",
         raise FileFormatError(f"{path}: header must be 'x,y', got {','.join(header)!r}")
     if data.shape[0] < 2:
         raise FileFormatError(f"{path}: a locus needs at least 2 points, got {data.shape[0]}")
-    kw: dict[str, float] = {"corner_radius": corner_radius}
+    kw: dict[str, float] = {"corner_radius": corner_radius, "smooth": smooth}
     if corner_angle is not None:
         kw["corner_angle"] = corner_angle
     if fit_tol is not None:

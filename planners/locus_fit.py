@@ -44,7 +44,7 @@ from typing import Any, Callable, Protocol, Sequence
 import numpy as np
 
 from models.errors import ParameterError
-from models.validate import as_float, finite_array, positive
+from models.validate import as_float, finite_array, non_negative, positive
 from planners.locus import SMOOTH_TOL, Locus, Primitive, _eval_points, _wrap, polyline_locus
 
 #: A turn at a vertex of more than this is a corner by default, rad.
@@ -57,7 +57,7 @@ KAPPA_TOL = 0.01
 #: Most given points stored in ``params["given_points_m"]`` (for the Rerun view).
 MAX_STORED_POINTS = 2000
 #: Most arcs one smooth stretch may take before the fit gives up refining.
-MAX_ARCS = 20000
+MAX_ARCS = 5000
 
 
 @dataclass(frozen=True)
@@ -70,12 +70,16 @@ class FitSettings:
         tol: largest distance of the arc spline from the C² spline, m (> 0).
         kappa_tol: largest difference of an arc's curvature from the spline's curvature,
             relative to the stretch's largest curvature (at least 1/its length), in (0, 1).
+        smooth: 0 (default): the spline passes through every point; > 0: a smoothing
+            spline (``scipy.interpolate.splprep``) whose RMS distance from the points of a
+            stretch is about ``smooth``, m — for measured, noisy points.
     """
 
     corner_angle: float = CORNER_ANGLE
     corner_radius: float = 0.005
     tol: float = FIT_TOL
     kappa_tol: float = KAPPA_TOL
+    smooth: float = 0.0
 
     def __post_init__(self) -> None:
         a = as_float("corner_angle", self.corner_angle, "rad")
@@ -87,11 +91,12 @@ class FitSettings:
         k = as_float("kappa_tol", self.kappa_tol)
         if not 0.0 < k < 1.0:
             raise ParameterError(f"kappa_tol must lie in (0, 1), got {k:g}")
+        non_negative("smooth", self.smooth, "m")
 
     def as_dict(self) -> dict[str, float]:
         return {"corner_angle_deg": math.degrees(self.corner_angle),
                 "corner_radius_m": self.corner_radius, "fit_tol_m": self.tol,
-                "kappa_tol": self.kappa_tol}
+                "kappa_tol": self.kappa_tol, "smooth_m": self.smooth}
 
 
 # ----------------------------------------------------------------------------- curves
@@ -140,6 +145,39 @@ class SplineCurve:
     def eval(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         cs = self._cs  # type: ignore[attr-defined]
         return cs(u), cs(u, 1), cs(u, 2)
+
+
+@dataclass(frozen=True)
+class SmoothingSplineCurve:
+    """Parametric C² smoothing cubic B-spline near ``points`` (n ≥ 4, 2), m: the sum of
+    squared distances is at most n·rms² (``scipy.interpolate.splprep``, s = n·rms²);
+    periodic if ``closed``. Parameter in [0, 1]; ``u_points``: the parameter of each point."""
+
+    points: np.ndarray
+    rms: float
+    closed: bool = False
+    u_points: np.ndarray = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        from scipy.interpolate import splprep
+
+        p = np.asarray(self.points, dtype=float).copy()
+        if self.closed:
+            p[-1] = p[0]
+        tck, u = splprep([p[:, 0], p[:, 1]], s=p.shape[0] * self.rms ** 2,
+                         per=1 if self.closed else 0, k=3, quiet=2)
+        object.__setattr__(self, "_tck", tck)
+        object.__setattr__(self, "u_points", np.asarray(u, dtype=float))
+
+    u0: float = field(default=0.0, init=False)
+    u1: float = field(default=1.0, init=False)
+
+    def eval(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        from scipy.interpolate import splev
+
+        tck = self._tck  # type: ignore[attr-defined]
+        out = [np.stack(splev(np.asarray(u, dtype=float), tck, der=d), axis=-1) for d in (0, 1, 2)]
+        return out[0], out[1], out[2]
 
 
 @dataclass(frozen=True)
@@ -569,7 +607,7 @@ def _collinear(p: np.ndarray) -> bool:
     return p.shape[0] <= 2 or bool(np.all(np.abs(turning_angles(p)) <= SMOOTH_TOL))
 
 
-def _polyline_deviation(curve: SplineCurve, pts: np.ndarray) -> float:
+def _polyline_deviation(curve: Any, pts: np.ndarray) -> float:
     """Largest distance of the spline between consecutive points from the chord between
     them, m (sampled at 1/4, 1/2 and 3/4 of each chord's parameter interval)."""
     u = curve.u_points
@@ -584,9 +622,10 @@ def _polyline_deviation(curve: SplineCurve, pts: np.ndarray) -> float:
     return float(np.hypot(*(x - foot).transpose(2, 0, 1)).max())
 
 
-def _point_deviation(fit: ArcFit, curve: SplineCurve, pts: np.ndarray) -> float:
-    """Largest distance of the arc spline from the points the spline interpolates, m (each
-    point against the biarc of the knot interval it falls in)."""
+def _point_deviation(fit: ArcFit, curve: Any, pts: np.ndarray) -> float:
+    """Largest distance of the arc spline from the points the spline was fitted to, m (each
+    point against the biarcs of the knot interval its parameter falls in and its two
+    neighbours)."""
     u = curve.u_points
     k = np.clip(np.searchsorted(fit.knots, u, side="right") - 1, 0, fit.knots.size - 2)
     best = np.full(u.size, np.inf)
@@ -594,8 +633,8 @@ def _point_deviation(fit: ArcFit, curve: SplineCurve, pts: np.ndarray) -> float:
     th = np.array([s.heading for s in fit.segs])
     ka = np.array([s.kappa for s in fit.segs])
     le = np.array([s.length for s in fit.segs])
-    for off in (0, 1):
-        i = 2 * k + off
+    for off in range(-2, 4):
+        i = np.clip(2 * k + off, 0, len(fit.segs) - 1)
         best = np.minimum(best, _dist_to_arcs(pts, st[i], th[i], ka[i], le[i]))
     return float(best.max())
 
@@ -678,7 +717,11 @@ def points_locus(points: Any, settings: FitSettings = FitSettings(), name: str =
             d = p[-1] - p[0]
             chains.append([Seg(p[0].copy(), math.atan2(d[1], d[0]), 0.0, float(np.hypot(*d)))])
             continue
-        curve = SplineCurve(p, closed=periodic)
+        curve: SplineCurve | SmoothingSplineCurve
+        if settings.smooth > 0 and p.shape[0] >= 4:
+            curve = SmoothingSplineCurve(p, settings.smooth, closed=periodic)
+        else:
+            curve = SplineCurve(p, closed=periodic)
         forced = [] if start_index is None else [float(curve.u_points[int(start_index)])]
         n0 = int(min(max(p.shape[0] - 1, 4), 64))
         fit = fit_arcs(curve, settings.tol, settings.kappa_tol, forced=forced, n0=n0)
@@ -698,12 +741,19 @@ def points_locus(points: Any, settings: FitSettings = FitSettings(), name: str =
     chain, corners = join_with_corners(chains, corner_at, settings.corner_radius, label)
     steps = [abs(b.kappa - a.kappa) for a, b in zip(chain[:-1], chain[1:])]
     corner_dev = 0.0
+    # the locus starts where the curve does: the first point, or near it for a smoothing
+    # spline; the given points are stored relative to that start, in the locus frame
+    origin = np.asarray(chain[0].start, dtype=float)
+    info["given_points_m"] = [[float(x), float(y)] for x, y in given - origin]
     loc0 = chain_to_locus(chain, name, info)
     if corner_idx:
-        corner_dev = float(np.max(loc0.distance(pts[corner_idx])))
-    fit_info = {"kind": "arc spline of a C2 chord-length cubic spline",
+        corner_dev = float(np.max(loc0.distance(pts[corner_idx] - origin)))
+    fit_info = {"kind": ("arc spline of a C2 smoothing cubic spline" if settings.smooth > 0
+                         else "arc spline of a C2 chord-length cubic spline"),
                 "closed": bool(closed), "smooth_close": bool(smooth_close),
-                "corners": [{"index": c.index, "point_m": list(c.point), "turn_deg": c.turn_deg,
+                "corners": [{"index": c.index, "point_m": [c.point[0] - float(origin[0]),
+                                                           c.point[1] - float(origin[1])],
+                             "turn_deg": c.turn_deg,
                              "radius_m": c.radius_m, "clipped": c.clipped} for c in corners],
                 "max_point_deviation_m": max(dev_pts, corner_dev),
                 "max_polyline_deviation_m": dev_poly, "arc_spline_deviation_m": dev_fit,
@@ -727,9 +777,13 @@ def fit_summary(params: dict) -> list[str]:
              + (", closed" if f.get("closed") else "")]
     if "max_point_deviation_m" in f:
         lines.append(f"largest distance from the given points {f['max_point_deviation_m'] * 1e6:.3g} µm,"
-                     f" from their polyline {f['max_polyline_deviation_m'] * 1e6:.3g} µm "
-                     f"(arc spline within {f.get('arc_spline_deviation_m', 0.0) * 1e6:.3g} µm of "
-                     f"the spline)")
+                     f" from their polyline {f['max_polyline_deviation_m'] * 1e6:.3g} µm"
+                     + ("" if f.get("kind") == "polyline" else
+                        f" (arc spline within {f.get('arc_spline_deviation_m', 0.0) * 1e6:.3g} µm "
+                        f"of the spline, {f.get('n_arcs', 0)} arcs)"))
+    if f.get("fit_tol_met") is False:
+        lines.append(f"warning: the arc spline stopped at {MAX_ARCS} arcs per stretch short of its "
+                     "tolerances (noisy points? --smooth M fits a smoothing spline)")
     cs = f.get("corners") or []
     if cs:
         lines.append(f"{len(cs)} corner(s) rounded (turn > {params.get('corner_angle_deg', 0):.3g}°): "

@@ -195,3 +195,19 @@ def test_bad_units_and_files(tmp_path):
     f.write_text("x,y\n0,0\n1,0\n0,0\n")
     with pytest.raises(FileFormatError, match="reverses at row 3"):
         csv_locus(f)
+
+
+def test_noisy_points_with_a_smoothing_spline_plan_like_the_circle(circle_optimum):
+    """5 µm of measurement noise on a 20 mm circle: the smoothing spline (--smooth 5e-6)
+    stays within a few σ of the points and plans within 0.5 % of the circle."""
+    rng = np.random.default_rng(7)
+    pts = circle_points(400) + rng.normal(0.0, 5e-6, (401, 2))
+    pts[-1] = pts[0]
+    loc = points_locus(pts, FitSettings(smooth=5e-6))
+    f = loc.params["fit"]
+    assert f["fit_tol_met"] and f["kind"].startswith("arc spline of a C2 smoothing")
+    assert f["max_point_deviation_m"] < 6 * 5e-6
+    given = np.array(loc.params["given_points_m"])          # in the locus frame
+    assert loc.distance(given).max() == pytest.approx(f["max_point_deviation_m"], rel=1e-6)
+    t = plan_optimal(make_rig(1.0), loc).metrics["continuous_time"]
+    assert t == pytest.approx(circle_optimum, rel=5e-3)

@@ -1,7 +1,7 @@
 """The ``--locus`` options every cooperative rig's ``plan`` takes, and their resolution.
 
 :func:`add_locus_arguments` adds ``--locus {s,v,FILE.csv,FILE.svg,FILE.dxf}`` and the options
-of user loci (``--units``, ``--corner-radius``, ``--corner-angle``, ``--fit-tol``,
+of user loci (``--units``, ``--corner-radius``, ``--corner-angle``, ``--fit-tol``, ``--smooth``,
 ``--contour``, ``--layer``, ``--gap-tol``); :func:`locus_from_args` builds the locus they name;
 :func:`check_locus_size` refuses a locus that cannot fit the rig at all and names the likely
 unit mistake.
@@ -46,6 +46,10 @@ def add_locus_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--fit-tol", type=float, default=1e-6, metavar="M",
                    help="largest distance of the arc spline from the fitted curve, m "
                         "(default 1e-6)")
+    g.add_argument("--smooth", type=float, default=0.0, metavar="M",
+                   help="CSV: 0 puts the curve through every point; > 0 fits a smoothing "
+                        "spline whose RMS distance from the points is about M, m, for noisy "
+                        "measured points (default 0)")
     g.add_argument("--contour", type=int, default=None, metavar="INDEX",
                    help="SVG/DXF: which contour, when the drawing holds several")
     g.add_argument("--layer", default=None, metavar="NAME",
@@ -76,7 +80,8 @@ def locus_from_args(args: argparse.Namespace) -> Locus:
     radius = float(g(args, "corner_radius", 0.005))
     units = g(args, "units", None)
     if suffix == ".csv":
-        return csv_locus(path, radius, units=units or "m", corner_angle=angle, fit_tol=tol)
+        return csv_locus(path, radius, units=units or "m", corner_angle=angle, fit_tol=tol,
+                         smooth=float(g(args, "smooth", 0.0)))
     from planners.locus_cad import cad_locus
     from planners.locus_fit import FitSettings
 
