@@ -211,3 +211,47 @@ def test_noisy_points_with_a_smoothing_spline_plan_like_the_circle(circle_optimu
     assert loc.distance(given).max() == pytest.approx(f["max_point_deviation_m"], rel=1e-6)
     t = plan_optimal(make_rig(1.0), loc).metrics["continuous_time"]
     assert t == pytest.approx(circle_optimum, rel=5e-3)
+
+
+def _polar_curvature(r, dr, ddr):
+    return (r * r + 2 * dr * dr - r * ddr) / (r * r + dr * dr) ** 1.5
+
+
+try:
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+except ImportError:       # pragma: no cover - hypothesis is a test dependency
+    given = None
+
+if given is not None:
+    @settings(max_examples=8, deadline=None)
+    @given(amps=st.lists(st.floats(-0.06, 0.06), min_size=4, max_size=4),
+           phases=st.lists(st.floats(0, 2 * math.pi), min_size=4, max_size=4),
+           n=st.integers(120, 400))
+    def test_random_smooth_closed_curves(amps, phases, n):
+        """r(θ) = R (1 + Σ a_k cos(kθ + φ_k)), k = 2…5, as n points: the locus passes through
+        every point, is G1 and closed smoothly, and its curvature is the curve's within the
+        stated tolerance (1 % of the largest curvature, plus the spline's own error)."""
+        k = np.arange(2, 6)
+        th = np.linspace(0, 2 * np.pi, n + 1)
+        arg = k[None, :] * th[:, None] + np.array(phases)[None, :]
+        a = np.array(amps)[None, :]
+        r = R * (1 + np.sum(a * np.cos(arg), axis=1))
+        pts = np.c_[r * np.cos(th), r * np.sin(th)]
+        loc = points_locus(pts)
+        f = loc.params["fit"]
+        given_pts = np.array(loc.params["given_points_m"])
+        exact = loc.distance(given_pts).max()
+        assert exact <= 1e-6 + 1e-12
+        assert f["max_point_deviation_m"] == pytest.approx(exact, rel=1e-6, abs=1e-12)
+        assert _headings_continuous(loc) < 1e-9 and f["smooth_close"]
+        np.testing.assert_allclose(loc.tangent(0.0), loc.tangent(loc.length), atol=1e-6)
+        s = np.linspace(0, loc.length, 3001)
+        p = loc.point(s) + pts[0]
+        t = np.arctan2(p[:, 1], p[:, 0])
+        arg = k[None, :] * t[:, None] + np.array(phases)[None, :]
+        rr = R * (1 + np.sum(a * np.cos(arg), axis=1))
+        dr = R * np.sum(-a * k * np.sin(arg), axis=1)
+        ddr = R * np.sum(-a * k * k * np.cos(arg), axis=1)
+        kx = _polar_curvature(rr, dr, ddr)
+        assert np.abs(loc.curvature(s) - kx).max() <= 0.015 * np.abs(kx).max()
