@@ -161,9 +161,8 @@ class _FastLocus:
 
     def point(self, s: float) -> tuple[float, float]:
         """``origin + locus.point(s)``, m."""
-        k = len(self.pieces) - 1
-        while k > 0 and s < self.breaks[k]:
-            k -= 1
+        # the last piece starting at or before s (bisection: a fitted locus has many pieces)
+        k = min(max(bisect.bisect_right(self.breaks, s) - 1, 0), len(self.pieces) - 1)
         x0, y0, th, kap = self.pieces[k]
         ox, oy = self.origin
         u = s - self.breaks[k]
