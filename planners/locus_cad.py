@@ -147,8 +147,9 @@ def _physical_length(raw: str) -> float | None:
         return None
 
 
-def svg_pieces(path: Path, units: str | None) -> list[Piece]:
-    """The pieces of every shape in an SVG file, m, y up."""
+def svg_pieces(path: Path, units: str | None) -> tuple[list[Piece], dict[str, int]]:
+    """The pieces of every shape in an SVG file, m, y up, and how many elements of which
+    other kind (text, images) were not read."""
     se = _need("svgelements")
     try:
         svg = se.SVG.parse(str(path), reify=True)
@@ -173,8 +174,11 @@ def svg_pieces(path: Path, units: str | None) -> list[Piece]:
         return np.array([float(z.x) * scale, -float(z.y) * scale])
 
     pieces: list[Piece] = []
+    ignored: dict[str, int] = {}
     for ne, el in enumerate(svg.elements()):
         if not isinstance(el, se.Shape):
+            if isinstance(el, (se.SVGText, se.SVGImage)):
+                ignored[type(el).__name__] = ignored.get(type(el).__name__, 0) + 1
             continue
         layer = str(getattr(el, "id", None) or "")
         for ns, sg in enumerate(el.segments()):
@@ -206,11 +210,12 @@ def svg_pieces(path: Path, units: str | None) -> list[Piece]:
             elif isinstance(sg, se.CubicBezier):
                 pieces.append(Piece(label, layer, curve=BezierCurve(
                     np.array([P(sg.start), P(sg.control1), P(sg.control2), P(sg.end)]))))
-    return pieces
+    return pieces, ignored
 
 
-def dxf_pieces(path: Path, units: str | None) -> list[Piece]:
-    """The pieces of a DXF file's modelspace, m."""
+def dxf_pieces(path: Path, units: str | None) -> tuple[list[Piece], dict[str, int]]:
+    """The pieces of a DXF file's modelspace, m, and how many entities of which other type
+    (POLYLINE, INSERT, HATCH, TEXT, …) were not read."""
     ezdxf = _need("ezdxf")
     try:
         doc = ezdxf.readfile(str(path))
@@ -225,6 +230,7 @@ def dxf_pieces(path: Path, units: str | None) -> list[Piece]:
                                   f"{code}); give them with --units mm or --units m")
         scale = INSUNITS[code]
     pieces: list[Piece] = []
+    ignored: dict[str, int] = {}
     for k, ent in enumerate(doc.modelspace()):
         e = ent
         kind = e.dxftype()
@@ -302,7 +308,9 @@ def dxf_pieces(path: Path, units: str | None) -> list[Piece]:
                 t1 += 2 * math.pi
             pieces.append(Piece(label, layer, curve=EllipseCurve(tuple(c), tuple(major),
                                                                  tuple(minor), t0, t1)))
-    return pieces
+        else:
+            ignored[kind] = ignored.get(kind, 0) + 1
+    return pieces, ignored
 
 
 # ------------------------------------------------------------------------- chaining
@@ -386,7 +394,8 @@ def cad_locus(path: str | Path, settings: FitSettings = FitSettings(), units: st
     kind = path.suffix.lower().lstrip(".")
     if units is not None:
         unit_scale(units)
-    pieces = svg_pieces(path, units) if kind == "svg" else dxf_pieces(path, units)
+    pieces, ignored = svg_pieces(path, units) if kind == "svg" else dxf_pieces(path, units)
+    skipped = ", ".join(f"{n} {k}" for k, n in sorted(ignored.items()))
     if layer is not None:
         layers = sorted({p.layer for p in pieces})
         pieces = [p for p in pieces if p.layer == layer]
@@ -394,7 +403,8 @@ def cad_locus(path: str | Path, settings: FitSettings = FitSettings(), units: st
             raise FileFormatError(f"{path}: no pieces on layer {layer!r} (layers: "
                                   f"{', '.join(map(repr, layers)) or 'none'})")
     if not pieces:
-        raise FileFormatError(f"{path}: no lines, arcs or curves to make a locus of")
+        raise FileFormatError(f"{path}: no lines, arcs or curves to make a locus of"
+                              + (f" (not read: {skipped})" if skipped else ""))
     contours = chain_pieces(pieces, gap_tol)
     if contour is None:
         if len(contours) > 1:
@@ -439,7 +449,8 @@ def cad_locus(path: str | Path, settings: FitSettings = FitSettings(), units: st
         "shape": kind, "file": str(path), **settings.as_dict(),
         "source": {"file": path.name, "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
                    "kind": kind, "units": units or "drawing", "contour": int(contour),
-                   "layer": layer, "gap_tol_m": gap_tol, "contours_in_file": len(contours)},
+                   "layer": layer, "gap_tol_m": gap_tol, "contours_in_file": len(contours),
+                   "not_read": ignored},
         "given_points_m": [[float(x), float(y)] for x, y in verts],
         "given_points_stride": 1}
     loc0 = chain_to_locus(chain, path.stem, info)

@@ -791,6 +791,9 @@ def fit_summary(params: dict) -> list[str]:
                                  + (f" (clipped to r = {c['radius_m'] * 1e3:.3g} mm)"
                                     if c.get("clipped") else "") for c in cs[:8])
                      + (" …" if len(cs) > 8 else ""))
+    nr = src.get("not_read") or {}
+    if nr:
+        lines.append("not read from the drawing: " + ", ".join(f"{n} {k}" for k, n in sorted(nr.items())))
     xs = f.get("self_intersections") or []
     if xs:
         lines.append(f"the locus crosses itself {len(xs)} time(s): " + "; ".join(

@@ -172,3 +172,18 @@ def test_missing_cad_extra_names_the_install(tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "ezdxf", None)     # import ezdxf → ImportError
     with pytest.raises(FileFormatError, match=r"pip install 'twinrig\[cad\]'"):
         cad_locus(f)
+
+
+def test_entities_not_read_are_named(tmp_path):
+    doc = ezdxf.new()
+    m = doc.modelspace()
+    m.add_polyline2d([(0, 0), (10, 0), (10, 10)])
+    m.add_text("part 7")
+    f = tmp_path / "old.dxf"
+    doc.saveas(f)
+    with pytest.raises(FileFormatError, match=r"no lines, arcs or curves .*\(not read: 1 POLYLINE, "
+                                              r"1 TEXT\)"):
+        cad_locus(f)
+    m.add_line((0, 0), (0, -10))
+    doc.saveas(f)
+    assert cad_locus(f).params["source"]["not_read"] == {"POLYLINE": 1, "TEXT": 1}
