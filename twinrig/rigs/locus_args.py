@@ -111,9 +111,8 @@ def check_locus_size(locus: Locus, room: tuple[float, float], what: str) -> None
     src = (locus.params.get("source") or {}) if isinstance(locus.params, dict) else {}
     units = src.get("units")
     hint = ""
-    if w * 1e-3 <= room[0] and h * 1e-3 <= room[1]:
-        hint = ("; is it in millimetres? use --units mm" if units in ("m", None, "drawing")
-                else "; is it in millimetres?")
+    if units != "mm" and w * 1e-3 <= room[0] and h * 1e-3 <= room[1]:
+        hint = "; is it in millimetres? use --units mm"
     raise ParameterError(f"the locus {locus.name!r} spans {w:.4g} × {h:.4g} m — larger than "
                          f"{what} ({room[0]:.3g} × {room[1]:.3g} m){hint}")
 
