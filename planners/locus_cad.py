@@ -396,6 +396,9 @@ def cad_locus(path: str | Path, settings: FitSettings = FitSettings(), units: st
         unit_scale(units)
     pieces, ignored = svg_pieces(path, units) if kind == "svg" else dxf_pieces(path, units)
     skipped = ", ".join(f"{n} {k}" for k, n in sorted(ignored.items()))
+    # pieces shorter than the gap tolerance (a closing segment of rounding length, an arc of
+    # no sweep) are dropped: the gap they leave is within the tolerance
+    pieces = [p for p in pieces if p.length() > gap_tol]
     if layer is not None:
         layers = sorted({p.layer for p in pieces})
         pieces = [p for p in pieces if p.layer == layer]

@@ -187,3 +187,18 @@ def test_entities_not_read_are_named(tmp_path):
     m.add_line((0, 0), (0, -10))
     doc.saveas(f)
     assert cad_locus(f).params["source"]["not_read"] == {"POLYLINE": 1, "TEXT": 1}
+
+
+def test_svg_shapes_are_paths(tmp_path):
+    c = cad_locus(svg(tmp_path, '<circle cx="50" cy="50" r="20"/>', name="c.svg"))
+    assert {p.kind for p in c.primitives} == {"arc"}
+    assert c.length == pytest.approx(2 * math.pi * 0.02, rel=1e-12)
+    r = cad_locus(svg(tmp_path, '<rect x="10" y="10" width="40" height="20" rx="5"/>',
+                      name="r.svg"))
+    assert r.length == pytest.approx(2 * (0.03 + 0.01) + 2 * math.pi * 0.005, rel=1e-12)
+    assert r.params["fit"]["corners"] == [] and _g1(r) < 1e-9
+    # a circle under a non-uniform scale is an ellipse: a smooth curve, not an arc
+    e = cad_locus(svg(tmp_path, '<g transform="rotate(30) scale(2,1)"><circle cx="20" cy="20" '
+                                'r="10"/></g>', name="e.svg"))
+    assert e.length == pytest.approx(4 * 0.02 * ellipe(0.75), rel=2e-6)
+    assert e.params["fit"]["pieces"]["curves"] >= 1
