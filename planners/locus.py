@@ -234,8 +234,12 @@ class Locus:
         flat = p.reshape(-1, 2)
         best = np.full(flat.shape[0], np.inf)
         for prim, s0 in zip(self.primitives, self.breaks[:-1]):
-            if prim.curvature == 0.0:
-                t = np.array([math.cos(prim.heading), math.sin(prim.heading)])
+            # an arc whose sagitta κL²/8 is below 1e-13 m is measured as its chord's line: the
+            # same distance to 1e-13 m, without a centre ~1/κ away (a fitted locus's arcs near
+            # an inflection can be that flat)
+            if prim.curvature == 0.0 or abs(prim.curvature) * prim.length ** 2 < 1e-12:
+                mid = prim.heading + 0.5 * prim.curvature * prim.length
+                t = np.array([math.cos(mid), math.sin(mid)])
                 rel = flat - np.array(prim.start)
                 u = np.clip(rel @ t, 0.0, prim.length)
             else:
