@@ -713,9 +713,17 @@ def points_locus(points: Any, settings: FitSettings = FitSettings(), name: str =
     dev_fit = dev_pts = dev_poly = 0.0
     tol_met = True
     for p, periodic, start_index in stretches:
-        if _collinear(p) and not periodic and start_index is None:
+        if _collinear(p) and not periodic:
             d = p[-1] - p[0]
-            chains.append([Seg(p[0].copy(), math.atan2(d[1], d[0]), 0.0, float(np.hypot(*d)))])
+            if start_index is None:
+                chains.append([Seg(p[0].copy(), math.atan2(d[1], d[0]), 0.0,
+                                   float(np.hypot(*d)))])
+                continue
+            # the straight stretch through the start (a polygon starting mid-side)
+            q = p[int(start_index)]
+            h = math.atan2(d[1], d[0])
+            chains.append([Seg(q.copy(), h, 0.0, float(np.hypot(*(p[-1] - q))))])
+            tail = [Seg(p[0].copy(), h, 0.0, float(np.hypot(*(q - p[0]))))]
             continue
         curve: SplineCurve | SmoothingSplineCurve
         if settings.smooth > 0 and p.shape[0] >= 4:

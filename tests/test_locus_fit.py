@@ -255,3 +255,12 @@ if given is not None:
         ddr = R * np.sum(-a * k * k * np.cos(arg), axis=1)
         kx = _polar_curvature(rr, dr, ddr)
         assert np.abs(loc.curvature(s) - kx).max() <= 0.015 * np.abs(kx).max()
+
+
+def test_a_square_starting_mid_side_is_closed_with_all_four_corners_rounded():
+    pts = [[0, 0], [0.01, 0], [0.01, 0.02], [-0.01, 0.02], [-0.01, 0], [0, 0]]
+    loc = points_locus(pts, FitSettings(corner_radius=0.005))
+    assert [p.kind for p in loc.primitives] == ["line", "arc"] * 4 + ["line"]
+    assert loc.length == pytest.approx(0.08 - 8 * 0.005 + 4 * 0.5 * math.pi * 0.005, rel=1e-12)
+    np.testing.assert_allclose(loc.end_point, [0, 0], atol=1e-15)
+    assert len(loc.params["fit"]["corners"]) == 4 and _headings_continuous(loc) < 1e-12
