@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from models.errors import FileFormatError, ParameterError
+from models.validate import positive
 from planners.locus import Locus, unit_scale
 from planners.locus_fit import (BezierCurve, EllipseCurve, FitSettings, FunctionCurve,
                                 ReversedCurve, Seg, chain_to_locus, fit_arcs, join_with_corners,
@@ -389,6 +390,7 @@ def cad_locus(path: str | Path, settings: FitSettings = FitSettings(), units: st
         FileFormatError: unreadable file, no pieces, a gap, several contours and no choice.
     """
     path = Path(path)
+    gap_tol = positive("gap_tol", gap_tol, "m")
     if not path.is_file():
         raise FileFormatError(f"{str(path)!r} does not exist")
     kind = path.suffix.lower().lstrip(".")
