@@ -789,6 +789,12 @@ def fit_summary(params: dict) -> list[str]:
                      + ("" if f.get("kind") == "polyline" else
                         f" (arc spline within {f.get('arc_spline_deviation_m', 0.0) * 1e6:.3g} µm "
                         f"of the spline, {f.get('n_arcs', 0)} arcs)"))
+    pc = f.get("pieces")
+    if isinstance(pc, dict):
+        lines.append(f"{pc.get('lines', 0)} line(s), {pc.get('arcs', 0)} arc(s) kept exact, "
+                     f"{pc.get('curves', 0)} curve(s) as arc splines within "
+                     f"{f.get('arc_spline_deviation_m', 0.0) * 1e6:.3g} µm; {f.get('n_arcs', 0)} "
+                     f"pieces; largest gap bridged {f.get('max_gap_bridged_m', 0.0) * 1e6:.3g} µm")
     if f.get("fit_tol_met") is False:
         lines.append(f"warning: the arc spline stopped at {MAX_ARCS} arcs per stretch short of its "
                      "tolerances (noisy points? --smooth M fits a smoothing spline)")
