@@ -800,7 +800,9 @@ def fit_summary(params: dict) -> list[str]:
                      "tolerances (noisy points? --smooth M fits a smoothing spline)")
     cs = f.get("corners") or []
     if cs:
-        lines.append(f"{len(cs)} corner(s) rounded (turn > {params.get('corner_angle_deg', 0):.3g}°): "
+        why = ("where the tangent turns" if isinstance(pc, dict)
+               else f"turn > {params.get('corner_angle_deg', 0):.3g}°")
+        lines.append(f"{len(cs)} corner(s) rounded ({why}): "
                      + ", ".join(f"#{c['index']} {c['turn_deg']:.1f}°"
                                  + (f" (clipped to r = {c['radius_m'] * 1e3:.3g} mm)"
                                     if c.get("clipped") else "") for c in cs[:8])
