@@ -264,3 +264,17 @@ def test_a_square_starting_mid_side_is_closed_with_all_four_corners_rounded():
     assert loc.length == pytest.approx(0.08 - 8 * 0.005 + 4 * 0.5 * math.pi * 0.005, rel=1e-12)
     np.testing.assert_allclose(loc.end_point, [0, 0], atol=1e-15)
     assert len(loc.params["fit"]["corners"]) == 4 and _headings_continuous(loc) < 1e-12
+
+
+def test_summary_prints_the_reported_numbers():
+    from planners.locus_fit import fit_summary
+
+    t = np.linspace(0.4, 0.4 + 2 * np.pi, 201)
+    loc = points_locus(np.c_[0.03 * np.sin(t), 0.015 * np.sin(2 * t)], name="eight")
+    d = json.loads(json.dumps(loc.describe()))
+    text = "\n".join(fit_summary(d))
+    f = d["fit"]
+    assert f"from their polyline {f['max_polyline_deviation_m'] * 1e6:.3g} µm" in text
+    x = f["self_intersections"][0]
+    assert (f"crosses itself 1 time(s): s = {x['s1_m'] * 1e3:.2f} and {x['s2_m'] * 1e3:.2f} mm"
+            in text)
