@@ -10,6 +10,8 @@ What is read (everything converted to metres, y up):
 - **DXF** (``ezdxf``, modelspace): LINE, ARC, CIRCLE, LWPOLYLINE (bulges are arcs), SPLINE,
   ELLIPSE, in the XY plane (an extrusion of (0, 0, −1) mirrors x, as DXF's OCS says). Units:
   the header's ``$INSUNITS``; a drawing that states none (0) needs ``units``.
+- **Layers**: a DXF entity's layer; an SVG element's Inkscape layer label (``inkscape:label``
+  of its layer group), else its id — ``layer`` matches either.
 
 Exact lines stay lines and exact circular arcs stay arcs (Locus primitives); Béziers, splines
 and ellipses become arc splines within the fit tolerance (:func:`planners.locus_fit.fit_arcs`).
@@ -68,6 +70,7 @@ class Piece:
     seg: Seg | None = None
     curve: Any = None
     reversed_: bool = False
+    alt: str = ""           #: another name ``--layer`` matches (an SVG element's id)
 
     def endpoints(self) -> tuple[np.ndarray, np.ndarray]:
         if self.seg is not None:
@@ -77,9 +80,10 @@ class Piece:
 
     def flipped(self) -> "Piece":
         if self.seg is not None:
-            return Piece(self.label, self.layer, seg=self.seg.reversed(), reversed_=not self.reversed_)
+            return Piece(self.label, self.layer, seg=self.seg.reversed(),
+                         reversed_=not self.reversed_, alt=self.alt)
         return Piece(self.label, self.layer, curve=ReversedCurve(self.curve),
-                     reversed_=not self.reversed_)
+                     reversed_=not self.reversed_, alt=self.alt)
 
     def length(self) -> float:
         if self.seg is not None:
@@ -131,6 +135,7 @@ def _line_seg(p: np.ndarray, q: np.ndarray) -> Seg | None:
     return Seg(p.copy(), math.atan2(d[1], d[0]), 0.0, L) if L > 0 else None
 
 
+_INKSCAPE_LABEL = "{http://www.inkscape.org/namespaces/inkscape}label"
 _LENGTH_UNITS = {"mm": 1e-3, "cm": 1e-2, "m": 1.0, "in": 0.0254, "pt": 0.0254 / 72,
                  "pc": 0.0254 / 6, "px": 0.0254 / 96, "": 0.0254 / 96}
 
@@ -181,7 +186,10 @@ def svg_pieces(path: Path, units: str | None) -> tuple[list[Piece], dict[str, in
             if isinstance(el, (se.SVGText, se.SVGImage)):
                 ignored[type(el).__name__] = ignored.get(type(el).__name__, 0) + 1
             continue
-        layer = str(getattr(el, "id", None) or "")
+        # the layer: Inkscape's layer label (inherited by the layer's elements), else the id
+        ident = str(getattr(el, "id", None) or "")
+        layer = str(el.values.get(_INKSCAPE_LABEL) or ident)
+        n0 = len(pieces)
         for ns, sg in enumerate(el.segments()):
             label = f"{type(el).__name__} #{ne} segment {ns}"
             if isinstance(sg, se.Move) or sg.start is None or sg.end is None:
@@ -211,6 +219,8 @@ def svg_pieces(path: Path, units: str | None) -> tuple[list[Piece], dict[str, in
             elif isinstance(sg, se.CubicBezier):
                 pieces.append(Piece(label, layer, curve=BezierCurve(
                     np.array([P(sg.start), P(sg.control1), P(sg.control2), P(sg.end)]))))
+        for p in pieces[n0:]:
+            p.alt = ident
     return pieces, ignored
 
 
@@ -403,7 +413,7 @@ def cad_locus(path: str | Path, settings: FitSettings = FitSettings(), units: st
     pieces = [p for p in pieces if p.length() > gap_tol]
     if layer is not None:
         layers = sorted({p.layer for p in pieces})
-        pieces = [p for p in pieces if p.layer == layer]
+        pieces = [p for p in pieces if layer in (p.layer, p.alt)]
         if not pieces:
             raise FileFormatError(f"{path}: no pieces on layer {layer!r} (layers: "
                                   f"{', '.join(map(repr, layers)) or 'none'})")

@@ -202,3 +202,14 @@ def test_svg_shapes_are_paths(tmp_path):
                                 'r="10"/></g>', name="e.svg"))
     assert e.length == pytest.approx(4 * 0.02 * ellipe(0.75), rel=2e-6)
     assert e.params["fit"]["pieces"]["curves"] >= 1
+
+
+def test_svg_layers_are_inkscape_labels_or_ids(tmp_path):
+    body = ('<g xmlns:inkscape="http://www.inkscape.org/namespaces/inkscape" '
+            'inkscape:groupmode="layer" inkscape:label="cut" id="layer1">'
+            '<path id="p1" d="M 0 0 L 10 0"/></g><circle id="c1" cx="50" cy="50" r="5"/>')
+    f = svg(tmp_path, body, name="layers.svg")
+    with pytest.raises(FileFormatError, match=r"0: layer 'cut', open, 10.000 mm"):
+        cad_locus(f)
+    assert cad_locus(f, layer="cut").length == pytest.approx(0.01, rel=1e-12)
+    assert cad_locus(f, layer="c1").length == pytest.approx(2 * math.pi * 0.005, rel=1e-12)

@@ -53,7 +53,8 @@ def add_locus_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--contour", type=int, default=None, metavar="INDEX",
                    help="SVG/DXF: which contour, when the drawing holds several")
     g.add_argument("--layer", default=None, metavar="NAME",
-                   help="SVG/DXF: use only the pieces on this layer (SVG: element id)")
+                   help="SVG/DXF: use only the pieces on this layer (SVG: Inkscape layer label "
+                        "or element id)")
     g.add_argument("--gap-tol", type=float, default=1e-5, metavar="M",
                    help="SVG/DXF: largest gap between pieces chained into one contour, m "
                         "(default 1e-5)")
