@@ -467,7 +467,7 @@ def csv_locus(path: str | Path, corner_radius: float = 0.005, units: str = "m",
 
     path = Path(path)
     scale = unit_scale(units)
-    header, data = read_numeric_csv(path)
+    header, data = read_numeric_csv(path, max_rows=MAX_CSV_POINTS)
     if [h.lower() for h in header] != ["x", "y"]:
         raise FileFormatError(f"{path}: header must be 'x,y', got {','.join(header)!r}")
     if data.shape[0] < 2:
@@ -487,6 +487,9 @@ def csv_locus(path: str | Path, corner_radius: float = 0.005, units: str = "m",
     except ParameterError as e:
         raise FileFormatError(f"{path}: {e}") from None
 
+
+#: Most points a CSV locus may hold (a spline through more would take gigabytes).
+MAX_CSV_POINTS = 1_000_000
 
 #: Length units a locus file may be given in, and their size in metres.
 UNITS = {"m": 1.0, "mm": 1e-3}
