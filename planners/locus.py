@@ -120,13 +120,17 @@ class Locus:
         prims = tuple(self.primitives)
         if not prims:
             raise ParameterError("a locus needs at least one primitive, got none")
-        for k in range(1, len(prims)):
-            pe = np.array(prims[k - 1].end)
-            ps = np.array(prims[k].start)
-            gap = float(np.hypot(*(pe - ps)))
-            if gap > 1e-9 * max(1.0, float(np.hypot(*ps))):
-                raise ParameterError(
-                    f"locus primitive {k} starts {gap:g} m away from the end of primitive {k - 1}")
+        if len(prims) > 1:   # every end at once (the same formula as Primitive.end)
+            st = np.array([p.start for p in prims], dtype=float)
+            ends = _eval_points(st[:-1], np.array([p.heading for p in prims[:-1]]),
+                                np.array([p.curvature for p in prims[:-1]]),
+                                np.array([p.length for p in prims[:-1]]))
+            gaps = np.hypot(*(ends - st[1:]).T)
+            bad = np.flatnonzero(gaps > 1e-9 * np.maximum(1.0, np.hypot(*st[1:].T)))
+            if bad.size:
+                k = int(bad[0]) + 1
+                raise ParameterError(f"locus primitive {k} starts {gaps[k - 1]:g} m away from "
+                                     f"the end of primitive {k - 1}")
         if np.hypot(*prims[0].start) > 1e-12:
             raise ParameterError(f"a locus starts at (0, 0), got {prims[0].start}")
         breaks = np.concatenate([[0.0], np.cumsum([p.length for p in prims])])
@@ -230,8 +234,12 @@ class Locus:
         flat = p.reshape(-1, 2)
         best = np.full(flat.shape[0], np.inf)
         for prim, s0 in zip(self.primitives, self.breaks[:-1]):
-            if prim.curvature == 0.0:
-                t = np.array([math.cos(prim.heading), math.sin(prim.heading)])
+            # an arc whose sagitta κL²/8 is below 1e-13 m is measured as its chord's line: the
+            # same distance to 1e-13 m, without a centre ~1/κ away (a fitted locus's arcs near
+            # an inflection can be that flat)
+            if prim.curvature == 0.0 or abs(prim.curvature) * prim.length ** 2 < 1e-12:
+                mid = prim.heading + 0.5 * prim.curvature * prim.length
+                t = np.array([math.cos(mid), math.sin(mid)])
                 rel = flat - np.array(prim.start)
                 u = np.clip(rel @ t, 0.0, prim.length)
             else:
@@ -432,31 +440,66 @@ def polyline_locus(points: Any, corner_radius: float, name: str = "polyline",
     return arc_chain(float(h[0]), pieces, name=name, params=info)
 
 
-def csv_locus(path: str | Path, corner_radius: float = 0.005) -> Locus:
-    """A user locus from a CSV file (SPEC.md §3): header ``x,y``, one point per row, metres.
+def csv_locus(path: str | Path, corner_radius: float = 0.005, units: str = "m",
+              corner_angle: float | None = None, fit_tol: float | None = None,
+              smooth: float = 0.0) -> Locus:
+    """A user locus from a CSV file (SPEC.md §3): header ``x,y``, one point per row.
 
-    The locus starts at the first point and is taken relative to it. Between points the
-    locus is straight; each interior corner is replaced by a tangent arc of
-    ``corner_radius`` (clipped to fit, see :func:`polyline_locus`), so the path has a tangent
-    everywhere and two robots with finite acceleration can follow it without stopping.
+    The locus starts at the first point and is taken relative to it. The points sample a
+    smooth curve except at corners (vertices turning by more than ``corner_angle``, default
+    30°), which are rounded with ``corner_radius``: see :func:`planners.locus_fit.points_locus`
+    (a polyline whose every vertex is a corner is :func:`polyline_locus`, as before).
+
+    Args:
+        units: ``"m"`` (default) or ``"mm"``: the unit of the file's numbers.
+        corner_angle: rad; fit_tol: the arc spline's distance from the spline, m.
+        smooth: 0 (the curve through every point) or the RMS distance from the points a
+            smoothing spline may take, m (for noisy, measured points).
 
     Raises:
         FileFormatError: missing file, bad header, a non-number, NaN/inf, fewer than 2 points,
             a repeated point or a reversal, each naming the row (the header is row 1).
     """
+    import hashlib
+
+    from planners.locus_fit import FitSettings, points_locus
     from planners.plan import read_numeric_csv  # local: keeps locus importable on its own
 
     path = Path(path)
-    header, data = read_numeric_csv(path)
+    scale = unit_scale(units)
+    header, data = read_numeric_csv(path, max_rows=MAX_CSV_POINTS)
     if [h.lower() for h in header] != ["x", "y"]:
         raise FileFormatError(f"{path}: header must be 'x,y', got {','.join(header)!r}")
     if data.shape[0] < 2:
         raise FileFormatError(f"{path}: a locus needs at least 2 points, got {data.shape[0]}")
+    kw: dict[str, float] = {"corner_radius": corner_radius, "smooth": smooth}
+    if corner_angle is not None:
+        kw["corner_angle"] = corner_angle
+    if fit_tol is not None:
+        kw["tol"] = fit_tol
+    settings = FitSettings(**kw)
+    source = {"file": path.name, "sha256": hashlib.sha256(path.read_bytes()).hexdigest(),
+              "kind": "csv", "units": units}
     try:
-        return polyline_locus(data, corner_radius, name=path.stem,
-                              params={"shape": "csv", "file": str(path)}, source="row")
+        return points_locus(data * scale, settings, name=path.stem,
+                            params={"shape": "csv", "file": str(path), "source": source},
+                            source="row")
     except ParameterError as e:
         raise FileFormatError(f"{path}: {e}") from None
+
+
+#: Most points a CSV locus may hold (a spline through more would take gigabytes).
+MAX_CSV_POINTS = 1_000_000
+
+#: Length units a locus file may be given in, and their size in metres.
+UNITS = {"m": 1.0, "mm": 1e-3}
+
+
+def unit_scale(units: str) -> float:
+    """Metres per ``units`` (``"m"`` or ``"mm"``); ParameterError naming the choices otherwise."""
+    if units not in UNITS:
+        raise ParameterError(f"units must be one of {', '.join(UNITS)}, got {units!r}")
+    return UNITS[units]
 
 
 def _wrap(a: float) -> float:
