@@ -9,7 +9,9 @@ it was made. On disk it is the plan folder of SPEC.md §3:
   sampling time), ``joints`` (the columns that are commanded joint positions, in actuator
   order; every other column is information), ``samples`` (the number of data rows of
   plan.csv), ``sha256`` (hex SHA-256 of plan.csv's exact bytes), ``units`` (every column's
-  unit, ``t`` included), ``params`` and ``metrics``.
+  unit, ``t`` included), ``params``, ``metrics`` and ``versions`` (what wrote it:
+  :func:`models.provenance.software_versions`; not checked on loading, and a folder written
+  before it was recorded loads the same).
 
 Units. A column's unit is one of :data:`UNITS` (SI, one spelling each); anything else
 (``deg``, ``mm``, ``rpm``, ``m/s^2``) is refused, never converted. A commanded joint is a
@@ -46,6 +48,7 @@ from typing import Any, Iterator, Mapping, Protocol, Sequence, TypeVar
 import numpy as np
 
 from models.errors import FileFormatError, ParameterError
+from models.provenance import software_versions
 
 PLAN_CSV = "plan.csv"
 PLAN_JSON = "plan.json"
@@ -311,6 +314,7 @@ class Plan:
             "units": dict(self.units),
             "params": _jsonable(self.params),
             "metrics": _jsonable(self.metrics),
+            "versions": software_versions(),
         }
         tmp_json = folder / (PLAN_JSON + ".tmp")
         tmp_json.write_text(json.dumps(meta, indent=2, allow_nan=False) + "\n", encoding="utf-8")
@@ -334,7 +338,7 @@ class Plan:
         """
         folder = Path(folder)
         if not folder.is_dir():
-            raise FileFormatError(f"plan folder {str(folder)!r} does not exist")
+            raise FileFormatError(not_a_plan_folder(folder))
         csv_path, json_path = folder / PLAN_CSV, folder / PLAN_JSON
         for p in (csv_path, json_path):
             if not p.is_file():
@@ -396,6 +400,19 @@ class Plan:
                 f"{json_path}: 'duration' = {meta.duration!r} s but plan.csv's last t is "
                 f"{plan.duration!r} s (they must agree within {tol:.3g} s)")
         return plan
+
+
+def not_a_plan_folder(path: Path) -> str:
+    """Why ``path`` (not a folder) is not a plan folder, and what to give instead: a file
+    inside a plan folder (``plans/belt_2pi/plan.csv``) names its folder."""
+    if path.is_file():
+        if path.name in (PLAN_CSV, PLAN_JSON) or (path.parent / PLAN_JSON).is_file():
+            return (f"{str(path)!r} is a file inside a plan folder: a plan is the folder that "
+                    f"holds {PLAN_CSV} and {PLAN_JSON} — give the folder "
+                    f"{str(path.parent)!r}")
+        return (f"{str(path)!r} is a file, not a plan folder (the folder that holds "
+                f"{PLAN_CSV} and {PLAN_JSON}, written by `twinrig plan --out DIR`)")
+    return f"plan folder {str(path)!r} does not exist"
 
 
 #: The keys plan.json held a rig's parameter set under before ``"rig"``, per rig: the belt

@@ -17,6 +17,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from models.errors import FileFormatError
+from models.provenance import software_versions
 from planners.plan import _jsonable, read_numeric_csv
 
 RUN_CSV = "run.csv"
@@ -53,6 +54,8 @@ class Run:
         extra: further named signals, each (N,).
         metrics: figures computed about the run (JSON-serialisable).
         meta: how it was run (backend, scene, physics step, substeps, ...).
+        metric_units: the unit of each metric by name (``"m"``, ``"rad/s"``; ``"-"`` for a
+            dimensionless one), from the typed metrics that computed them.
     """
 
     rig: str
@@ -62,6 +65,7 @@ class Run:
     extra: Mapping[str, np.ndarray] = field(default_factory=dict)
     metrics: Mapping[str, Any] = field(default_factory=dict)
     meta: Mapping[str, Any] = field(default_factory=dict)
+    metric_units: Mapping[str, str] = field(default_factory=dict)
 
     @property
     def n(self) -> int:
@@ -89,8 +93,11 @@ class Run:
                 raise ValueError(f"extra signal {k!r} has shape {np.shape(v)}, expected {self.t.shape}")
         return replace(self, extra={**self.extra, **{k: np.asarray(v, float) for k, v in extra.items()}})
 
-    def with_metrics(self, metrics: Mapping[str, Any]) -> "Run":
-        return replace(self, metrics={**self.metrics, **metrics})
+    def with_metrics(self, metrics: Mapping[str, Any],
+                     units: Mapping[str, str] | None = None) -> "Run":
+        """A copy with more metrics (and their units by name)."""
+        return replace(self, metrics={**self.metrics, **metrics},
+                       metric_units={**self.metric_units, **(units or {})})
 
     def columns(self) -> dict[str, np.ndarray]:
         """The run.csv columns in file order (without ``t``)."""
@@ -110,7 +117,11 @@ class Run:
         return cols
 
     def save(self, folder: str | Path) -> Path:
-        """Write ``run.csv`` and ``metrics.json`` into ``folder`` (created if needed)."""
+        """Write ``run.csv`` and ``metrics.json`` into ``folder`` (created if needed).
+
+        metrics.json: ``rig``, ``actuated``, ``joints``, ``meta``, ``metrics``,
+        ``metric_units`` (each metric's unit) and ``versions`` (what wrote it,
+        :func:`models.provenance.software_versions`)."""
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         cols = self.columns()
@@ -119,7 +130,8 @@ class Run:
             f.write(",".join(["t"] + list(cols)) + "\n")
             np.savetxt(f, data, delimiter=",", fmt="%.17g")
         doc = {"rig": self.rig, "actuated": list(self.actuated), "joints": list(self.joints),
-               "meta": _jsonable(self.meta), "metrics": _jsonable(self.metrics)}
+               "meta": _jsonable(self.meta), "metrics": _jsonable(self.metrics),
+               "metric_units": dict(self.metric_units), "versions": software_versions()}
         (folder / METRICS_JSON).write_text(json.dumps(doc, indent=2, allow_nan=False) + "\n")
         return folder
 
@@ -147,5 +159,8 @@ class Run:
             raise FileFormatError(f"run folder {str(folder)!r}: missing column or key {e}") from None
         known = {"t"} | set(names) | {f"{j}.{s}" for j in names for s in ("vel", "acc", "ref")}
         extra = {h: col[h] for h in header if h not in known}
+        units = doc.get("metric_units")   # absent in folders written before it was recorded
         return cls(doc.get("rig", ""), col["t"], joints, actuated, extra,
-                   doc.get("metrics", {}), doc.get("meta", {}))
+                   doc.get("metrics", {}), doc.get("meta", {}),
+                   {k: v for k, v in units.items() if isinstance(v, str)}
+                   if isinstance(units, dict) else {})
