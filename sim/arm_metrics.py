@@ -58,6 +58,13 @@ class ArmRunMetrics:
                 **self.force.as_dict(), **self.model2.as_dict("model2."),
                 "plan_duration": self.plan_duration}
 
+    @classmethod
+    def units(cls) -> dict[str, str]:
+        """The unit of each :meth:`as_dict` name."""
+        return {**ContourErrors.units(), "rigid_plate.max_contour_error": "m",
+                "rigid_plate.max_angle_deg": "deg", **ForceUse.units(),
+                **ContourErrors.units("model2."), "plan_duration": "s"}
+
 
 def arm_signals(plan: Plan, positions: dict[str, np.ndarray], rig: DualArmParams,
                 locus: Locus) -> dict[str, np.ndarray]:

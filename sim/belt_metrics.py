@@ -5,7 +5,12 @@
   rad/s, from what the same servo would do with a rigid belt (K_L → ∞, the 2nd-order model
   that cannot show the spike), driven by the same command; and ``spike_time`` where it peaks.
   ``velocity_spike_derived`` is the same measured as the thesis did, from the motor positions
-  by numerical differentiation.
+  by numerical differentiation. On a measured run (the emulator, a rig) both read encoder
+  quantisation as well as the belt — at 125 µs one count (0.77 mrad) is 6 rad/s of raw
+  velocity per sample, and the 100 Hz filter leaves a few rad/s against 0.004–0.07 rad/s of
+  belt spike in simulation — so a measured run also gets ``velocity_quantisation_floor``:
+  the same figure for a rigid belt read through the same encoder and filter, i.e. what
+  quantisation alone reads on this move (None on a simulated run, whose positions are exact).
 - ``peak_motor_velocity`` (rad/s) and ``peak_motor_acc_filtered`` (rad/s², from positions by
   double differentiation and the 4th-order Chebyshev low-pass at 100 Hz, as the thesis did).
 - Load position error e = θ_L − θ_target (Fig. 2.11): ``peak_tracking_error`` max |θ_L − r|
@@ -25,6 +30,7 @@
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -60,9 +66,28 @@ class BeltRunMetrics:
     settling_time: float | None
     peak_motor_torque: float
     band: float
+    velocity_quantisation_floor: float | None = None
+
+    #: The unit of every field (what the CLI prints beside each value).
+    UNITS: ClassVar[dict[str, str]] = {
+        "move_time": "s", "velocity_spike": "rad/s", "spike_time": "s",
+        "velocity_spike_derived": "rad/s", "peak_motor_velocity": "rad/s",
+        "peak_motor_acc_filtered": "rad/s²", "peak_tracking_error": "rad",
+        "error_at_move_end": "rad", "final_error": "rad", "residual_vibration": "rad",
+        "belt_mode_peak": "rad", "overshoot": "rad", "settling_time": "s",
+        "peak_motor_torque": "N·m", "band": "rad", "velocity_quantisation_floor": "rad/s"}
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        """Every field by name; ``velocity_quantisation_floor`` only on a measured run."""
+        d = asdict(self)
+        if d["velocity_quantisation_floor"] is None:
+            del d["velocity_quantisation_floor"]
+        return d
+
+    @classmethod
+    def units(cls) -> dict[str, str]:
+        """The unit of each :meth:`as_dict` name."""
+        return dict(cls.UNITS)
 
 
 def rigid_belt_velocity(params: BeltDriveParams, u: np.ndarray, ts: float) -> np.ndarray:
@@ -72,6 +97,31 @@ def rigid_belt_velocity(params: BeltDriveParams, u: np.ndarray, ts: float) -> np
     B = np.array([[0.0], [params.servo_kp / J]])
     ss = StateSpace(A, B, np.array([[0.0, 1.0]]), np.zeros((1, 1)))
     return simulate_zoh(ss, u, ts, x0=np.array([u[0], 0.0])).outputs[0][:-1]
+
+
+def rigid_belt_motion(params: BeltDriveParams, u: np.ndarray, ts: float
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Motor position (rad) and velocity (rad/s) of the rigid-belt servo under the ZOH
+    command u, each (N,) (the model of :func:`rigid_belt_velocity`)."""
+    J = params.J_M + params.J_L
+    A = np.array([[0.0, 1.0], [-params.servo_kp / J, -(params.K_vg + params.D_L) / J]])
+    B = np.array([[0.0], [params.servo_kp / J]])
+    ss = StateSpace(A, B, np.eye(2), np.zeros((2, 1)))
+    out = simulate_zoh(ss, u, ts, x0=np.array([u[0], 0.0])).outputs
+    return out[0][:-1], out[1][:-1]
+
+
+def velocity_quantisation_floor(params: BeltDriveParams, u: np.ndarray, ts: float,
+                                resolution: float) -> float:
+    """What encoder quantisation alone makes ``velocity_spike_derived`` read, rad/s: the
+    rigid-belt motor motion under the command u (N,), read through an encoder of
+    ``resolution`` rad per count (rounded to whole counts, as the emulator's encoders do),
+    differentiated and filtered as the thesis did (:data:`BELT_LOWPASS`), against the
+    rigid-belt velocity itself."""
+    pos, vel = rigid_belt_motion(params, u, ts)
+    counts = np.round(pos / positive("encoder resolution", resolution, "rad"))
+    der = differentiate(counts * resolution, ts, lowpass=BELT_LOWPASS)
+    return float(np.max(np.abs(der.velocity - vel)[1:-1]))
 
 
 def belt_mode_amplitude(params: BeltDriveParams, run: Run) -> np.ndarray:
@@ -138,7 +188,18 @@ def belt_metrics(plan: Plan, run: Run, params: BeltDriveParams,
         settling_time=settling,
         peak_motor_torque=float(np.max(np.abs(run.extra["belt.motor.force"]))),
         band=band,
+        velocity_quantisation_floor=_floor_if_measured(params, run, u, ts),
     )
+
+
+def _floor_if_measured(params: BeltDriveParams, run: Run, u: np.ndarray, ts: float
+                       ) -> float | None:
+    """:func:`velocity_quantisation_floor` of a measured run with a known motor encoder
+    resolution (``run.meta["resolution"]``), else None."""
+    res = (run.meta.get("resolution") or {}).get("belt.motor")
+    if not run.meta.get("measured") or not isinstance(res, (int, float)) or not res > 0:
+        return None
+    return velocity_quantisation_floor(params, u, ts, float(res))
 
 
 def belt_run_signals(plan: Plan, run: Run, params: BeltDriveParams) -> dict[str, np.ndarray]:

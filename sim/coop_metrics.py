@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 
 import numpy as np
 
@@ -77,6 +77,11 @@ class ContourErrors:
         """``{prefix + field: value}`` in field order (``model2.max_err_x``, …)."""
         return {f"{prefix}{k}": v for k, v in asdict(self).items()}
 
+    @classmethod
+    def units(cls, prefix: str = "") -> dict[str, str]:
+        """The unit of each :meth:`as_dict` name: every figure is a distance, m."""
+        return {f"{prefix}{f.name}": "m" for f in fields(cls)}
+
 
 def error_figures(sig: dict[str, np.ndarray], prefix: str = "",
                   rms_mask: np.ndarray | None = None) -> dict[str, float]:
@@ -114,3 +119,8 @@ class ForceUse:
 
     def as_dict(self) -> dict[str, float]:
         return asdict(self)
+
+    @classmethod
+    def units(cls) -> dict[str, str]:
+        """The unit of each :meth:`as_dict` name: both are ratios (``"-"``)."""
+        return {f.name: "-" for f in fields(cls)}

@@ -50,6 +50,12 @@ class GantryRunMetrics:
                 **self.force.as_dict(), "scene_a_max_A": self.scene_a_max_A,
                 "plan_a_max_A": self.plan_a_max_A}
 
+    @classmethod
+    def units(cls) -> dict[str, str]:
+        """The unit of each :meth:`as_dict` name."""
+        return {**ContourErrors.units(), "plan_duration": "s", **ForceUse.units(),
+                "scene_a_max_A": "m/s²", "plan_a_max_A": "m/s²"}
+
 
 def gantry_signals(plan: Plan, positions: dict[str, np.ndarray], rig: DualGantryParams,
                    locus: Locus, dt: float | None = None) -> dict[str, np.ndarray]:

@@ -58,11 +58,15 @@ def play(rig: RigModule, plan: Plan, actuators: Any = None, settle: float | None
 
 
 def measure(rig: RigModule, plan: Plan, run: Run,
-            more: Mapping[str, Any] | None = None) -> Run:
-    """The Run with the rig's run metrics (and ``more``) as its metrics."""
+            more: Mapping[str, Any] | None = None,
+            more_units: Mapping[str, str] | None = None) -> Run:
+    """The Run with the rig's run metrics (and ``more``) as its metrics, and their units
+    (the rig's :meth:`~twinrig.rigs.base.RigModule.metric_units`, and ``more_units``)."""
     metrics = dict(rig.run_metrics(plan, run))
     metrics.update(more or {})
-    return run.with_metrics(metrics)
+    units = {k: u for k, u in rig.metric_units(plan).items() if k in metrics}
+    units.update(more_units or {})
+    return run.with_metrics(metrics, units)
 
 
 def add_force_estimates(run: Run, rig: RigModule, plan: Plan, scene: Scene | None = None) -> Run:

@@ -108,6 +108,7 @@ class ArmsRig(CoopRig[DualArmParams, ArmRunMetrics]):
     SETTLE = SETTLE
     signals_of = staticmethod(arm_run_signals)
     metrics_of = staticmethod(arm_metrics)
+    METRICS = ArmRunMetrics
     RECORDER = "sim.recording_arms:record_arms"
 
     def add_plan_arguments(self, p: argparse.ArgumentParser) -> None:

@@ -50,6 +50,8 @@ class RigModule(Protocol):
 
     def run_metrics(self, plan: Plan, run: Run) -> Mapping[str, Any]: ...
 
+    def metric_units(self, plan: Plan) -> Mapping[str, str]: ...
+
     def record(self, plan: Plan, run: Run | None, path: Path | None,
                spawn: bool = False) -> None: ...
 
@@ -102,6 +104,17 @@ class Rig:
             e = np.abs(run.position(j) - run.command(j))
             out[f"{j}.max_following_error"] = float(np.max(e)) if e.size else 0.0
             out[f"{j}.final_error"] = float(e[-1]) if e.size else 0.0
+        return out
+
+    def metric_units(self, plan: Plan) -> Mapping[str, str]:
+        """The unit of each of :meth:`run_metrics`' names (``"-"``: dimensionless): here the
+        joints' position units from the rig registry. A rig with metrics of its own
+        overrides this with its typed metrics' units."""
+        units = dict(zip(self.description.joints, self.description.units))
+        out: dict[str, str] = {}
+        for j in plan.joints:
+            u = units.get(j) or plan.units.get(j, "")
+            out[f"{j}.max_following_error"] = out[f"{j}.final_error"] = u
         return out
 
     def record(self, plan: Plan, run: Run | None, path: Path | None,

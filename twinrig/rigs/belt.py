@@ -16,7 +16,7 @@ from models.belt import BeltDriveParams
 from planners.api import planner
 from planners.belt import BeltMoveSpec
 from planners.plan import Plan, rig_params
-from sim.belt_metrics import DEFAULT_BAND, belt_metrics, belt_run_signals
+from sim.belt_metrics import DEFAULT_BAND, BeltRunMetrics, belt_metrics, belt_run_signals
 from sim.belt_scene import scene_for_plan
 from sim.recording_belt import record_belt
 from sim.run import Run
@@ -106,6 +106,11 @@ def run_metrics(plan: Plan, run: Run) -> dict:
     return belt_metrics(plan, run, params_of(plan)).as_dict()
 
 
+def metric_units(plan: Plan) -> dict[str, str]:
+    """The unit of each :func:`run_metrics` name (:class:`BeltRunMetrics`' own)."""
+    return BeltRunMetrics.units()
+
+
 def run_signals(plan: Plan, run: Run) -> dict:
     """Extra columns for run.csv (reference, load error, derived velocity/acceleration)."""
     return belt_run_signals(plan, run, params_of(plan))
@@ -168,6 +173,7 @@ _MOVES = (
 def _evaluate(plan: Plan, run: Run) -> dict:
     m = run_metrics(plan, run)
     m.pop("band", None)
+    m.pop("velocity_quantisation_floor", None)     # measured runs only; regress simulates
     return m
 
 
@@ -195,6 +201,7 @@ class BeltRig(Rig):
     plan_from_args = staticmethod(plan_from_args)
     settle_time = staticmethod(settle_time)
     run_metrics = staticmethod(run_metrics)
+    metric_units = staticmethod(metric_units)
     record = staticmethod(record)
     scenarios = staticmethod(scenarios)
     run_signals = staticmethod(run_signals)

@@ -47,6 +47,9 @@ class RunMetrics(Protocol):
 
     def as_dict(self) -> dict[str, float]: ...
 
+    @classmethod
+    def units(cls) -> dict[str, str]: ...
+
 
 def make_locus(name: str, radius: float = 0.01, corner_radius: float = 0.005) -> Locus:
     """``"s"``, ``"v"`` or a CSV file path (header ``x,y``) → the locus."""
@@ -58,11 +61,12 @@ def make_locus(name: str, radius: float = 0.01, corner_radius: float = 0.005) ->
 
 
 def print_progress(report: ProgressReport) -> None:
-    """A planner's progress report as the current stderr line (overwritten by the next one;
-    the caller ends it with ``twinrig.report.end_line`` when planning is over)."""
-    from twinrig.report import progress_line
+    """A planner's progress report on stderr (:func:`twinrig.report.planning_progress`: a bar
+    on a terminal, plain lines otherwise; the caller ends it with
+    ``twinrig.report.end_line`` when planning is over)."""
+    from twinrig.report import planning_progress
 
-    progress_line(f"  {report.message}")
+    planning_progress(report)
 
 
 def locus_of(plan: Plan) -> Locus:
@@ -87,6 +91,8 @@ class CoopRig(Rig, Generic[R, M]):
     signals_of: Callable[[Plan, Run, R, Locus], dict[str, np.ndarray]]
     #: ``(plan, run, rig, locus) -> M``: the run's typed metrics.
     metrics_of: Callable[[Plan, Run, R, Locus], M]
+    #: The class of the typed metrics ``metrics_of`` returns (for their units).
+    METRICS: type[M]
     #: ``"module:function"`` of the rig's recorder, a :data:`Recorder` (imported when used).
     RECORDER: str = ""
 
@@ -114,6 +120,13 @@ class CoopRig(Rig, Generic[R, M]):
         if not self.has_locus(plan):
             return dict(super().run_signals(plan, run))
         return self.signals_of(plan, run, self.rig_of(plan), self.locus_of(plan))
+
+    def metric_units(self, plan: Plan) -> dict[str, str]:
+        """The unit of each :meth:`run_metrics` name: the typed metrics' own
+        (:attr:`METRICS`), or the joints' for a plan without a locus."""
+        if not self.has_locus(plan):
+            return dict(super().metric_units(plan))
+        return self.METRICS.units()
 
     def metrics(self, plan: Plan, run: Run) -> M:
         """The typed metrics of ``run`` (which played ``plan``)."""

@@ -113,6 +113,7 @@ class GantryRig(CoopRig[DualGantryParams, GantryRunMetrics]):
     SETTLE = SETTLE
     signals_of = staticmethod(gantry_run_signals)
     metrics_of = staticmethod(gantry_metrics)
+    METRICS = GantryRunMetrics
     RECORDER = "sim.recording_gantry:record_gantry"
 
     def add_plan_arguments(self, p: argparse.ArgumentParser) -> None:
