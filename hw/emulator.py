@@ -46,6 +46,7 @@ import select
 import socket
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -59,6 +60,7 @@ from hw.runlog import LogBudget, LogWriteError, RunLogWriter, check_log_path
 from hw.servo import ServoLoop, StopRamp
 from hw.udp import open_socket, receive, session_socket
 from models.errors import ParameterError, TwinrigError
+from models.output_paths import LOG_FILE, check_output_file
 from models.validate import in_range, positive, positive_int
 from sim.scene import SimulationError
 
@@ -69,6 +71,9 @@ _LATCHING = frozenset({P.Reason.ESTOP, P.Reason.BUFFER_DRY, P.Reason.LINK_QUIET,
 _ACTIVE = (P.RigState.READY, P.RigState.RUNNING, P.RigState.STOPPING)
 #: Answered HELLOs kept at once, waiting for their sender to prove the key.
 MAX_PENDING = 8
+#: The console's line budget (:class:`Emulator`'s ``console``): burst, then lines per second.
+CONSOLE_BURST = 50
+CONSOLE_RATE = 5.0
 
 
 @dataclass(frozen=True)
@@ -215,13 +220,22 @@ class Emulator:
             second session on); checked writable now.
         initial: (n_joints,) where the rig stands at rest at start-up (default: the scene's
             ``home`` keyframe).
+        console: called with one line of text per event an operator must see — a session
+            begun or refused, a run started, done, stopped (with its reason), latched or reset
+            — whether or not there is a log; at most :data:`CONSOLE_BURST` lines at once and
+            :data:`CONSOLE_RATE` a second after that (the rest are counted and said), so a
+            console nobody reads cannot stall the servo loop for long.
     """
 
     def __init__(self, spec: RigSpec, host: str = "127.0.0.1", port: int = 0,
                  realtime: bool = False, options: EmulatorOptions | None = None,
                  log: str | Path | None = None, key: bytes | None = None,
-                 insecure_loopback: bool = False, initial: np.ndarray | None = None) -> None:
+                 insecure_loopback: bool = False, initial: np.ndarray | None = None,
+                 console: Callable[[str], None] | None = None) -> None:
         self.spec = spec
+        self._console = console
+        self._console_bucket = TokenBucket(CONSOLE_RATE, CONSOLE_BURST, t=time.monotonic())
+        self._console_dropped = 0
         self.realtime = realtime
         self.opt = options or EmulatorOptions()
         self._psk = P.authentication(key, insecure_loopback, (host,), "emulator")
@@ -407,8 +421,46 @@ class Emulator:
         self.reason, self.text = P.Reason.NONE, ""
         self._ramp = None
 
+    # ------------------------------------------------------------------ console
+    def _say(self, text: str) -> None:
+        """One line for the operator (``console``), rate-bounded."""
+        if self._console is None:
+            return
+        if not self._console_bucket.take(time.monotonic()):
+            self._console_dropped += 1
+            return
+        if self._console_dropped:
+            self._console(f"({self._console_dropped} console lines left out: over "
+                          f"{CONSOLE_RATE:g} a second)")
+            self._console_dropped = 0
+        self._console(text)
+
+    def _say_event(self, what: str, fields: dict) -> None:
+        """The console line of a logged event (the log has every field)."""
+        s = self.s
+        who = f"session {s.id:#010x}" if s is not None else "rig"
+        if what == "start":
+            self._say(f"{who}: run started, {fields.get('total')} set-points")
+        elif what == "stop":
+            self._say(f"{who}: stop: {fields.get('reason')}: {fields.get('text')} (after "
+                      f"{fields.get('sample')} set-points"
+                      f"{', emergency' if fields.get('emergency') else ''})")
+        elif what == "latched":
+            self._say(f"{who}: latched {fields.get('reason')}: {fields.get('text')} — every "
+                      f"run is refused until `twinrig reset {self.spec.name}`")
+        elif what == "reset":
+            self._say(f"{who}: reset by {fields.get('by')!r}: cleared {fields.get('cleared')}")
+        elif what == "done":
+            self._say(f"{who}: done, {fields.get('played')} set-points played")
+        elif what == "end":
+            why = f" ({fields.get('reason')}: {fields.get('text')})" \
+                if fields.get("reason") not in (None, "NONE") else ""
+            self._say(f"{who}: ended in state {fields.get('state')}{why}, "
+                      f"{fields.get('played')} set-points played")
+
     # ------------------------------------------------------------------ log
     def _log_event(self, what: str, **fields) -> None:
+        self._say_event(what, fields)
         s = self.s
         if s is None or s.log is None:
             return
@@ -566,6 +618,7 @@ class Emulator:
                        self.capacity)
         new.last_rx = arrival
         if mismatch:
+            self._say(f"HELLO from {addr[0]}:{addr[1]} refused: {mismatch}")
             self._send_hello_ack(new, refusal=mismatch)
             return
         self._drop_pending(addr)
@@ -609,11 +662,15 @@ class Emulator:
             self.state, self.reason = P.RigState.STOPPED, P.Reason.RATE
             self.text = (f"more than {self.opt.sessions_per_minute} sessions in 60 s: refused "
                          f"(try again later)")
+            self._say(f"session {s.id:#010x} from {s.peer[0]}:{s.peer[1]}: {self.text}")
             self._send_status()
             self._end_session()
             return False
         s.confirmed = True
         s.allocate()
+        self._say(f"session {s.id:#010x} from {s.peer[0]}:{s.peer[1]} begun"
+                  f"{' (unauthenticated)' if not self._psk else ''}"
+                  + (f"; refusing runs: {self._latched_text()}" if self.latch.latched else ""))
         if self.log_path:
             n = self._log_n
             self._log_n += 1
@@ -629,6 +686,7 @@ class Emulator:
                 self.state, self.reason = P.RigState.STOPPED, P.Reason.LOG
                 self.text = f"run log cannot be written: {e}"
                 self.stats.stops.append((self.reason.name, self.text))
+                self._say(f"session {s.id:#010x}: stop: LOG: {self.text}")
         self._send_status()
         return True
 
@@ -1039,23 +1097,50 @@ def emulate_from_args(args: argparse.Namespace) -> int:
         dry_timeout=in_range("--dry-timeout", args.dry_timeout, 0.01, 10.0, "s"),
         max_lateness=in_range("--max-lateness", args.max_lateness, 0.001, 1.0, "s"))
     key = P.load_key(args.key) if args.key is not None else None
+    if args.log is not None:
+        check_output_file(args.log, "--log", LOG_FILE)    # never overwrite a file not a log
     emu = Emulator(spec, args.host, args.port, realtime=args.realtime, options=options,
                    log=args.log, key=key, insecure_loopback=args.insecure_loopback,
-                   initial=parse_initial(spec, args.initial))
-    host, port = emu.address
-    auth = "authenticated" if key is not None else "UNAUTHENTICATED (loopback only)"
-    print(f"listening on {host}:{port} (rig {spec.name}, period {spec.period:g} s, "
-          f"{'realtime' if args.realtime else 'unpaced'}, {auth}; holding "
-          f"{', '.join(f'{j} = {v:.6g}' for j, v in zip(spec.joints, emu.held))})", flush=True)
+                   initial=parse_initial(spec, args.initial),
+                   console=lambda line: print(line, flush=True))
+    for line in startup_lines(emu, args):
+        print(line, flush=True)
     try:
         emu.serve(max_sessions=sessions, max_wall=max_wall)
     except KeyboardInterrupt:
         emu.close()
-    for reason, text in emu.stats.stops:
-        print(f"stop: {reason}: {text}", flush=True)
-    if emu.latch.latched:
-        print(f"latched: {P.Reason(emu.latch.reason).name}: {emu.latch.text}", flush=True)
+    print(f"emulator closed: {emu.stats.sessions} sessions, {len(emu.stats.stops)} stops"
+          + (f"; latched {P.Reason(emu.latch.reason).name}: {emu.latch.text} (the rig refuses "
+             f"every run until `twinrig reset {spec.name}`)" if emu.latch.latched else ""),
+          flush=True)
     return 0
+
+
+def startup_lines(emu: Emulator, args: argparse.Namespace) -> list[str]:
+    """What ``twinrig emulate`` prints when it starts: where it listens (the first line,
+    ``listening on HOST:PORT (...)``, which scripts parse), the rig, the authentication, the
+    watchdogs, where it logs and where it stands."""
+    spec = emu.spec
+    host, port = emu.address
+    auth = (f"authenticated with the key in {str(args.key)!r}" if args.key is not None
+            else "UNAUTHENTICATED (--insecure-loopback: anyone on this machine can send it "
+                 "datagrams)")
+    joints = ", ".join(f"{lim.name} [{lim.lower:.6g}, {lim.upper:.6g}] {lim.unit}"
+                       for lim in spec.limits)
+    return [
+        f"listening on {host}:{port} (UDP, rig {spec.name}, twinrig protocol "
+        f"{P.VERSION}; loopback only: {'yes' if P.is_loopback(host) else 'NO'})",
+        f"  rig: {spec.name}, period {spec.period:g} s, "
+        f"{'realtime (paced by the wall clock)' if args.realtime else 'unpaced'}; joints {joints}",
+        f"  link: {auth}",
+        f"  watchdogs: supervision {emu.opt.supervision_timeout:g} s, dry buffer "
+        f"{emu.opt.dry_timeout:g} s" + (f", lateness {emu.opt.max_lateness:g} s"
+                                         if args.realtime else ""),
+        f"  log: {str(emu.log_path)!r} (one file per session)" if emu.log_path is not None
+        else "  log: none (--log FILE to keep one); sessions and stops are printed here",
+        "  holding " + ", ".join(f"{j} = {v:.6g}" for j, v in zip(spec.joints, emu.held))
+        + (f"; latched {P.Reason(emu.latch.reason).name}" if emu.latch.latched else ""),
+    ]
 
 
 def main(argv: list[str] | None = None) -> int:

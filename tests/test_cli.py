@@ -145,13 +145,17 @@ def test_argparse_errors_exit_2(capsys):
     assert "--to" in capsys.readouterr().err
 
 
-def test_regress_prints_to_the_current_stdout(capsys):
+def test_regress_prints_to_the_current_stdout(capsys, monkeypatch, tmp_path):
     # `twinrig regress` must write its table to sys.stdout as it is when called (so that
     # capsys, contextlib.redirect_stdout or an embedding program see it); a default argument
     # `stream=sys.stdout` freezes the stdout of import time instead.
-    rc, out, err = run_cli(capsys, "regress", "--only", "no.such.*")
-    assert rc == 1
-    assert "no scenario matches" in out, "regress output did not go to the current sys.stdout"
+    (tmp_path / "belt.json").write_text(json.dumps({"belt.step.comp": {"x": 1.0}}))
+    monkeypatch.setattr(twinrig.regress, "GOLDEN_DIR", tmp_path)
+    monkeypatch.setattr(twinrig.regress, "run_scenario",
+                        lambda sc, out=None: ({"x": 1.0}, None, None))
+    rc, out, err = run_cli(capsys, "regress", "--only", "belt.step.comp")
+    assert rc == 0
+    assert "1 passed, 0 failed" in out, "regress output did not go to the current sys.stdout"
 
 
 def test_regress_belt_step_passes(capsys):
@@ -189,9 +193,12 @@ def test_update_golden_writes_the_file(tmp_path, capsys, monkeypatch):
     assert rc == 0 and "1 passed, 0 failed" in out
 
 
-def test_regress_unknown_pattern_exits_1(capsys):
-    rc, out, _ = run_cli(capsys, "regress", "--only", "no.such.*")
-    assert rc == 1 and "no scenario matches" in out
+def test_regress_unknown_pattern_exits_2(capsys):
+    # 1 is the regression's own status: a selection that matches nothing is bad input
+    rc, out, err = run_cli(capsys, "regress", "--only", "no.such.*")
+    assert rc == 2 and out == ""
+    assert err.startswith("twinrig: error: --only no.such.*: no scenario matches")
+    assert "belt.2pi_fast.comp" in err          # what there is to choose from
 
 
 def test_regress_out_writes_plan_run_and_recording(tmp_path, capsys, monkeypatch):

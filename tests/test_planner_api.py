@@ -367,5 +367,7 @@ def test_cli_prints_the_reports_and_ends_the_line(capsys):
     plan = arms.plan_from_args(a)
     assert plan.planner == "single-optimal"
     err = capsys.readouterr().err
-    assert err.startswith("\r  single-optimal: toppra profile") and err.endswith("\n")
+    # not a terminal: plain lines, each ended by a newline, no carriage return
+    assert err.startswith("  planning  single-optimal: toppra profile") and err.endswith("\n")
+    assert "\r" not in err
     assert not report.line_open()

@@ -17,6 +17,8 @@ import traceback
 from pathlib import Path
 
 from models.errors import FileFormatError, TwinrigError
+from models.output_paths import (JSON_FILE, JUNIT_FILE, PLAN_FOLDER, REGRESS_FOLDER, RUN_FOLDER,
+                                 check_output_file, check_output_folder)
 from twinrig import rigs
 from twinrig.report import Progress, print_metrics
 
@@ -36,8 +38,20 @@ class _Formatter(argparse.RawDescriptionHelpFormatter):
     pass
 
 
-def _progress(msg: str) -> None:
-    print(msg, file=sys.stderr, flush=True)
+class _VersionAction(argparse.Action):
+    """``--version``: twinrig's version, the git commit of the checkout (when run from one)
+    and the versions of the packages results depend on (computed only when asked)."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS,
+                 help="print twinrig's version, its git commit (in a checkout) and the "
+                      "versions of mujoco, numpy, scipy, rerun-sdk, dm-control, toppra; exit"):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from models.provenance import version_line
+
+        print(version_line())
+        parser.exit(0)
 
 
 def _rig_module(name: str):
@@ -46,6 +60,7 @@ def _rig_module(name: str):
 
 # ---------------------------------------------------------------------------- commands
 def cmd_plan(args: argparse.Namespace) -> int:
+    check_output_folder(args.out, "--out", PLAN_FOLDER)       # before any planning
     mod = _rig_module(args.rig)
     plan = mod.plan_from_args(args)
     folder = plan.save(args.out)
@@ -80,9 +95,9 @@ def simulate_plan(rig: str, plan_dir: str, settle: float | None):
     for line in commands_beyond_joint_ranges(scene, plan):
         print(f"twinrig: warning: {line}", file=sys.stderr)
     s = mod.settle_time(plan) if settle is None else settle
-    prog = Progress("simulating")
-    run = play(mod, plan, settle=s, scene=scene, progress=prog)
-    prog.done()
+    with Progress("simulating") as prog:
+        run = play(mod, plan, settle=s, scene=scene, progress=prog)
+        prog.done()
     return mod, plan, measure(mod, plan, run), scene, s
 
 
@@ -109,13 +124,14 @@ def commands_beyond_joint_ranges(scene, plan) -> list[str]:
 
 
 def cmd_sim(args: argparse.Namespace) -> int:
+    check_output_folder(args.out, "--out", RUN_FOLDER)        # before any simulation
     mod, plan, run, scene, settle = simulate_plan(args.rig, args.plan, args.settle)
     out = Path(args.out)
     run.save(out)
     print(f"{args.rig} run: {run.n} samples, {run.t[-1]:.6g} s simulated "
           f"({run.meta['substeps']} × {run.meta['physics_dt']:g} s physics steps per command, "
           f"{run.meta['wall_time']:.2f} s wall) -> {out}")
-    print_metrics(run.metrics)
+    print_metrics(run.metrics, units=run.metric_units)
     if args.rerun or args.spawn:
         mod.record(plan, run, out / "run.rrd" if args.rerun else None, args.spawn)
         if args.rerun and (out / "run.rrd").is_file():
@@ -139,11 +155,26 @@ def cmd_regress(args: argparse.Namespace) -> int:
     from twinrig.regress import regress
 
     out = Path(args.out) if args.out else None
-    return regress(args.only or None, update_golden=args.update_golden, out_dir=out,
-                   progress=_progress)
+    json_path = Path(args.json) if args.json else None
+    junit_path = Path(args.junit) if args.junit else None
+    # every output is checked before any scenario runs
+    if out is not None:
+        check_output_folder(out, "--out", REGRESS_FOLDER)
+    if json_path is not None:
+        check_output_file(json_path, "--json", JSON_FILE)
+    if junit_path is not None:
+        check_output_file(junit_path, "--junit", JUNIT_FILE)
+    with Progress("regress", plain_updates=False) as prog:
+        return regress(args.only or None,
+                       update_golden=args.update_golden, out_dir=out, progress=prog,
+                       json_path=json_path, junit_path=junit_path)
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
+    for option in ("json", "cache"):          # the comparison's outputs, checked before work
+        path = getattr(args, option, None)
+        if path:
+            check_output_file(path, f"--{option}", JSON_FILE)
     mod = _rig_module(args.rig)
     return int(mod.compare(args))
 
@@ -174,6 +205,7 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     argv = sys.argv[1:] if argv is None else list(argv)
     cmd, rig_sel = _selection(argv)
     ap = argparse.ArgumentParser(prog="twinrig", description=DESCRIPTION, formatter_class=_Formatter)
+    ap.add_argument("--version", action=_VersionAction)
     sub = ap.add_subparsers(dest="command", metavar="COMMAND", required=True)
     names = rigs.available()
 
@@ -182,7 +214,8 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
 
     p_plan = sub.add_parser("plan", help="plan a motion for a rig and write a plan folder",
                             description="Plan a motion and write a plan folder (plan.csv, "
-                                        "plan.json; SPEC.md §3).", formatter_class=_Formatter)
+                                        "plan.json; docs/readings.md §3).",
+                            formatter_class=_Formatter)
     psub = p_plan.add_subparsers(dest="rig", metavar="RIG", required=True)
     for name in names:
         if not wanted("plan", name):
@@ -230,14 +263,27 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                            description="Plan and simulate every built-in scenario, compare its "
                                        "metrics with the golden values kept in "
                                        "twinrig/golden/<rig>.json (tolerances in the table), "
-                                       "print the table, exit 1 on any regression.",
+                                       "print the table. Exit status: 0 all passed, 1 a "
+                                       "regression (a metric outside its tolerance, no golden "
+                                       "value, a planner or simulation that failed), 2 bad "
+                                       "input (e.g. --only matching no scenario), 3 an "
+                                       "internal error.",
                            formatter_class=_Formatter)
     p_reg.add_argument("--update-golden", action="store_true",
                        help="store this run's metrics as the new golden values")
     p_reg.add_argument("--out", metavar="DIR", default=None,
                        help="also write each scenario's plan, run and recording under DIR")
     p_reg.add_argument("--only", nargs="*", metavar="PATTERN", default=None,
-                       help="only scenarios matching these names or globs (e.g. 'belt.*')")
+                       help="only scenarios matching these names or globs (e.g. 'belt.*'); "
+                            "matching none is an error (exit 2)")
+    p_reg.add_argument("--json", metavar="FILE", default=None,
+                       help="also write the results as JSON: every scenario and metric with "
+                            "value, golden value, unit, tolerance and status, and the software "
+                            "versions")
+    p_reg.add_argument("--junit", metavar="FILE", default=None,
+                       help="also write the results as JUnit XML for CI: one testcase per "
+                            "scenario, a failure naming each metric, value, golden value and "
+                            "tolerance")
     p_reg.set_defaults(func=cmd_regress)
 
     cmp_rigs = [n for n in names if rigs.compare_of(n)]

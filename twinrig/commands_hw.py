@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 
@@ -24,12 +25,13 @@ from hw.runner import RunOptions, preflight, run_plan
 from hw.sim_backend import SimActuators
 from hw.taught import to_taught, write_taught
 from models.errors import ParameterError, TwinrigError
+from models.output_paths import RUN_FOLDER, TAUGHT_FILE, check_output_file, check_output_folder
 from models.signal import ChebyshevLowPass
 from models.validate import in_range, non_negative, positive
 from planners.plan import Plan
 from sim.run import RUN_RRD, Run
 from twinrig.pipeline import measure, play
-from twinrig.report import Progress, print_metrics
+from twinrig.report import Progress, print_metrics, print_notes
 
 RUN_LOG = "run.log.jsonl"
 
@@ -97,9 +99,9 @@ def _approach(args: argparse.Namespace, spec, plan: Plan, act, out: Path) -> boo
     ap.save(sub)
     mod = _rig_module(spec.name)
     settle = max(APPROACH_SETTLE, float(mod.settle_time(ap)))
-    prog = Progress("approach")
-    run_plan(ap, act, RunOptions(settle=settle), log=sub / RUN_LOG, progress=prog)
-    prog.done()
+    with Progress("approach") as prog:
+        run_plan(ap, act, RunOptions(settle=settle), log=sub / RUN_LOG, progress=prog)
+        prog.done()
     return True
 
 
@@ -109,6 +111,7 @@ APPROACH_SETTLE = 1.5
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
+    check_output_folder(args.out, "--out", RUN_FOLDER)        # before anything is built or moves
     plan = Plan.load(args.plan)
     if plan.rig != args.rig:
         raise ParameterError(f"plan in {str(args.plan)!r} is for rig {plan.rig!r}, not {args.rig!r}")
@@ -143,20 +146,55 @@ def _cmd_run(args: argparse.Namespace) -> int:
     except TwinrigError:
         act.close()
         raise
-    prog = Progress(f"running on {act.backend}")
     with act:
         if udp is not None and args.approach and _approach(args, spec, plan, act, out):
             act.configure()   # a new session from where the approach left the rig
-        run = play(mod, plan, act, options=opts, log=out / RUN_LOG, progress=prog)
-    prog.done()
-    run = measure(mod, plan, run, timing_metrics(run))
+        with Progress(f"running on {act.backend}") as prog:
+            run = play(mod, plan, act, options=opts, log=out / RUN_LOG, progress=prog)
+            prog.done()
+    timing = timing_metrics(run)
+    run = measure(mod, plan, run, timing, {k: TIMING_UNITS.get(k, "") for k in timing})
+    notes = measurement_notes(run)
+    if notes:
+        run = replace(run, meta={**run.meta, "notes": notes})
     run.save(out)
     if not args.no_record:
         mod.record(plan, run, out / RUN_RRD, False)
     print(f"{args.rig} run on {act.backend}: {run.n} samples, {run.t[-1]:.6g} s -> {out} "
           f"(log {out / RUN_LOG})")
-    print_metrics(run.metrics)
+    print_metrics(run.metrics, units=run.metric_units)
+    print_notes(notes)
     return 0
+
+
+#: The units of :func:`timing_metrics`' names.
+TIMING_UNITS = {"rig_ticks": "ticks", "rig_late_ticks": "ticks", "rig_late_p99_s": "s",
+                "rig_late_worst_s": "s"}
+
+
+def measurement_notes(run: Run) -> list[str]:
+    """What a reader of a measured run's metrics must know (printed and kept in metrics.json's
+    ``meta.notes``): its velocities come from encoder positions, and a belt run's velocity
+    spike then reads encoder quantisation, with the floor quantisation alone gives on this
+    move (``velocity_quantisation_floor``, see :mod:`sim.belt_metrics`)."""
+    if not run.meta.get("measured"):
+        return []
+    from models.rigs import rig as rig_description
+
+    units = set(rig_description(run.rig).units)
+    unit = f" {units.pop()}" if len(units) == 1 else ""
+    res = run.meta.get("resolution") or {}
+    out = ["measured run: velocities and accelerations are derived from the sensors' positions "
+           "(differentiated, then low-pass filtered: meta.derivatives in metrics.json); one "
+           "count = " + ", ".join(f"{k} {v:.3g}{unit}" for k, v in res.items())]
+    floor = run.metrics.get("velocity_quantisation_floor")
+    if isinstance(floor, float):
+        out.append(f"velocity_spike and velocity_spike_derived read encoder quantisation here, "
+                   f"not only the belt: quantisation alone reads {floor:.3g} rad/s on this move "
+                   f"(a rigid belt through the same encoder and filter); a spike near that "
+                   f"floor is encoder noise — the simulator's exact velocities show the belt's "
+                   f"own spike (`twinrig sim`)")
+    return out
 
 
 def timing_metrics(run: Run) -> dict[str, float]:
@@ -213,6 +251,7 @@ def _parse_cf(items: list[str] | None) -> dict[str, float]:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
+    check_output_file(args.out, "--out", TAUGHT_FILE)
     plan = Plan.load(args.plan)
     if args.format != "taught":
         raise ParameterError(f"--format must be 'taught', got {args.format!r}")

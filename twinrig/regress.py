@@ -15,10 +15,11 @@ import time
 import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, TextIO
+from typing import Any, TextIO
 
-from models.errors import TwinrigError
+from models.errors import ParameterError, TwinrigError
 from twinrig import rigs
+from twinrig.report import Progress
 from twinrig.scenario import Scenario
 
 GOLDEN_DIR = Path(__file__).resolve().parent / "golden"
@@ -170,20 +171,25 @@ def print_table(results: list[ScenarioResult], stream: TextIO) -> None:
 
 def regress(patterns: list[str] | None = None, update_golden: bool = False,
             out_dir: Path | None = None, stream: TextIO | None = None,
-            progress: Callable[[str], None] | None = None) -> int:
+            progress: Progress | None = None, json_path: Path | None = None,
+            junit_path: Path | None = None) -> int:
     """Run the scenarios; print the table (to ``stream``, default the current stdout); return
-    0 if nothing regressed, else 1."""
+    0 if nothing regressed, else 1. A selection that matches no scenario is a
+    :class:`ParameterError` (the CLI's exit status 2). ``json_path``, ``junit_path``: also
+    write the results there (:mod:`twinrig.regress_output`)."""
     stream = stream if stream is not None else sys.stdout
     scs, errors = collect(patterns)
     if not scs and not errors:
-        stream.write(f"no scenario matches {patterns}\n")
-        return 1
+        known = [s.name for s in collect(None)[0]]
+        raise ParameterError(f"--only {' '.join(patterns or [])}: no scenario matches (names "
+                             f"or globs; there are {len(known)}: {', '.join(known[:6])}"
+                             f"{', ...' if len(known) > 6 else ''})")
     goldens = {rig: load_golden(rig) for rig in {s.rig for s in scs}}
     results = []
     t_all = time.perf_counter()
     for i, sc in enumerate(scs, 1):
         if progress:
-            progress(f"[{i}/{len(scs)}] {sc.name} ...")
+            progress.update((i - 1) / len(scs), f"[{i}/{len(scs)}] {sc.name}")
         t0 = time.perf_counter()
         res = ScenarioResult(sc)
         try:
@@ -197,9 +203,12 @@ def regress(patterns: list[str] | None = None, update_golden: bool = False,
             res.error = f"{type(e).__name__}: {e}\n" + "".join(traceback.format_exc(limit=4))
         res.wall = time.perf_counter() - t0
         if progress:
-            progress(f"[{i}/{len(scs)}] {sc.name}: {'ok' if res.ok or update_golden else 'REGRESSION'}"
-                     f" ({res.wall:.2f} s)")
+            progress.line(f"[{i}/{len(scs)}] {sc.name}: "
+                          f"{'ok' if res.ok or update_golden else 'REGRESSION'} ({res.wall:.2f} s)")
+            progress.update(i / len(scs), f"[{i}/{len(scs)}] {sc.name}")
         results.append(res)
+    if progress:
+        progress.done()
     if update_golden:
         GOLDEN_DIR.mkdir(parents=True, exist_ok=True)
         for rig, g in goldens.items():
@@ -220,4 +229,19 @@ def regress(patterns: list[str] | None = None, update_golden: bool = False,
         stream.write(f"plans, runs and recordings in {out_dir}\n")
     if bad:
         stream.write("regressions: " + ", ".join(bad) + "\n")
+    write_outputs(results, errors, total, json_path, junit_path, update_golden, stream)
     return 1 if (bad or errors) else 0
+
+
+def write_outputs(results: list[ScenarioResult], errors: list[str], wall_time: float,
+                  json_path: Path | None, junit_path: Path | None, update_golden: bool,
+                  stream: TextIO) -> None:
+    """``--json`` / ``--junit``: the results for machines (:mod:`twinrig.regress_output`)."""
+    from twinrig import regress_output
+
+    if json_path is not None:
+        regress_output.write_json(json_path, results, errors, wall_time, update_golden)
+        stream.write(f"results (JSON) in {json_path}\n")
+    if junit_path is not None:
+        regress_output.write_junit(junit_path, results, errors, wall_time)
+        stream.write(f"results (JUnit XML) in {junit_path}\n")
