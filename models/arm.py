@@ -1,6 +1,6 @@
 """Planar 2-link arms (the Performer's joints 2 and 3) and the two-arm rig's frames.
 
-Kinematics (eq. 3.12, SPEC.md §1.2): angles are measured from the robot's y axis (its
+Kinematics (eq. 3.12, docs/readings.md §1.2): angles are measured from the robot's y axis (its
 vertical axis), so with link lengths ``l2``, ``l3``::
 
     x = l2 sin α + l3 sin(α+β)
@@ -22,7 +22,7 @@ mass ``m2``/``m3`` along its length, with a point mass ``m_tip`` (tool or workpi
 the tip; each joint is geared (Table C.1: 8192 pulse/rev encoders, gear 160 on joints 2 and
 3) with a rotor inertia ``rotor_inertia`` reflected as ``armature = rotor_inertia · gear²``.
 The servo of each joint is the 2nd-order model of eq. 3.9 with K_p = 15 1/s, K_v = 150 1/s
-(SPEC.md §1.2's default), realised in MuJoCo as a PD position actuator with
+(docs/readings.md §1.2's default), realised in MuJoCo as a PD position actuator with
 ``kp = J·K_p·K_v`` and ``kv = J·K_v`` where J is the joint's effective inertia (link inertia
 at the home configuration plus armature). Its force range is ``± force_margin · J · a_max``:
 the torque that accelerates the joint's own inertia at the joint acceleration limit, with a
@@ -70,7 +70,7 @@ class ArmParams:
         model: mechanism name (``"Performer MK2"``).
         l2, l3: link lengths, m (Table 3.1).
         alpha_range, beta_range: joint limits (low, high), rad (our defaults).
-        a_max: joint acceleration limit, rad/s² (Table 3.1's f = 0.3, SPEC.md §1.2).
+        a_max: joint acceleration limit, rad/s² (Table 3.1's f = 0.3, docs/readings.md §1.2).
         m2, m3: link masses (uniform rods), kg; m_tip: point mass at the tip, kg.
         link_radius: radius of the links' drawn capsules, m (visual and rod inertia).
         rotor_inertia: motor rotor inertia, kg·m² (motor side).

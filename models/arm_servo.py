@@ -8,7 +8,7 @@ started at rest at the first command. Feeding the joint outputs through the kine
 the achieved relative locus P_A − P_B for the thesis's comparison (Table 3.2, Fig. 3.12).
 
 This is a kinematic model: it knows no torque limit, no inertia and no coupling, so under it
-two identical servos track the relative motion with about the same lag as one (SPEC.md §1.2).
+two identical servos track the relative motion with about the same lag as one (docs/readings.md §1.2).
 """
 
 from __future__ import annotations

@@ -30,15 +30,15 @@ from models.validate import finite_array, non_negative, positive
 
 @dataclass(frozen=True)
 class BeltDriveParams:
-    """Parameters of the servo-driven belt drive (Table 2.1 and SPEC.md §1.1).
+    """Parameters of the servo-driven belt drive (Table 2.1 and docs/readings.md §1.1).
 
     Attributes:
         K_p: position loop gain, 1/s (Table 2.1: 15).
         K_vg: servo amplifier velocity gain, N·m·s/rad (Table 2.1: 0.0023).
         K_L: belt angular stiffness, N·m/rad (Table 2.1: 0.0513 kN/rad = 51.3).
         D_L: viscous damping of the load, N·m·s/rad (Table 2.1: 5.24e-4).
-        J_M: rotor + motor pulley inertia, kg·m² (not in the thesis: SPEC.md default 1.0e-5).
-        J_L: load + load pulley inertia, kg·m² (not in the thesis: SPEC.md default 1.5e-5).
+        J_M: rotor + motor pulley inertia, kg·m² (not in the thesis: docs/readings.md default 1.0e-5).
+        J_L: load + load pulley inertia, kg·m² (not in the thesis: docs/readings.md default 1.5e-5).
         gear: motor-to-load gear ratio (1:1 on the thesis machine; only 1 is modelled).
     """
 

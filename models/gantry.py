@@ -7,7 +7,7 @@ Each gantry has two prismatic axes: ``x`` (a carriage that carries the whole ``y
 - Robot A's frame is the global frame shifted to its base ``(OX_A, OY_A)``:
   ``X = OX_A + x^A``, ``Y = OY_A + y^A``  (eq. 4.1).
 - Robot B faces A: its x axis is mirrored, ``X = OX_B − x^B``, ``Y = OY_B + y^B``
-  (eq. 4.6; eq. 4.2 prints B unmirrored, SPEC.md §1.3 follows 4.6). ``x_sign`` carries this.
+  (eq. 4.6; eq. 4.2 prints B unmirrored, docs/readings.md §1.3 follows 4.6). ``x_sign`` carries this.
 - The cooperative (relative) position is ``P_A − P_B`` in the global frame (eq. 4.5), zero
   at the start where both end effectors coincide (the point ``start`` of
   :class:`DualGantryParams`).
@@ -19,7 +19,7 @@ realised in MuJoCo as a PD position actuator with ``kp = m·K_p·K_v`` (N/m) and
 ``kv = m·K_v`` (N·s/m), so that ``m q̈ = kp (u − q) − kv q̇`` is exactly that transfer function.
 Each actuator's force range is ``± force_margin · m · a_max`` (default margin 2, our choice):
 a plan that asks for much more than ``a_max`` saturates. ``a_max`` is the acceleration limit
-that applies to each axis of the robot (eq. 4.13), m/s² (SPEC.md §1.3: 1.0 for the S-locus,
+that applies to each axis of the robot (eq. 4.13), m/s² (docs/readings.md §1.3: 1.0 for the S-locus,
 0.5 for the V-locus).
 """
 
@@ -205,7 +205,7 @@ class DualGantryParams:
         start: global point where both end effectors coincide at t = 0, m (default
             (0.2, 0.2): mid-travel of both robots with the default bases).
         ts: sampling time (= segmentation time T of the thesis), s (default 2 ms, Table 4.2;
-            SPEC.md reads Table 4.1's "21 ms" as 2 ms).
+            docs/readings.md reads Table 4.1's "21 ms" as 2 ms).
     """
 
     a: GantryParams = field(default_factory=gantry_a)
@@ -262,7 +262,7 @@ class DualGantryParams:
                                    b=dataclasses.replace(self.b, a_max=a_max_b))
 
     def as_dict(self) -> dict[str, Any]:
-        """Every parameter, JSON-ready, incl. base positions and axis signs (SPEC.md §3)."""
+        """Every parameter, JSON-ready, incl. base positions and axis signs (docs/readings.md §3)."""
         return {"A": self.a.as_dict(), "B": self.b.as_dict(), "start": list(self.start),
                 "ts": self.ts, **self._derived()}
 

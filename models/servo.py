@@ -33,7 +33,7 @@ def fourth_order(K_p: float, K_vg: float, K_L: float, D_L: float, J_M: float,
                  J_L: float) -> TransferFunction:
     """G(s) = a0 / (a4 s⁴ + a3 s³ + a2 s² + a1 s + a0)  # eq. D.3, coefficients of eq. 2.12.
 
-    Appendix D's D.3 drops the K_L·D_L term of a1 (a misprint, SPEC.md §1.1); this uses the
+    Appendix D's D.3 drops the K_L·D_L term of a1 (a misprint, docs/readings.md §1.1); this uses the
     coefficients of eq. 2.12, which follow from eqs. 2.9–2.10. Units: K_p 1/s,
     K_vg N·m·s/rad, K_L N·m/rad, D_L N·m·s/rad, J_M and J_L kg·m².
     """

@@ -2,7 +2,7 @@
 
 Robot A alone draws the locus on the workpiece while robot B holds still at the start, so
 A's tip follows ``start + locus.point(s)`` in the global frame (the relative position
-P_A − P_B equals the locus point). Appendix E, as read here (SPEC.md §2):
+P_A − P_B equals the locus point). Appendix E, as read here (docs/readings.md §2):
 
 - The locus is parameterised by arc length ``s`` instead of the arc angle λ (on a circle of
   radius r_s, ds = r_s dλ, so the search is the same); this also covers the V and CSV loci.
@@ -31,7 +31,7 @@ P_A − P_B equals the locus point). Appendix E, as read here (SPEC.md §2):
 - The S (two arcs) is planned forward from its start over the first arc and backward from its
   end over the second, both starting at rest, and the two are joined at the arcs' junction
   (step 4). Any other locus is planned forward and backward over its whole length and the
-  lower speed is kept at every point (SPEC.md §2). Measured on our arms, the S split does not
+  lower speed is kept at every point (docs/readings.md §2). Measured on our arms, the S split does not
   work: each arc's maximum-velocity curve dips inside the arc (e.g. from 0.035 to 0.023 m/s
   at s ≈ 0.014 m), the greedy forward pass cannot brake along it and gets stuck (~250
   samples), and nothing in the split covers that stretch, so the literal split needs a 4×
@@ -47,7 +47,7 @@ P_A − P_B equals the locus point). Appendix E, as read here (SPEC.md §2):
   inverse square of a time scaling) and the check repeated; the factor is reported as
   ``metrics["slowdown"]`` (1.0 when none was needed).
 
-The plan's columns follow SPEC.md §3: ``A.alpha, A.beta, B.alpha, B.beta`` (commanded),
+The plan's columns follow docs/readings.md §3: ``A.alpha, A.beta, B.alpha, B.beta`` (commanded),
 ``A.ee_x, A.ee_y, B.ee_x, B.ee_y`` (global), ``rel_x, rel_y`` (objective P_A − P_B).
 """
 
@@ -69,7 +69,7 @@ from planners.locus import Locus
 from planners.plan import Plan
 
 JOINTS = ("A.alpha", "A.beta", "B.alpha", "B.beta")
-#: default end-effector speed limit v_max^c = 3.5 rad/s · r_s (SPEC.md §1.2), m/s
+#: default end-effector speed limit v_max^c = 3.5 rad/s · r_s (docs/readings.md §1.2), m/s
 V_MAX = 0.035
 #: a plan counts as within a limit when its ratio is below 1 + LIMIT_TOL
 LIMIT_TOL = 1e-9
@@ -119,7 +119,7 @@ def joint_motion_metrics(t: np.ndarray, q: Mapping[str, np.ndarray], ts: float,
 def arm_plan(planner: str, rig: DualArmParams, t: np.ndarray, q: Mapping[str, np.ndarray],
              rel_ref: tuple[np.ndarray, np.ndarray], ts: float, params: Mapping[str, Any],
              metrics: Mapping[str, Any], knot_T: float = 0.1) -> Plan:
-    """Assemble an arms :class:`Plan` with the SPEC.md §3 columns and the joint metrics.
+    """Assemble an arms :class:`Plan` with the docs/readings.md §3 columns and the joint metrics.
 
     Args:
         q: joint positions for ``A.alpha, A.beta, B.alpha, B.beta``, shape (N,), rad.
@@ -700,7 +700,7 @@ def plan_single_specified(locus: Locus, rig: DualArmParams | None = None, v_max_
                           lead_in: float = 0.0) -> Plan:
     """Robot A alone (B holds still) following the *specified* cooperative trajectory.
 
-    The equal-time row of Table 3.2 (SPEC.md §1.2): the same trapezoidal speed law along the
+    The equal-time row of Table 3.2 (docs/readings.md §1.2): the same trapezoidal speed law along the
     locus (eqs 3.5–3.6, ``planners.coop_trajectory``) that the pair follows, drawn by A alone;
     it ignores the joint acceleration limit (the plan's metrics show how far it exceeds it:
     about 0.68 rad/s² at knot level on the S). ``lead_in`` (s) holds the start first, e.g. the

@@ -1,6 +1,6 @@
 """The belt-drive move planner: trapezoid (eqs. 2.3–2.5) + feed-forward compensator (2.13–2.14).
 
-``plan_belt(BeltMoveSpec(...)) -> Plan`` gives the plan folder of SPEC.md §3 for rig ``belt``
+``plan_belt(BeltMoveSpec(...)) -> Plan`` gives the plan folder of docs/readings.md §3 for rig ``belt``
 (:func:`plan` is the same planner behind the one planner API, :mod:`planners.api`):
 column ``belt.reference`` is the planned r, ``belt.motor`` the command u sent to the servo
 (the compensated "modified taught data", or r itself when compensation is off).

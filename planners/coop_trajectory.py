@@ -7,7 +7,7 @@ relative to its start) with the minimum-time speed law under a bounded cooperati
 (``planners.trapezoid``) from 0 to the locus length, triangular if the locus is too short to
 reach v_max^c.
 
-Reading (SPEC.md §1.2): a_max^c bounds the *tangential* acceleration s̈ only. On a curve the
+Reading (docs/readings.md §1.2): a_max^c bounds the *tangential* acceleration s̈ only. On a curve the
 relative acceleration also has the centripetal part κ ṡ² (0.1225 m/s² on the S at cruise),
 which :meth:`CoopTrajectory.acceleration` includes; eq. 3.4's |a^c| is therefore not bounded
 by a_max^c on curved pieces.
@@ -30,7 +30,7 @@ from models.validate import finite_array, positive
 from planners.locus import Locus
 from planners.trapezoid import TrapezoidProfile, trapezoid
 
-#: SPEC.md §1.2 defaults: 3.5 rad/s · r_s and 8 rad/s² · r_s with r_s = 0.01 m.
+#: docs/readings.md §1.2 defaults: 3.5 rad/s · r_s and 8 rad/s² · r_s with r_s = 0.01 m.
 V_MAX_C = 0.035
 A_MAX_C = 0.08
 

@@ -3,7 +3,7 @@
 A gantry planner decides, sample by sample, the global displacement of each end effector
 from the common start point, ``dP_A`` and ``dP_B`` (m, shape (N, 2)), with
 ``dP_A − dP_B = rel`` on the locus (eq. 4.11). :func:`build_plan` turns that into the plan
-folder's columns (SPEC.md §3):
+folder's columns (docs/readings.md §3):
 
 - ``A.x, A.y, B.x, B.y``: joint positions, m (B's x mirrored, eq. 4.6) — the commanded joints;
 - ``A.ee_x, A.ee_y, B.ee_x, B.ee_y``: end effectors in the global frame, m;

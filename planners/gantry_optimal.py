@@ -39,7 +39,7 @@ so the best constant split in the band is the proportional split clipped to the 
 band costs time only when ``a_A/(a_A + a_B)`` lies outside it (``a_A/a_B`` outside
 [0.54, 1.86] for the default band); then ``a_eff < a_A + a_B`` and the time grows by
 ``√((a_A + a_B)/a_eff)``. That the constant split is optimal *under the band* is claimed
-only among constant splits: a share varying along the locus is not explored (SPEC.md §2 asks
+only among constant splits: a share varying along the locus is not explored (docs/readings.md §2 asks
 for the best constant split). The band and the travel interval together: the best split is the
 proportional split clipped to their intersection; if they do not meet the locus is refused,
 saying the range the travel allows.

@@ -8,7 +8,7 @@ tangent, the signed curvature and the second derivative are analytic at every ar
 
 Conventions (all SI, metres):
 
-- ``point(0) == (0, 0)``: a locus is relative to its start (SPEC.md §1.4: the start of the
+- ``point(0) == (0, 0)``: a locus is relative to its start (docs/readings.md §1.4: the start of the
   S is the cooperative origin).
 - ``tangent(s) = dP/ds`` is a unit vector; ``normal(s)`` is the tangent turned by +90°.
 - ``curvature(s)`` is signed: ``d tangent / ds = curvature * normal`` (> 0 turning left).
@@ -19,8 +19,8 @@ Conventions (all SI, metres):
 
 The thesis's two loci:
 
-- :func:`s_locus`: eqs 4.3–4.7 and SPEC.md §1.4, two arcs of radius ``r``, length 2.5πr.
-- :func:`v_locus`: Table 4.2 and SPEC.md §1.3, two straight segments with a tangent arc in
+- :func:`s_locus`: eqs 4.3–4.7 and docs/readings.md §1.4, two arcs of radius ``r``, length 2.5πr.
+- :func:`v_locus`: Table 4.2 and docs/readings.md §1.3, two straight segments with a tangent arc in
   the corner, symmetric about the y axis, vertex below, travelled left to right.
 """
 
@@ -298,7 +298,7 @@ def arc_chain(start_heading: float, pieces: Sequence[tuple[float, float]], name:
 
 
 def s_locus(r: float = 0.01) -> Locus:
-    """The S-shaped locus of eqs 4.3–4.7 (SPEC.md §1.4), relative to its start.
+    """The S-shaped locus of eqs 4.3–4.7 (docs/readings.md §1.4), relative to its start.
 
     Two arcs of radius ``r``: the first with centre (r, 3r) and parameter λ from π/4 up to
     3π/2 (counter-clockwise, curvature +1/r), the second with centre (r, r) and λ from π/2
@@ -307,7 +307,7 @@ def s_locus(r: float = 0.01) -> Locus:
     (eq. 4.7), so ``point(s) = Q(λ(s)) − Q(π/4)``.
 
     Args:
-        r: arc radius, m (SPEC.md: Table 3.1's "curvature 1 cm" is read as the radius).
+        r: arc radius, m (docs/readings.md: Table 3.1's "curvature 1 cm" is read as the radius).
     """
     r = positive("S-locus radius r", r, "m")
     sweep = 1.25 * math.pi
@@ -318,11 +318,11 @@ def s_locus(r: float = 0.01) -> Locus:
 
 def v_locus(segment: float = 0.05, angle: float = math.pi / 3,
             corner_radius: float = 0.005) -> Locus:
-    """The V-shaped locus of Table 4.2 (SPEC.md §1.3), relative to its left free end.
+    """The V-shaped locus of Table 4.2 (docs/readings.md §1.3), relative to its left free end.
 
     Two straight segments of length ``segment`` (each from its free end to the virtual
     vertex) with included angle ``angle``, the corner replaced by a circular arc of radius
-    ``corner_radius`` tangent to both. Orientation (SPEC.md's default; the thesis figure is
+    ``corner_radius`` tangent to both. Orientation (docs/readings.md's default; the thesis figure is
     lost): symmetric about the y axis, vertex below, travelled from the left free end to the
     right one. The tangent points of the arc lie ``corner_radius / tan(angle/2)`` from the
     vertex, so the straight parts are ``segment − corner_radius / tan(angle/2)`` long and the
@@ -433,7 +433,7 @@ def polyline_locus(points: Any, corner_radius: float, name: str = "polyline",
 
 
 def csv_locus(path: str | Path, corner_radius: float = 0.005) -> Locus:
-    """A user locus from a CSV file (SPEC.md §3): header ``x,y``, one point per row, metres.
+    """A user locus from a CSV file (docs/readings.md §3): header ``x,y``, one point per row, metres.
 
     The locus starts at the first point and is taken relative to it. Between points the
     locus is straight; each interior corner is replaced by a tangent arc of

@@ -1,7 +1,7 @@
 """The Plan: what every planner returns and what every backend plays.
 
 A plan is a set of named, equally sampled columns over time plus the metadata that says how
-it was made. On disk it is the plan folder of SPEC.md §3:
+it was made. On disk it is the plan folder of docs/readings.md §3:
 
 - ``plan.csv``: column ``t`` (s), then one column per named signal, UTF-8 (in fact ASCII),
   one header row, one row per sample, every number written with 17 significant digits.
@@ -111,7 +111,7 @@ def check_sample_count(what: str, duration: float, ts: float) -> int:
 def infer_unit(rig: str, name: str, is_joint: bool) -> str | None:
     """The unit a column gets when its planner does not say; None if it cannot be inferred.
 
-    Rule (SPEC.md §3 names the columns): ``t`` is s; a commanded joint of a known rig has the
+    Rule (docs/readings.md §3 names the columns): ``t`` is s; a commanded joint of a known rig has the
     rig's position unit (:func:`rig_joint_unit`: belt and arms rad, gantry m); otherwise by
     name: ``rel_x``, ``rel_y``, ``locus_s`` m, ``mode`` 1 (the gantry thesis planner's mode
     code); ``<robot>.alpha|beta|motor|load|reference`` rad; ``<robot>.x|y|ee_x|ee_y`` m.

@@ -103,7 +103,7 @@ def plan_gantry_thesis_single(spec: GantryThesisSingleSpec, progress: Progress |
 @dataclass(frozen=True)
 class SingleSpecifiedSpec:
     """What ``single-specified`` is asked: robot A alone (B holds still) on the *specified*
-    cooperative trajectory (eqs 3.5–3.6), the equal-time row of Table 3.2 (SPEC.md §1.2). It
+    cooperative trajectory (eqs 3.5–3.6), the equal-time row of Table 3.2 (docs/readings.md §1.2). It
     ignores the joint acceleration limit (the plan's metrics show by how much it exceeds it).
 
     Attributes:

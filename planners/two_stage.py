@@ -22,7 +22,7 @@ grows the state tree of Fig. 3.4:
 Stage 2 (sec. 3.4.7): the knots of all four joints are interpolated at T_s with the
 minimum-acceleration quartic (eqs 3.17–3.25, ``planners.quartic``).
 
-Readings where the thesis is open (SPEC.md §2 asks us to choose and state them):
+Readings where the thesis is open (docs/readings.md §2 asks us to choose and state them):
 
 - **Rest at both ends (boundary conditions).** The quartic of eq. 3.25 forces each segment's
   displacement to v0·T, where v0 is the knot velocity at the segment's start (Euler); a joint
@@ -41,7 +41,7 @@ Readings where the thesis is open (SPEC.md §2 asks us to choose and state them)
   too; the velocity at the last knot is 0 as for A.
 - **Eq. 3.8 is evaluated on the candidate's own knot velocities** (``fairness="knot"``):
   Z = |max(|α̇_A,i|, |β̇_A,i|) − max(|α̇_B,i|, |β̇_B,i|)| for the segment being planned, and the
-  smallest Z is best (the thesis prints "Max" but means the smallest difference, SPEC.md §2).
+  smallest Z is best (the thesis prints "Max" but means the smallest difference, docs/readings.md §2).
   ``fairness="running"`` evaluates it on the running maxima over the path so far instead.
   Ties are broken by grid order (k1 then k2, from −1 to +1), so the search is deterministic.
 - **Motion weight (not in the thesis).** Eq. 3.8 only compares the two robots' speeds, so it
@@ -138,7 +138,7 @@ class TwoStageSpec:
         node_budget: most node expansions the search may make.
         fairness: ``"knot"`` or ``"running"`` (what eq. 3.8 is evaluated on; see the module).
         ee_speed_max: optional bound on each robot's own end-effector speed at knot level,
-            |P_i+1 − P_i|/T, m/s (``None``: no bound). Not in sec. 3.4: SPEC.md §1.2's
+            |P_i+1 − P_i|/T, m/s (``None``: no bound). Not in sec. 3.4: docs/readings.md §1.2's
             minimum-time comparison asks that each end effector stay within v_max^c.
         motion_weight: ε of the ranking Z + ε·(max|q̇_A| + max|q̇_B|), dimensionless, ≥ 0
             (0.01; 0 ranks by eq. 3.8 alone). Not in the thesis: eq. 3.8 is indifferent to a

@@ -1,4 +1,4 @@
-<!-- The two-arm rig of thesis ch. 3 (SPEC.md §1.2): robot A (Performer MK2, tool) at the global
+<!-- The two-arm rig of thesis ch. 3 (docs/readings.md §1.2): robot A (Performer MK2, tool) at the global
      origin, robot B (Performer MK3, workpiece) at (X_BO, 0) = (0.6, 0), turned 180 deg about the
      vertical (global Y) axis so that X = X_BO - x^B, Y = y^B (eq. 3.1). MJCF x, y = global X, Y;
      gravity along -Y (the arms move in their vertical plane), compensated through the actuators.

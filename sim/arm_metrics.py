@@ -9,7 +9,7 @@ are reported beside them with the prefix ``model2.``.
 
 The workpiece is the translation-only plate of the thesis (B's tip point). A plate rigidly
 fixed to B's last link instead turns with Δ(α_B + β_B); the locus drawn on it is reported as
-``rigid_plate.*``, the extra SPEC.md §1.2 asks for.
+``rigid_plate.*``, the extra docs/readings.md §1.2 asks for.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The belt scene's numbers ↔ :class:`models.belt.BeltDriveParams` (SPEC.md §1.1 reading).
+"""The belt scene's numbers ↔ :class:`models.belt.BeltDriveParams` (docs/readings.md §1.1 reading).
 
 Belt = fixed tendon ``belt.belt`` (θ_M − θ_L) with stiffness K_L; D_L = damping of joint
 ``belt.load``; servo = position actuator ``belt.motor`` with kp = K_p·K_vg, kv = K_vg;

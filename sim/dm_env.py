@@ -36,7 +36,7 @@ Readings (stated here, the thesis has no RL interface):
 
 - Achieved relative position p_rel = (P_A − P_B) − (P_A − P_B)(t_0): the world x, y of the two
   end-effector sites, taken relative to their value in the rest state, because the plan's
-  ``rel_x, rel_y`` are zero at the start (SPEC.md §3). The sites are found in the scene by
+  ``rel_x, rel_y`` are zero at the start (docs/readings.md §3). The sites are found in the scene by
   name (``<robot>.tip``, ``.tool``, ``.ee``, ``.plate``, ... or the only site of that robot;
   robots = the prefixes of ``plan.joints``); pass ``ee_sites`` to choose others.
 - The reward of step k compares the state at t_k with the plan at t_k: the command sent at

@@ -1,6 +1,6 @@
 """The Run: what playing a plan through actuators produced, and the run folder.
 
-A run folder (SPEC.md §3) holds ``run.csv``, ``metrics.json`` and, when recording is on,
+A run folder (docs/readings.md §3) holds ``run.csv``, ``metrics.json`` and, when recording is on,
 ``run.rrd``. ``run.csv`` has column ``t``; for every actuated joint its measured position
 ``<joint>`` and command ``<joint>.ref``; every other measured joint's position (the belt's
 ``belt.load``); each joint's ``<joint>.vel`` and ``<joint>.acc``; then the extra signals

@@ -55,7 +55,7 @@ def test_one_arm_alone_saturates_and_loses_the_contour(coop, single):
     assert ms["saturated_fraction"] > 0.5 > mc["saturated_fraction"]
     assert ms["max_err_x"] > 2 * mc["max_err_x"]
     assert ms["max_err_y"] > 2 * mc["max_err_y"]
-    # without a torque limit (2nd-order model) the two are about equal (SPEC.md §1.2)
+    # without a torque limit (2nd-order model) the two are about equal (docs/readings.md §1.2)
     assert ms["model2.max_err_x"] == pytest.approx(mc["model2.max_err_x"], rel=0.05)
 
 

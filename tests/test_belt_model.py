@@ -262,7 +262,7 @@ def test_default_belt_mode_near_465_hz_and_dominant_pole_near_minus_Kp():
     poles = load_transfer_function(DEFAULT).poles()
     slowest = poles[np.argmin(np.abs(poles))]
     assert abs(slowest.imag) < 1e-9
-    assert slowest.real == pytest.approx(-DEFAULT.K_p, rel=0.1)   # SPEC §1.1: "near −K_p"
+    assert slowest.real == pytest.approx(-DEFAULT.K_p, rel=0.1)   # docs/readings.md §1.1: "near −K_p"
     # and the pair of real poles + one complex pair that eqs. 2.16–2.17 assume
     assert int(np.sum(np.abs(poles.imag) < 1e-6)) == 2
 

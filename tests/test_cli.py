@@ -42,7 +42,7 @@ def test_plan_then_sim_writes_the_spec_folders(tmp_path, capsys):
                            "--settle", "0.05")
     assert rc == 0, err
     cols = header(run_dir / "run.csv")
-    # SPEC.md §3: t; each actuated joint's position and .ref; the belt's load and reference
+    # docs/readings.md §3: t; each actuated joint's position and .ref; the belt's load and reference
     assert cols[:4] == ["t", "belt.motor", "belt.motor.ref", "belt.load"]
     assert "belt.reference" in cols
     assert (run_dir / "run.rrd").is_file()

@@ -17,7 +17,7 @@ def test_s_locus_default_duration_matches_L_over_v_plus_v_over_a():
     L = 2.5 * math.pi * 0.01
     assert c.length == pytest.approx(L)
     assert c.duration == pytest.approx(L / 0.035 + 0.035 / 0.08, rel=1e-12)
-    assert c.duration == pytest.approx(2.68, abs=0.005)  # SPEC.md §1.2
+    assert c.duration == pytest.approx(2.68, abs=0.005)  # docs/readings.md §1.2
 
 
 def test_speed_and_tangential_acceleration_respect_eqs_3_5_3_6_and_integrate_to_the_length():
@@ -45,7 +45,7 @@ def test_position_velocity_acceleration_are_consistent_by_finite_differences():
     s_mid = c.length / 2
     smooth = (np.abs(t - t1) > 2 * h) & (np.abs(t - t2) > 2 * h) & (np.abs(c.arc_length(t) - s_mid) > 1e-6)
     np.testing.assert_allclose(a_fd[smooth], c.acceleration(t)[smooth], atol=1e-5)
-    # at cruise on an arc the relative acceleration is the centripetal v²/r (SPEC.md §1.2)
+    # at cruise on an arc the relative acceleration is the centripetal v²/r (docs/readings.md §1.2)
     tc = np.array([1.0])
     assert np.linalg.norm(c.acceleration(tc)) == pytest.approx(0.035**2 / 0.01, rel=1e-9)
 

@@ -35,7 +35,7 @@ def optimal_run():
 
 def test_plan_args_defaults_and_limits(tmp_path):
     p = gantry.plan_from_args(_args(locus="v", planner="single"))
-    assert p.params["a_max_A"] == 0.5            # the V's default limit (SPEC.md §1.3)
+    assert p.params["a_max_A"] == 0.5            # the V's default limit (docs/readings.md §1.3)
     p2 = gantry.plan_from_args(_args(locus="s", planner="optimal", amax=1.0, amax_b=0.5,
                                      fairness="off"))
     assert p2.params["a_max_B"] == 0.5 and p2.params["fairness"] is None

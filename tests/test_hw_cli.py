@@ -1,4 +1,4 @@
-"""`twinrig run` on both backends writes the same kind of run folder (SPEC.md §3)."""
+"""`twinrig run` on both backends writes the same kind of run folder (docs/readings.md §3)."""
 
 from __future__ import annotations
 

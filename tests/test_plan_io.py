@@ -1,4 +1,4 @@
-"""The plan folder of SPEC.md §3: round trip, and malformed folders give FileFormatError.
+"""The plan folder of docs/readings.md §3: round trip, and malformed folders give FileFormatError.
 
 Every refusal is one line naming the file and the thing that is wrong; the digest, the row
 count and the units are checked against an independent computation (hashlib, the file's
@@ -341,7 +341,7 @@ def test_planners_record_the_spec_units(name, tmp_path):
     plan = _planned(name)
     position = {"belt": "rad", "arms": "rad", "gantry": "m"}[plan.rig]
     want = {"t": "s"}
-    for c in plan.columns:                      # SPEC.md §3: joints rad or m, the rest m
+    for c in plan.columns:                      # docs/readings.md §3: joints rad or m, the rest m
         want[c] = position if c in plan.joints or c.startswith("belt.") else "m"
     assert plan.units == want
     assert read_meta(plan.save(tmp_path))["units"] == want

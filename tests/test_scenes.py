@@ -1,5 +1,5 @@
 """Every rig scene in scenes/*.xml compiles, steps cleanly and is well named; the belt
-scene's numbers are exactly BeltDriveParams() (SPEC.md §1.1).
+scene's numbers are exactly BeltDriveParams() (docs/readings.md §1.1).
 
 Scenes are discovered with sim.scene.list_scenes(), so a new scene is tested automatically.
 """
@@ -80,7 +80,7 @@ def test_scene_joints_and_actuators_are_named(path):
     for a in range(m.nu):
         assert m.actuator(a).name, f"{path.name}: actuator {a} has no name"
     assert len(set(scene.joint_names)) == len(scene.joint_names)
-    # every actuator drives a named joint (the plan's joint names, SPEC.md §3)
+    # every actuator drives a named joint (the plan's joint names, docs/readings.md §3)
     for a, j in zip(scene.actuator_names, scene.actuator_joint):
         assert scene.joint_names[j], a
 
@@ -92,7 +92,7 @@ def test_belt_scene_numbers_equal_the_default_parameters():
     for k in ("K_p", "K_vg", "K_L", "D_L", "J_M", "J_L"):
         assert getattr(got, k) == pytest.approx(getattr(want, k), rel=1e-12), k
     m = scene.model
-    # the reading of SPEC.md §1.1 in the raw model too
+    # the reading of docs/readings.md §1.1 in the raw model too
     t = m.tendon("belt.belt")
     assert m.tendon_stiffness[t.id] == pytest.approx(want.K_L, rel=1e-12)
     assert float(m.tendon_damping[t.id]) == 0.0

@@ -161,7 +161,7 @@ def test_progress_is_throttled_while_backtracking():
 
 
 def test_one_arm_alone_would_exceed_f_so_both_must_move(thesis):
-    # SPEC.md §1.2: A alone needs ~0.68 rad/s² at knot level; the plan keeps all joints <= f
+    # docs/readings.md §1.2: A alone needs ~0.68 rad/s² at knot level; the plan keeps all joints <= f
     arms = DualArmParams()
     res, _ = thesis
     P = np.asarray(arms.start) + res.knot_rel

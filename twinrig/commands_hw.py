@@ -23,9 +23,10 @@ from hw.runlog import check_log_path
 from hw.rigs import rig_names, rig_spec
 from hw.runner import RunOptions, preflight, run_plan
 from hw.sim_backend import SimActuators
-from hw.taught import to_taught, write_taught
+from hw.taught import sidecar_path, to_taught, write_taught
 from models.errors import ParameterError, TwinrigError
-from models.output_paths import RUN_FOLDER, TAUGHT_FILE, check_output_file, check_output_folder
+from models.output_paths import (JSON_FILE, RUN_FOLDER, TAUGHT_FILE, check_output_file,
+                                 check_output_folder)
 from models.signal import ChebyshevLowPass
 from models.validate import in_range, non_negative, positive
 from planners.plan import Plan
@@ -252,6 +253,8 @@ def _parse_cf(items: list[str] | None) -> dict[str, float]:
 
 def _cmd_export(args: argparse.Namespace) -> int:
     check_output_file(args.out, "--out", TAUGHT_FILE)
+    if sidecar_path(args.out).exists():
+        check_output_file(sidecar_path(args.out), "--out's sidecar", JSON_FILE)
     plan = Plan.load(args.plan)
     if args.format != "taught":
         raise ParameterError(f"--format must be 'taught', got {args.format!r}")
@@ -259,9 +262,10 @@ def _cmd_export(args: argparse.Namespace) -> int:
         raise ParameterError(f"plan rig {plan.rig!r} is not one of {list(rig_names())}")
     spec = rig_spec(plan.rig)
     data = to_taught(plan, spec, args.units, _parse_cf(args.cf))
-    write_taught(data, args.out, plan, spec)
+    write_taught(data, args.out, plan, spec, header_comments=not args.no_header_comments)
     print(f"taught data ({args.units}, {data.values.shape[0]} samples of "
-          f"{', '.join(data.joints)}) written to {args.out}")
+          f"{', '.join(data.joints)}) written to {args.out}, its metadata to "
+          f"{sidecar_path(args.out)}")
     return 0
 
 
@@ -343,7 +347,11 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--cf", action="append", metavar="JOINT=PULSES_PER_UNIT",
                    help="override a joint's conversion factor (default: 8192 pulse/rev x gear "
                         "/ 2pi; gantry 8192 pulse/rev / 10 mm lead); repeatable")
-    p.add_argument("--out", required=True, type=Path, help="file to write")
+    p.add_argument("--out", required=True, type=Path,
+                   help="CSV file to write; its metadata also goes to FILE.json beside it")
+    p.add_argument("--no-header-comments", action="store_true",
+                   help="leave out the '#' metadata lines above the CSV header (many CSV readers "
+                        "take them as data); the sidecar FILE.json has the same metadata")
     p.set_defaults(func=_cmd_export)
 
 

@@ -10,7 +10,7 @@ their scene from the same registry (:func:`sim.scene.scene_for_plan`).
   :func:`hw.runner.run_plan`, with the rig's pre-flight limit check, watchdogs and crash-safe
   log; a measured run gets its servo forces estimated from the servo law.
 
-Either way the rig's own run signals (SPEC.md §3 columns) are added to the Run.
+Either way the rig's own run signals (docs/readings.md §3 columns) are added to the Run.
 """
 
 from __future__ import annotations

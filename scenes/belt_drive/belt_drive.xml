@@ -1,4 +1,4 @@
-<!-- Belt-driven machine of thesis ch. 2 (SPEC.md §1.1): the mechanism only.
+<!-- Belt-driven machine of thesis ch. 2 (docs/readings.md §1.1): the mechanism only.
      Motor pulley and load pulley are hinges; the elastic belt is a fixed tendon
      (motor - load) with stiffness K_L; D_L is the load joint's damping; the servo of
      eq. 2.6 is a position actuator with kp = K_p*K_vg and kv = K_vg on the motor joint.
@@ -28,7 +28,7 @@
       <geom class="belt_strand" pos="0.15 0.041 0"/>
       <geom class="belt_strand" pos="0.15 -0.041 0"/>
       <body name="motor_pulley">
-        <!-- J_M = 1.0e-5 kg m^2 about z (SPEC.md default) -->
+        <!-- J_M = 1.0e-5 kg m^2 about z (docs/readings.md default) -->
         <inertial pos="0 0 0" mass="0.02" diaginertia="6e-6 6e-6 1.0e-5"/>
         <joint name="motor"/>
         <geom name="motor_pulley" class="pulley"/>
@@ -36,7 +36,7 @@
         <site name="motor_rim" pos="0.04 0 0.012" size="0.004" rgba="1 0 0 1"/>
       </body>
       <body name="load_pulley" pos="0.3 0 0">
-        <!-- J_L = 1.5e-5 kg m^2 about z (SPEC.md default) -->
+        <!-- J_L = 1.5e-5 kg m^2 about z (docs/readings.md default) -->
         <inertial pos="0 0 0" mass="0.03" diaginertia="9e-6 9e-6 1.5e-5"/>
         <!-- D_L = 5.24e-4 N m s/rad (Table 2.1) -->
         <joint name="load" damping="5.24e-4"/>

@@ -2,7 +2,7 @@
 
 ``twinrig plan arms --locus {s,v,FILE.csv} --planner {two-stage,single-appendix-e,
 single-optimal,single-specified}``; ``twinrig sim arms``; ``twinrig compare arms`` reproduces
-Table 3.2 as SPEC.md §1.2 defines it (:mod:`twinrig.tables.table_3_2`).
+Table 3.2 as docs/readings.md §1.2 defines it (:mod:`twinrig.tables.table_3_2`).
 
 The planners are the table's (:data:`planners.api.PLANNERS` ``["arms"]``): ``--planner``
 offers its names, ``plan_from_args`` builds the chosen planner's spec from the options (each
@@ -33,7 +33,7 @@ from planners.plan import Plan, rig_params
 from planners.specs import SingleSpecifiedSpec
 from sim.arm_metrics import ArmRunMetrics, arm_metrics, arm_run_signals
 from sim.run import Run
-from twinrig.report import end_line
+from twinrig.report import Progress, end_line
 from twinrig.rigs.coop import CoopRig, make_locus, print_progress
 from twinrig.scenario import Scenario, Tolerance
 from twinrig.tables import write_json
@@ -222,7 +222,10 @@ class ArmsRig(CoopRig[DualArmParams, ArmRunMetrics]):
     def compare(self, args: argparse.Namespace) -> int:
         """Table 3.2: task completion time (minimum time) and maximum X/Y error (equal time),
         one arm vs the pair, ours beside the thesis's."""
-        r = table_3_2(args.iterations, args.node_budget, Path(args.cache) if args.cache else None)
+        with Progress("comparing") as prog:
+            r = table_3_2(args.iterations, args.node_budget,
+                          Path(args.cache) if args.cache else None, progress=prog)
+            prog.done()
         print("\n".join(render(r)))
         if args.json:
             write_json(args.json, r)

@@ -8,7 +8,7 @@ provide: ``add_plan_arguments``, ``plan_from_args``, ``run_metrics``, ``record``
 ``scenarios``. What it may provide (the defaults here): ``summary`` (lines printed after
 ``twinrig plan``), ``settle_time`` (0 s), ``scene_for`` (the registered scene,
 :func:`sim.scene.scene_for_plan`), ``run_signals`` (the plan's information columns held after
-its end, SPEC.md §3) and a thesis comparison (``has_compare``, ``add_compare_arguments``,
+its end, docs/readings.md §3) and a thesis comparison (``has_compare``, ``add_compare_arguments``,
 ``compare``).
 """
 
@@ -139,7 +139,7 @@ class Rig:
     def run_signals(self, plan: Plan, run: Run) -> Mapping[str, np.ndarray]:
         """The plan's information columns (every column that is not a commanded joint) for
         run.csv, held at their last value after the plan ends: ``<name>.reference`` keeps
-        its name, any other ``<name>`` becomes ``<name>.ref`` (SPEC.md §3)."""
+        its name, any other ``<name>`` becomes ``<name>.ref`` (docs/readings.md §3)."""
         out = {}
         for name, col in plan.columns.items():
             if name in plan.joints or col.shape[0] == 0:

@@ -65,7 +65,8 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
                    help="refuse a plan whose command asks more motor torque, N·m (default: report only)")
     p.add_argument("--speed-limit", type=float, default=None, metavar="RAD/S",
                    help="refuse a plan whose command asks more motor speed, rad/s (default: report only)")
-    g = p.add_argument_group("belt-drive parameters (Table 2.1; J_M, J_L from SPEC.md)")
+    g = p.add_argument_group("belt-drive parameters (Table 2.1; J_M, J_L are our defaults: "
+                             "docs/readings.md §1.1)")
     for name, unit in (("K_p", "1/s"), ("K_vg", "N·m·s/rad"), ("K_L", "N·m/rad"),
                        ("D_L", "N·m·s/rad"), ("J_M", "kg·m²"), ("J_L", "kg·m²")):
         g.add_argument(f"--{name.replace('_', '-')}", dest=name, type=float,

@@ -35,6 +35,7 @@ from planners.locus import Locus
 from planners.plan import Plan, rig_params
 from sim.gantry_metrics import GantryRunMetrics, gantry_metrics, gantry_run_signals
 from sim.run import Run
+from twinrig.report import Progress as ProgressDisplay
 from twinrig.report import end_line
 from twinrig.rigs.coop import CoopRig, make_locus, print_progress
 from twinrig.scenario import Scenario, Tolerance
@@ -49,7 +50,7 @@ HELP = registry.rig(NAME).help
 PLANNERS = api.planner_names(NAME)
 #: simulated time after every plan, s (the servo lag 1/K_p ≈ 67 ms decays well within it)
 SETTLE = 0.4
-#: default per-axis acceleration limit per locus, m/s² (SPEC.md §1.3)
+#: default per-axis acceleration limit per locus, m/s² (docs/readings.md §1.3)
 DEFAULT_AMAX = {"s": 1.0, "v": 0.5}
 
 
@@ -200,7 +201,9 @@ class GantryRig(CoopRig[DualGantryParams, GantryRunMetrics]):
         """Table 4.3 (its numbers are lost from the extracted thesis): single-gantry minimum time,
         the thesis cooperative planner and the exact cooperative optimum on the S (1 m/s²) and the
         V (0.5 m/s²), each as a ratio to the single-gantry time and to the optimum."""
-        r = table_4_3(FairnessBand.parse(args.fairness))
+        with ProgressDisplay("comparing") as prog:
+            r = table_4_3(FairnessBand.parse(args.fairness), progress=prog)
+            prog.done()
         print("\n".join(render(r)))
         if args.json:
             write_json(args.json, r)

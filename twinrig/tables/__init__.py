@@ -1,7 +1,7 @@
 """The thesis's comparison tables, reproduced: each in a module of its own that ``twinrig
 compare <rig>`` and ``bench/`` both import.
 
-- :mod:`twinrig.tables.table_3_2`: the two arms, one robot vs the pair (Table 3.2, SPEC.md §1.2);
+- :mod:`twinrig.tables.table_3_2`: the two arms, one robot vs the pair (Table 3.2, docs/readings.md §1.2);
 - :mod:`twinrig.tables.table_4_3`: the two gantries, every planner on the S and the V
   (Table 4.3, whose numbers are lost from the extracted thesis).
 

@@ -1,4 +1,4 @@
-"""Table 3.2 of the thesis, our reading (SPEC.md §1.2): the two arms, one robot vs the pair.
+"""Table 3.2 of the thesis, our reading (docs/readings.md §1.2): the two arms, one robot vs the pair.
 
 Minimum time: the single-robot minimum time (Appendix E bisection; its exact optimum and the
 literal Appendix E beside it) against the fastest cooperative trapezoid the two-stage planner
@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 
 from models.arm_servo import JOINTS
 from models.errors import InfeasibleError
-from planners.api import PlanResult, planner
+from planners.api import PlanResult, Progress, ProgressReport, planner
 from planners.arm_optimal import SingleOptimalSpec
 from planners.arm_single import SingleArmSpec
 from planners.coop_trajectory import A_MAX_C, V_MAX_C, CoopTrajectory
@@ -137,8 +137,8 @@ def fastest_cooperative(hi: float = 2.0, iterations: int = 8, node_budget: int =
 
 
 def table_3_2(iterations: int = 8, node_budget: int = 4000, cache: Path | None = None,
-              simulate_runs: bool = True) -> dict[str, Any]:
-    """Every figure of our Table 3.2 (SPEC.md §1.2), as a JSON-ready dict (:func:`render`
+              simulate_runs: bool = True, progress: Progress | None = None) -> dict[str, Any]:
+    """Every figure of our Table 3.2 (docs/readings.md §1.2), as a JSON-ready dict (:func:`render`
     prints it).
 
     Rows: ``equal.single``, ``equal.coop`` (the specified trajectory, one arm vs the pair),
@@ -146,22 +146,42 @@ def table_3_2(iterations: int = 8, node_budget: int = 4000, cache: Path | None =
     ``min.coop`` (minimum time), each with ``duration``, ``spec_duration`` (s) and
     :func:`peaks` (rad/s²); the equal-time rows with their run metrics from MuJoCo when
     ``simulate_runs``; ``fastest_coop`` (:func:`fastest_cooperative` with ``iterations``,
-    ``node_budget``, ``cache``) and ``wall_time`` (s).
+    ``node_budget``, ``cache``) and ``wall_time`` (s). ``progress`` gets a report before
+    each of its nine steps.
     """
+    steps = iter(enumerate(("two-stage plan of the specified trajectory",
+                            "one arm on the specified trajectory", "Appendix E",
+                            "Appendix E literally", "exact single-arm optimum",
+                            "fastest cooperative trapezoid (bisection)",
+                            "the fastest cooperative plan", "MuJoCo run of one arm",
+                            "MuJoCo run of the pair")))
+
+    def step() -> None:
+        k, what = next(steps)
+        if progress is not None:
+            progress(ProgressReport(k / 9, f"Table 3.2: {what}"))
+
     t0 = time.perf_counter()
     out: dict[str, Any] = {}
     loc = s_locus()
+    step()
     coop = two_stage_plan(1.0).plan
     lead = float(coop.metrics.get("lead_in", 0.1))
+    step()
     mono_eq = _plan("single-specified", SingleSpecifiedSpec(loc, lead_in=lead))
     plans = {"equal.single": mono_eq, "equal.coop": coop}
+    step()
     plans["min.single_appendix_e"] = _plan("single-appendix-e", SingleArmSpec(loc))
     # Appendix E literally: no maximum-velocity-curve cap, forward on one arc, backward on the
     # other (see planners/arm_single.py): far slower, printed so the additions are visible
+    step()
     plans["min.single_appendix_e_literal"] = _plan(
         "single-appendix-e", SingleArmSpec(loc, mvc_cap=False, mode="sections"))
+    step()
     plans["min.single_optimal"] = _plan("single-optimal", SingleOptimalSpec(loc))
+    step()
     fc = fastest_cooperative(iterations=iterations, node_budget=node_budget, cache=cache)
+    step()
     plans["min.coop"] = two_stage_plan(fc["factor"], ee_speed_max=V_MAX_C,
                                        node_budget=node_budget).plan
     out["fastest_coop"] = fc
@@ -170,6 +190,7 @@ def table_3_2(iterations: int = 8, node_budget: int = 4000, cache: Path | None =
         out[k] = {"duration": p.duration, "spec_duration": m.get("spec_duration"), **peaks(p)}
     if simulate_runs:
         for k in ("equal.single", "equal.coop"):
+            step()
             rm = _run_metrics(plans[k])
             out[k].update({x: rm[x] for x in ("max_err_x", "max_err_y", "max_contour_error",
                                               "model2.max_err_x", "model2.max_err_y",

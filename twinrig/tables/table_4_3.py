@@ -15,6 +15,7 @@ from __future__ import annotations
 import time
 from typing import Any
 
+from planners.api import Progress, ProgressReport
 from planners.gantry_common import FairnessBand
 from twinrig.rigs.coop import make_locus
 
@@ -28,14 +29,16 @@ PLANNER_LABELS = {"single": "single gantry, exact optimum",
                   "thesis": "cooperative, thesis planner", "optimal": "cooperative, exact optimum"}
 
 
-def table_4_3(fairness: FairnessBand | None = FairnessBand()) -> dict[str, Any]:
+def table_4_3(fairness: FairnessBand | None = FairnessBand(),
+              progress: Progress | None = None) -> dict[str, Any]:
     """Completion time of every planner on both loci, ratios to the single time and to the
     optimum, and each planner's wall time, as a JSON-ready dict.
 
     ``{case: {planner: {"time" (s), "wall" (s), "fold_backs", "fairness_min",
     "fairness_max", "continuous_time" (s), "ratio_to_single", "ratio_to_optimum"}}}`` for
     every case of :data:`CASES` and planner of :data:`PLANNER_LABELS`; ``fairness`` is the
-    band of eq. 4.15 for the cooperative planners (None: off).
+    band of eq. 4.15 for the cooperative planners (None: off). ``progress`` gets a report
+    before each plan.
     """
     from twinrig.rigs.gantry import make_plan, make_rig
 
@@ -45,6 +48,10 @@ def table_4_3(fairness: FairnessBand | None = FairnessBand()) -> dict[str, Any]:
         rig = make_rig(a)
         row = {}
         for planner in PLANNER_LABELS:
+            if progress is not None:
+                k = list(CASES).index(key) * len(PLANNER_LABELS) + list(PLANNER_LABELS).index(planner)
+                progress(ProgressReport(k / (len(CASES) * len(PLANNER_LABELS)),
+                                        f"Table 4.3: {key}, {planner}"))
             t0 = time.perf_counter()
             p = make_plan(loc, planner, rig, fairness)
             row[planner] = {"time": p.duration, "wall": time.perf_counter() - t0,
