@@ -1068,6 +1068,9 @@ def parse_initial(spec: RigSpec, text: str | None) -> np.ndarray | None:
     if text is None or text == "home":
         return None
     p = Path(text)
+    if p.is_file():
+        from planners.plan import not_a_plan_folder
+        raise ParameterError(f"--initial {not_a_plan_folder(p)}")
     if p.is_dir():
         from planners.plan import Plan
         from hw.limits import command_matrix

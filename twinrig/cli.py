@@ -354,10 +354,10 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     except OSError as e:  # a file or socket the user named: say which and why
         where = f" {e.filename!r}" if getattr(e, "filename", None) else ""
-        print(f"\ntwinrig: error:{where} {e.strerror or e}", file=sys.stderr)
+        print(f"{_fresh_line()}twinrig: error:{where} {e.strerror or e}", file=sys.stderr)
         return 2
     except MemoryError:
-        print("\ntwinrig: error: out of memory — the request is too large for this machine",
+        print(f"{_fresh_line()}twinrig: error: out of memory — the request is too large for this machine",
               file=sys.stderr)
         return 2
     except Exception as e:  # a bug: say so plainly, keep the traceback for TWINRIG_DEBUG
