@@ -342,6 +342,9 @@ def write_key(path: str | Path, nbytes: int = 32) -> Path:
     try:
         fd = os.open(p, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
     except FileExistsError:
+        if p.is_dir():
+            raise ParameterError(f"key file {str(p)!r} is a folder: give the name of the key "
+                                 f"file to create (e.g. {str(p / 'rig.key')!r})") from None
         raise ParameterError(f"key file {str(p)!r} exists; remove it first to replace the "
                              f"key") from None
     except OSError as e:

@@ -227,6 +227,20 @@ def test_every_regress_metric_has_a_unit():
         assert not missing, f"{sc.name}: no unit for {missing}"
 
 
+def test_the_regression_and_the_typed_metrics_agree_on_units():
+    from sim.arm_metrics import ArmRunMetrics
+    from sim.belt_metrics import BeltRunMetrics
+    from sim.gantry_metrics import GantryRunMetrics
+    from twinrig.regress import collect
+
+    typed = {"belt": BeltRunMetrics.units(), "arms": ArmRunMetrics.units(),
+             "gantry": GantryRunMetrics.units()}
+    for sc in collect(None)[0]:
+        for name, unit in sc.units.items():
+            if name in typed.get(sc.rig, {}):
+                assert typed[sc.rig][name] == unit, (sc.name, name)
+
+
 # ------------------------------------------------------------------ versions
 def test_version_names_the_package_the_commit_and_the_dependencies(capsys):
     with pytest.raises(SystemExit) as e:

@@ -333,7 +333,7 @@ def _safe(name: str):
 
 
 def _fresh_line() -> str:
-    """A newline if a progress line (written with ``\\r``) is still open on stderr."""
+    """A newline if a progress bar is still drawn on stderr (the error starts a line)."""
     from twinrig import report
 
     return "\n" if report.line_open() else ""

@@ -115,6 +115,7 @@ class Progress:
         self._printed_bucket = -1
         self._last_line = -math.inf
         self._last_text = ""
+        self._last_draw = -math.inf
         self._closed = False
         _ACTIVE.append(self)
 
@@ -186,7 +187,10 @@ class Progress:
             self._bar.n = round(100 * fraction, 1)
         if message:
             self._bar.set_postfix_str(message, refresh=False)
-        self._bar.refresh()
+        now = time.monotonic()
+        if now - self._last_draw >= 0.1 or fraction == 1.0:   # at most 10 redraws a second
+            self._bar.refresh()
+            self._last_draw = now
 
     def _bucket(self, fraction: float) -> int:
         return int(fraction / self.step + 1e-9)

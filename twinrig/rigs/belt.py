@@ -152,14 +152,7 @@ _TOL = {
     "settling_time": Tolerance(0.0, 2e-3),
     "peak_motor_torque": Tolerance(1e-3, 1e-7),
 }
-_UNITS = {
-    "move_time": "s", "velocity_spike": "rad/s", "spike_time": "s",
-    "velocity_spike_derived": "rad/s", "peak_motor_velocity": "rad/s",
-    "peak_motor_acc_filtered": "rad/s²", "peak_tracking_error": "rad",
-    "error_at_move_end": "rad", "final_error": "rad", "residual_vibration": "rad",
-    "belt_mode_peak": "rad",
-    "overshoot": "rad", "settling_time": "s", "peak_motor_torque": "N·m",
-}
+_UNITS = BeltRunMetrics.units()       # the typed metrics declare them
 _MOVES = (
     ("2pi_fast", "2π rad at the thesis limits, 24 rad/s, 4314 rad/s²",
      dict(q_to=2 * math.pi, v_max=24.0, a_max=4314.0)),
