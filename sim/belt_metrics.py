@@ -11,6 +11,9 @@
   belt spike in simulation — so a measured run also gets ``velocity_quantisation_floor``:
   the same figure for a rigid belt read through the same encoder and filter, i.e. what
   quantisation alone reads on this move (None on a simulated run, whose positions are exact).
+  The belt-mode amplitude reads the sensors too (0.1 mrad on the emulator against 1e-15 rad
+  in simulation): ``belt_mode_floor`` is what the same projection reads from the exact linear
+  response read through the run's sensors and filter (measured runs only).
 - ``peak_motor_velocity`` (rad/s) and ``peak_motor_acc_filtered`` (rad/s², from positions by
   double differentiation and the 4th-order Chebyshev low-pass at 100 Hz, as the thesis did).
 - Load position error e = θ_L − θ_target (Fig. 2.11): ``peak_tracking_error`` max |θ_L − r|
@@ -29,6 +32,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from typing import ClassVar
 
@@ -45,6 +49,10 @@ from sim.run import Run
 DEFAULT_BAND = 1e-4
 #: The thesis's acceleration filter on the belt machine (sec. 2.5).
 BELT_LOWPASS = ChebyshevLowPass(cutoff_hz=100.0)
+
+
+#: The fields of :class:`BeltRunMetrics` a simulated run does not have (None there).
+MEASURED_ONLY = ("velocity_quantisation_floor", "belt_mode_floor")
 
 
 @dataclass(frozen=True)
@@ -67,6 +75,7 @@ class BeltRunMetrics:
     peak_motor_torque: float
     band: float
     velocity_quantisation_floor: float | None = None
+    belt_mode_floor: float | None = None
 
     #: The unit of every field (what the CLI prints beside each value).
     UNITS: ClassVar[dict[str, str]] = {
@@ -75,13 +84,15 @@ class BeltRunMetrics:
         "peak_motor_acc_filtered": "rad/s²", "peak_tracking_error": "rad",
         "error_at_move_end": "rad", "final_error": "rad", "residual_vibration": "rad",
         "belt_mode_peak": "rad", "overshoot": "rad", "settling_time": "s",
-        "peak_motor_torque": "N·m", "band": "rad", "velocity_quantisation_floor": "rad/s"}
+        "peak_motor_torque": "N·m", "band": "rad", "velocity_quantisation_floor": "rad/s",
+        "belt_mode_floor": "rad"}
 
     def as_dict(self) -> dict:
-        """Every field by name; ``velocity_quantisation_floor`` only on a measured run."""
+        """Every field by name; the floors only on a measured run."""
         d = asdict(self)
-        if d["velocity_quantisation_floor"] is None:
-            del d["velocity_quantisation_floor"]
+        for k in MEASURED_ONLY:
+            if d[k] is None:
+                del d[k]
         return d
 
     @classmethod
@@ -130,15 +141,48 @@ def belt_mode_amplitude(params: BeltDriveParams, run: Run) -> np.ndarray:
     x − x_eq(u) is projected on the left eigenvector of the complex pole pair with the largest
     imaginary part; the load's share of that mode is |2 V[θ_L, k] z_k|.
     """
+    m, ld = run.joints["belt.motor"], run.joints["belt.load"]
+    return mode_amplitude_of_state(params, np.stack([m.position, m.velocity, ld.position,
+                                                     ld.velocity]), run.command("belt.motor"))
+
+
+def mode_amplitude_of_state(params: BeltDriveParams, X: np.ndarray, u: np.ndarray
+                            ) -> np.ndarray:
+    """:func:`belt_mode_amplitude` of the states X = [θ_M, θ̇_M, θ_L, θ̇_L] (4, N) under the
+    held command u (N,), rad, shape (N,)."""
     ss = belt_state_space(params)
     w, V = np.linalg.eig(ss.A)
     k = int(np.argmax(np.abs(w.imag)))
     Vi = np.linalg.inv(V)
     x_eq = -np.linalg.solve(ss.A, ss.B[:, 0])          # equilibrium per unit held input
-    m, ld = run.joints["belt.motor"], run.joints["belt.load"]
-    u = run.command("belt.motor")
-    X = np.stack([m.position, m.velocity, ld.position, ld.velocity]) - np.outer(x_eq, u)
+    X = X - np.outer(x_eq, u)
     return np.abs(2.0 * V[2, k] * (Vi[k] @ X))
+
+
+def belt_mode_floor(params: BeltDriveParams, run: Run, u: np.ndarray, ts: float,
+                    resolution: Mapping[str, float]) -> float:
+    """What measurement alone makes the belt-mode amplitude (``residual_vibration``,
+    ``belt_mode_peak``) read on a measured run, rad: the linear model's exact response to
+    the command u (N,) from rest, read through sensors of the run's ``resolution`` per channel
+    (rounded to whole counts; the load where the run's laser was invalid from the motor
+    encoder, as the runner does), differentiated and filtered as the run was
+    (``run.meta`` ``lowpass_hz``, ``filter_velocity``), then projected as
+    :func:`belt_mode_amplitude` does; the maximum over the run."""
+    ss = belt_state_space(params)
+    x_eq = -np.linalg.solve(ss.A, ss.B[:, 0])
+    X = simulate_zoh(ss, u, ts, x0=x_eq * u[0]).states[:, :u.size]
+    q_m = positive("motor encoder resolution", resolution["belt.motor"], "rad")
+    q_l = positive("load sensor resolution", resolution.get("belt.load", q_m), "rad")
+    pm = np.round(X[0] / q_m) * q_m
+    pl = np.round(X[2] / q_l) * q_l
+    valid = run.extra.get("belt.load.valid")
+    if valid is not None and np.shape(valid) == pl.shape:
+        pl = np.where(np.asarray(valid) > 0.5, pl, pm)
+    lp = ChebyshevLowPass(float(run.meta.get("lowpass_hz") or BELT_LOWPASS.cutoff_hz))
+    fv = bool(run.meta.get("filter_velocity", True))
+    vm = differentiate(pm, ts, lp, filter_velocity=fv).velocity
+    vl = differentiate(pl, ts, lp, filter_velocity=fv).velocity
+    return float(np.max(mode_amplitude_of_state(params, np.stack([pm, vm, pl, vl]), u)))
 
 
 def belt_metrics(plan: Plan, run: Run, params: BeltDriveParams,
@@ -188,18 +232,20 @@ def belt_metrics(plan: Plan, run: Run, params: BeltDriveParams,
         settling_time=settling,
         peak_motor_torque=float(np.max(np.abs(run.extra["belt.motor.force"]))),
         band=band,
-        velocity_quantisation_floor=_floor_if_measured(params, run, u, ts),
+        **_floors_if_measured(params, run, u, ts),
     )
 
 
-def _floor_if_measured(params: BeltDriveParams, run: Run, u: np.ndarray, ts: float
-                       ) -> float | None:
-    """:func:`velocity_quantisation_floor` of a measured run with a known motor encoder
-    resolution (``run.meta["resolution"]``), else None."""
-    res = (run.meta.get("resolution") or {}).get("belt.motor")
-    if not run.meta.get("measured") or not isinstance(res, (int, float)) or not res > 0:
-        return None
-    return velocity_quantisation_floor(params, u, ts, float(res))
+def _floors_if_measured(params: BeltDriveParams, run: Run, u: np.ndarray, ts: float
+                        ) -> dict[str, float]:
+    """:func:`velocity_quantisation_floor` and :func:`belt_mode_floor` of a measured run with
+    known sensor resolutions (``run.meta["resolution"]``), else {}."""
+    res = run.meta.get("resolution") or {}
+    q = res.get("belt.motor")
+    if not run.meta.get("measured") or not isinstance(q, (int, float)) or not q > 0:
+        return {}
+    return {"velocity_quantisation_floor": velocity_quantisation_floor(params, u, ts, float(q)),
+            "belt_mode_floor": belt_mode_floor(params, run, u, ts, res)}
 
 
 def belt_run_signals(plan: Plan, run: Run, params: BeltDriveParams) -> dict[str, np.ndarray]:

@@ -195,6 +195,13 @@ def measurement_notes(run: Run) -> list[str]:
                    f"(a rigid belt through the same encoder and filter); a spike near that "
                    f"floor is encoder noise — the simulator's exact velocities show the belt's "
                    f"own spike (`twinrig sim`)")
+    mode = run.metrics.get("belt_mode_floor")
+    if isinstance(mode, float):
+        out.append(f"residual_vibration and belt_mode_peak read the sensors as well: the exact "
+                   f"linear response read through the same sensors and filter gives "
+                   f"{mode:.3g} rad (belt_mode_floor)")
+    if run.meta.get("force"):
+        out.append(f"force and torque figures are {run.meta['force']}")
     return out
 
 

@@ -16,7 +16,8 @@ from models.belt import BeltDriveParams
 from planners.api import planner
 from planners.belt import BeltMoveSpec
 from planners.plan import Plan, rig_params
-from sim.belt_metrics import DEFAULT_BAND, BeltRunMetrics, belt_metrics, belt_run_signals
+from sim.belt_metrics import (DEFAULT_BAND, MEASURED_ONLY, BeltRunMetrics, belt_metrics,
+                              belt_run_signals)
 from sim.belt_scene import scene_for_plan
 from sim.recording_belt import record_belt
 from sim.run import Run
@@ -167,7 +168,8 @@ _MOVES = (
 def _evaluate(plan: Plan, run: Run) -> dict:
     m = run_metrics(plan, run)
     m.pop("band", None)
-    m.pop("velocity_quantisation_floor", None)     # measured runs only; regress simulates
+    for k in MEASURED_ONLY:                        # measured runs only; regress simulates
+        m.pop(k, None)
     return m
 
 
