@@ -58,16 +58,23 @@ def git_commit(root: Path = ROOT) -> tuple[str, bool] | None:
     return commit, bool(status.stdout.strip()) if status.returncode == 0 else False
 
 
+@functools.lru_cache(maxsize=1)
+def _package_versions() -> tuple[tuple[str, str | None], ...]:
+    """The installed versions of twinrig and :data:`DEPENDENCIES` (read once per process)."""
+    return tuple((name, distribution_version(name)) for name in (PACKAGE, *DEPENDENCIES))
+
+
 def software_versions() -> dict[str, Any]:
     """``{"twinrig": version, "git_commit": hash or None, "git_dirty": bool or None,
     "packages": {distribution: version or None}}`` — JSON-ready, for plan.json and
-    metrics.json (``None``: not known / not installed)."""
+    metrics.json (``None``: not known / not installed). A fresh dict on every call."""
     g = git_commit()
+    versions = dict(_package_versions())
     return {
-        PACKAGE: distribution_version(PACKAGE),
+        PACKAGE: versions.pop(PACKAGE),
         "git_commit": g[0] if g else None,
         "git_dirty": g[1] if g else None,
-        "packages": {name: distribution_version(name) for name in DEPENDENCIES},
+        "packages": versions,
     }
 
 
