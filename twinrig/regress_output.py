@@ -79,8 +79,13 @@ def results_document(results: Sequence["ScenarioResult"], errors: Sequence[str],
     }
 
 
+def _unit(m: "MetricResult") -> str:
+    """`` unit`` to append to a number (nothing for a dimensionless ``-`` or unknown unit)."""
+    return f" {m.unit}" if m.unit and m.unit != "-" else ""
+
+
 def _failure_text(m: "MetricResult") -> str:
-    unit = f" {m.unit}" if m.unit and m.unit != "-" else ""
+    unit = _unit(m)
     if m.golden is None:
         return f"{m.name} = {m.value!r}{unit}: no golden value (tolerance {m.tol})"
     return (f"{m.name} = {m.value!r}{unit}, golden {m.golden!r}{unit}, tolerance {m.tol}"
@@ -117,7 +122,7 @@ def junit_tree(results: Sequence["ScenarioResult"], errors: Sequence[str],
                 f.text = "\n".join(_failure_text(m) for m in bad)
             out = ET.SubElement(case, "system-out")
             out.text = "\n".join(
-                f"{m.name} = {m.value!r} {m.unit} (golden {m.golden!r}, tolerance {m.tol}): "
+                f"{m.name} = {m.value!r}{_unit(m)} (golden {m.golden!r}, tolerance {m.tol}): "
                 f"{metric_status(m)}" for m in r.metrics)
         suite.set("tests", str(len(rs)))
         suite.set("failures", str(fails))
