@@ -227,7 +227,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
         pp = psub.add_parser(name, help=mod.help, description=f"Plan for the {mod.help}.",
                              formatter_class=_Formatter)
         mod.add_plan_arguments(pp)
-        pp.add_argument("--out", required=True, metavar="DIR", help="plan folder to write")
+        pp.add_argument("--out", required=True, metavar="DIR",
+                        help="plan folder to write: new, empty, or an earlier plan folder to "
+                             "replace (checked before planning)")
         pp.add_argument("--rerun", action="store_true", help="also write plan.rrd (Rerun) into the folder")
         pp.add_argument("--spawn", action="store_true", help="open the Rerun viewer (if installed)")
         pp.set_defaults(func=cmd_plan)
@@ -248,7 +250,9 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
         sp = ssub.add_parser(name, help=f"simulate a plan for the {name} rig", formatter_class=_Formatter,
                              description=f"Simulate a plan for the {mod.help}.")
         sp.add_argument("--plan", required=True, metavar="DIR", help="plan folder (from twinrig plan)")
-        sp.add_argument("--out", required=True, metavar="DIR", help="run folder to write")
+        sp.add_argument("--out", required=True, metavar="DIR",
+                        help="run folder to write: new, empty, or an earlier run folder to "
+                             "replace (checked before simulating)")
         sp.add_argument("--settle", type=float, default=None, metavar="S",
                         help="simulated time after the plan ends, s (default: the rig's own)")
         sp.add_argument("--no-rerun", dest="rerun", action="store_false",
@@ -272,7 +276,8 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
     p_reg.add_argument("--update-golden", action="store_true",
                        help="store this run's metrics as the new golden values")
     p_reg.add_argument("--out", metavar="DIR", default=None,
-                       help="also write each scenario's plan, run and recording under DIR")
+                       help="also write each scenario's plan, run and recording under DIR (new, "
+                            "empty, or an earlier regress --out; checked before any scenario)")
     p_reg.add_argument("--only", nargs="*", metavar="PATTERN", default=None,
                        help="only scenarios matching these names or globs (e.g. 'belt.*'); "
                             "matching none is an error (exit 2)")

@@ -288,7 +288,9 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--backend", default="sim",
                    help="'sim' (MuJoCo) or 'udp://HOST:PORT' (a rig or `twinrig emulate`); "
                         "default sim")
-    p.add_argument("--out", required=True, type=Path, help="run folder to write")
+    p.add_argument("--out", required=True, type=Path,
+                   help="run folder to write: new, empty, or an earlier run folder to replace "
+                        "(checked before anything moves)")
     p.add_argument("--settle", type=float, default=None,
                    help="hold the last set-point this long after the plan, s (default: the "
                         "rig's settle time)")

@@ -103,6 +103,9 @@ class LinearRig(Rig):
     def run_metrics(self, plan: Plan, run: Run) -> dict[str, float]:
         return _metrics(plan, run)
 
+    def metric_units(self, plan: Plan) -> dict[str, str]:
+        return {"peak_following_error": "m", "final_error": "m"}
+
     def scenarios(self) -> list[Scenario]:
         return [Scenario(name="linear.move", rig=NAME, description="0.1 → 0.3 m",
                          make_plan=lambda: plan_move(0.1, 0.3),
