@@ -61,6 +61,7 @@ from hw.servo import ServoLoop, StopRamp
 from hw.udp import open_socket, receive, session_socket
 from models.errors import ParameterError, TwinrigError
 from models.output_paths import LOG_FILE, check_output_file
+from models.provenance import software_versions
 from models.validate import in_range, positive, positive_int
 from sim.scene import SimulationError
 
@@ -680,7 +681,8 @@ class Emulator:
                                             "session": s.id, "realtime": self.realtime,
                                             "peer": list(s.peer),
                                             "held": [float(x) for x in self.held],
-                                            "latched": P.Reason(self.latch.reason).name})
+                                            "latched": P.Reason(self.latch.reason).name,
+                                            "versions": software_versions()})
             except (LogWriteError, ParameterError) as e:
                 s.log = None
                 self.state, self.reason = P.RigState.STOPPED, P.Reason.LOG

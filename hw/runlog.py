@@ -3,7 +3,8 @@
 One JSON object per line:
 
 - ``{"type": "header", "role": "adapter"|"emulator", "rig": ..., "joints": [...],
-  "channels": [...], "period": s, "session": id, ...}`` first;
+  "channels": [...], "period": s, "session": id, "versions": {...}, ...}`` first (the
+  writers put the software versions there, :func:`models.provenance.software_versions`);
 - ``{"type": "sample", "k": index, "cmd": [...] | null, "meas": [...], "valid": [0/1, ...],
   "state": "RUNNING"}`` per measured sample (commanded and measured);
 - ``{"type": "event", "what": "start"|"stop"|"end"|..., ...}`` for lifecycle events and

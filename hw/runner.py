@@ -48,6 +48,7 @@ from hw.protocol import Reason, RigState
 from hw.rigs import Encoder, RigSpec
 from hw.runlog import LogWriteError, RunLogWriter, check_log_path
 from models.errors import ParameterError, TwinrigError
+from models.provenance import software_versions
 from models.signal import ChebyshevLowPass, differentiate
 from models.validate import non_negative, positive
 from planners.plan import Plan, check_sample_count
@@ -256,7 +257,8 @@ class _RunSession:
         if self.log_path:
             self.writer = _Log(RunLogWriter(self.log_path, {
                 "role": "adapter", **self.spec.as_dict(), "backend": self.act.backend,
-                "samples": self.N, "plan_rig": self.plan.rig, "planner": self.plan.planner}))
+                "samples": self.N, "plan_rig": self.plan.rig, "planner": self.plan.planner,
+                "versions": software_versions()}))
 
     def start(self) -> None:
         """Activate with as many set-points as the rig buffers."""

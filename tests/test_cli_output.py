@@ -534,3 +534,15 @@ def test_argparse_namespace_is_not_needed_for_startup_lines():
     finally:
         emu.close()
     assert "lateness" in lines[3] and "[0, 0.4] m" in lines[1]
+
+
+def test_the_run_log_header_records_the_versions(belt_plan, tmp_path, capsys):
+    from hw.runlog import read_log
+
+    rc, out, err = run_cli(capsys, "run", "belt", "--plan", belt_plan, "--backend", "sim",
+                           "--out", tmp_path / "r", "--settle", "0.01", "--no-record")
+    assert rc == 0, err
+    log = read_log(tmp_path / "r" / "run.log.jsonl")
+    assert log.header["versions"] == software_versions()
+    doc = json.loads((tmp_path / "r" / "metrics.json").read_text())
+    assert doc["versions"] == software_versions() and doc["metric_units"]["final_error"] == "rad"
