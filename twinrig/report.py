@@ -223,3 +223,10 @@ def planning_progress(report: ProgressReport) -> None:
     if not _PLANNING or _PLANNING[0] not in _ACTIVE:
         _PLANNING[:] = [Progress("planning")]
     _PLANNING[0](report)
+
+
+def progress_line(text: str) -> None:
+    """A one-line status report (the old overwrite-the-line printer, kept for callers written
+    against it): shown by the current planning :class:`Progress` — as the bar's message on a
+    terminal, a throttled plain line elsewhere; ended by :func:`end_line`."""
+    planning_progress(ProgressReport(None, text.strip()))
