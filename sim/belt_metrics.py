@@ -5,12 +5,14 @@
   rad/s, from what the same servo would do with a rigid belt (K_L → ∞, the 2nd-order model
   that cannot show the spike), driven by the same command; and ``spike_time`` where it peaks.
   ``velocity_spike_derived`` is the same measured as the thesis did, from the motor positions
-  by numerical differentiation. On a measured run (the emulator, a rig) both read encoder
-  quantisation as well as the belt — at 125 µs one count (0.77 mrad) is 6 rad/s of raw
-  velocity per sample, and the 100 Hz filter leaves a few rad/s against 0.004–0.07 rad/s of
-  belt spike in simulation — so a measured run also gets ``velocity_quantisation_floor``:
-  the same figure for a rigid belt read through the same encoder and filter, i.e. what
-  quantisation alone reads on this move (None on a simulated run, whose positions are exact).
+  by numerical differentiation (central differences, the velocity unfiltered). On a measured
+  run (the emulator, a rig) both read encoder quantisation as well as the belt — at 125 µs one
+  count (0.77 mrad) is 6 rad/s of raw velocity per sample, against 0.004–0.07 rad/s of belt
+  spike in simulation — so a measured run also gets ``velocity_quantisation_floor`` (the
+  derived spike's figure for a rigid belt read through the same encoder: what quantisation
+  alone makes ``velocity_spike_derived`` read on this move) and ``velocity_spike_floor``
+  (the same for ``velocity_spike``, whose measured velocity the run derived and low-pass
+  filtered); both are absent on a simulated run, whose positions are exact.
   The belt-mode amplitude reads the sensors too (0.1 mrad on the emulator against 1e-15 rad
   in simulation): ``belt_mode_floor`` is what the same projection reads from the exact linear
   response read through the run's sensors and filter (measured runs only).
@@ -52,7 +54,7 @@ BELT_LOWPASS = ChebyshevLowPass(cutoff_hz=100.0)
 
 
 #: The fields of :class:`BeltRunMetrics` a simulated run does not have (None there).
-MEASURED_ONLY = ("velocity_quantisation_floor", "belt_mode_floor")
+MEASURED_ONLY = ("velocity_quantisation_floor", "velocity_spike_floor", "belt_mode_floor")
 
 
 @dataclass(frozen=True)
@@ -75,6 +77,7 @@ class BeltRunMetrics:
     peak_motor_torque: float
     band: float
     velocity_quantisation_floor: float | None = None
+    velocity_spike_floor: float | None = None
     belt_mode_floor: float | None = None
 
     #: The unit of every field (what the CLI prints beside each value).
@@ -85,7 +88,7 @@ class BeltRunMetrics:
         "error_at_move_end": "rad", "final_error": "rad", "residual_vibration": "rad",
         "belt_mode_peak": "rad", "overshoot": "rad", "settling_time": "s",
         "peak_motor_torque": "N·m", "band": "rad", "velocity_quantisation_floor": "rad/s",
-        "belt_mode_floor": "rad"}
+        "velocity_spike_floor": "rad/s", "belt_mode_floor": "rad"}
 
     def as_dict(self) -> dict:
         """Every field by name; the floors only on a measured run."""
@@ -123,15 +126,18 @@ def rigid_belt_motion(params: BeltDriveParams, u: np.ndarray, ts: float
 
 
 def velocity_quantisation_floor(params: BeltDriveParams, u: np.ndarray, ts: float,
-                                resolution: float) -> float:
-    """What encoder quantisation alone makes ``velocity_spike_derived`` read, rad/s: the
+                                resolution: float, lowpass: ChebyshevLowPass = BELT_LOWPASS,
+                                filter_velocity: bool = False) -> float:
+    """What encoder quantisation alone makes a derived velocity spike read, rad/s: the
     rigid-belt motor motion under the command u (N,), read through an encoder of
     ``resolution`` rad per count (rounded to whole counts, as the emulator's encoders do),
-    differentiated and filtered as the thesis did (:data:`BELT_LOWPASS`), against the
-    rigid-belt velocity itself."""
+    differentiated (:func:`models.signal.differentiate` with ``lowpass`` and
+    ``filter_velocity``: by default as ``velocity_spike_derived`` is, the velocity unfiltered),
+    against the rigid-belt velocity itself; the largest over samples 1 … N−2."""
     pos, vel = rigid_belt_motion(params, u, ts)
     counts = np.round(pos / positive("encoder resolution", resolution, "rad"))
-    der = differentiate(counts * resolution, ts, lowpass=BELT_LOWPASS)
+    der = differentiate(counts * resolution, ts, lowpass=lowpass,
+                        filter_velocity=filter_velocity)
     return float(np.max(np.abs(der.velocity - vel)[1:-1]))
 
 
@@ -238,13 +244,18 @@ def belt_metrics(plan: Plan, run: Run, params: BeltDriveParams,
 
 def _floors_if_measured(params: BeltDriveParams, run: Run, u: np.ndarray, ts: float
                         ) -> dict[str, float]:
-    """:func:`velocity_quantisation_floor` and :func:`belt_mode_floor` of a measured run with
-    known sensor resolutions (``run.meta["resolution"]``), else {}."""
+    """:func:`velocity_quantisation_floor` (as ``velocity_spike_derived`` differentiates, and
+    as the run derived its measured velocity: ``run.meta`` ``lowpass_hz``,
+    ``filter_velocity``) and :func:`belt_mode_floor` of a measured run with known sensor
+    resolutions (``run.meta["resolution"]``), else {}."""
     res = run.meta.get("resolution") or {}
     q = res.get("belt.motor")
     if not run.meta.get("measured") or not isinstance(q, (int, float)) or not q > 0:
         return {}
+    lp = ChebyshevLowPass(float(run.meta.get("lowpass_hz") or BELT_LOWPASS.cutoff_hz))
     return {"velocity_quantisation_floor": velocity_quantisation_floor(params, u, ts, float(q)),
+            "velocity_spike_floor": velocity_quantisation_floor(
+                params, u, ts, float(q), lp, bool(run.meta.get("filter_velocity", True))),
             "belt_mode_floor": belt_mode_floor(params, run, u, ts, res)}
 
 

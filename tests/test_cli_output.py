@@ -205,7 +205,8 @@ def test_the_typed_metrics_declare_a_unit_for_every_name():
     f = ForceUse(0.5, 0.1)
     arm = ArmRunMetrics(e, 0.1, 2.0, f, e, 3.0)
     gantry = GantryRunMetrics(e, 1.0, f, 1.0, 1.0)
-    belt = BeltRunMetrics(*([0.1] * 15), velocity_quantisation_floor=3.0, belt_mode_floor=1e-4)
+    belt = BeltRunMetrics(*([0.1] * 15), velocity_quantisation_floor=3.0,
+                          velocity_spike_floor=0.1, belt_mode_floor=1e-4)
     for m in (arm, gantry, belt):
         units = type(m).units()
         assert set(units) == set(m.as_dict()), type(m).__name__
@@ -435,16 +436,20 @@ def test_an_emulated_belt_run_says_its_velocity_spike_is_encoder_quantisation():
     floor = lab.metrics["velocity_quantisation_floor"]
     assert lab.metric_units["velocity_quantisation_floor"] == "rad/s"
     # quantisation dominates the emulated reading: the floor is most of it, and both are far
-    # above the belt's own spike in simulation
+    # above the belt's own spike in simulation; the same for the filtered velocity_spike
     assert 0.5 * lab.metrics["velocity_spike_derived"] <= floor
     assert floor > 100 * sim.metrics["velocity_spike_derived"]
+    spike_floor = lab.metrics["velocity_spike_floor"]
+    assert 0.5 * lab.metrics["velocity_spike"] <= spike_floor < floor
+    assert spike_floor > 5 * sim.metrics["velocity_spike"]
     # the belt mode's amplitude reads the sensors too: the exact linear response read through
     # the same sensors explains the emulated reading, far above the simulated one
     mode = lab.metrics["belt_mode_floor"]
     assert lab.metrics["belt_mode_peak"] <= 1.5 * mode
     assert mode > 10 * sim.metrics["belt_mode_peak"]
     notes = measurement_notes(lab)
-    assert any("encoder quantisation" in n and f"{floor:.3g} rad/s" in n for n in notes)
+    assert any("encoder quantisation" in n and f"{floor:.3g} rad/s" in n
+               and f"{spike_floor:.3g} rad/s" in n for n in notes)
     assert any("belt_mode_floor" in n and f"{mode:.3g} rad" in n for n in notes)
     assert any(n.startswith("force and torque figures are estimated") for n in notes)
     assert measurement_notes(sim) == []

@@ -36,7 +36,8 @@ def test_run_on_sim_and_emulator_gives_the_same_folder(tmp_path):
     half_pulse = 0.5 / rig_spec("belt").encoder("belt.motor").counts_per_unit
     assert np.abs(a.position("belt.motor") - b.position("belt.motor")).max() <= half_pulse + 1e-12
     # a measured run adds what encoder quantisation alone reads (sim.belt_metrics)
-    assert set(b.metrics) == set(a.metrics) | {"velocity_quantisation_floor", "belt_mode_floor"}
+    from sim.belt_metrics import MEASURED_ONLY
+    assert set(b.metrics) == set(a.metrics) | set(MEASURED_ONLY)
     # measured velocities are filtered: the belt's velocity spike is not quantisation noise
     # (one pulse per sample is 6.1 rad/s; unfiltered, the emulated spike read 3.03 rad/s)
     pulse_per_sample = 2 * half_pulse / rig_spec("belt").period

@@ -189,12 +189,14 @@ def measurement_notes(run: Run) -> list[str]:
            "(differentiated, then low-pass filtered: meta.derivatives in metrics.json); one "
            "count = " + ", ".join(f"{k} {v:.3g}{unit}" for k, v in res.items())]
     floor = run.metrics.get("velocity_quantisation_floor")
-    if isinstance(floor, float):
-        out.append(f"velocity_spike and velocity_spike_derived read encoder quantisation here, "
-                   f"not only the belt: quantisation alone reads {floor:.3g} rad/s on this move "
-                   f"(a rigid belt through the same encoder and filter); a spike near that "
-                   f"floor is encoder noise — the simulator's exact velocities show the belt's "
-                   f"own spike (`twinrig sim`)")
+    spike_floor = run.metrics.get("velocity_spike_floor")
+    if isinstance(floor, float) and isinstance(spike_floor, float):
+        out.append(f"velocity_spike_derived and velocity_spike read encoder quantisation here, "
+                   f"not only the belt: quantisation alone reads {floor:.3g} rad/s and "
+                   f"{spike_floor:.3g} rad/s on this move (a rigid belt through the same "
+                   f"encoder and differentiation: velocity_quantisation_floor, "
+                   f"velocity_spike_floor); a spike near its floor is encoder noise — the "
+                   f"simulator's exact velocities show the belt's own spike (`twinrig sim`)")
     mode = run.metrics.get("belt_mode_floor")
     if isinstance(mode, float):
         out.append(f"residual_vibration and belt_mode_peak read the sensors as well: the exact "
