@@ -74,7 +74,7 @@ _ACTIVE = (P.RigState.READY, P.RigState.RUNNING, P.RigState.STOPPING)
 MAX_PENDING = 8
 #: The console's line budget (:class:`Emulator`'s ``console``): burst, then lines per second.
 CONSOLE_BURST = 50
-CONSOLE_RATE = 5.0
+CONSOLE_RATE = 1.0
 
 
 @dataclass(frozen=True)
@@ -223,9 +223,10 @@ class Emulator:
             ``home`` keyframe).
         console: called with one line of text per event an operator must see — a session
             begun or refused, a run started, done, stopped (with its reason), latched or reset
-            — whether or not there is a log; at most :data:`CONSOLE_BURST` lines at once and
-            :data:`CONSOLE_RATE` a second after that (the rest are counted and said), so a
-            console nobody reads cannot stall the servo loop for long.
+            — whether or not there is a log. Every stop and latch is said; the other lines
+            at most :data:`CONSOLE_BURST` at once and :data:`CONSOLE_RATE` a second after that
+            (the rest are counted and said), so a console nobody reads cannot stall the servo
+            loop for long.
     """
 
     def __init__(self, spec: RigSpec, host: str = "127.0.0.1", port: int = 0,
@@ -423,11 +424,12 @@ class Emulator:
         self._ramp = None
 
     # ------------------------------------------------------------------ console
-    def _say(self, text: str) -> None:
-        """One line for the operator (``console``), rate-bounded."""
+    def _say(self, text: str, always: bool = False) -> None:
+        """One line for the operator (``console``), rate-bounded unless ``always`` (stops and
+        latches: at most a few per session, and sessions are bounded per minute)."""
         if self._console is None:
             return
-        if not self._console_bucket.take(time.monotonic()):
+        if not self._console_bucket.take(time.monotonic()) and not always:
             self._console_dropped += 1
             return
         if self._console_dropped:
@@ -445,10 +447,10 @@ class Emulator:
         elif what == "stop":
             self._say(f"{who}: stop: {fields.get('reason')}: {fields.get('text')} (after "
                       f"{fields.get('sample')} set-points"
-                      f"{', emergency' if fields.get('emergency') else ''})")
+                      f"{', emergency' if fields.get('emergency') else ''})", always=True)
         elif what == "latched":
             self._say(f"{who}: latched {fields.get('reason')}: {fields.get('text')} — every "
-                      f"run is refused until `twinrig reset {self.spec.name}`")
+                      f"run is refused until `twinrig reset {self.spec.name}`", always=True)
         elif what == "reset":
             self._say(f"{who}: reset by {fields.get('by')!r}: cleared {fields.get('cleared')}")
         elif what == "done":
@@ -688,7 +690,7 @@ class Emulator:
                 self.state, self.reason = P.RigState.STOPPED, P.Reason.LOG
                 self.text = f"run log cannot be written: {e}"
                 self.stats.stops.append((self.reason.name, self.text))
-                self._say(f"session {s.id:#010x}: stop: LOG: {self.text}")
+                self._say(f"session {s.id:#010x}: stop: LOG: {self.text}", always=True)
         self._send_status()
         return True
 

@@ -551,3 +551,20 @@ def test_the_run_log_header_records_the_versions(belt_plan, tmp_path, capsys):
     assert log.header["versions"] == software_versions()
     doc = json.loads((tmp_path / "r" / "metrics.json").read_text())
     assert doc["versions"] == software_versions() and doc["metric_units"]["final_error"] == "rad"
+
+
+def test_the_emulator_console_is_bounded_but_never_drops_a_stop():
+    from hw.emulator import CONSOLE_BURST, Emulator
+    from hw.rigs import rig_spec
+
+    said: list[str] = []
+    emu = Emulator(rig_spec("belt"), "127.0.0.1", 0, insecure_loopback=True, console=said.append)
+    try:
+        for k in range(10 * CONSOLE_BURST):          # e.g. a peer refused again and again
+            emu._say(f"HELLO {k} refused")
+        emu._say_event("stop", {"reason": "LINK_QUIET", "text": "nothing for 0.1 s",
+                                "sample": 7, "emergency": False})
+    finally:
+        emu.close()
+    assert CONSOLE_BURST <= len(said) <= CONSOLE_BURST + 5
+    assert said[-1].endswith("stop: LINK_QUIET: nothing for 0.1 s (after 7 set-points)")
