@@ -18,5 +18,9 @@ from typing import Any
 
 
 def write_json(path: str | Path, table: Mapping[str, Any]) -> None:
-    """Write ``table`` to ``path`` as indented JSON (numpy numbers as floats)."""
-    Path(path).write_text(json.dumps(table, indent=1, default=float))
+    """Write ``table`` to ``path`` as indented JSON (numpy numbers as floats), with the
+    software versions that computed it under ``"versions"``."""
+    from models.provenance import software_versions
+
+    doc = {**table, "versions": software_versions()}
+    Path(path).write_text(json.dumps(doc, indent=1, default=float))
