@@ -31,6 +31,10 @@ typical use:
   twinrig regress                                  run the built-in scenarios vs golden values
   twinrig plan belt --to 6.2832 --out plans/2pi    plan a belt move (compensated)
   twinrig sim belt --plan plans/2pi --out runs/2pi simulate it; writes run.csv, metrics.json, run.rrd
+
+exit status: 0 done; 1 a regression (regress); 2 bad input or an infeasible request (one line
+"twinrig: error: ..."); 3 an internal error (TWINRIG_DEBUG=1 for the traceback).
+The readings of the thesis and the file formats: docs/readings.md.
 """
 
 
