@@ -370,6 +370,8 @@ class Emulator:
                 self._ramp = None
                 self.state = P.RigState.ESTOPPED
                 self.latch.trip(P.Reason.ESTOP, text)
+                self._say(f"e-stop while stopping: {text} — latched ESTOP, every run is refused "
+                          f"until `twinrig reset {self.spec.name}`", always=True)
                 self._send_status()
             return
         moving = self.state == P.RigState.RUNNING
