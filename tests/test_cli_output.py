@@ -568,3 +568,27 @@ def test_the_emulator_console_is_bounded_but_never_drops_a_stop():
         emu.close()
     assert CONSOLE_BURST <= len(said) <= CONSOLE_BURST + 5
     assert said[-1].endswith("stop: LINK_QUIET: nothing for 0.1 s (after 7 set-points)")
+
+
+def test_junit_and_json_of_a_rig_that_cannot_list_its_scenarios_and_odd_values():
+    from twinrig.regress import MetricResult, ScenarioResult
+    from twinrig.regress_output import junit_tree, results_document
+    from twinrig.scenario import Scenario
+
+    sc = Scenario(name="belt.x", rig="belt", description="d", make_plan=lambda: None,
+                  evaluate=lambda p, r: {})
+    r = ScenarioResult(sc, [MetricResult("a", float("nan"), 1.0, False, "±1e-09", "m"),
+                            MetricResult("b", 2.0, None, False, "±1e-09", "s")], wall=0.5)
+    errors = ["rig 'broken': cannot list scenarios: ImportError: no module named x"]
+    doc = results_document([r], errors, 1.0)
+    json.dumps(doc, allow_nan=False)                       # strictly valid JSON
+    assert doc["exit_status"] == 1 and doc["rig_errors"] == errors
+    a, b = doc["scenarios"][0]["metrics"]
+    assert a["value"] == "nan" and a["status"] == "fail" and b["status"] == "new"
+    root = junit_tree([r], errors, 1.0).getroot()
+    assert (root.get("tests"), root.get("failures"), root.get("errors")) == ("2", "1", "1")
+    fail = root.find(".//testcase[@name='x']/failure")
+    assert "a = nan m, golden 1.0 m" in fail.get("message")
+    assert "b = 2.0 s: no golden value" in fail.get("message")
+    err = root.find(".//testsuite[@name='twinrig.rigs']/testcase/error")
+    assert "cannot list scenarios" in err.get("message")
