@@ -211,3 +211,5 @@ def test_regress_out_writes_plan_run_and_recording(tmp_path, capsys, monkeypatch
     base = tmp_path / "o" / "belt.step.comp"
     for f in ("plan/plan.csv", "plan/plan.json", "run/run.csv", "run/metrics.json", "run/run.rrd"):
         assert (base / f).is_file(), f
+    doc = json.loads((base / "run" / "metrics.json").read_text())
+    assert doc["metric_units"] and set(doc["metric_units"]) == set(doc["metrics"])

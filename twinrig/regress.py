@@ -88,7 +88,7 @@ def run_scenario(sc: Scenario, out_dir: Path | None = None) -> tuple[dict, Any, 
         folder = out_dir / sc.name
         plan.save(folder / "plan")
         if run is not None:
-            run = run.with_metrics(metrics)
+            run = run.with_metrics(metrics, {k: u for k, u in sc.units.items() if k in metrics})
             run.save(folder / "run")
             mod.record(plan, run, folder / "run" / "run.rrd", False)
     return metrics, plan, run
