@@ -159,15 +159,15 @@ def cmd_regress(args: argparse.Namespace) -> int:
     from twinrig.regress import regress
 
     out = Path(args.out) if args.out else None
-    json_path = Path(args.json) if args.json else None
-    junit_path = Path(args.junit) if args.junit else None
+    json_path = Path(args.json) if args.json is not None else None     # '' is refused below
+    junit_path = Path(args.junit) if args.junit is not None else None
     # every output is checked before any scenario runs
     if out is not None:
         check_output_folder(out, "--out", REGRESS_FOLDER)
     if json_path is not None:
-        check_output_file(json_path, "--json", JSON_FILE)
+        check_output_file(args.json, "--json", JSON_FILE)
     if junit_path is not None:
-        check_output_file(junit_path, "--junit", JUNIT_FILE)
+        check_output_file(args.junit, "--junit", JUNIT_FILE)
     with Progress("regress", plain_updates=False) as prog:
         return regress(args.only or None,
                        update_golden=args.update_golden, out_dir=out, progress=prog,
@@ -177,7 +177,7 @@ def cmd_regress(args: argparse.Namespace) -> int:
 def cmd_compare(args: argparse.Namespace) -> int:
     for option in ("json", "cache"):          # the comparison's outputs, checked before work
         path = getattr(args, option, None)
-        if path:
+        if path is not None:
             check_output_file(path, f"--{option}", JSON_FILE)
     mod = _rig_module(args.rig)
     return int(mod.compare(args))
