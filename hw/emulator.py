@@ -238,6 +238,7 @@ class Emulator:
         self._console = console
         self._console_bucket = TokenBucket(CONSOLE_RATE, CONSOLE_BURST, t=time.monotonic())
         self._console_dropped = 0
+        self._versions = software_versions()    # read now (a git call), never in the loop
         self.realtime = realtime
         self.opt = options or EmulatorOptions()
         self._psk = P.authentication(key, insecure_loopback, (host,), "emulator")
@@ -686,7 +687,7 @@ class Emulator:
                                             "peer": list(s.peer),
                                             "held": [float(x) for x in self.held],
                                             "latched": P.Reason(self.latch.reason).name,
-                                            "versions": software_versions()})
+                                            "versions": self._versions})
             except (LogWriteError, ParameterError) as e:
                 s.log = None
                 self.state, self.reason = P.RigState.STOPPED, P.Reason.LOG
