@@ -9,7 +9,7 @@ are reported beside them with the prefix ``model2.``.
 
 The workpiece is the translation-only plate of the thesis (B's tip point). A plate rigidly
 fixed to B's last link instead turns with Δ(α_B + β_B); the locus drawn on it is reported as
-``rigid_plate.*``, the extra SPEC.md §1.2 asks for.
+``rigid_plate.*``, the extra docs/readings.md §1.2 asks for.
 """
 
 from __future__ import annotations
@@ -57,6 +57,13 @@ class ArmRunMetrics:
                 "rigid_plate.max_angle_deg": self.rigid_plate_max_angle_deg,
                 **self.force.as_dict(), **self.model2.as_dict("model2."),
                 "plan_duration": self.plan_duration}
+
+    @classmethod
+    def units(cls) -> dict[str, str]:
+        """The unit of each :meth:`as_dict` name."""
+        return {**ContourErrors.units(), "rigid_plate.max_contour_error": "m",
+                "rigid_plate.max_angle_deg": "deg", **ForceUse.units(),
+                **ContourErrors.units("model2."), "plan_duration": "s"}
 
 
 def arm_signals(plan: Plan, positions: dict[str, np.ndarray], rig: DualArmParams,

@@ -8,7 +8,7 @@ provide: ``add_plan_arguments``, ``plan_from_args``, ``run_metrics``, ``record``
 ``scenarios``. What it may provide (the defaults here): ``summary`` (lines printed after
 ``twinrig plan``), ``settle_time`` (0 s), ``scene_for`` (the registered scene,
 :func:`sim.scene.scene_for_plan`), ``run_signals`` (the plan's information columns held after
-its end, SPEC.md §3) and a thesis comparison (``has_compare``, ``add_compare_arguments``,
+its end, docs/readings.md §3) and a thesis comparison (``has_compare``, ``add_compare_arguments``,
 ``compare``).
 """
 
@@ -49,6 +49,8 @@ class RigModule(Protocol):
     def run_signals(self, plan: Plan, run: Run) -> Mapping[str, np.ndarray]: ...
 
     def run_metrics(self, plan: Plan, run: Run) -> Mapping[str, Any]: ...
+
+    def metric_units(self, plan: Plan) -> Mapping[str, str]: ...
 
     def record(self, plan: Plan, run: Run | None, path: Path | None,
                spawn: bool = False, camera: bool = False) -> None: ...
@@ -104,6 +106,17 @@ class Rig:
             out[f"{j}.final_error"] = float(e[-1]) if e.size else 0.0
         return out
 
+    def metric_units(self, plan: Plan) -> Mapping[str, str]:
+        """The unit of each of :meth:`run_metrics`' names (``"-"``: dimensionless): here the
+        joints' position units from the rig registry. A rig with metrics of its own
+        overrides this with its typed metrics' units."""
+        units = dict(zip(self.description.joints, self.description.units))
+        out: dict[str, str] = {}
+        for j in plan.joints:
+            u = units.get(j) or plan.units.get(j, "")
+            out[f"{j}.max_following_error"] = out[f"{j}.final_error"] = u
+        return out
+
     def record(self, plan: Plan, run: Run | None, path: Path | None,
                spawn: bool = False, camera: bool = False) -> None:
         """Write the Rerun recording to ``path`` (``spawn``: then open it in the viewer;
@@ -128,7 +141,7 @@ class Rig:
     def run_signals(self, plan: Plan, run: Run) -> Mapping[str, np.ndarray]:
         """The plan's information columns (every column that is not a commanded joint) for
         run.csv, held at their last value after the plan ends: ``<name>.reference`` keeps
-        its name, any other ``<name>`` becomes ``<name>.ref`` (SPEC.md §3)."""
+        its name, any other ``<name>`` becomes ``<name>.ref`` (docs/readings.md §3)."""
         out = {}
         for name, col in plan.columns.items():
             if name in plan.joints or col.shape[0] == 0:

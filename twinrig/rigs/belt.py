@@ -16,7 +16,8 @@ from models.belt import BeltDriveParams
 from planners.api import planner
 from planners.belt import BeltMoveSpec
 from planners.plan import Plan, rig_params
-from sim.belt_metrics import DEFAULT_BAND, belt_metrics, belt_run_signals
+from sim.belt_metrics import (DEFAULT_BAND, MEASURED_ONLY, BeltRunMetrics, belt_metrics,
+                              belt_run_signals)
 from sim.belt_scene import scene_for_plan
 from sim.recording_belt import record_belt
 from sim.run import Run
@@ -65,7 +66,8 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
                    help="refuse a plan whose command asks more motor torque, N·m (default: report only)")
     p.add_argument("--speed-limit", type=float, default=None, metavar="RAD/S",
                    help="refuse a plan whose command asks more motor speed, rad/s (default: report only)")
-    g = p.add_argument_group("belt-drive parameters (Table 2.1; J_M, J_L from SPEC.md)")
+    g = p.add_argument_group("belt-drive parameters (Table 2.1; J_M, J_L are our defaults: "
+                             "docs/readings.md §1.1)")
     for name, unit in (("K_p", "1/s"), ("K_vg", "N·m·s/rad"), ("K_L", "N·m/rad"),
                        ("D_L", "N·m·s/rad"), ("J_M", "kg·m²"), ("J_L", "kg·m²")):
         g.add_argument(f"--{name.replace('_', '-')}", dest=name, type=float,
@@ -104,6 +106,11 @@ def settle_time(plan: Plan) -> float:
 
 def run_metrics(plan: Plan, run: Run) -> dict:
     return belt_metrics(plan, run, params_of(plan)).as_dict()
+
+
+def metric_units(plan: Plan) -> dict[str, str]:
+    """The unit of each :func:`run_metrics` name (:class:`BeltRunMetrics`' own)."""
+    return BeltRunMetrics.units()
 
 
 def run_signals(plan: Plan, run: Run) -> dict:
@@ -147,14 +154,7 @@ _TOL = {
     "settling_time": Tolerance(0.0, 2e-3),
     "peak_motor_torque": Tolerance(1e-3, 1e-7),
 }
-_UNITS = {
-    "move_time": "s", "velocity_spike": "rad/s", "spike_time": "s",
-    "velocity_spike_derived": "rad/s", "peak_motor_velocity": "rad/s",
-    "peak_motor_acc_filtered": "rad/s²", "peak_tracking_error": "rad",
-    "error_at_move_end": "rad", "final_error": "rad", "residual_vibration": "rad",
-    "belt_mode_peak": "rad",
-    "overshoot": "rad", "settling_time": "s", "peak_motor_torque": "N·m",
-}
+_UNITS = BeltRunMetrics.units()       # the typed metrics declare them
 _MOVES = (
     ("2pi_fast", "2π rad at the thesis limits, 24 rad/s, 4314 rad/s²",
      dict(q_to=2 * math.pi, v_max=24.0, a_max=4314.0)),
@@ -169,6 +169,8 @@ _MOVES = (
 def _evaluate(plan: Plan, run: Run) -> dict:
     m = run_metrics(plan, run)
     m.pop("band", None)
+    for k in MEASURED_ONLY:                        # measured runs only; regress simulates
+        m.pop(k, None)
     return m
 
 
@@ -196,6 +198,7 @@ class BeltRig(Rig):
     plan_from_args = staticmethod(plan_from_args)
     settle_time = staticmethod(settle_time)
     run_metrics = staticmethod(run_metrics)
+    metric_units = staticmethod(metric_units)
     record = staticmethod(record)
     scenarios = staticmethod(scenarios)
     run_signals = staticmethod(run_signals)
