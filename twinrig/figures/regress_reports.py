@@ -1,0 +1,79 @@
+"""``twinrig regress --report DIR``: one report per scenario (``DIR/<scenario>/``) and
+``DIR/index.html`` linking them with each scenario's pass/fail.
+
+Each scenario's page shows its metrics beside the golden values, tolerances and verdicts of
+the regression, then the figures of its plan and run (drawn from the objects just computed:
+nothing is read back from disk). A scenario whose figures fail to draw keeps its verdict;
+the index says why its report is missing, and so does a warning on stderr.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+import traceback
+from pathlib import Path
+from typing import Any, Callable, TextIO
+
+from twinrig.figures.build import check_out_dir, write_report
+from twinrig.figures.html import IndexRow, MetricRow, index_page
+from twinrig.figures.source import ReportSource, check_plan_of_run
+
+INDEX_HTML = "index.html"
+
+
+class RegressReports:
+    """The reports of one regression run, written as the scenarios finish.
+
+    ``RegressReports(root)`` checks ``root`` at once (before any scenario runs)."""
+
+    def __init__(self, root: str | Path) -> None:
+        self.root = check_out_dir(root, "--report")
+        self.rows: list[IndexRow] = []
+        self.wall = 0.0
+
+    def add(self, result: Any, plan: Any, run: Any,
+            progress: Callable[[str], None] | None = None) -> None:
+        """Write the report of ``result`` (a :class:`twinrig.regress.ScenarioResult`) from
+        its ``plan`` and ``run`` (either None when the scenario failed before it)."""
+        sc = result.scenario
+        status = "ok" if result.ok else ("ERROR" if result.error else "REGRESSION")
+        link, err = None, result.error
+        if plan is not None:
+            t0 = time.perf_counter()
+            try:
+                if run is not None:
+                    check_plan_of_run(plan, run, f"scenario {sc.name}")
+                    run = run.with_metrics({m.name: m.value for m in result.metrics})
+                src = ReportSource("scenario" if run is not None else "plan", None, plan, run)
+                rows = [MetricRow(m.name, m.value, m.unit, m.golden, m.tol,
+                                  "ok" if m.ok else ("NEW" if m.golden is None else "FAIL"))
+                        for m in result.metrics]
+                rep = write_report(src, self.root / sc.name, run_rows=rows,
+                                   title=f"twinrig regress: {sc.name} — {status}")
+                link = f"{sc.name}/{rep.html.name}"
+            except Exception as e:  # a figure that fails must not hide the verdicts
+                msg = f"report not written: {type(e).__name__}: {e}"
+                err = f"{err}\n{msg}" if err else msg
+                print(f"twinrig: warning: {sc.name}: {msg}", file=sys.stderr)
+                if os.environ.get("TWINRIG_DEBUG"):
+                    traceback.print_exc()
+            self.wall += time.perf_counter() - t0
+            if progress and link:
+                progress(f"    report {self.root / link} ({time.perf_counter() - t0:.2f} s)")
+        self.rows.append(IndexRow(sc.name, sc.description, result.ok, status, link,
+                                  result.wall, err))
+
+    def finish(self, stream: TextIO | None = None) -> Path:
+        """Write ``index.html``; returns its path."""
+        n_ok = sum(r.ok for r in self.rows)
+        summary = (f"{n_ok} passed, {len(self.rows) - n_ok} failed — {len(self.rows)} "
+                   f"scenarios; reports drawn in {self.wall:.1f} s")
+        self.root.mkdir(parents=True, exist_ok=True)
+        path = self.root / INDEX_HTML
+        path.write_text(index_page("twinrig regress", self.rows, summary), encoding="utf-8")
+        if stream is not None:
+            stream.write(f"reports: {path} ({self.wall:.1f} s to draw)\n")
+        return path
+
