@@ -111,6 +111,8 @@ def commands_beyond_joint_ranges(scene, plan) -> list[str]:
 def cmd_sim(args: argparse.Namespace) -> int:
     mod, plan, run, scene, settle = simulate_plan(args.rig, args.plan, args.settle)
     out = Path(args.out)
+    from twinrig.figures.source import with_plan_folder
+    run = with_plan_folder(run, args.plan)      # twinrig report finds the plan from it
     run.save(out)
     print(f"{args.rig} run: {run.n} samples, {run.t[-1]:.6g} s simulated "
           f"({run.meta['substeps']} × {run.meta['physics_dt']:g} s physics steps per command, "
@@ -139,8 +141,9 @@ def cmd_regress(args: argparse.Namespace) -> int:
     from twinrig.regress import regress
 
     out = Path(args.out) if args.out else None
+    report = Path(args.report) if args.report else None
     return regress(args.only or None, update_golden=args.update_golden, out_dir=out,
-                   progress=_progress)
+                   progress=_progress, report_dir=report)
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -238,7 +241,13 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                        help="also write each scenario's plan, run and recording under DIR")
     p_reg.add_argument("--only", nargs="*", metavar="PATTERN", default=None,
                        help="only scenarios matching these names or globs (e.g. 'belt.*')")
+    p_reg.add_argument("--report", metavar="DIR", default=None,
+                       help="also write each scenario's figures and report.html under "
+                            "DIR/<scenario>/ and DIR/index.html with every pass/fail")
     p_reg.set_defaults(func=cmd_regress)
+
+    from twinrig.figures.command import add_report_command
+    add_report_command(sub, _Formatter)
 
     cmp_rigs = [n for n in names if rigs.compare_of(n)]
     if cmp_rigs:

@@ -150,6 +150,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
         run = play(mod, plan, act, options=opts, log=out / RUN_LOG, progress=prog)
     prog.done()
     run = measure(mod, plan, run, timing_metrics(run))
+    from twinrig.figures.source import with_plan_folder
+    run = with_plan_folder(run, args.plan)      # twinrig report finds the plan from it
     run.save(out)
     if not args.no_record:
         mod.record(plan, run, out / RUN_RRD, False)

@@ -170,10 +170,16 @@ def print_table(results: list[ScenarioResult], stream: TextIO) -> None:
 
 def regress(patterns: list[str] | None = None, update_golden: bool = False,
             out_dir: Path | None = None, stream: TextIO | None = None,
-            progress: Callable[[str], None] | None = None) -> int:
+            progress: Callable[[str], None] | None = None,
+            report_dir: Path | None = None) -> int:
     """Run the scenarios; print the table (to ``stream``, default the current stdout); return
-    0 if nothing regressed, else 1."""
+    0 if nothing regressed, else 1. ``report_dir``: also write each scenario's report and an
+    index there (:mod:`twinrig.figures.regress_reports`; the folder is checked first)."""
     stream = stream if stream is not None else sys.stdout
+    reports = None
+    if report_dir is not None:
+        from twinrig.figures.regress_reports import RegressReports
+        reports = RegressReports(report_dir)
     scs, errors = collect(patterns)
     if not scs and not errors:
         stream.write(f"no scenario matches {patterns}\n")
@@ -186,8 +192,9 @@ def regress(patterns: list[str] | None = None, update_golden: bool = False,
             progress(f"[{i}/{len(scs)}] {sc.name} ...")
         t0 = time.perf_counter()
         res = ScenarioResult(sc)
+        plan = run = None
         try:
-            metrics, _, _ = run_scenario(sc, out_dir)
+            metrics, plan, run = run_scenario(sc, out_dir)
             res.metrics = _compare(sc, metrics, goldens[sc.rig].get(sc.name))
             if update_golden:
                 goldens[sc.rig][sc.name] = metrics
@@ -200,6 +207,8 @@ def regress(patterns: list[str] | None = None, update_golden: bool = False,
             progress(f"[{i}/{len(scs)}] {sc.name}: {'ok' if res.ok or update_golden else 'REGRESSION'}"
                      f" ({res.wall:.2f} s)")
         results.append(res)
+        if reports is not None:
+            reports.add(res, plan, run, progress)
     if update_golden:
         GOLDEN_DIR.mkdir(parents=True, exist_ok=True)
         for rig, g in goldens.items():
@@ -218,6 +227,8 @@ def regress(patterns: list[str] | None = None, update_golden: bool = False,
                  + (" (golden values updated)" if update_golden else "") + "\n")
     if out_dir is not None:
         stream.write(f"plans, runs and recordings in {out_dir}\n")
+    if reports is not None:
+        reports.finish(stream)
     if bad:
         stream.write("regressions: " + ", ".join(bad) + "\n")
     return 1 if (bad or errors) else 0
