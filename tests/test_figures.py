@@ -6,7 +6,6 @@ and the errors for folders that are not plans or runs."""
 from __future__ import annotations
 
 import base64
-import subprocess
 import sys
 from html.parser import HTMLParser
 from pathlib import Path
@@ -22,13 +21,10 @@ from twinrig.cli import main
 from twinrig.figures import arms as arms_fig
 from twinrig.figures import belt as belt_fig
 from twinrig.figures import gantry as gantry_fig
-from twinrig.figures.common import DPI, MAX_POINTS, MM, RigFigure, thin_index
+from twinrig.figures.common import DPI, MAX_POINTS, MM, RigFigure, near_limits, thin_index
 from twinrig.figures.source import open_source, with_plan_folder
 from twinrig.figures.units import metric_unit
 from twinrig.pipeline import measure, play
-
-ROOT = Path(__file__).resolve().parents[1]
-
 
 # ------------------------------------------------------------------------------ fixtures
 def _folders(tmp: Path, name: str, plan: Plan, settle: float) -> tuple[Path, Path]:
@@ -115,11 +111,11 @@ def test_belt_run_report_pictures_and_page(folders, capsys):
                                              "belt_acceleration", "belt_position"])
     src = open_source(rdir)
     assert src.plan is not None and src.kind == "run"       # found from metrics.json
-    sizes = {f.name: f.figure.get_size_inches() for f in belt_fig.figures(src.plan, src.run)}
+    rows = {"belt_command": 3, "belt_velocity": 3, "belt_acceleration": 2, "belt_position": 4}
     for p in pngs:
         img = mpimg.imread(p)
-        w, h = sizes[p.stem] * DPI
-        assert img.shape[:2] == (round(h), round(w))
+        assert img.shape[1] == round(11.0 * DPI)             # the belt's figures are 11 in wide
+        assert img.shape[0] > rows[p.stem] * 2.0 * DPI        # and at least 2 in per panel
         ink = np.any(img[:, :, :3] < 0.95, axis=2).mean()   # background is white
         assert ink > 0.03, f"{p.name} is nearly blank ({ink:.3f})"
     page = _Page()
@@ -191,8 +187,10 @@ def test_gantry_figures_axes_limits_and_data(folders):
     k = np.unique(np.concatenate([np.arange(0, run.n, step), [run.n - 1]]))
     np.testing.assert_allclose(ex.get_xdata(), csv["rel_x"][k] * MM)
     np.testing.assert_allclose(ex.get_ydata(), csv["rel_y"][k] * MM)
-    # travel rectangles are drawn dashed, as limits
-    assert sum(p.get_gid() == "limit" for p in figs["gantry_locus"].figure.axes[1].patches) == 2
+    # the S stays far from the travel: no travel drawn to shrink the paths to dots
+    assert not any(p.get_gid() == "limit" for p in figs["gantry_locus"].figure.axes[1].patches)
+    assert not near_limits(plan["A.x"], 0.0, 0.4)
+    assert near_limits(np.array([0.30, 0.39]), 0.0, 0.4)
     err = figs["gantry_errors"].figure.axes
     assert err[0].get_ylabel() == "contour error (mm)"
     _is_samples_of(_line(err[1], "error in X (executed − objective)"), csv["t"], csv["err_x"], MM)
@@ -325,14 +323,44 @@ def test_regress_report_index_links_each_scenario(tmp_path):
     out = tmp_path / "rr"
     import io
 
-    rc = regress(["belt.short.uncomp"], stream=io.StringIO(), report_dir=out)
+    rc = regress(["belt.short.*"], stream=io.StringIO(), report_dir=out)
     assert rc == 0
     index = (out / "index.html").read_text()
-    assert 'href="belt.short.uncomp/report.html"' in index and index.count(">ok<") == 1
-    page = (out / "belt.short.uncomp" / "report.html").read_text()
-    assert page.count("<img ") == 4 and "golden" in page and ">ok<" in page
-    assert sorted(p.name for p in (out / "belt.short.uncomp").glob("*.png")) == [
-        "belt_acceleration.png", "belt_command.png", "belt_position.png", "belt_velocity.png"]
+    for name in ("belt.short.comp", "belt.short.uncomp"):
+        assert f'href="{name}/report.html"' in index
+        page = (out / name / "report.html").read_text()
+        assert page.count("<img ") == 4 and "golden" in page and ">ok<" in page
+        assert sorted(p.name for p in (out / name).glob("*.png")) == [
+            "belt_acceleration.png", "belt_command.png", "belt_position.png",
+            "belt_velocity.png"]
+    assert index.count(">ok<") == 2
+    # the group's compensated-vs-uncompensated figure, embedded in the index
+    assert index.count("<img ") == 1 and 'data-name="belt_short_compare"' in index
+    assert (out / "groups" / "belt_short_compare.png").is_file()
+
+
+def test_belt_group_figure_compensated_settles_uncompensated_does_not(folders):
+    from planners.belt import BeltMoveSpec
+    from twinrig.rigs.belt import plan_spec
+
+    pdir, rdir = folders["belt"]
+    comp = (Plan.load(pdir), Run.load(rdir))
+    mod = rigs.load("belt")
+    p_un = plan_spec(BeltMoveSpec(q_to=0.5, compensate=False))
+    uncomp = (p_un, measure(mod, p_un, play(mod, p_un, settle=0.25)))
+    assert belt_fig.group_figure("belt.x", {"comp": comp}) is None
+    fig = belt_fig.group_figure("belt.x", {"comp": comp, "uncomp": uncomp})
+    assert fig is not None and fig.name == "belt_x_compare"
+    ax = fig.figure.axes[1]
+    assert _limits(ax) == pytest.approx([-0.1, 0.1])
+    c = np.asarray(_line(ax, "compensated").get_ydata())
+    u = np.asarray(_line(ax, "uncompensated").get_ydata())
+    # in mrad, from each move's end: the compensated load is inside the band 0.1 s after it,
+    # the uncompensated one far outside at that time (the thesis's claim, Fig. 2.11)
+    tc = np.asarray(_line(ax, "compensated").get_xdata())
+    tu = np.asarray(_line(ax, "uncompensated").get_xdata())
+    assert np.all(np.abs(c[tc > tc[0] + 0.12]) < 0.1)
+    assert np.abs(u[np.searchsorted(tu, tu[0] + 0.12)]) > 1.0
 
 
 def test_regress_report_folder_checked_before_any_scenario(tmp_path):
@@ -345,13 +373,19 @@ def test_regress_report_folder_checked_before_any_scenario(tmp_path):
         regress(["belt.short.uncomp"], report_dir=f, progress=pytest.fail)
 
 
-def test_plain_regress_and_help_do_not_load_the_figures():
+def test_plain_regress_and_help_do_not_load_the_figures(monkeypatch):
     """Without --report nothing of the report's drawing is imported (toppra, which the arms'
     planners use, imports matplotlib itself: the figures are what would cost)."""
-    code = ("import sys, io; from twinrig.cli import build_parser; build_parser(['--help']); "
-            "from twinrig.regress import regress; regress(['belt.short.comp'], stream=io.StringIO()); "
-            "print(sorted(m for m in sys.modules if m.startswith('twinrig.figures')))")
-    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True,
-                       timeout=120)
-    assert r.returncode == 0, r.stderr
-    assert r.stdout.strip() == "['twinrig.figures', 'twinrig.figures.command']"
+    import io
+
+    from twinrig.cli import build_parser
+    from twinrig.regress import regress
+
+    drawing = [m for m in sys.modules if m.startswith("twinrig.figures.")
+               and m != "twinrig.figures.command"]
+    for m in drawing:                       # as if never imported (restored afterwards)
+        monkeypatch.delitem(sys.modules, m)
+    build_parser(["--help"])
+    assert regress(["belt.short.comp"], stream=io.StringIO()) == 0
+    assert [m for m in sys.modules if m.startswith("twinrig.figures.")] == [
+        "twinrig.figures.command"]

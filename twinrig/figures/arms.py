@@ -18,14 +18,13 @@ level in the two-stage planner, and its quartics reach 3f between knots by desig
 
 from __future__ import annotations
 
-import numpy as np
 
 from models.arm import DualArmParams
 from planners.plan import Plan
 from sim.run import Run
 from twinrig.figures.common import (C_A, C_B, C_MEAS, C_PLAN, MM, RigFigure, finish,
-                                    limit_lines, mark_time, new_figure, plot, plot_xy,
-                                    range_lines)
+                                    limit_lines, mark_time, near_limits, new_figure, plot,
+                                    plot_xy, range_lines)
 from twinrig.figures.coop import error_figure, locus_panel, relative_time_panels
 
 JOINTS = ("A.alpha", "A.beta", "B.alpha", "B.beta")
@@ -90,8 +89,7 @@ def joints_figure(plan: Plan | None, run: Run | None, rig: DualArmParams | None)
         if arm is not None:
             lo, hi = arm.alpha_range if k == 0 else arm.beta_range
             q = plan[j] if plan is not None else run.position(j)  # type: ignore[union-attr]
-            span = max(float(np.ptp(q)), 1e-9)
-            near = min(float(q.min()) - lo, hi - float(q.max())) < 0.5 * span
+            near = near_limits(q, lo, hi)
             if near:
                 range_lines(ax[0, c], lo, hi, f"joint range [{lo:.3g}, {hi:.3g}] rad")
             limit_lines(ax[2, c], arm.a_max, f"±f = {arm.a_max:g} rad/s²")
@@ -115,7 +113,9 @@ def joints_figure(plan: Plan | None, run: Run | None, rig: DualArmParams | None)
            "(every T) and its quartics reach 3f between knots by design (eq. 3.25) — and, for "
            "a run, the actuators' torque range (the thesis's limited torque, sec. 3.6; gravity "
            "compensation is on top of it). The joint ranges are drawn where the motion comes "
-           "near them. The thesis's planner sets no joint velocity limit.")
+           "near them. The thesis's planner sets no joint velocity limit."
+           + (f" Torques of this run: {run.meta['force']}." if torque and run is not None
+              and run.meta.get("force") else ""))
     return RigFigure("arms_joints", title, cap, fig)
 
 

@@ -19,6 +19,8 @@ Velocities and accelerations of planned signals are central and second differenc
 
 from __future__ import annotations
 
+from typing import Mapping
+
 import numpy as np
 
 from planners.plan import Plan
@@ -207,8 +209,49 @@ def position_figure(run: Run, plan: Plan | None) -> RigFigure:
            "(Fig. 2.11; dashed: the settling band the metrics use; linear inside the band, "
            "logarithmic outside) and the amplitude of the "
            "belt mode in the load position (modal projection of the measured state, log scale), "
-           "whose value after the command has come to rest is the residual vibration.")
+           "whose value after the command has come to rest is the residual vibration."
+           + (" This run was measured: its positions are quantised encoder (and, within its "
+              "range, laser) readings and its velocities derived, so the mode amplitude and "
+              "the errors here show that measurement floor, not only the belt."
+              if run.meta.get("measured") else ""))
     return RigFigure("belt_position", title, cap, fig)
+
+
+def group_figure(name: str, variants: Mapping[str, tuple[Plan, Run]]) -> RigFigure | None:
+    """The same move compensated and uncompensated side by side (``variants`` by scenario
+    variant, ``comp`` and ``uncomp``; None unless both are there): the load velocity, the load
+    error after the move against the settling band and the belt mode — the thesis's claim of
+    accurate positioning without residual vibration (Fig. 2.11)."""
+    if not {"comp", "uncomp"} <= set(variants):
+        return None
+    from sim.belt_metrics import DEFAULT_BAND, belt_mode_amplitude
+    from twinrig.rigs.belt import params_of
+
+    title = f"{name}: compensated vs uncompensated"
+    fig, ax = new_figure(3, 1, title, sharex=True)
+    styles = {"comp": (C_MEAS, "-", "compensated"), "uncomp": (C_PLAN, "--", "uncompensated")}
+    band = DEFAULT_BAND
+    for key in ("uncomp", "comp"):
+        plan, run = variants[key]
+        color, style, label = styles[key]
+        band = float(run.metrics.get("band", band))
+        plot(ax[0, 0], run.t, run.joints[LOAD].velocity, label, color, style=style)
+        e = run.joints[LOAD].position - float(plan["belt.reference"][-1])
+        k0 = int(np.searchsorted(run.t, float(plan.metrics.get("move_time", 0.0))))
+        plot(ax[1, 0], run.t[k0:], e[k0:] * 1e3, label, color, style=style)
+        amp = belt_mode_amplitude(params_of(plan), run)
+        plot(ax[2, 0], run.t, np.maximum(amp, 1e-18), label, color, style=style)
+    limit_lines(ax[1, 0], band * 1e3, f"settling band ±{band * 1e3:g} mrad")
+    ax[1, 0].set_yscale("symlog", linthresh=band * 1e3)
+    ax[2, 0].set_yscale("log")
+    finish(ax[0, 0], "", "load velocity (rad/s)")
+    finish(ax[1, 0], "", "load error (mrad)", "load position error after the move (Fig. 2.11)")
+    finish(ax[2, 0], "t (s)", "belt mode (rad)", "belt-mode amplitude in the load")
+    cap = ("The same move planned with and without the feed-forward compensator F = H/G_L: "
+           "the load velocity, the load position error after the move's end (linear inside "
+           "the settling band, logarithmic outside) and the belt mode's amplitude in the load "
+           "(modal projection of the measured state).")
+    return RigFigure(f"{name.replace('.', '_')}_compare", title, cap, fig)
 
 
 def _ts(run: Run, plan: Plan | None) -> float:

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Sequence
+from typing import Literal, Sequence
 
 import numpy as np
 from matplotlib.axes import Axes
@@ -132,14 +132,24 @@ def range_lines(ax: Axes, lo: float, hi: float, label: str) -> list[Line2D]:
             ax.axhline(hi, ls="--", lw=1.0, color=C_LIMIT, gid="limit")]
 
 
+def near_limits(q: np.ndarray, lo: float, hi: float) -> bool:
+    """Whether the motion ``q`` (N,) comes within half its own span of ``lo`` or ``hi`` (then
+    the range is drawn; otherwise it would only shrink the motion to a line)."""
+    span = max(float(np.ptp(q)), 1e-9)
+    return min(float(q.min()) - lo, hi - float(q.max())) < 0.5 * span
+
+
 def mark_time(ax: Axes, t: float, label: str) -> Line2D:
     """A dotted vertical line at time ``t`` s (e.g. where the plan ends)."""
     return ax.axvline(t, ls=":", lw=1.0, color="0.45", label=label, gid="mark")
 
 
 def finish(ax: Axes, xlabel: str, ylabel: str, title: str | None = None,
-           legend: bool = True) -> None:
-    """Labels (with units), a light grid and a legend of the labelled artists."""
+           legend: bool = True,
+           legend_loc: Literal["upper right", "upper left", "lower left", "lower right"]
+           = "upper right") -> None:
+    """Labels (with units), a light grid and a legend of the labelled artists (at a fixed
+    place: matplotlib's "best" searches every plotted point and costs more than the plot)."""
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     if title:
@@ -147,7 +157,7 @@ def finish(ax: Axes, xlabel: str, ylabel: str, title: str | None = None,
     ax.grid(True, alpha=0.3)
     if legend and any(not h.get_label().startswith("_")
                       for h in ax.get_lines() + ax.collections):
-        ax.legend(fontsize=7, loc="best")
+        ax.legend(fontsize=7, loc=legend_loc)
 
 
 def extend(x: np.ndarray, n: int) -> np.ndarray:

@@ -26,8 +26,8 @@ from models.gantry import DualGantryParams
 from planners.plan import Plan
 from sim.run import Run
 from twinrig.figures.common import (C_A, C_ALT, C_B, C_MEAS, C_PLAN, MM, RigFigure, arc_length,
-                                    finish, limit_lines, mark_time, new_figure, plot, plot_xy,
-                                    range_lines)
+                                    finish, limit_lines, mark_time, near_limits, new_figure, plot,
+                                    plot_xy, range_lines)
 from twinrig.figures.coop import error_figure, locus_panel
 
 JOINTS = ("A.x", "A.y", "B.x", "B.y")
@@ -54,6 +54,12 @@ def fairness_band(plan: Plan) -> tuple[float, float] | None:
     return None
 
 
+def travel_is_near(plan: Plan, rig: DualGantryParams, robot: str) -> bool:
+    """Whether robot ``robot``'s planned motion comes near its travel on either axis."""
+    g = rig.robot(robot)
+    return any(near_limits(plan[f"{robot}.{ax}"], *g.joint_range(ax)) for ax in ("x", "y"))
+
+
 def locus_figure(plan: Plan | None, run: Run | None, rig: DualGantryParams | None) -> RigFigure:
     """Relative locus, and each gantry's path in the global frame with its travel."""
     title = "gantries: locus and each gantry's path" + (
@@ -67,7 +73,7 @@ def locus_figure(plan: Plan | None, run: Run | None, rig: DualGantryParams | Non
         if run is not None and rig is not None:
             X, Y = rig.robot(r).to_global(run.position(f"{r}.x"), run.position(f"{r}.y"))
             plot_xy(a, X * MM, Y * MM, f"{r} executed", color, style=":")
-        if rig is not None:
+        if rig is not None and plan is not None and travel_is_near(plan, rig, r):
             g = rig.robot(r)
             (x0, x1), (y0, y1) = g.x_range, g.y_range
             gx, gy = g.to_global(np.array([x0, x1]), np.array([y0, y1]))
@@ -79,7 +85,8 @@ def locus_figure(plan: Plan | None, run: Run | None, rig: DualGantryParams | Non
     cap = ("Left: the objective locus in the cooperative space, the planned relative motion "
            "P_A − P_B (from the plan's end-effector columns) and the executed one (measured), "
            "relative to the start, mm. Right: each gantry's end-effector path in the global "
-           "frame (B's x axis mirrored, eq. 4.6); dashed: each gantry's travel.")
+           "frame (B's x axis mirrored, eq. 4.6); dashed: a gantry's travel, where its motion "
+           "comes near it.")
     return RigFigure("gantry_locus", title, cap, fig)
 
 
@@ -161,8 +168,7 @@ def axes_figure(plan: Plan | None, run: Run | None, rig: DualGantryParams | None
         if g is not None:
             lo, hi = g.joint_range(j[-1])
             q = plan[j] if plan is not None else run.position(j)  # type: ignore[union-attr]
-            span = max(float(np.ptp(q)), 1e-9)
-            near = min(float(q.min()) - lo, hi - float(q.max())) < 0.5 * span
+            near = near_limits(q, lo, hi)
             if near:
                 range_lines(ax[r_, 0], lo, hi, f"travel [{lo:g}, {hi:g}] m")
             limit_lines(ax[r_, 2], g.a_max, f"±a_max = {g.a_max:g} m/s²")

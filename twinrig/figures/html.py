@@ -161,8 +161,10 @@ class IndexRow:
     error: str | None = None
 
 
-def index_page(title: str, rows: Sequence[IndexRow], summary: str) -> str:
-    """The index of a regression's reports: each scenario, its pass/fail and its page."""
+def index_page(title: str, rows: Sequence[IndexRow], summary: str,
+               figures: Sequence[EmbeddedFigure] = ()) -> str:
+    """The index of a regression's reports: each scenario, its pass/fail and its page, then
+    the figures that compare scenarios of one group (embedded)."""
     body = table(
         ["scenario", "result", "what", "wall time (s)", "report"],
         ([esc(r.name),
@@ -171,4 +173,4 @@ def index_page(title: str, rows: Sequence[IndexRow], summary: str) -> str:
           esc(r.description), f"{r.wall:.2f}",
           f'<a href="{esc(r.link)}">report</a>' if r.link else "—"] for r in rows),
         numeric=(3,))
-    return page(title, [("Scenarios", f"<p>{esc(summary)}</p>" + body)])
+    return page(title, [("Scenarios", f"<p>{esc(summary)}</p>" + body)], figures=figures)

@@ -5,6 +5,10 @@ Each scenario's page shows its metrics beside the golden values, tolerances and 
 the regression, then the figures of its plan and run (drawn from the objects just computed:
 nothing is read back from disk). A scenario whose figures fail to draw keeps its verdict;
 the index says why its report is missing, and so does a warning on stderr.
+
+A rig whose figure module defines ``group_figure(group, {variant: (plan, run)})`` gets one
+more figure per scenario group on the index (the belt: each move compensated against
+uncompensated), drawn when the regression ends.
 """
 
 from __future__ import annotations
@@ -16,11 +20,22 @@ import traceback
 from pathlib import Path
 from typing import Any, Callable, TextIO
 
-from twinrig.figures.build import check_out_dir, write_report
-from twinrig.figures.html import IndexRow, MetricRow, index_page
+from twinrig.figures.build import FIGURE_MODULES, check_out_dir, write_report
+from twinrig.figures.common import save
+from twinrig.figures.html import EmbeddedFigure, IndexRow, MetricRow, index_page
 from twinrig.figures.source import ReportSource, check_plan_of_run
 
 INDEX_HTML = "index.html"
+#: The folder (under the report root) of the groups' figures.
+GROUPS_DIR = "groups"
+
+
+def group_hook(rig: str) -> Callable[..., Any] | None:
+    """The rig's ``group_figure`` (None when its figure module has none)."""
+    import importlib
+
+    mod = FIGURE_MODULES.get(rig)
+    return getattr(importlib.import_module(mod), "group_figure", None) if mod else None
 
 
 class RegressReports:
@@ -32,6 +47,7 @@ class RegressReports:
         self.root = check_out_dir(root, "--report")
         self.rows: list[IndexRow] = []
         self.wall = 0.0
+        self.groups: dict[tuple[str, str], dict[str, tuple[Any, Any]]] = {}
 
     def add(self, result: Any, plan: Any, run: Any,
             progress: Callable[[str], None] | None = None) -> None:
@@ -53,6 +69,8 @@ class RegressReports:
                 rep = write_report(src, self.root / sc.name, run_rows=rows,
                                    title=f"twinrig regress: {sc.name} — {status}")
                 link = f"{sc.name}/{rep.html.name}"
+                if run is not None and sc.group and sc.variant and group_hook(sc.rig):
+                    self.groups.setdefault((sc.rig, sc.group), {})[sc.variant] = (plan, run)
             except Exception as e:  # a figure that fails must not hide the verdicts
                 msg = f"report not written: {type(e).__name__}: {e}"
                 err = f"{err}\n{msg}" if err else msg
@@ -71,8 +89,23 @@ class RegressReports:
         summary = (f"{n_ok} passed, {len(self.rows) - n_ok} failed — {len(self.rows)} "
                    f"scenarios; reports drawn in {self.wall:.1f} s")
         self.root.mkdir(parents=True, exist_ok=True)
+        figures = []
+        t0 = time.perf_counter()
+        for (rig, group), variants in self.groups.items():
+            hook = group_hook(rig)
+            fig = hook(group, variants) if hook is not None else None
+            if fig is None:
+                continue
+            (self.root / GROUPS_DIR).mkdir(exist_ok=True)
+            figures.append(EmbeddedFigure(fig.name, fig.title, fig.caption,
+                                          save(fig, self.root / GROUPS_DIR)))
+        self.groups.clear()
+        self.wall += time.perf_counter() - t0
+        summary = (f"{n_ok} passed, {len(self.rows) - n_ok} failed — {len(self.rows)} "
+                   f"scenarios; reports drawn in {self.wall:.1f} s")
         path = self.root / INDEX_HTML
-        path.write_text(index_page("twinrig regress", self.rows, summary), encoding="utf-8")
+        path.write_text(index_page("twinrig regress", self.rows, summary, figures),
+                        encoding="utf-8")
         if stream is not None:
             stream.write(f"reports: {path} ({self.wall:.1f} s to draw)\n")
         return path
