@@ -21,6 +21,7 @@ from twinrig.cli import main
 from twinrig.figures import arms as arms_fig
 from twinrig.figures import belt as belt_fig
 from twinrig.figures import gantry as gantry_fig
+from twinrig.figures import build
 from twinrig.figures.common import DPI, MAX_POINTS, MM, RigFigure, near_limits, thin_index
 from twinrig.figures.source import open_source, with_plan_folder
 from twinrig.figures.units import metric_unit
@@ -389,3 +390,29 @@ def test_plain_regress_and_help_do_not_load_the_figures(monkeypatch):
     assert regress(["belt.short.comp"], stream=io.StringIO()) == 0
     assert [m for m in sys.modules if m.startswith("twinrig.figures.")] == [
         "twinrig.figures.command"]
+
+
+def test_a_rig_without_figures_of_its_own_gets_its_joints(tmp_path):
+    """A registered rig that twinrig.figures does not know (tests/rigs/linear.py): each
+    joint's command and measured position, the page with the run's metrics."""
+    from tests.rigs import linear
+
+    linear.register()
+    try:
+        plan = linear.plan_move(0.0, 0.3)
+        mod = rigs.load("linear")
+        run = measure(mod, plan, play(mod, plan, settle=0.2))
+        plan.save(tmp_path / "plan")
+        run.save(tmp_path / "run")
+        assert main(["report", str(tmp_path / "run"), "--out", str(tmp_path / "rep")]) == 0
+        assert [p.name for p in (tmp_path / "rep").glob("*.png")] == ["linear_joints.png"]
+        src = open_source(tmp_path / "run")                   # its plan found in ../plan
+        (fig,) = build.draw(src.plan, src.run)
+        ax = fig.figure.axes[0]
+        assert ax.get_ylabel() == f"{linear.JOINT} (m)"
+        _is_samples_of(_line(ax, "measured"), run.t, run.position(linear.JOINT))
+        html = (tmp_path / "rep" / "report.html").read_text()
+        for k in run.metrics:
+            assert f"<td>{k}</td>" in html
+    finally:
+        linear.unregister()

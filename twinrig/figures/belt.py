@@ -124,7 +124,8 @@ def velocity_figure(run: Run, plan: Plan | None) -> RigFigure:
            "the motor's derived from its positions by numerical differentiation and the "
            "100 Hz Chebyshev low-pass as the thesis did, the same servo with a rigid belt "
            "(the 2nd-order model that cannot show the spike) and the reference's. Bottom: the "
-           "velocity spike of sec. 2.3, measured − rigid belt. Dashed: ±v_max of the plan.")
+           "velocity spike of sec. 2.3, measured − rigid belt. Dashed: the plan's v_max, on the "
+           "side the move goes.")
     return RigFigure("belt_velocity", title, cap, fig)
 
 

@@ -71,7 +71,8 @@ def fmt(v: Any) -> str:
     if isinstance(v, float):
         return f"{v:.6g}" if math.isfinite(v) else str(v)
     if isinstance(v, (list, tuple)):
-        if len(v) <= 6 and all(isinstance(x, (int, float)) for x in v):
+        if len(v) <= 8 and all(isinstance(x, (int, float, str)) and not isinstance(x, bool)
+                               for x in v):
             return "[" + ", ".join(fmt(x) for x in v) + "]"
         return f"({len(v)} entries)"
     if isinstance(v, dict):

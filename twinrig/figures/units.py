@@ -65,7 +65,8 @@ PREFIX: tuple[tuple[str, str], ...] = (
 #: Name endings and the unit they mean; ``{u}`` is the joint's position unit (rad or m).
 SUFFIX: tuple[tuple[str, str], ...] = (
     ("wall_time_s", "s"), ("wall_time", "s"), ("_duration", "s"), ("duration", "s"),
-    ("_time", "s"), ("_deg", "deg"), ("_ratio", "1"), ("ratio_sample", "1"),
+    ("_time", "s"), ("_deg", "deg"), ("_ratio", "1"), ("_ratio_to_limit", "1"),
+    ("ratio_sample", "1"),
     ("ratio_knot", "1"), ("_fraction", "1"),
     (".max_following_error", "{u}"), (".final_error", "{u}"),
     (".peak_velocity", "{u}/s"), (".peak_vel", "{u}/s"),
