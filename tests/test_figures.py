@@ -275,6 +275,18 @@ def test_out_checked_before_any_work_and_wrong_plan_refused(folders, tmp_path, c
     assert "not the plan this run played" in capsys.readouterr().err
 
 
+def test_run_written_into_its_plan_folder_is_a_run_with_that_plan(folders, tmp_path):
+    import shutil
+
+    pdir, rdir = folders["belt"]
+    both = tmp_path / "both"
+    shutil.copytree(pdir, both)
+    for f in ("run.csv", "metrics.json"):
+        shutil.copy(rdir / f, both / f)
+    src = open_source(both)
+    assert src.kind == "run" and src.plan is not None and src.plan_folder == both
+
+
 def test_run_without_its_plan_is_drawn_without_limits(folders, tmp_path):
     import shutil
 
@@ -416,3 +428,19 @@ def test_a_rig_without_figures_of_its_own_gets_its_joints(tmp_path):
             assert f"<td>{k}</td>" in html
     finally:
         linear.unregister()
+
+
+@pytest.mark.parametrize("rig", ["belt", "arms", "gantry"])
+def test_a_joint_space_plan_draws_without_locus_or_reference(rig):
+    """An approach move (hw.approach: commanded joints only, no reference, no locus) gets the
+    figures that make sense for it, and no error."""
+    from hw.approach import plan_approach
+    from hw.rigs import rig_spec
+
+    spec = rig_spec(rig)
+    start = np.array([lim.lower + 0.3 * (lim.upper - lim.lower) for lim in spec.limits])
+    plan = plan_approach(spec, start, start + 0.01, fraction=0.5)
+    figs = build.draw(plan, None)
+    assert figs and all(f.figure.axes for f in figs)
+    names = [f.name for f in figs]
+    assert not any(n.endswith(("_locus", "_share", "_errors")) for n in names)

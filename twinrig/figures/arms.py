@@ -25,7 +25,7 @@ from sim.run import Run
 from twinrig.figures.common import (C_A, C_B, C_MEAS, C_PLAN, MM, RigFigure, finish,
                                     limit_lines, mark_time, near_limits, new_figure, plot,
                                     plot_xy, range_lines)
-from twinrig.figures.coop import error_figure, locus_panel, relative_time_panels
+from twinrig.figures.coop import error_figure, locus_panel, objective, relative_time_panels
 
 JOINTS = ("A.alpha", "A.beta", "B.alpha", "B.beta")
 
@@ -122,7 +122,10 @@ def joints_figure(plan: Plan | None, run: Run | None, rig: DualArmParams | None)
 def figures(plan: Plan | None, run: Run | None) -> list[RigFigure]:
     """The arms report's figures for a plan, a run, or both (at least one)."""
     rig = rig_of(plan)
-    out = [locus_figure(plan, run, rig), joints_figure(plan, run, rig)]
+    out = []
+    if objective(plan, run) is not None:     # not for a joint-space plan (an approach move)
+        out.append(locus_figure(plan, run, rig))
+    out.append(joints_figure(plan, run, rig))
     if run is not None and "contour_error" in run.extra:
         out.append(error_figure("arms", "arms run: contour error and errors in X and Y", run,
                                 plan, following=JOINTS, following_unit="mrad",

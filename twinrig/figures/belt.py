@@ -264,10 +264,17 @@ def _ts(run: Run, plan: Plan | None) -> float:
 def figures(plan: Plan | None, run: Run | None) -> list[RigFigure]:
     """The belt report's figures for a plan, a run, or both (at least one)."""
     out = []
-    if plan is not None:
+    if plan is not None and "belt.reference" not in plan.columns:
+        # a plan of commands alone (an approach move): no reference r to compare with
+        from twinrig.figures.common import joint_time_figures
+
+        out.append(joint_time_figures("belt", f"belt plan ({plan.planner}): command", plan.t,
+                                      {MOTOR: plan[MOTOR]}, None, ("rad",), plan.ts))
+    elif plan is not None:
         out.append(command_figure(plan))
     if run is not None:
-        if plan is not None and "belt.reference" not in run.extra:
+        if plan is not None and "belt.reference" in plan.columns and \
+                "belt.reference" not in run.extra:
             run = run.with_extra({"belt.reference": extend(plan["belt.reference"], run.n)})
         out += [velocity_figure(run, plan), acceleration_figure(run, plan),
                 position_figure(run, plan)]

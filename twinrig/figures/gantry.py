@@ -28,7 +28,7 @@ from sim.run import Run
 from twinrig.figures.common import (C_A, C_ALT, C_B, C_MEAS, C_PLAN, MM, RigFigure, arc_length,
                                     finish, limit_lines, mark_time, near_limits, new_figure, plot,
                                     plot_xy, range_lines)
-from twinrig.figures.coop import error_figure, locus_panel
+from twinrig.figures.coop import error_figure, locus_panel, objective
 
 JOINTS = ("A.x", "A.y", "B.x", "B.y")
 #: The thesis planner's mode codes (plan column ``mode``).
@@ -186,7 +186,12 @@ def axes_figure(plan: Plan | None, run: Run | None, rig: DualGantryParams | None
 def figures(plan: Plan | None, run: Run | None) -> list[RigFigure]:
     """The gantry report's figures for a plan, a run, or both (at least one)."""
     rig = rig_of(plan)
-    out = [locus_figure(plan, run, rig), share_figure(plan, run), axes_figure(plan, run, rig)]
+    out = []
+    if objective(plan, run) is not None:     # not for a joint-space plan (an approach move)
+        out.append(locus_figure(plan, run, rig))
+        if plan is None or all(c in plan.columns for c in ("A.ee_x", "B.ee_x", "rel_x")):
+            out.append(share_figure(plan, run))
+    out.append(axes_figure(plan, run, rig))
     if run is not None and "contour_error" in run.extra:
         out.append(error_figure("gantry", "gantries run: contour error and per-axis errors",
                                 run, plan, following=JOINTS, following_unit="mm",

@@ -11,7 +11,8 @@
   A plan that is found is checked to be the one the run played (same rig, every commanded
   joint's command equal to the plan's column); without one the figures are drawn without the
   plan's limits and the page says so;
-- a **scenario folder** (``plan/`` and ``run/`` inside, ``regress --out``).
+- a **scenario folder** (``plan/`` and ``run/`` inside, ``regress --out``);
+- a run written into its own plan's folder (all four files): the run, with that plan.
 
 Anything else is a :class:`models.errors.FileFormatError` in one line naming what was
 expected.
@@ -83,14 +84,14 @@ def classify(folder: Path) -> str:
             hint = f" (give its folder, {str(folder.parent)!r})"
         raise FileFormatError(f"report: {str(folder)!r} is a file, not a folder{hint}; "
                               f"expected {EXPECTED}")
-    if (folder / PLAN_JSON).is_file():
-        return "plan"
     if (folder / METRICS_JSON).is_file() or (folder / RUN_CSV).is_file():
         for name in (METRICS_JSON, RUN_CSV):
             if not (folder / name).is_file():
                 raise FileFormatError(f"report: run folder {str(folder)!r} has no {name}; "
                                       f"expected {EXPECTED}")
-        return "run"
+        return "run"                        # (with its plan beside it if plan.json is there)
+    if (folder / PLAN_JSON).is_file():
+        return "plan"
     if (folder / "plan" / PLAN_JSON).is_file():
         return "scenario"
     if any((p / "plan" / PLAN_JSON).is_file() for p in folder.iterdir() if p.is_dir()):
@@ -154,6 +155,8 @@ def open_source(folder: str | Path, plan_folder: str | Path | None = None) -> Re
                                   f"(no {PLAN_JSON})")
     elif kind == "scenario":
         pdir = folder / "plan"
+    elif (folder / PLAN_JSON).is_file():      # a run written into its plan's folder
+        pdir = folder
     elif isinstance(run.meta.get(PLAN_FOLDER_KEY), str) and \
             (Path(run.meta[PLAN_FOLDER_KEY]) / PLAN_JSON).is_file():
         pdir = Path(run.meta[PLAN_FOLDER_KEY])
