@@ -23,7 +23,8 @@ from models.arm import DualArmParams
 from planners.plan import Plan
 from sim.run import Run
 from twinrig.figures.common import (C_A, C_B, C_MEAS, C_PLAN, MM, RigFigure, finish,
-                                    limit_lines, mark_time, near_limits, new_figure, plot,
+                                    limit_lines, mark_time, min_span, near_limits, new_figure,
+                                    plot,
                                     plot_xy, range_lines)
 from twinrig.figures.coop import error_figure, locus_panel, objective, relative_time_panels
 
@@ -93,6 +94,8 @@ def joints_figure(plan: Plan | None, run: Run | None, rig: DualArmParams | None)
             if near:
                 range_lines(ax[0, c], lo, hi, f"joint range [{lo:.3g}, {hi:.3g}] rad")
             limit_lines(ax[2, c], arm.a_max, f"±f = {arm.a_max:g} rad/s²")
+        min_span(ax[0, c], 1e-3)           # rad: a joint that holds still stays flat
+        min_span(ax[1, c], 1e-3)           # rad/s
         first = c == 0                     # one legend per row, in the first column
         finish(ax[0, c], "", f"{j} (rad)", f"{j}", legend=first or near)
         finish(ax[1, c], "", f"{j} velocity (rad/s)", legend=first)

@@ -139,6 +139,15 @@ def near_limits(q: np.ndarray, lo: float, hi: float) -> bool:
     return min(float(q.min()) - lo, hi - float(q.max())) < 0.5 * span
 
 
+def min_span(ax: Axes, span: float) -> None:
+    """Widen the y axis to at least ``span`` (a robot that holds still shows a flat line, not
+    its 1e-16 rounding noise magnified to full height)."""
+    lo, hi = ax.get_ylim()
+    if hi - lo < span:
+        mid = 0.5 * (lo + hi)
+        ax.set_ylim(mid - 0.5 * span, mid + 0.5 * span)
+
+
 def mark_time(ax: Axes, t: float, label: str) -> Line2D:
     """A dotted vertical line at time ``t`` s (e.g. where the plan ends)."""
     return ax.axvline(t, ls=":", lw=1.0, color="0.45", label=label, gid="mark")

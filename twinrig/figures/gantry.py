@@ -26,15 +26,13 @@ from models.gantry import DualGantryParams
 from planners.plan import Plan
 from sim.run import Run
 from twinrig.figures.common import (C_A, C_ALT, C_B, C_MEAS, C_PLAN, MM, RigFigure, arc_length,
-                                    finish, limit_lines, mark_time, near_limits, new_figure, plot,
-                                    plot_xy, range_lines)
+                                    finish, limit_lines, mark_time, min_span, near_limits,
+                                    new_figure, plot, plot_xy, range_lines)
 from twinrig.figures.coop import error_figure, locus_panel, objective
 
 JOINTS = ("A.x", "A.y", "B.x", "B.y")
 #: The thesis planner's mode codes (plan column ``mode``).
 MODES = {0: "progressive", 1: "A folds back", 2: "B folds back", 3: "both fold back"}
-#: Their short tick labels.
-MODE_TICKS = {0: "progr.", 1: "A back", 2: "B back", 3: "both back"}
 
 
 def rig_of(plan: Plan | None) -> DualGantryParams | None:
@@ -134,8 +132,11 @@ def share_figure(plan: Plan | None, run: Run | None) -> RigFigure:
         assert plan is not None
         a = ax[row, 0]
         a.step(plan.t, plan["mode"], where="post", color="tab:orange", lw=1.0, label="mode")
-        a.set_yticks(list(MODE_TICKS), [f"{k} {v}" for k, v in MODE_TICKS.items()])
-        finish(a, "t (s)", "mode (1)", "thesis planner's mode (sec. 4.3.2)")
+        a.set_yticks(list(MODES))
+        a.set_ylim(-0.3, 3.8)
+        a.text(0.01, 0.97, ",  ".join(f"{k}: {v}" for k, v in MODES.items()), fontsize=8,
+               transform=a.transAxes, va="top")
+        finish(a, "t (s)", "mode (1)", "thesis planner's mode (sec. 4.3.2)", legend=False)
     cap = ("Top: robot A's cumulative contribution — its path length over both robots' path "
            "lengths so far (Fig. 4.11) — and its share of each step, against the arc length "
            "along the locus; dashed: the fairness band each step's share must keep (eq. 4.15) "
@@ -172,6 +173,8 @@ def axes_figure(plan: Plan | None, run: Run | None, rig: DualGantryParams | None
             if near:
                 range_lines(ax[r_, 0], lo, hi, f"travel [{lo:g}, {hi:g}] m")
             limit_lines(ax[r_, 2], g.a_max, f"±a_max = {g.a_max:g} m/s²")
+        min_span(ax[r_, 0], 1e-4)          # m: an axis that holds still stays flat
+        min_span(ax[r_, 1], 1e-4)          # m/s
         last = r_ == len(JOINTS) - 1
         finish(ax[r_, 0], "t (s)" if last else "", f"{j} (m)", legend=r_ == 0 or near)
         finish(ax[r_, 1], "t (s)" if last else "", f"{j} velocity (m/s)", legend=r_ == 0)
