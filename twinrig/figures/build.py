@@ -107,12 +107,14 @@ def provenance(src: ReportSource) -> list[tuple[str, str]]:
     out = []
     if src.plan is not None:
         p = src.plan
-        items: dict[str, Any] = {"folder": str(src.plan_folder) if src.plan_folder else "(in memory)"}
+        items: dict[str, Any] = {"folder": str(src.plan_folder) if src.plan_folder
+                                 else "(in memory, not written)"}
         doc = _plan_json(src.plan_folder)
         for k in _PLAN_KEYS:
             items[k] = doc.get(k, getattr(p, k, None)) if doc else getattr(p, k, None)
-        if not doc:
+        if not doc:                          # a plan in memory (regress): never written
             items["samples"] = p.n
+            items.pop("sha256", None)
         for k, v in (doc or {}).items():
             if k not in _PLAN_KEYS and k not in ("units", "params", "metrics"):
                 items[k] = v

@@ -24,6 +24,7 @@ from twinrig.figures.build import FIGURE_MODULES, check_out_dir, write_report
 from twinrig.figures.common import save
 from twinrig.figures.html import EmbeddedFigure, IndexRow, MetricRow, index_page
 from twinrig.figures.source import ReportSource, check_plan_of_run
+from twinrig.figures.units import metric_unit
 
 INDEX_HTML = "index.html"
 #: The folder (under the report root) of the groups' figures.
@@ -63,7 +64,9 @@ class RegressReports:
                     check_plan_of_run(plan, run, f"scenario {sc.name}")
                     run = run.with_metrics({m.name: m.value for m in result.metrics})
                 src = ReportSource("scenario" if run is not None else "plan", None, plan, run)
-                rows = [MetricRow(m.name, m.value, m.unit, m.golden, m.tol,
+                # the scenario's declared unit ("-": dimensionless), else the metric's own
+                rows = [MetricRow(m.name, m.value, metric_unit(sc.rig, m.name, {m.name: m.unit}),
+                                  m.golden, m.tol,
                                   "ok" if m.ok else ("NEW" if m.golden is None else "FAIL"))
                         for m in result.metrics]
                 rep = write_report(src, self.root / sc.name, run_rows=rows,
