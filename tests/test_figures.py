@@ -113,6 +113,7 @@ def test_belt_run_report_pictures_and_page(folders, capsys):
     src = open_source(rdir)
     assert src.plan is not None and src.kind == "run"       # found from metrics.json
     rows = {"belt_command": 3, "belt_velocity": 3, "belt_acceleration": 2, "belt_position": 4}
+    # (the acceleration's two panels are 3 in high, the others 2.4–2.6 in)
     for p in pngs:
         img = mpimg.imread(p)
         assert img.shape[1] == round(11.0 * DPI)             # the belt's figures are 11 in wide
@@ -147,7 +148,7 @@ def test_belt_figures_axes_limits_and_data(folders):
     _is_samples_of(_line(ax[0], "motor, measured"), csv["t"], csv["belt.motor.vel"])
     _is_samples_of(_line(ax[1], "load, measured"), csv["t"], csv["belt.load.vel"])
     ax = figs["belt_acceleration"].figure.axes
-    assert ax[1].get_ylabel() == "load acceleration (rad/s²)"
+    assert (ax[1].get_title(), ax[1].get_ylabel()) == ("load acceleration", "acceleration (rad/s²)")
     assert _limits(ax[0]) == [-a_max, a_max]
     _is_samples_of(_line(ax[0], "motor, measured"), csv["t"], csv["belt.motor.acc"])
     ax = figs["belt_command"].figure.axes

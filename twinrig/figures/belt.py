@@ -137,7 +137,7 @@ def acceleration_figure(run: Run, plan: Plan | None) -> RigFigure:
     r = run.extra.get("belt.reference")
     ar = _derivatives(r, ts)[1] if r is not None else None
     title = "belt run: motor and load acceleration"
-    fig, ax = new_figure(2, 1, title, sharex=True)
+    fig, ax = new_figure(2, 1, title, sharex=True, row_height=3.0)
     for row, (jt, who) in enumerate(((m, "motor"), (ld, "load"))):
         a = ax[row, 0]
         if ar is not None:
@@ -148,7 +148,7 @@ def acceleration_figure(run: Run, plan: Plan | None) -> RigFigure:
                  "motor, derived and low-passed (100 Hz)", C_ALT, style="--")
         if a_max is not None:
             limit_lines(a, a_max, f"±a_max = {a_max:g} rad/s²")
-        finish(a, "t (s)" if row == 1 else "", f"{who} acceleration (rad/s²)")
+        finish(a, "t (s)" if row == 1 else "", "acceleration (rad/s²)", f"{who} acceleration")
     cap = ("Motor and load acceleration (Fig. 2.10): measured, the motor's derived from its "
            "positions by double differentiation and the 4th-order Chebyshev low-pass at "
            "100 Hz (sec. 2.5), and the reference's. Dashed: ±a_max of the plan.")
