@@ -179,7 +179,7 @@ def regress(patterns: list[str] | None = None, update_golden: bool = False,
     reports = None
     if report_dir is not None:
         from twinrig.figures.regress_reports import RegressReports
-        reports = RegressReports(report_dir)
+        reports = RegressReports(report_dir, update_golden)
     scs, errors = collect(patterns)
     if not scs and not errors:
         stream.write(f"no scenario matches {patterns}\n")

@@ -42,10 +42,13 @@ def group_hook(rig: str) -> Callable[..., Any] | None:
 class RegressReports:
     """The reports of one regression run, written as the scenarios finish.
 
-    ``RegressReports(root)`` checks ``root`` at once (before any scenario runs)."""
+    ``RegressReports(root)`` checks ``root`` at once (before any scenario runs). With
+    ``update_golden`` this run's values become the golden ones: a scenario that ran is then
+    "updated", its pages compare it with the golden values it replaces."""
 
-    def __init__(self, root: str | Path) -> None:
+    def __init__(self, root: str | Path, update_golden: bool = False) -> None:
         self.root = check_out_dir(root, "--report")
+        self.update_golden = update_golden
         self.rows: list[IndexRow] = []
         self.wall = 0.0
         self.groups: dict[tuple[str, str], dict[str, tuple[Any, Any]]] = {}
@@ -55,7 +58,8 @@ class RegressReports:
         """Write the report of ``result`` (a :class:`twinrig.regress.ScenarioResult`) from
         its ``plan`` and ``run`` (either None when the scenario failed before it)."""
         sc = result.scenario
-        status = "ok" if result.ok else ("ERROR" if result.error else "REGRESSION")
+        status = "ERROR" if result.error else (
+            "updated" if self.update_golden else ("ok" if result.ok else "REGRESSION"))
         link, err = None, result.error
         if plan is not None:
             t0 = time.perf_counter()
@@ -83,8 +87,9 @@ class RegressReports:
             self.wall += time.perf_counter() - t0
             if progress and link:
                 progress(f"    report {self.root / link} ({time.perf_counter() - t0:.2f} s)")
-        self.rows.append(IndexRow(sc.name, sc.description, result.ok, status, link,
-                                  result.wall, err))
+        self.rows.append(IndexRow(sc.name, sc.description,
+                                  result.ok or (self.update_golden and not result.error),
+                                  status, link, result.wall, err))
 
     def finish(self, stream: TextIO | None = None) -> Path:
         """Write ``index.html``; returns its path."""
