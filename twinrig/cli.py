@@ -145,6 +145,8 @@ def cmd_sim(args: argparse.Namespace) -> int:
     check_output_folder(args.out, "--out", RUN_FOLDER)        # before any simulation
     mod, plan, run, scene, settle = simulate_plan(args.rig, args.plan, args.settle)
     out = Path(args.out)
+    from twinrig.figures.source import with_plan_folder
+    run = with_plan_folder(run, args.plan)      # twinrig report finds the plan from it
     run.save(out)
     print(f"{args.rig} run: {run.n} samples, {run.t[-1]:.6g} s simulated "
           f"({run.meta['substeps']} × {run.meta['physics_dt']:g} s physics steps per command, "
@@ -187,7 +189,8 @@ def cmd_regress(args: argparse.Namespace) -> int:
     with Progress("regress", plain_updates=False) as prog:
         return regress(args.only or None,
                        update_golden=args.update_golden, out_dir=out, progress=prog,
-                       json_path=json_path, junit_path=junit_path)
+                       json_path=json_path, junit_path=junit_path,
+                       report_dir=Path(args.report) if args.report else None)
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
@@ -313,7 +316,13 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
                        help="also write the results as JUnit XML for CI: one testcase per "
                             "scenario, a failure naming each metric, value, golden value and "
                             "tolerance")
+    p_reg.add_argument("--report", metavar="DIR", default=None,
+                       help="also write each scenario's figures and report.html under "
+                            "DIR/<scenario>/ and DIR/index.html with every pass/fail")
     p_reg.set_defaults(func=cmd_regress)
+
+    from twinrig.figures.command import add_report_command
+    add_report_command(sub, _Formatter)
 
     cmp_rigs = [n for n in names if rigs.compare_of(n)]
     if cmp_rigs:

@@ -158,6 +158,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
     notes = measurement_notes(run)
     if notes:
         run = replace(run, meta={**run.meta, "notes": notes})
+    from twinrig.figures.source import with_plan_folder
+    run = with_plan_folder(run, args.plan)      # twinrig report finds the plan from it
     run.save(out)
     if not args.no_record:
         mod.record(plan, run, out / RUN_RRD, False)

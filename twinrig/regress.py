@@ -172,12 +172,18 @@ def print_table(results: list[ScenarioResult], stream: TextIO) -> None:
 def regress(patterns: list[str] | None = None, update_golden: bool = False,
             out_dir: Path | None = None, stream: TextIO | None = None,
             progress: Progress | None = None, json_path: Path | None = None,
-            junit_path: Path | None = None) -> int:
+            junit_path: Path | None = None, report_dir: Path | None = None) -> int:
     """Run the scenarios; print the table (to ``stream``, default the current stdout); return
     0 if nothing regressed, else 1. A selection that matches no scenario is a
     :class:`ParameterError` (the CLI's exit status 2). ``json_path``, ``junit_path``: also
-    write the results there (:mod:`twinrig.regress_output`)."""
+    write the results there (:mod:`twinrig.regress_output`). ``report_dir``: also write each
+    scenario's report and an index there (:mod:`twinrig.figures.regress_reports`; the folder
+    is checked first)."""
     stream = stream if stream is not None else sys.stdout
+    reports = None
+    if report_dir is not None:
+        from twinrig.figures.regress_reports import RegressReports
+        reports = RegressReports(report_dir, update_golden)
     scs, errors = collect(patterns)
     if not scs and not errors:
         known = [s.name for s in collect(None)[0]]
@@ -192,8 +198,9 @@ def regress(patterns: list[str] | None = None, update_golden: bool = False,
             progress.update((i - 1) / len(scs), f"[{i}/{len(scs)}] {sc.name}")
         t0 = time.perf_counter()
         res = ScenarioResult(sc)
+        plan = run = None
         try:
-            metrics, _, _ = run_scenario(sc, out_dir)
+            metrics, plan, run = run_scenario(sc, out_dir)
             res.metrics = _compare(sc, metrics, goldens[sc.rig].get(sc.name))
             if update_golden:
                 goldens[sc.rig][sc.name] = metrics
@@ -207,6 +214,8 @@ def regress(patterns: list[str] | None = None, update_golden: bool = False,
                           f"{'ok' if res.ok or update_golden else 'REGRESSION'} ({res.wall:.2f} s)")
             progress.update(i / len(scs), f"[{i}/{len(scs)}] {sc.name}")
         results.append(res)
+        if reports is not None:
+            reports.add(res, plan, run, progress)
     if progress:
         progress.done()
     if update_golden:
@@ -227,6 +236,8 @@ def regress(patterns: list[str] | None = None, update_golden: bool = False,
                  + (" (golden values updated)" if update_golden else "") + "\n")
     if out_dir is not None:
         stream.write(f"plans, runs and recordings in {out_dir}\n")
+    if reports is not None:
+        reports.finish(stream)
     if bad:
         stream.write("regressions: " + ", ".join(bad) + "\n")
     write_outputs(results, errors, total, json_path, junit_path, update_golden, stream)
