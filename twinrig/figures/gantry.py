@@ -182,7 +182,7 @@ def axes_figure(plan: Plan | None, run: Run | None, rig: DualGantryParams | None
     cap = ("Each axis against time (Figs 4.7–4.10): planned (velocity and acceleration by "
            "central and second differences at T_s) and measured. Dashed: the per-axis "
            "acceleration limit ±a_max (eq. 4.13) the bang-bang planner runs at, and the travel "
-           "where the motion comes near it. No velocity limit is set (SPEC.md §1.3).")
+           "where the motion comes near it. No velocity limit is set (docs/readings.md §1.3).")
     return RigFigure("gantry_axes", title, cap, fig)
 
 

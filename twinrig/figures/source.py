@@ -2,7 +2,7 @@
 
 :func:`open_source` reads the folder ``twinrig report`` is given:
 
-- a **plan folder** (``plan.csv`` + ``plan.json``, SPEC.md §3): the plan alone;
+- a **plan folder** (``plan.csv`` + ``plan.json``, docs/readings.md §3): the plan alone;
 - a **run folder** (``run.csv`` + ``metrics.json``, from ``twinrig sim``, ``twinrig run`` on
   any backend, ``twinrig regress --out``): the run and, where it can be found, the plan it
   played — ``--plan DIR``, else the folder its metrics.json names (``meta.plan_folder``,
