@@ -284,6 +284,10 @@ register(PlannerInfo(
     "robot A alone on the specified cooperative trajectory (B holds still)",
     "planners.specs:plan_specified"))
 register(PlannerInfo(
+    "coop-optimal", "arms", "planners.arm_coop_optimal:CoopOptimalSpec",
+    "both arms, cooperative minimum time: split curve optimised over TOPP, limits at every "
+    "sample (issue 11)", "planners.arm_coop_optimal:plan"))
+register(PlannerInfo(
     "thesis", "gantry", "planners.specs:GantryThesisSpec",
     "the fold-back planner of sec. 4.3.2, both gantries moving", "planners.specs:plan_gantry_thesis"))
 register(PlannerInfo(

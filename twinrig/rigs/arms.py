@@ -67,7 +67,21 @@ def spec_values(args: argparse.Namespace, locus: Locus, rig: DualArmParams) -> d
             "T": args.segment_time, "Ts": args.ts, "ts": args.ts, "f": args.joint_amax,
             "grid": args.grid, "allowance": args.allowance, "node_budget": args.node_budget,
             "fairness": args.fairness, "ee_speed_max": args.ee_speed_max, "delta": args.delta,
-            "mode": args.mode, "n_grid": args.n_grid}
+            "mode": args.mode, "n_grid": args.n_grid, **coop_optimal_values(args)}
+
+
+def coop_optimal_values(args: argparse.Namespace) -> dict[str, Any]:
+    """The options of ``coop-optimal`` by its spec's field names (issue 11)."""
+    return {"evaluations": args.coop_evaluations, "stages": args.coop_stages}
+
+
+def _stages(text: str) -> tuple[int, ...]:
+    """``--coop-stages 2,4,8,16`` → (2, 4, 8, 16) (checked by the spec)."""
+    try:
+        return tuple(int(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be comma-separated interval counts such as "
+                                         f"2,4,8,16, got {text!r}") from None
 
 
 def plan_with(name: str, spec: Any) -> Plan:
@@ -116,8 +130,9 @@ class ArmsRig(CoopRig[DualArmParams, ArmRunMetrics]):
                             "(header x,y, metres; taken relative to its first point) (default s)")
         p.add_argument("--planner", choices=PLANNERS, default="two-stage",
                        help="two-stage cooperative planner (sec. 3.4), single-robot minimum time "
-                            "(Appendix E), its exact optimum (toppra), or robot A alone on the "
-                            "specified trajectory (default two-stage)")
+                            "(Appendix E), its exact optimum (toppra), robot A alone on the "
+                            "specified trajectory, or both arms' cooperative minimum time "
+                            "(coop-optimal) (default two-stage)")
         p.add_argument("--radius", type=float, default=0.01, metavar="M",
                        help="S-locus arc radius r_s, m (default 0.01)")
         p.add_argument("--corner-radius", type=float, default=0.005, metavar="M",
@@ -153,6 +168,13 @@ class ArmsRig(CoopRig[DualArmParams, ArmRunMetrics]):
                              "with switch points ('min', = 'auto') (default auto)")
         g2.add_argument("--n-grid", type=int, default=2000, metavar="N",
                         help="toppra grid intervals for single-optimal (default 2000)")
+        g3 = p.add_argument_group("cooperative minimum time (coop-optimal, issue 11)")
+        g3.add_argument("--coop-evaluations", type=int, default=700, metavar="N",
+                        help="TOPP evaluations of the split optimiser per stage; 0 keeps the "
+                             "best constant split (default 700)")
+        g3.add_argument("--coop-stages", type=_stages, default=(2, 4, 8, 16), metavar="N,N,...",
+                        help="spline intervals of the split curve per stage, each a multiple "
+                             "of the one before (default 2,4,8,16)")
 
     def plan_from_args(self, args: argparse.Namespace) -> Plan:
         loc = make_locus(args.locus, args.radius, args.corner_radius)
