@@ -31,12 +31,12 @@ The method, and why this one:
    the last one's curve (exact on the finer knots) — one stage at 16 intervals from the
    constant split stalls in the first kink it meets (2.40 s on the S against 2.31 s).
    The inner TOPP is :func:`planners.topp_grid.topp_on_grid` on a coarse grid
-   (``n_grid``), ~2–3 ms a call; the objective is piecewise smooth (it changes where the
+   (``search_grid``), ~2–3 ms a call; the objective is piecewise smooth (it changes where the
    active constraint changes), which a quasi-Newton method handles well enough here and a
    direct transcription (the split and ṡ² at every grid point as variables of one nonlinear
    program) would do with hundreds of variables and no feasible iterate on the way; every
    iterate here is a feasible plan.
-4. The final profile of the chosen split is toppra's (TOPP-RA, ``n_grid_final`` points,
+4. The final profile of the chosen split is toppra's (TOPP-RA, ``n_grid`` points,
    interpolation discretisation), sampled at T_s for constant s̈ between grid points
    (``planners.arm_optimal``'s pieces), then **verified at every sample**: the four joints
    by inverse kinematics at each sample's s, accelerations by second differences with rest
@@ -124,8 +124,9 @@ class CoopOptimalSpec:
             best constant split). The result depends only on these counts, not on the
             machine's speed, unless ``time_budget`` cuts the search short (then said in
             ``metrics["optimiser_stop"]``).
-        n_grid: TOPP grid intervals while optimising, ≥ 20 (150).
-        n_grid_final: toppra grid intervals for the final profile, ≥ 20 (2000).
+        search_grid: TOPP grid intervals while optimising, ≥ 20 (150).
+        n_grid: toppra grid intervals for the final profile, ≥ 20 (2000; the CLI's
+            ``--n-grid``, as for ``single-optimal``).
         time_budget: most wall time of the optimiser, s (50).
     """
 
@@ -137,8 +138,8 @@ class CoopOptimalSpec:
     knot_T: float = 0.1
     stages: tuple[int, ...] = (2, 4, 8, 16)
     evaluations: int = 700
-    n_grid: int = 150
-    n_grid_final: int = 2000
+    search_grid: int = 150
+    n_grid: int = 2000
     time_budget: float = 50.0
 
     def __post_init__(self) -> None:
@@ -163,7 +164,7 @@ class CoopOptimalSpec:
             raise ParameterError(f"stages must be increasing spline interval counts, each a "
                                  f"multiple of the one before, got {self.stages!r}")
         s(self, "stages", stages)
-        for k in ("n_grid", "n_grid_final"):
+        for k in ("search_grid", "n_grid"):
             v = positive_int(k, getattr(self, k))
             if v < 20:
                 raise ParameterError(f"{k} must be >= 20 grid intervals, got {v}")
@@ -324,7 +325,7 @@ class _Objective:
     def __init__(self, spec: CoopOptimalSpec, template: SplitCurve) -> None:
         self.spec = spec
         self.template = template
-        self.grid = _grid(spec.locus, spec.n_grid)
+        self.grid = _grid(spec.locus, spec.search_grid)
         self.basis = template.basis(self.grid)
         self.a_lim = np.array([spec.rig.a.a_max] * 2 + [spec.rig.b.a_max] * 2)
         self.calls = 0
@@ -380,8 +381,6 @@ def best_constant_split(spec: CoopOptimalSpec, objective: _Objective) -> tuple[f
     if times[k] >= _INFEASIBLE_TIME:
         why = ""
         try:
-            pair_path(spec, SplitCurve(0.5, tmpl.knots, tmpl.coeffs), objective.grid,
-                      objective.basis)
             g = objective.grid
             path = pair_path(spec, SplitCurve(0.5, tmpl.knots, tmpl.coeffs), g, objective.basis)
             topp_on_grid(g, path.dq, path.ddq, objective.a_lim, speed_cap(spec, path))
@@ -496,7 +495,7 @@ def toppra_profile(spec: CoopOptimalSpec, split: SplitCurve) -> tuple[np.ndarray
     """toppra's time-optimal ṡ (m/s) on the fine grid (m) for ``split``, rest at both ends."""
     if toppra is None:  # pragma: no cover
         raise ParameterError("the cooperative optimum needs toppra (pip install toppra)")
-    grid = _grid(spec.locus, spec.n_grid_final)
+    grid = _grid(spec.locus, spec.n_grid)
     f_a, f_b = spec.rig.a.a_max, spec.rig.b.a_max
     jv, v = spec.joint_v_max, spec.v_max
     vlim = np.array([[-jv, jv]] * 4 + [[-v, v]] * 2)
@@ -638,7 +637,7 @@ def plan_coop_optimal(spec: CoopOptimalSpec, progress: Progress | None = None) -
     split = search.split
     if progress:
         progress(ProgressReport(None, f"coop-optimal: split found ({search.time:.4f} s on "
-                                      f"{spec.n_grid} intervals), toppra on {spec.n_grid_final}",
+                                      f"{spec.search_grid} intervals), toppra on {spec.n_grid}",
                                 "profile"))
     grid, sd = toppra_profile(spec, split)
     raw_T = float(time_from_speed(grid, sd)[-1])
@@ -671,8 +670,9 @@ def plan_coop_optimal(spec: CoopOptimalSpec, progress: Progress | None = None) -
         "mean_share_A": float(np.sum(share) / max(np.sum(along), 1e-300)),
         **{f"active.{k}": v for k, v in frac.items()}}
     params = {"locus": spec.locus.describe(), "v_max": spec.v_max,
-              "joint_v_max": spec.joint_v_max, "stages": list(spec.stages), "n_grid": spec.n_grid,
-              "n_grid_final": spec.n_grid_final, "evaluations": spec.evaluations,
+              "joint_v_max": spec.joint_v_max, "stages": list(spec.stages),
+              "search_grid": spec.search_grid, "n_grid": spec.n_grid,
+              "evaluations": spec.evaluations,
               "time_budget": spec.time_budget, "split": split.describe(),
               "active_limits": spans,
               "method": "split curve by L-BFGS-B over TOPP (topp_grid), final toppra "
