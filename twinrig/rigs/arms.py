@@ -114,6 +114,31 @@ def _evaluate(plan: Plan, run: Run | None) -> dict[str, float]:
     return out
 
 
+#: the regression's setting of ``coop-optimal``: two stages of 150 evaluations (≈3 s of
+#: planning instead of ≈15 s; the full search is ``twinrig plan arms --planner coop-optimal``)
+COOP_OPTIMAL_STAGES, COOP_OPTIMAL_EVALUATIONS = (2, 4), 150
+
+
+def coop_optimal_scenario(loc: Locus) -> Scenario:
+    """The cooperative minimum time on ``loc`` (issue 11) in the regression's reduced
+    setting, played in MuJoCo. The optimiser's path can depend on the last bits of floating
+    point on another machine, so the figures that follow the plan's shape are held to 0.5 %
+    (duration) and 2 % (errors, knot-level peak) instead of to rounding."""
+    from planners.arm_coop_optimal import CoopOptimalSpec
+
+    tol = {**_TOL, "duration": Tolerance(5e-3, 0.0), "peak_acc_knot": Tolerance(2e-2, 1e-6),
+           "peak_acc_sample": Tolerance(2e-3, 1e-6), "model2.max_err_x": Tolerance(2e-2, 2e-6),
+           "model2.max_err_y": Tolerance(2e-2, 2e-6)}
+    return Scenario(name="arms.min_time.coop_optimal", rig=NAME,
+                    description="S, cooperative minimum time of both arms (coop-optimal, "
+                                "limits at every sample; 2 stages x 150 evaluations)",
+                    make_plan=lambda: plan_with("coop-optimal",
+                                                CoopOptimalSpec(loc, stages=COOP_OPTIMAL_STAGES,
+                                                                evaluations=COOP_OPTIMAL_EVALUATIONS)),
+                    evaluate=_evaluate, tolerances=tol, units=_UNITS, settle=SETTLE,
+                    simulate=True, group="arms.min_time", variant="coop_optimal")
+
+
 # ------------------------------------------------------------------------- the glue
 class ArmsRig(CoopRig[DualArmParams, ArmRunMetrics]):
     """The arms rig's CLI glue."""
@@ -229,6 +254,7 @@ class ArmsRig(CoopRig[DualArmParams, ArmRunMetrics]):
             sc("arms.min_time.optimal", "S, single-robot exact time optimum (toppra)",
                "optimal", lambda: plan_with("single-optimal", SingleOptimalSpec(loc, n_grid=1000)),
                simulate=False),
+            coop_optimal_scenario(loc),
         ]
 
     def add_compare_arguments(self, p: argparse.ArgumentParser) -> None:
