@@ -681,6 +681,22 @@ def plan_coop_optimal(spec: CoopOptimalSpec, progress: Progress | None = None) -
                     metrics, spec.knot_T)
 
 
+def pair_plan_on_timing(spec: CoopOptimalSpec, split: SplitCurve, t: np.ndarray,
+                        s: np.ndarray, planner: str = "coop-split",
+                        params: dict[str, Any] | None = None) -> Plan:
+    """Both arms on a *given* timing s(t) of the locus with ``split`` (no optimisation): the
+    pair's side of an equal-time comparison. ``t`` (N,) s at T_s, ``s`` (N,) m. The plan's
+    metrics say how it stands against every limit at every sample (``limit_ratio``, the
+    joint figures); nothing is slowed down — it is a comparison at a fixed time."""
+    check = check_samples(spec, split, s)
+    pts = spec.locus.point(s)
+    q = {j: check.q[:, k] for k, j in enumerate(JOINTS)}
+    p = {"locus": spec.locus.describe(), "v_max": spec.v_max, "split": split.describe(),
+         **(params or {})}
+    return arm_plan(planner, spec.rig, np.asarray(t, float), q, (pts[:, 0], pts[:, 1]),
+                    spec.ts, p, {"limit_ratio": check.worst}, spec.knot_T)
+
+
 def plan(spec: CoopOptimalSpec, progress: Progress | None = None) -> PlanResult:
     """:func:`plan_coop_optimal` behind the one planner API (table entry
     ``arms/coop-optimal``): reports during the split search (fraction of the evaluation or
@@ -692,5 +708,5 @@ def plan(spec: CoopOptimalSpec, progress: Progress | None = None) -> PlanResult:
 
 __all__ = ["ACTIVE_RATIO", "LIMITS", "CoopOptimalSpec", "LowerBound", "PairPath",
            "SampleCheck", "SplitCurve", "SplitSearch", "active_limits", "best_constant_split",
-           "check_samples", "lower_bound", "optimise_split", "pair_path", "plan",
+           "check_samples", "lower_bound", "optimise_split", "pair_path", "pair_plan_on_timing", "plan",
            "plan_coop_optimal", "speed_cap", "toppra_profile"]

@@ -265,11 +265,15 @@ class ArmsRig(CoopRig[DualArmParams, ArmRunMetrics]):
         p.add_argument("--cache", default=None, metavar="FILE.json",
                        help="cache the bisection result in this file (default: no cache)")
         p.add_argument("--json", default=None, metavar="FILE.json", help="also write the table as JSON")
+        p.add_argument("--coop-evaluations", type=int, default=700, metavar="N",
+                       help="the cooperative optimum's evaluations per stage in the "
+                            "like-for-like rows (default 700, the planner's)")
 
     def compare(self, args: argparse.Namespace) -> int:
         """Table 3.2: task completion time (minimum time) and maximum X/Y error (equal time),
         one arm vs the pair, ours beside the thesis's."""
-        r = table_3_2(args.iterations, args.node_budget, Path(args.cache) if args.cache else None)
+        r = table_3_2(args.iterations, args.node_budget, Path(args.cache) if args.cache else None,
+                      coop_evaluations=args.coop_evaluations)
         print("\n".join(render(r)))
         if args.json:
             write_json(args.json, r)
