@@ -8,7 +8,10 @@ Prints, for ``scenes/dual_arm.xml`` and the thesis's cooperative plan (two-stage
   ``mj_step(m, d, N·nstep)`` call (no control at all), for information;
 - the wall time of each arm planner on the S: two-stage, Appendix E, the toppra optimum,
   the specified-trajectory single-arm plan, and the capped bisection for the fastest
-  cooperative trapezoid (Table 3.2's minimum-time row).
+  cooperative trapezoid (Table 3.2's minimum-time row);
+- the cooperative optimum (``coop-optimal``, issue 11): its planning wall time (goal < 60 s)
+  and its completion time as a ratio to the single-arm optimum and to the best constant
+  split (both plans verified at every sample, made in this run).
 
 Run: ``python bench/bench_arms.py [--repeat N]``. Numbers are measured in this run; nothing
 here is a pass/fail test.
@@ -27,7 +30,7 @@ from common import best_of, simulator_throughput  # noqa: E402
 
 from planners.arm_optimal import plan_single_optimal
 from planners.arm_single import SingleArmSpec, plan_single_appendix_e, plan_single_specified
-from planners.locus import s_locus
+from planners.locus import Locus, s_locus
 from sim.scene import load_scene
 from twinrig.rigs.arms import SETTLE, fastest_cooperative, two_stage_plan
 
@@ -57,6 +60,28 @@ def main() -> None:
     fc = fastest_cooperative(iterations=8, node_budget=4000)
     print(f"  {'fastest cooperative bisection (8 steps)':38s} {(time.perf_counter() - t0) * 1e3:9.1f} ms"
           f"  (factor {fc['factor']:.4f}, {len(fc['attempts'])} attempts)")
+    coop_optimal(loc)
+
+
+def coop_optimal(loc: Locus) -> None:
+    """The cooperative optimum's wall time and its completion time against the single-arm
+    optimum and the best constant split (issue 11), each planned once here."""
+    from planners.arm_coop_optimal import CoopOptimalSpec, plan_coop_optimal
+
+    t0 = time.perf_counter()
+    opt = plan_coop_optimal(CoopOptimalSpec(loc))
+    wall = time.perf_counter() - t0
+    const = plan_coop_optimal(CoopOptimalSpec(loc, evaluations=0))
+    single = plan_single_optimal(SingleArmSpec(loc), n_grid=2000)
+    m = opt.metrics
+    print(f"cooperative optimum (coop-optimal) on the S: {opt.duration:.3f} s, planned in "
+          f"{wall:.1f} s (goal < 60 s; {m['evaluations']} TOPP evaluations, "
+          f"{m['optimiser_stop']})")
+    print(f"  / single-arm optimum ({single.duration:.3f} s)   {opt.duration / single.duration:.4f}")
+    print(f"  / best constant split ({const.duration:.3f} s, w = {const.metrics['constant_split_w']:.3f})"
+          f"   {opt.duration / const.duration:.4f}")
+    print(f"  / lower bound of the relaxation ({m['lower_bound']:.3f} s)   "
+          f"{opt.duration / m['lower_bound']:.4f}")
 
 
 if __name__ == "__main__":

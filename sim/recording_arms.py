@@ -16,6 +16,11 @@ with ``rr.send_columns`` on the ``time`` timeline):
   :func:`sim.recording.planned_derivatives`) and measured, with ±a_max lines on the
   accelerations.
 - ``/arms/error/{x,y,contour}``: the error in X and Y and the contour error over time.
+- for a ``coop-optimal`` plan (issue 11), the split it found, along the locus on the
+  workpiece view: ``/arms/workpiece/split/A`` (A's tip displacement d(s) from the start),
+  ``/split/B`` (B's, d(s) − P(s)) and ``/split/pairs`` (the segment from B's displacement to
+  A's at every 0.1 s, each a copy of the locus vector P(s) at that instant); and in the info
+  panel which limit is active where and the lower bound.
 """
 
 from __future__ import annotations
@@ -71,6 +76,32 @@ class ArmsRecorder(CoopRecorder[DualArmParams]):
                             board="board", center=(0.015, 0.02, -0.003),
                             half_sizes=(0.04, 0.05, 0.001), z=0.0, line_radius=0.0004,
                             tool_radius=0.0015)
+
+    def plan_series(self, rec: rr.RecordingStream, plan: Plan) -> None:
+        if "split" not in plan.params:
+            return
+        x0, y0 = self.rig.start
+        da = np.column_stack([plan["A.ee_x"] - x0, plan["A.ee_y"] - y0])
+        db = np.column_stack([plan["B.ee_x"] - x0, plan["B.ee_y"] - y0])
+        send_strip2d(rec, "/arms/workpiece/split/A", da[:, 0], da[:, 1], BLUE,
+                     "A's tip displacement d(s)")
+        send_strip2d(rec, "/arms/workpiece/split/B", db[:, 0], db[:, 1], ORANGE,
+                     "B's tip displacement d(s) - P(s)")
+        step = max(1, int(round(0.1 / plan.ts)))
+        pairs = [np.array([[b[0], -b[1]], [a[0], -a[1]]]) for a, b in zip(da[::step], db[::step])]
+        rec.log("/arms/workpiece/split/pairs",
+                rr.LineStrips2D(pairs, colors=[GREEN], radii=[0.00005]), static=True)
+
+    def info_lines(self, plan: Plan) -> list[str]:
+        m = plan.metrics
+        if "split" not in plan.params:
+            return []
+        act = ", ".join(f"{k[len('active.'):]} {v * 100:.0f} %" for k, v in m.items()
+                        if k.startswith("active.") and v > 0)
+        return [f"**split** best constant w = {m['constant_split_w']:.3f} "
+                f"({m['constant_split_time']:.3f} s); optimised {plan.duration:.3f} s",
+                f"**lower bound** {m['lower_bound']:.3f} s (relaxation)",
+                f"**at a limit** (share of samples) {act}"]
 
     def run_series(self, rec: rr.RecordingStream, t: np.ndarray, signals: Signals) -> None:
         send_strip2d(rec, "/arms/workpiece/rigid_plate", signals["rigid_plate.rel_x"],
