@@ -68,15 +68,15 @@ def coop_optimal(loc: Locus) -> None:
     optimum and the best constant split (issue 11), each planned once here."""
     from planners.arm_coop_optimal import CoopOptimalSpec, plan_coop_optimal
 
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     opt = plan_coop_optimal(CoopOptimalSpec(loc))
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     const = plan_coop_optimal(CoopOptimalSpec(loc, evaluations=0))
     single = plan_single_optimal(SingleArmSpec(loc), n_grid=2000)
     m = opt.metrics
     print(f"cooperative optimum (coop-optimal) on the S: {opt.duration:.3f} s, planned in "
-          f"{wall:.1f} s (goal < 60 s; {m['evaluations']} TOPP evaluations, "
-          f"{m['optimiser_stop']})")
+          f"{wall:.1f} s wall, {cpu:.1f} s CPU (goal < 60 s; {m['evaluations']} TOPP "
+          f"evaluations, {m['optimiser_stop']})")
     print(f"  / single-arm optimum ({single.duration:.3f} s)   {opt.duration / single.duration:.4f}")
     print(f"  / best constant split ({const.duration:.3f} s, w = {const.metrics['constant_split_w']:.3f})"
           f"   {opt.duration / const.duration:.4f}")
