@@ -29,7 +29,8 @@ The method, and why this one:
    objective's kinks); an infeasible split (reach, joint range, singularity) counts as a
    long time. In stages: 2 spline intervals first, then 4, 8, 16, each stage starting from
    the last one's curve (exact on the finer knots) — one stage at 16 intervals from the
-   constant split stalls in the first kink it meets (2.40 s on the S against 2.31 s).
+   constant split, with the same 2800 evaluations, stalls in the kinks (2.47 s on the S's
+   search grid against 2.31 s).
    The inner TOPP is :func:`planners.topp_grid.topp_on_grid` on a coarse grid
    (``search_grid``), ~2–3 ms a call; the objective is piecewise smooth (it changes where the
    active constraint changes), which a quasi-Newton method handles well enough here and a
