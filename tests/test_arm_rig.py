@@ -98,7 +98,8 @@ def test_plan_from_args_for_every_planner(tmp_path):
     ap = argparse.ArgumentParser()
     arms.add_plan_arguments(ap)
     for planner in arms.PLANNERS:
-        args = ap.parse_args(["--planner", planner, "--n-grid", "400"])
+        args = ap.parse_args(["--planner", planner, "--n-grid", "400", "--coop-stages", "2",
+                              "--coop-evaluations", "10"])
         plan = arms.plan_from_args(args)
         assert plan.rig == "arms" and plan.joints == arms.JOINTS
         assert plan.planner == planner

@@ -23,6 +23,7 @@ from models.errors import ParameterError
 from models.gantry import DualGantryParams
 from planners import api
 from planners.api import PlannerInfo, PlanResult, ProgressReport
+from planners.arm_coop_optimal import CoopOptimalSpec, plan_coop_optimal
 from planners.arm_optimal import SingleOptimalSpec, plan_single_optimal
 from planners.arm_single import SingleArmSpec, plan_single_appendix_e, plan_single_specified
 from planners.belt import BeltMoveSpec, plan_belt
@@ -46,6 +47,8 @@ GANTRY_UNEVEN = DualGantryParams().with_limits(1.0, 0.6)
 TWO_STAGE = TwoStageSpec(locus=COOP_LINE, v_max=0.01, a_max=0.02, T=0.2, grid=3, f=0.08,
                          allowance=math.inf, node_budget=10**5)
 
+COOP_OPTIMAL = CoopOptimalSpec(ARM_LINE, stages=(2,), evaluations=10, search_grid=40,
+                               n_grid=200)
 #: (rig, planner) -> [(spec, the old entry point on the same inputs)], a few variants each
 CASES = {
     ("belt", "trapezoid"): [
@@ -72,6 +75,9 @@ CASES = {
         (SingleSpecifiedSpec(ARM_LINE, v_max=0.02, a_max=0.05, ts=0.001, knot_T=0.05,
                              lead_in=0.1),
          lambda: plan_single_specified(ARM_LINE, None, 0.02, 0.05, 0.001, 0.05, 0.1)),
+    ],
+    ("arms", "coop-optimal"): [
+        (COOP_OPTIMAL, lambda: plan_coop_optimal(COOP_OPTIMAL)),
     ],
     ("gantry", "thesis"): [
         (GantryThesisSpec(GANTRY, BEND), lambda: plan_thesis(GANTRY, BEND)),
@@ -312,7 +318,7 @@ def test_cli_planner_choices_are_the_table():
     assert belt.PLANNER in api.planner_names("belt")
     assert gantry.PLANNERS == ("thesis", "optimal", "single", "thesis-single")  # scenario order
     assert arms.PLANNERS == ("two-stage", "single-appendix-e", "single-optimal",
-                             "single-specified")
+                             "single-specified", "coop-optimal")
 
 
 def test_arms_options_make_the_specs_the_old_glue_made():
@@ -337,6 +343,7 @@ def test_arms_options_make_the_specs_the_old_glue_made():
             "single-optimal": SingleOptimalSpec(loc, rig, v_max=a.vmax, ts=a.ts,
                                                 n_grid=a.n_grid),
             "single-specified": SingleSpecifiedSpec(loc, rig, a.vmax, a.amax, a.ts),
+            "coop-optimal": CoopOptimalSpec(loc, rig, v_max=a.vmax, ts=a.ts, n_grid=a.n_grid),
         }
         for name in arms.PLANNERS:
             new = api.planner("arms", name).spec_from(arms.spec_values(a, loc, rig))
