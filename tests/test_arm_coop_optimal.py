@@ -170,3 +170,24 @@ def test_registered_and_built_from_the_cli_options():
                            "evaluations": 5, "stages": (2, 4), "mode": "auto"})
     assert isinstance(spec, CoopOptimalSpec)
     assert (spec.v_max, spec.evaluations, spec.stages) == (0.03, 5, (2, 4))
+
+
+def test_the_split_is_drawn_along_the_locus_in_rerun(s_plan, tmp_path):
+    from sim.recording import list_entities
+    from twinrig.rigs import arms
+
+    path = tmp_path / "plan.rrd"
+    arms.record(s_plan, None, path)
+    ents = list_entities(path)
+    for e in ("/arms/workpiece/split/A", "/arms/workpiece/split/B", "/arms/workpiece/split/pairs",
+              "/arms/workpiece/objective"):
+        assert e in ents
+
+
+def test_regression_scenario_plans_the_reduced_search():
+    from twinrig.rigs import arms
+
+    sc = next(s for s in arms.scenarios() if s.name == "arms.min_time.coop_optimal")
+    assert sc.simulate and sc.group == "arms.min_time"
+    assert sc.tolerance("duration").rel_tol == 5e-3
+    assert arms.COOP_OPTIMAL_STAGES == (2, 4) and arms.COOP_OPTIMAL_EVALUATIONS == 150
