@@ -51,11 +51,15 @@ minimum time bounds the optimum from below. In any plan at most as long as ours 
 tip stays within ρ = v_max·T_ub of the start. There each tip's acceleration J(q) q̈ + J̇ q̇ has,
 in every direction u, a support at most h(u) = f·Σ_j |u·J_j| + v_max²·λ_max(l2 g1g1ᵀ +
 l3 g2g2ᵀ) (the second term bounds the velocity product, g = rows of J⁻¹ giving α̇ and
-α̇ + β̇), maximised over a grid of that disc; the relative acceleration P̈ = a_A − a_B then
-satisfies |u·P̈| ≤ h_A(u) + h_B(u) for every u, and the relative speed ṡ ≤ 2 v_max. The TOPP
-of the locus under those bounds for 24 directions (an outer polygon) is the bound. It is
-loose wherever the arms' Jacobians vary over the disc; it is what we can certify, not an
-estimate of the optimum.
+α̇ + β̇), maximised over a 41 × 41 grid of that disc (a sampled maximum, not a rigorous one
+between grid points); the relative acceleration P̈ = a_A − a_B then satisfies
+|u·P̈| ≤ h_A(u) + h_B(u) for every u, and the relative speed ṡ ≤ 2 v_max. The TOPP of the
+locus under those bounds for 24 directions (an outer polygon) is a lower bound (round 1:
+1.79 s on the S). Two more rounds narrow the disc where the motion cannot yet be late: the
+optimum passes s no later than T_ub − τ(s), τ(s) the time the last round's relaxation still
+needs from s, so each tip is within v_max·(T_ub − τ(s)) of the start there (1.94 s on the S
+after three rounds). It is loose where the arms' Jacobians vary over the discs; it is what we
+can certify, not an estimate of the optimum.
 """
 
 from __future__ import annotations
@@ -607,27 +611,49 @@ def _tip_capability(arm: Any, elbow: int, centre: tuple[float, float], radius: f
 
 
 def lower_bound(spec: CoopOptimalSpec, t_upper: float, directions: int = 24,
-                n_grid: int = 2000) -> LowerBound:
-    """The relaxation of the module doc, for plans no longer than ``t_upper`` (s)."""
+                n_grid: int = 2000, rounds: int = 3, radii: int = 12) -> LowerBound:
+    """The relaxation of the module doc, for plans no longer than ``t_upper`` (s).
+
+    Round 1 takes the disc of radius v_max·t_upper for every s. Each further round narrows
+    it where the motion cannot yet be late: the optimum reaches s no later than
+    t_upper − τ(s), where τ(s) = ∫_s^L ds/√K is the last round's bound on the time still
+    needed (K its controllable set: no motion passes s faster), so each tip is within
+    v_max·(t_upper − τ(s)) of the start there. The discs are taken from ``radii`` sizes,
+    always the next larger one; the bound only grows from round to round."""
     rig, loc = spec.rig, spec.locus
-    radius = spec.v_max * t_upper
+    r_max = spec.v_max * t_upper
+    sizes = r_max * np.linspace(1.0 / radii, 1.0, radii)
     ang = np.pi * np.arange(directions) / directions
     U = np.column_stack([np.cos(ang), np.sin(ang)])           # global directions
-    H = np.zeros(directions)
-    for robot, f in (("A", rig.a.a_max), ("B", rig.b.a_max)):
+    H = np.zeros((radii, directions))                         # support per disc size
+    for robot in ("A", "B"):
         arm = rig.arm(robot)
-        J, vel = _tip_capability(arm, rig.elbow(robot), rig.start, radius,
-                                 lambda X, Y, r=robot: rig.to_local(r, X, Y), spec.v_max)
         sign = np.array([1.0, 1.0]) if robot == "A" else np.array([-1.0, 1.0])
         Ul = U * sign                                         # directions in the robot frame
-        proj = np.abs(np.einsum("mi,pij->pmj", Ul, J)).sum(axis=2) * f + vel[:, None]
-        H += proj.max(axis=0)
+        for k, rho in enumerate(sizes):
+            J, vel = _tip_capability(arm, rig.elbow(robot), rig.start, float(rho),
+                                     lambda X, Y, r=robot: rig.to_local(r, X, Y), spec.v_max)
+            proj = np.abs(np.einsum("mi,pij->pmj", Ul, J)).sum(axis=2) * arm.a_max + vel[:, None]
+            H[k] += proj.max(axis=0)
+    H = np.maximum.accumulate(H, axis=0)                      # a larger disc holds more
     grid = _grid(loc, n_grid)
-    dq = loc.tangent(grid) @ U.T
-    ddq = loc.second_derivative(grid) @ U.T
+    dP = loc.tangent(grid) @ U.T                              # (M, directions)
+    ddP = loc.second_derivative(grid) @ U.T
     cap = np.full(grid.size, (2.0 * spec.v_max) ** 2)
-    prof = topp_on_grid(grid, dq, ddq, H, cap)
-    return LowerBound(prof.duration, radius, directions)
+    level = np.full(grid.size, radii - 1)
+    best = 0.0
+    for _ in range(max(1, rounds)):
+        Hs = H[level]                                         # (M, directions)
+        prof = topp_on_grid(grid, dP / Hs, ddP / Hs, np.ones(directions), cap)
+        best = max(best, prof.duration)
+        sd = np.sqrt(np.maximum(prof.controllable, 0.0))
+        den = sd[1:] + sd[:-1]
+        with np.errstate(divide="ignore"):
+            dt = np.where(den > 0, 2.0 * np.diff(grid) / np.where(den > 0, den, 1.0), np.inf)
+        togo = np.concatenate([np.cumsum(dt[::-1])[::-1], [0.0]])   # τ(s), s
+        rho = spec.v_max * np.clip(t_upper - togo, 0.0, t_upper)
+        level = np.clip(np.searchsorted(sizes, rho - 1e-15), 0, radii - 1)
+    return LowerBound(best, r_max, directions)
 
 
 # ===================================================================== the plan

@@ -41,6 +41,8 @@ class GridProfile(NamedTuple):
     x: np.ndarray        #: ṡ² at each grid point (N+1,), (m/s)²; 0 at both ends
     mvc: np.ndarray      #: the maximum-velocity curve, ṡ² bound at each point (N+1,), (m/s)²
     duration: float      #: time from rest to rest, s (constant s̈ on each interval)
+    controllable: np.ndarray  #: K_i: the largest ṡ² at each point from which the end can
+    #: still be reached at rest (N+1,), (m/s)²: no feasible motion is faster anywhere
 
 
 def max_velocity_curve(dq: np.ndarray, ddq: np.ndarray, a_lim: np.ndarray,
@@ -160,7 +162,7 @@ def topp_on_grid(grid: np.ndarray, dq: np.ndarray, ddq: np.ndarray, a_lim: np.nd
         k = int(np.argmax(den <= 0.0))
         raise InfeasibleError(f"the time-optimal profile stops inside the path at s = "
                               f"{grid[k]:.6g} m (no speed is feasible there)")
-    return GridProfile(x, mvc, float(np.sum(2.0 * h / den)))
+    return GridProfile(x, mvc, float(np.sum(2.0 * h / den)), K)
 
 
 __all__ = ["GridProfile", "max_velocity_curve", "topp_on_grid"]

@@ -126,7 +126,7 @@ def test_lower_bound_is_a_relaxation_of_the_single_arm_too():
     # one arm alone is a feasible cooperative plan (B holds still), so the bound computed for
     # its duration must lie below the single-arm optimum (≈ 3.42 s)
     spec = CoopOptimalSpec(s_locus())
-    lb = lower_bound(spec, 3.42)
+    lb = lower_bound(spec, 3.42, n_grid=500)
     assert 1.0 < lb.time < 3.42
     assert lb.radius == pytest.approx(0.035 * 3.42)
 
@@ -191,3 +191,12 @@ def test_regression_scenario_plans_the_reduced_search():
     assert sc.simulate and sc.group == "arms.min_time"
     assert sc.tolerance("duration").rel_tol == 5e-3
     assert arms.COOP_OPTIMAL_STAGES == (2, 4) and arms.COOP_OPTIMAL_EVALUATIONS == 150
+
+
+def test_lower_bound_rounds_only_tighten_and_stay_below_the_plan():
+    spec = CoopOptimalSpec(s_locus())
+    one = lower_bound(spec, 2.4, rounds=1, n_grid=500)
+    three = lower_bound(spec, 2.4, rounds=3, n_grid=500)
+    assert one.time <= three.time < 2.4
+    # a longer upper bound can only widen the discs: a weaker (smaller) bound
+    assert lower_bound(spec, 3.0, rounds=3, n_grid=500).time <= three.time
