@@ -1,7 +1,7 @@
 """The two Performer-style arms in the CLI (thesis ch. 3): planning, run metrics, Table 3.2.
 
 ``twinrig plan arms --locus {s,v,FILE.csv} --planner {two-stage,single-appendix-e,
-single-optimal,single-specified}``; ``twinrig sim arms``; ``twinrig compare arms`` reproduces
+single-optimal,single-specified,coop-optimal}``; ``twinrig sim arms``; ``twinrig compare arms`` reproduces
 Table 3.2 as SPEC.md §1.2 defines it (:mod:`twinrig.tables.table_3_2`).
 
 The planners are the table's (:data:`planners.api.PLANNERS` ``["arms"]``): ``--planner``

@@ -6,6 +6,14 @@ can decompose with each end effector within v_max^c (:func:`fastest_cooperative`
 time: the specified cooperative trajectory played by robot A alone and by the pair, with the
 maximum error in X and Y from MuJoCo and under the 2nd-order servo model.
 
+Like for like (issue 11, :func:`like_for_like`): the above is the thesis's reading (a), in
+which the pair's quartics hold f only at the knots; (b) sets every plan with f at every
+sample side by side (one arm's exact optimum, the pair's cooperative optimum and best
+constant split, the two-stage plan slowed exactly until its samples hold f), and (c) repeats
+the equal-time comparison with the specified trapezoid slowed until one arm holds f at every
+sample. Every duration printed is a plan duration from rest to rest (a lead-in, the
+two-stage plan's rest segment, is not counted).
+
 :func:`table_3_2` computes every figure, :func:`render` gives the lines ``twinrig compare
 arms`` prints beside the thesis's (:data:`THESIS`). :func:`two_stage_plan` and
 :func:`fastest_cooperative` are also the arms scenarios' and ``bench/``'s plans. Every plan
