@@ -200,3 +200,14 @@ def test_lower_bound_rounds_only_tighten_and_stay_below_the_plan():
     assert one.time <= three.time < 2.4
     # a longer upper bound can only widen the discs: a weaker (smaller) bound
     assert lower_bound(spec, 3.0, rounds=3, n_grid=500).time <= three.time
+
+
+def test_twinrig_plan_reports_split_certificate_and_active_limits(s_plan):
+    from twinrig.rigs import arms
+
+    text = "\n".join(arms.summary(s_plan))
+    m = s_plan.metrics
+    assert f"best constant w = {m['constant_split_w']:.3f}" in text
+    assert f"lower bound (relaxation) {m['lower_bound']:.3f} s" in text
+    assert "acceleration" in text.split("at a limit")[1]
+    assert f"{m['evaluations']} TOPP evaluations" in text

@@ -139,6 +139,24 @@ def coop_optimal_scenario(loc: Locus) -> Scenario:
                     simulate=True, group="arms.min_time", variant="coop_optimal")
 
 
+def coop_optimal_summary(plan: Plan) -> list[str]:
+    """What ``twinrig plan`` prints of a coop-optimal plan besides the peaks: the split, the
+    certificate, which limit is active where, the planning time (all from plan.json)."""
+    m = plan.metrics
+    act = ", ".join(f"{k[len('active.'):]} {v * 100:.0f} %" for k, v in m.items()
+                    if k.startswith("active.") and v > 0)
+    spans = plan.params.get("active_limits", [])
+    return [f"split: best constant w = {m['constant_split_w']:.3f} ({m['constant_split_time']:.3f} s "
+            f"on the search grid), optimised curve: A's mean share {m['mean_share_A']:.3f}",
+            f"lower bound (relaxation) {m['lower_bound']:.3f} s: at most "
+            f"{m['optimality_gap_max'] * 100:.1f} % above the optimum",
+            f"at a limit (>= 97 %, share of samples): {act}",
+            f"  {len(spans)} intervals in plan.json params.active_limits; slowdown after the "
+            f"sample check {m['slowdown']:.5f}, worst ratio {m['limit_ratio']:.5f}",
+            f"planning {m['planning_wall_time']:.1f} s wall, {m['evaluations']} TOPP "
+            f"evaluations ({m['optimiser_stop']})"]
+
+
 # ------------------------------------------------------------------------- the glue
 class ArmsRig(CoopRig[DualArmParams, ArmRunMetrics]):
     """The arms rig's CLI glue."""
@@ -219,6 +237,8 @@ class ArmsRig(CoopRig[DualArmParams, ArmRunMetrics]):
         for j in JOINTS:
             lines.append(f"{j:8s} peak acc {m[f'{j}.peak_acc_knot']:.3f} rad/s² knot level, "
                          f"{m[f'{j}.peak_acc_sample']:.3f} rad/s² sample level")
+        if "split" in plan.params:
+            lines.extend(coop_optimal_summary(plan))
         return lines
 
     def rig_of(self, plan: Plan) -> DualArmParams:
