@@ -666,7 +666,15 @@ def plan_coop_optimal(spec: CoopOptimalSpec, progress: Progress | None = None) -
         progress(ProgressReport(None, f"coop-optimal: split found ({search.time:.4f} s on "
                                       f"{spec.search_grid} intervals), toppra on {spec.n_grid}",
                                 "profile"))
-    grid, sd = toppra_profile(spec, split)
+    fallback = ""
+    try:
+        grid, sd = toppra_profile(spec, split)
+    except InfeasibleError as e:      # the search grid missed a narrow infeasible spot
+        if split == search.constant:
+            raise
+        fallback = f"optimised split refused on the fine grid ({e}); best constant split kept"
+        split = search.constant
+        grid, sd = toppra_profile(spec, split)
     raw_T = float(time_from_speed(grid, sd)[-1])
     task = spec.task
     scale = 1.0
@@ -692,7 +700,7 @@ def plan_coop_optimal(spec: CoopOptimalSpec, progress: Progress | None = None) -
         "raw_duration": raw_T, "slowdown": float(t[-1]) / raw_T, "limit_ratio": check.worst,
         "constant_split_w": search.constant.w, "constant_split_time": search.constant_time,
         "optimised_grid_time": search.time, "evaluations": search.evaluations,
-        "optimiser_stop": search.stopped, "lower_bound": lb.time,
+        "optimiser_stop": search.stopped + (f"; {fallback}" if fallback else ""), "lower_bound": lb.time,
         "lower_bound_radius": lb.radius, "optimality_gap_max": float(t[-1]) / lb.time - 1.0,
         "mean_share_A": float(np.sum(share) / max(np.sum(along), 1e-300)),
         **{f"active.{k}": v for k, v in frac.items()}}

@@ -211,3 +211,20 @@ def test_twinrig_plan_reports_split_certificate_and_active_limits(s_plan):
     assert f"lower bound (relaxation) {m['lower_bound']:.3f} s" in text
     assert "acceleration" in text.split("at a limit")[1]
     assert f"{m['evaluations']} TOPP evaluations" in text
+
+
+def test_a_split_the_fine_grid_refuses_falls_back_to_the_constant_split(monkeypatch):
+    import planners.arm_coop_optimal as co
+
+    real = co.toppra_profile
+
+    def picky(spec, split):
+        if any(c != (0.0, 0.0) for c in split.coeffs):
+            raise InfeasibleError("stand-in: a narrow spot the search grid missed")
+        return real(spec, split)
+
+    monkeypatch.setattr(co, "toppra_profile", picky)
+    p = plan_coop_optimal(CoopOptimalSpec(s_locus(), **SMALL))
+    assert "best constant split kept" in p.metrics["optimiser_stop"]
+    assert "stand-in" in p.metrics["optimiser_stop"]
+    _limits_hold(p, DualArmParams(), 0.035)
