@@ -36,7 +36,10 @@ The method, and why this one:
    active constraint changes), which a quasi-Newton method handles well enough here and a
    direct transcription (the split and ṡ² at every grid point as variables of one nonlinear
    program) would do with hundreds of variables and no feasible iterate on the way; every
-   iterate here is a feasible plan.
+   iterate here is a feasible plan. It is a local search on a kinked objective: where it
+   ends depends on the budget and the grid (on the S, 500 / 700 / 1000 evaluations per stage
+   gave 2.477 / 2.317 / 2.332 s before rounding to samples); the defaults are the best of
+   what we measured.
 4. The final profile of the chosen split is toppra's (TOPP-RA, ``n_grid`` points,
    interpolation discretisation), sampled at T_s for constant s̈ between grid points
    (``planners.arm_optimal``'s pieces), then **verified at every sample**: the four joints
