@@ -23,23 +23,24 @@ The method, and why this one:
    coefficients move the tips *across* the locus as well as along it, which is where most of
    the time is won: the relative acceleration may then use the Minkowski sum of the two
    tips' acceleration sets rather than their common scaled intersection (a constant split).
-3. Warm start: the best constant split w (d = w·P, a scan and a bounded scalar search).
-   Then L-BFGS-B (scipy.optimize) on the coefficients with the TOPP time as the objective,
-   its gradient by finite differences (a step of 10 µm, coarse enough to step over the
-   objective's kinks); an infeasible split (reach, joint range, singularity) counts as a
-   long time. In stages: 2 spline intervals first, then 4, 8, 16, each stage starting from
-   the last one's curve (exact on the finer knots) — one stage at 16 intervals from the
-   constant split, with the same 2800 evaluations, stalls in the kinks (2.47 s on the S's
-   search grid against 2.31 s).
-   The inner TOPP is :func:`planners.topp_grid.topp_on_grid` on a coarse grid
-   (``search_grid``), ~2–3 ms a call; the objective is piecewise smooth (it changes where the
-   active constraint changes), which a quasi-Newton method handles well enough here and a
-   direct transcription (the split and ṡ² at every grid point as variables of one nonlinear
-   program) would do with hundreds of variables and no feasible iterate on the way; every
-   iterate here is a feasible plan. It is a local search on a kinked objective: where it
-   ends depends on the budget and the grid (on the S, 500 / 700 / 1000 evaluations per stage
-   gave 2.477 / 2.317 / 2.332 s before rounding to samples); the defaults are the best of
-   what we measured.
+3. Warm start: the best constant split w (d = w·P, a scan and a bounded scalar search on
+   the exact TOPP time). Then L-BFGS-B (scipy.optimize) on the coefficients, its gradient
+   by finite differences (a step of 10 µm); an infeasible split (reach, joint range,
+   singularity) counts as a long time. In stages: 2 spline intervals first, then 4, 8, 16,
+   each stage starting from the last one's curve (exact on the finer knots). The inner TOPP
+   is :func:`planners.topp_grid.topp_on_grid` on a coarse grid (``search_grid``), ~2–3 ms a
+   call. **The objective is smoothed**: the TOPP time is a minimum of minima (whichever
+   joint's bound is active), so it has kinks exactly where two joints' limits balance —
+   where the optimum sits — and a quasi-Newton method stalls in them: searching on the
+   exact time, the result depended on the budget (500 / 700 / 1000 evaluations per stage:
+   2.477 / 2.317 / 2.332 s on the S, toppra's time of the split found). The search
+   therefore uses the TOPP with every minimum replaced by a soft minimum (temperature
+   ``smoothing`` = 2 % of the minimum), a smooth surrogate slightly slower than the exact
+   time; its optimum no longer depends on the budget (2.300–2.301 s for all three) and is
+   faster. The exact time is what is reported and what the final profile uses. A direct
+   transcription (the split and ṡ² at every grid point as variables of one nonlinear
+   program) would have hundreds of variables and no feasible iterate on the way; every
+   iterate here is a feasible plan.
 4. The final profile of the chosen split is toppra's (TOPP-RA, ``n_grid`` points,
    interpolation discretisation), sampled at T_s for constant s̈ between grid points
    (``planners.arm_optimal``'s pieces), then **verified at every sample**: the four joints
@@ -79,7 +80,7 @@ from scipy.optimize import minimize, minimize_scalar
 
 from models.arm import DualArmParams
 from models.errors import InfeasibleError, ParameterError
-from models.validate import positive, positive_int
+from models.validate import non_negative, positive, positive_int
 from planners.api import PlanResult, Progress, ProgressReport
 from planners.arm_optimal import resample_const_accel, time_from_speed
 from planners.arm_single import JOINTS, V_MAX, SingleArmSpec, arm_plan
@@ -136,6 +137,8 @@ class CoopOptimalSpec:
         n_grid: toppra grid intervals for the final profile, ≥ 20 (2000; the CLI's
             ``--n-grid``, as for ``single-optimal``).
         time_budget: most wall time of the optimiser, s (50).
+        smoothing: the soft-minimum temperature of the search's TOPP, relative, ≥ 0 (0.02;
+            0 searches on the exact TOPP time). See the module doc, item 3.
     """
 
     locus: Locus
@@ -149,6 +152,7 @@ class CoopOptimalSpec:
     search_grid: int = 150
     n_grid: int = 2000
     time_budget: float = 50.0
+    smoothing: float = 0.02
 
     def __post_init__(self) -> None:
         s = object.__setattr__
@@ -182,6 +186,7 @@ class CoopOptimalSpec:
             raise ParameterError(f"evaluations must be an integer >= 0, got {me!r}")
         s(self, "evaluations", int(me))
         s(self, "time_budget", positive("time_budget", self.time_budget, "s"))
+        s(self, "smoothing", non_negative("smoothing", self.smoothing))
 
     @property
     def task(self) -> SingleArmSpec:
@@ -330,9 +335,10 @@ def _grid(locus: Locus, n: int) -> np.ndarray:
 class _Objective:
     """The TOPP time of a split on a fixed coarse grid, with the grid's B-splines cached."""
 
-    def __init__(self, spec: CoopOptimalSpec, template: SplitCurve) -> None:
+    def __init__(self, spec: CoopOptimalSpec, template: SplitCurve, smooth: float = 0.0) -> None:
         self.spec = spec
         self.template = template
+        self.smooth = smooth
         self.grid = _grid(spec.locus, spec.search_grid)
         self.basis = template.basis(self.grid)
         self.a_lim = np.array([spec.rig.a.a_max] * 2 + [spec.rig.b.a_max] * 2)
@@ -340,12 +346,14 @@ class _Objective:
         self.best = math.inf
         self.best_x: np.ndarray | None = None
 
-    def time(self, split: SplitCurve) -> float:
+    def time(self, split: SplitCurve, exact: bool = False) -> float:
+        """The TOPP time of ``split`` (on this objective's knots), s; smoothed unless
+        ``exact``."""
         self.calls += 1
         try:
             path = pair_path(self.spec, split, self.grid, self.basis)
-            T = topp_on_grid(self.grid, path.dq, path.ddq, self.a_lim,
-                             speed_cap(self.spec, path)).duration
+            T = topp_on_grid(self.grid, path.dq, path.ddq, self.a_lim, speed_cap(self.spec, path),
+                             smooth=0.0 if exact else self.smooth).duration
         except InfeasibleError:
             return _INFEASIBLE_TIME
         return T
@@ -423,9 +431,9 @@ def optimise_split(spec: CoopOptimalSpec, progress: Progress | None = None) -> S
     if spec.evaluations > 0:
         for k, n in enumerate(spec.stages):
             start = best.refined(n) if k else best
-            obj = _Objective(spec, start)
+            obj = _Objective(spec, start, spec.smoothing)
             x = start.vector()
-            obj.best, obj.best_x = best_t, x
+            obj(x)                         # the stage's own (smoothed) value of its start
             budget = spec.evaluations
 
             def f(x: np.ndarray, obj: _Objective = obj, k: int = k, n: int = n,
@@ -459,7 +467,8 @@ def optimise_split(spec: CoopOptimalSpec, progress: Progress | None = None) -> S
                            else f"time budget {spec.time_budget:g} s reached")
             calls += obj.calls
             assert obj.best_x is not None
-            best, best_t = start.with_vector(obj.best_x), obj.best
+            best = start.with_vector(obj.best_x)
+            best_t = obj.time(best, exact=True) if spec.smoothing else obj.best
             if progress:
                 progress(ProgressReport(min(1.0, (k + 1) / n_st),
                                         f"coop-optimal: stage {k + 1}/{n_st} ({n} intervals) "

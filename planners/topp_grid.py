@@ -81,13 +81,18 @@ def max_velocity_curve(dq: np.ndarray, ddq: np.ndarray, a_lim: np.ndarray,
 
 
 def topp_on_grid(grid: np.ndarray, dq: np.ndarray, ddq: np.ndarray, a_lim: np.ndarray,
-                 x_cap: np.ndarray | None = None, interpolation: bool = True) -> GridProfile:
+                 x_cap: np.ndarray | None = None, interpolation: bool = True,
+                 smooth: float = 0.0) -> GridProfile:
     """Time-optimal ṡ² on ``grid`` (m) for the path derivatives ``dq``, ``ddq`` (N+1, n).
 
     Rest at both ends. With ``interpolation`` (toppra's ``Interpolation`` scheme, the
     default) each interval's s̈ must also satisfy the bounds at the interval's *end*, with
     x_{i+1} = x_i + 2Δu, i.e. rows (q'_{i+1} + 2Δ q''_{i+1}) u + q''_{i+1} x; this keeps a
     coarse grid's time close to a fine grid's (second order in Δ instead of first).
+    ``smooth`` > 0 replaces every minimum of the passes by a soft minimum with temperature
+    ``smooth`` times the minimum (never above the minimum, so the profile stays slower than
+    the exact one): the duration becomes a smooth function of q', q'' for an optimiser
+    working on the path, at the price of being ≈ smooth·log(rows) too long.
     Raises :class:`InfeasibleError` if the profile stops inside the path (the
     maximum-velocity curve is zero somewhere inside) and :class:`ParameterError` for arrays
     of the wrong shape.
@@ -104,6 +109,7 @@ def topp_on_grid(grid: np.ndarray, dq: np.ndarray, ddq: np.ndarray, a_lim: np.nd
                              f"q'' {ddq.shape}, bounds {a_lim.shape}")
     cap = np.full(m, np.inf) if x_cap is None else np.asarray(x_cap, float)
     mvc = max_velocity_curve(dq, ddq, a_lim, cap)
+    sm = float(smooth)
     if interpolation:
         # rows of interval i: the bounds at point i, and at point i+1 reached with the same u
         h2 = 2.0 * np.diff(grid)[:, None]
@@ -124,18 +130,22 @@ def topp_on_grid(grid: np.ndarray, dq: np.ndarray, ddq: np.ndarray, a_lim: np.nd
         inv = 1.0 / (2.0 * h[i])
         kk = K[i + 1] * inv
         best = mv[i]
+        cands = [best]
         for rj, wj in zip(rl[i], wl[i]):
             c = inv - rj
             if wj == math.inf:
                 continue
             if c > 0.0:
                 b = (kk + wj) / c
-                if b < best:
-                    best = b
             elif c < 0.0:          # the next point must stay ≥ 0: hi_j(x) ≥ −x/(2Δ)
                 b = wj / -c
-                if b < best:
-                    best = b
+            else:
+                continue
+            cands.append(b)
+            if b < best:
+                best = b
+        if sm > 0.0:
+            best = _softmin(cands, best, sm)
         K[i] = best if best > 0.0 else 0.0
     # forward pass: x_0 = 0, the largest u within every hi_j(x_i) and K_{i+1}
     x = np.empty(m)
@@ -151,6 +161,11 @@ def topp_on_grid(grid: np.ndarray, dq: np.ndarray, ddq: np.ndarray, a_lim: np.nd
         nxt = xi + 2.0 * h[i] * u
         if nxt > Kl[i + 1]:
             nxt = Kl[i + 1]
+        if sm > 0.0 and nxt > 0.0:
+            h2i = 2.0 * h[i]
+            cands = [Kl[i + 1]] + [xi + h2i * (wj - rj * xi) for rj, wj in zip(rl[i], wl[i])
+                                   if wj != math.inf]
+            nxt = _softmin(cands, nxt, sm)
         if nxt < 0.0:
             nxt = 0.0
         x[i + 1] = nxt
@@ -163,6 +178,19 @@ def topp_on_grid(grid: np.ndarray, dq: np.ndarray, ddq: np.ndarray, a_lim: np.nd
         raise InfeasibleError(f"the time-optimal profile stops inside the path at s = "
                               f"{grid[k]:.6g} m (no speed is feasible there)")
     return GridProfile(x, mvc, float(np.sum(2.0 * h / den)), K)
+
+
+def _softmin(values: list[float], m: float, sigma: float) -> float:
+    """m − τ log Σ exp(−(v − m)/τ) with τ = sigma·m: a smooth minimum ≤ m = min(values)."""
+    if m <= 0.0:
+        return m
+    tau = sigma * m
+    acc = 0.0
+    for v in values:
+        d = (v - m) / tau
+        if d < 40.0:
+            acc += math.exp(-d)
+    return m - tau * math.log(acc)
 
 
 __all__ = ["GridProfile", "max_velocity_curve", "topp_on_grid"]

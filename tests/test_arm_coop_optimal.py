@@ -228,3 +228,16 @@ def test_a_split_the_fine_grid_refuses_falls_back_to_the_constant_split(monkeypa
     assert "best constant split kept" in p.metrics["optimiser_stop"]
     assert "stand-in" in p.metrics["optimiser_stop"]
     _limits_hold(p, DualArmParams(), 0.035)
+
+
+def test_smoothed_grid_topp_is_slower_and_tends_to_the_exact_one():
+    spec = CoopOptimalSpec(s_locus())
+    split = SplitCurve.constant(0.6, spec.locus.length, 2)
+    g = np.linspace(0.0, spec.locus.length, 201)
+    path = pair_path(spec, split, g)
+    args = (g, path.dq, path.ddq, np.full(4, 0.3), speed_cap(spec, path))
+    exact = topp_on_grid(*args).duration
+    rough = topp_on_grid(*args, smooth=0.02).duration
+    fine = topp_on_grid(*args, smooth=1e-5).duration
+    assert exact < fine < rough
+    assert fine == pytest.approx(exact, rel=1e-4)
