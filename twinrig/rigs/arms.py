@@ -72,7 +72,8 @@ def spec_values(args: argparse.Namespace, locus: Locus, rig: DualArmParams) -> d
 
 def coop_optimal_values(args: argparse.Namespace) -> dict[str, Any]:
     """The options of ``coop-optimal`` by its spec's field names (issue 11)."""
-    return {"evaluations": args.coop_evaluations, "stages": args.coop_stages}
+    return {"evaluations": args.coop_evaluations, "stages": args.coop_stages,
+            "smoothing": args.coop_smoothing}
 
 
 def _stages(text: str) -> tuple[int, ...]:
@@ -218,6 +219,9 @@ class ArmsRig(CoopRig[DualArmParams, ArmRunMetrics]):
         g3.add_argument("--coop-stages", type=_stages, default=(2, 4, 8, 16), metavar="N,N,...",
                         help="spline intervals of the split curve per stage, each a multiple "
                              "of the one before (default 2,4,8,16)")
+        g3.add_argument("--coop-smoothing", type=float, default=0.02, metavar="S",
+                        help="soft-minimum temperature of the search's TOPP, relative to the "
+                             "minimum; 0 searches on the exact time (default 0.02)")
 
     def plan_from_args(self, args: argparse.Namespace) -> Plan:
         loc = make_locus(args.locus, args.radius, args.corner_radius)
