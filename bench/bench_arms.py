@@ -11,7 +11,9 @@ Prints, for ``scenes/dual_arm.xml`` and the thesis's cooperative plan (two-stage
   cooperative trapezoid (Table 3.2's minimum-time row);
 - the cooperative optimum (``coop-optimal``, issue 11): its planning wall time (goal < 60 s)
   and its completion time as a ratio to the single-arm optimum and to the best constant
-  split (both plans verified at every sample, made in this run).
+  split (both plans verified at every sample, made in this run); and, to see where the time
+  comes from, the same staged search with A's tip held to move *along* the locus
+  (d' = w(s)·P', only its share varying), on the search grid.
 
 Run: ``python bench/bench_arms.py [--repeat N]``. Numbers are measured in this run; nothing
 here is a pass/fail test.
@@ -20,6 +22,7 @@ here is a pass/fail test.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -82,6 +85,70 @@ def coop_optimal(loc: Locus) -> None:
           f"   {opt.duration / const.duration:.4f}")
     print(f"  / lower bound of the relaxation ({m['lower_bound']:.3f} s)   "
           f"{opt.duration / m['lower_bound']:.4f}")
+    along = split_along_the_locus_only(loc)
+    print(f"  split along the locus only (d' = w(s) P', search grid): {along:.3f} s; "
+          f"constant split {m['constant_split_time']:.3f} s, free split "
+          f"{m['optimised_grid_time']:.3f} s on the same grid")
+
+
+def split_along_the_locus_only(loc: Locus, stages: tuple[int, ...] = (2, 4, 8, 16),
+                               evaluations: int = 700) -> float:
+    """The cooperative minimum time on the search grid (s) when A's tip may only move along
+    the locus: d'(s) = w(s)·P'(s) with w a cubic spline, B's tip (w − 1)·P'. The same staged
+    L-BFGS-B on the same smoothed TOPP as coop-optimal; the exact grid time is returned."""
+    import numpy as np
+    from scipy.interpolate import BSpline
+    from scipy.optimize import minimize
+
+    from models.errors import InfeasibleError
+    from planners.arm_coop_optimal import CoopOptimalSpec, PairPath, locus_grid, speed_cap
+    from planners.topp_grid import topp_on_grid
+
+    spec = CoopOptimalSpec(loc)
+    rig, L = spec.rig, loc.length
+    g = locus_grid(loc, spec.search_grid)
+    P0, P1, P2 = loc.point(g), loc.tangent(g), loc.second_derivative(g)
+    h = np.diff(g)[:, None]
+    mirror = np.array([-1.0, 1.0])
+
+    def duration(cw: np.ndarray, B: list[np.ndarray], smooth: float) -> float:
+        w, wd = B[0] @ cw, B[1] @ cw
+        d1 = w[:, None] * P1
+        d2 = wd[:, None] * P1 + w[:, None] * P2
+        d0 = np.vstack([[0.0, 0.0], np.cumsum(h / 2 * (d1[1:] + d1[:-1])
+                                              + h * h / 12 * (d2[:-1] - d2[1:]), axis=0)])
+        XA, YA = rig.start[0] + d0[:, 0], rig.start[1] + d0[:, 1]
+        try:
+            aA, bA = rig.ik_global("A", XA, YA)
+            aB, bB = rig.ik_global("B", XA - P0[:, 0], YA - P0[:, 1])
+            dqA, ddqA = rig.a.path_derivatives(aA, bA, d1, d2)
+            dqB, ddqB = rig.b.path_derivatives(aB, bB, (d1 - P1) * mirror, (d2 - P2) * mirror)
+            rate = np.column_stack([np.hypot(*d1.T), np.hypot(*(d1 - P1).T)])
+            p = PairPath(g, np.zeros((g.size, 4)), np.column_stack([dqA, dqB]),
+                         np.column_stack([ddqA, ddqB]), rate, np.zeros((g.size, 4)))
+            return topp_on_grid(g, p.dq, p.ddq, np.full(4, rig.a.a_max), speed_cap(spec, p),
+                                smooth=smooth).duration
+        except InfeasibleError:
+            return 1e3
+
+    cw: np.ndarray | None = None
+    old: BSpline | None = None
+    best = math.inf
+    for n in stages:
+        tk = np.concatenate([[0.0] * 3, np.linspace(0.0, L, n + 1), [L] * 3])
+        spl = BSpline(tk, np.eye(tk.size - 4), 3, extrapolate=False)
+        B = [np.nan_to_num(spl(g)), np.nan_to_num(spl(g, 1))]
+        if cw is None or old is None:
+            x0 = np.full(tk.size - 4, 0.606)
+        else:
+            ss = np.linspace(0.0, L, 400)
+            x0 = np.linalg.lstsq(np.nan_to_num(spl(ss)), np.nan_to_num(old(ss)) @ cw,
+                                 rcond=None)[0]
+        r = minimize(lambda x, B=B: duration(x, B, spec.smoothing), x0, method="L-BFGS-B",
+                     options={"maxfun": evaluations, "eps": 1e-3})
+        cw, old = r.x, spl
+        best = duration(cw, B, 0.0)
+    return best
 
 
 if __name__ == "__main__":

@@ -323,9 +323,13 @@ def speed_cap(spec: CoopOptimalSpec, path: PairPath) -> np.ndarray:
     return np.minimum(cj, ce)
 
 
-def _grid(locus: Locus, n: int) -> np.ndarray:
+def locus_grid(locus: Locus, n: int) -> np.ndarray:
     """n uniform intervals over the locus, each junction added on both sides (the joint
-    paths' second derivatives jump there)."""
+    paths' second derivatives jump there); arc lengths, m."""
+    return _grid(locus, n)
+
+
+def _grid(locus: Locus, n: int) -> np.ndarray:
     L = locus.length
     eps = 1e-7 * L
     inner = locus.breaks[1:-1]
@@ -755,5 +759,5 @@ def plan(spec: CoopOptimalSpec, progress: Progress | None = None) -> PlanResult:
 
 __all__ = ["ACTIVE_RATIO", "LIMITS", "CoopOptimalSpec", "LowerBound", "PairPath",
            "SampleCheck", "SplitCurve", "SplitSearch", "active_limits", "best_constant_split",
-           "check_samples", "lower_bound", "optimise_split", "pair_path", "pair_plan_on_timing", "plan",
-           "plan_coop_optimal", "speed_cap", "toppra_profile"]
+           "check_samples", "locus_grid", "lower_bound", "optimise_split", "pair_path",
+           "pair_plan_on_timing", "plan", "plan_coop_optimal", "speed_cap", "toppra_profile"]
