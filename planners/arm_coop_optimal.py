@@ -136,7 +136,8 @@ class CoopOptimalSpec:
         search_grid: TOPP grid intervals while optimising, ≥ 20 (150).
         n_grid: toppra grid intervals for the final profile, ≥ 20 (2000; the CLI's
             ``--n-grid``, as for ``single-optimal``).
-        time_budget: most wall time of the optimiser, s (50).
+        time_budget: most wall time of the optimiser, s (120: a safety stop that a search of
+            ≈10 s of CPU reaches only on a machine loaded many times over).
         smoothing: the soft-minimum temperature of the search's TOPP, relative, ≥ 0 (0.02;
             0 searches on the exact TOPP time). See the module doc, item 3.
     """
@@ -151,7 +152,7 @@ class CoopOptimalSpec:
     evaluations: int = 700
     search_grid: int = 150
     n_grid: int = 2000
-    time_budget: float = 50.0
+    time_budget: float = 120.0
     smoothing: float = 0.02
 
     def __post_init__(self) -> None:
