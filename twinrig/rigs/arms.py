@@ -1,8 +1,9 @@
 """The two Performer-style arms in the CLI (thesis ch. 3): planning, run metrics, Table 3.2.
 
-``twinrig plan arms --locus {s,v,FILE.csv,FILE.svg,FILE.dxf} --planner {two-stage,single-appendix-e,
-single-optimal,single-specified}``; ``twinrig sim arms``; ``twinrig compare arms`` reproduces
-Table 3.2 as docs/readings.md §1.2 defines it (:mod:`twinrig.tables.table_3_2`).
+``twinrig plan arms --locus {s,v,FILE.csv,FILE.svg,FILE.dxf} --planner {two-stage,
+single-appendix-e,single-optimal,single-specified,coop-optimal}``; ``twinrig sim arms``;
+``twinrig compare arms`` reproduces Table 3.2 as docs/readings.md §1.2 defines it
+(:mod:`twinrig.tables.table_3_2`).
 
 The planners are the table's (:data:`planners.api.PLANNERS` ``["arms"]``): ``--planner``
 offers its names, ``plan_from_args`` builds the chosen planner's spec from the options (each
@@ -68,7 +69,22 @@ def spec_values(args: argparse.Namespace, locus: Locus, rig: DualArmParams) -> d
             "T": args.segment_time, "Ts": args.ts, "ts": args.ts, "f": args.joint_amax,
             "grid": args.grid, "allowance": args.allowance, "node_budget": args.node_budget,
             "fairness": args.fairness, "ee_speed_max": args.ee_speed_max, "delta": args.delta,
-            "mode": args.mode, "n_grid": args.n_grid}
+            "mode": args.mode, "n_grid": args.n_grid, **coop_optimal_values(args)}
+
+
+def coop_optimal_values(args: argparse.Namespace) -> dict[str, Any]:
+    """The options of ``coop-optimal`` by its spec's field names (issue 11)."""
+    return {"evaluations": args.coop_evaluations, "stages": args.coop_stages,
+            "smoothing": args.coop_smoothing}
+
+
+def _stages(text: str) -> tuple[int, ...]:
+    """``--coop-stages 2,4,8,16`` → (2, 4, 8, 16) (checked by the spec)."""
+    try:
+        return tuple(int(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be comma-separated interval counts such as "
+                                         f"2,4,8,16, got {text!r}") from None
 
 
 def plan_with(name: str, spec: Any) -> Plan:
@@ -101,6 +117,49 @@ def _evaluate(plan: Plan, run: Run | None) -> dict[str, float]:
     return out
 
 
+#: the regression's setting of ``coop-optimal``: two stages of 150 evaluations (≈3 s of
+#: planning instead of ≈15 s; the full search is ``twinrig plan arms --planner coop-optimal``)
+COOP_OPTIMAL_STAGES, COOP_OPTIMAL_EVALUATIONS = (2, 4), 150
+
+
+def coop_optimal_scenario(loc: Locus) -> Scenario:
+    """The cooperative minimum time on ``loc`` (issue 11) in the regression's reduced
+    setting, played in MuJoCo. The optimiser's path can depend on the last bits of floating
+    point on another machine, so the figures that follow the plan's shape are held to 0.5 %
+    (duration) and 2 % (errors, knot-level peak) instead of to rounding."""
+    from planners.arm_coop_optimal import CoopOptimalSpec
+
+    tol = {**_TOL, "duration": Tolerance(5e-3, 0.0), "peak_acc_knot": Tolerance(2e-2, 1e-6),
+           "peak_acc_sample": Tolerance(2e-3, 1e-6), "model2.max_err_x": Tolerance(2e-2, 2e-6),
+           "model2.max_err_y": Tolerance(2e-2, 2e-6)}
+    return Scenario(name="arms.min_time.coop_optimal", rig=NAME,
+                    description="S, cooperative minimum time of both arms (coop-optimal, "
+                                "limits at every sample; 2 stages x 150 evaluations)",
+                    make_plan=lambda: plan_with("coop-optimal",
+                                                CoopOptimalSpec(loc, stages=COOP_OPTIMAL_STAGES,
+                                                                evaluations=COOP_OPTIMAL_EVALUATIONS)),
+                    evaluate=_evaluate, tolerances=tol, units=_UNITS, settle=SETTLE,
+                    simulate=True, group="arms.min_time", variant="coop_optimal")
+
+
+def coop_optimal_summary(plan: Plan) -> list[str]:
+    """What ``twinrig plan`` prints of a coop-optimal plan besides the peaks: the split, the
+    certificate, which limit is active where, the planning time (all from plan.json)."""
+    m = plan.metrics
+    act = ", ".join(f"{k[len('active.'):]} {v * 100:.0f} %" for k, v in m.items()
+                    if k.startswith("active.") and v > 0)
+    spans = plan.params.get("active_limits", [])
+    return [f"split: best constant w = {m['constant_split_w']:.3f} ({m['constant_split_time']:.3f} s "
+            f"on the search grid), optimised curve: A's mean share {m['mean_share_A']:.3f}",
+            f"lower bound (relaxation) {m['lower_bound']:.3f} s: at most "
+            f"{m['optimality_gap_max'] * 100:.1f} % above the optimum",
+            f"at a limit (>= 97 %, share of samples): {act}",
+            f"  {len(spans)} intervals in plan.json params.active_limits; slowdown after the "
+            f"sample check {m['slowdown']:.5f}, worst ratio {m['limit_ratio']:.5f}",
+            f"planning {m['planning_wall_time']:.1f} s wall, {m['evaluations']} TOPP "
+            f"evaluations ({m['optimiser_stop']})"]
+
+
 # ------------------------------------------------------------------------- the glue
 class ArmsRig(CoopRig[DualArmParams, ArmRunMetrics]):
     """The arms rig's CLI glue."""
@@ -116,8 +175,9 @@ class ArmsRig(CoopRig[DualArmParams, ArmRunMetrics]):
         add_locus_arguments(p)
         p.add_argument("--planner", choices=PLANNERS, default="two-stage",
                        help="two-stage cooperative planner (sec. 3.4), single-robot minimum time "
-                            "(Appendix E), its exact optimum (toppra), or robot A alone on the "
-                            "specified trajectory (default two-stage)")
+                            "(Appendix E), its exact optimum (toppra), robot A alone on the "
+                            "specified trajectory, or both arms' cooperative minimum time "
+                            "(coop-optimal) (default two-stage)")
         p.add_argument("--radius", type=float, default=0.01, metavar="M",
                        help="S-locus arc radius r_s, m (default 0.01)")
         p.add_argument("--vmax", type=float, default=V_MAX_C, metavar="M/S",
@@ -151,6 +211,16 @@ class ArmsRig(CoopRig[DualArmParams, ArmRunMetrics]):
                              "with switch points ('min', = 'auto') (default auto)")
         g2.add_argument("--n-grid", type=int, default=2000, metavar="N",
                         help="toppra grid intervals for single-optimal (default 2000)")
+        g3 = p.add_argument_group("cooperative minimum time (coop-optimal, issue 11)")
+        g3.add_argument("--coop-evaluations", type=int, default=700, metavar="N",
+                        help="TOPP evaluations of the split optimiser per stage; 0 keeps the "
+                             "best constant split (default 700)")
+        g3.add_argument("--coop-stages", type=_stages, default=(2, 4, 8, 16), metavar="N,N,...",
+                        help="spline intervals of the split curve per stage, each a multiple "
+                             "of the one before (default 2,4,8,16)")
+        g3.add_argument("--coop-smoothing", type=float, default=0.02, metavar="S",
+                        help="soft-minimum temperature of the search's TOPP, relative to the "
+                             "minimum; 0 searches on the exact time (default 0.02)")
 
     def plan_from_args(self, args: argparse.Namespace) -> Plan:
         loc = locus_from_args(args)
@@ -172,6 +242,8 @@ class ArmsRig(CoopRig[DualArmParams, ArmRunMetrics]):
         for j in JOINTS:
             lines.append(f"{j:8s} peak acc {m[f'{j}.peak_acc_knot']:.3f} rad/s² knot level, "
                          f"{m[f'{j}.peak_acc_sample']:.3f} rad/s² sample level")
+        if "split" in plan.params:
+            lines.extend(coop_optimal_summary(plan))
         return lines
 
     def rig_of(self, plan: Plan) -> DualArmParams:
@@ -207,6 +279,7 @@ class ArmsRig(CoopRig[DualArmParams, ArmRunMetrics]):
             sc("arms.min_time.optimal", "S, single-robot exact time optimum (toppra)",
                "optimal", lambda: plan_with("single-optimal", SingleOptimalSpec(loc, n_grid=1000)),
                simulate=False),
+            coop_optimal_scenario(loc),
         ]
 
     def add_compare_arguments(self, p: argparse.ArgumentParser) -> None:
@@ -217,13 +290,17 @@ class ArmsRig(CoopRig[DualArmParams, ArmRunMetrics]):
         p.add_argument("--cache", default=None, metavar="FILE.json",
                        help="cache the bisection result in this file (default: no cache)")
         p.add_argument("--json", default=None, metavar="FILE.json", help="also write the table as JSON")
+        p.add_argument("--coop-evaluations", type=int, default=700, metavar="N",
+                       help="the cooperative optimum's evaluations per stage in the "
+                            "like-for-like rows (default 700, the planner's)")
 
     def compare(self, args: argparse.Namespace) -> int:
         """Table 3.2: task completion time (minimum time) and maximum X/Y error (equal time),
         one arm vs the pair, ours beside the thesis's."""
         with Progress("comparing") as prog:
             r = table_3_2(args.iterations, args.node_budget,
-                          Path(args.cache) if args.cache else None, progress=prog)
+                          Path(args.cache) if args.cache else None, progress=prog,
+                          coop_evaluations=args.coop_evaluations)
             prog.done()
         print("\n".join(render(r)))
         if args.json:
