@@ -257,3 +257,35 @@ def test_a_run_without_actuator_forces_gets_no_force_plot(recordings, tmp_path):
         for v in read_views(path):
             if v.kind == "TimeSeries":
                 assert {label_unit(labels[e]) for e in scalars if v.contains(e)}, (rig, v.name)
+
+
+def test_user_locus_and_coop_split_entities_are_in_views(tmp_path):
+    """The entities other features add to the arms' recording — the given points of a fitted
+    user locus and the split a coop-optimal plan found — land in the planar view too, with
+    the true sign of y."""
+    from planners.arm_coop_optimal import CoopOptimalSpec, plan_coop_optimal
+    from planners.locus_fit import points_locus
+
+    th = np.linspace(0.0, np.pi, 40)
+    pts = np.column_stack([0.01 * (1 - np.cos(th)), -0.01 * np.sin(th)])   # y < 0 everywhere
+    loc = points_locus(pts)
+    plan = plan_coop_optimal(CoopOptimalSpec(loc, stages=(2,), evaluations=20, search_grid=60,
+                                             n_grid=400))
+    path = tmp_path / "coop.rrd"
+    arms.record(plan, None, path)
+    views = read_views(path)
+    ents = [e for e in list_entities(path) if not e.startswith(INTERNAL)]
+    for e in ("/arms/workpiece/given", "/arms/workpiece/split/A", "/arms/workpiece/split/pairs"):
+        assert e in ents
+    orphans = [e for e in ents if not any(v.contains(e) for v in views)]
+    assert not orphans, orphans
+    split_b = _strip(path, "/arms/workpiece/split/B")
+    assert split_b.shape[1] == 3 and np.allclose(split_b[:, 2], 0.0)
+    given = None
+    for ch in RrdReader(path).stream():
+        if ch.entity_path == "/arms/workpiece/given":
+            rb = ch.to_record_batch()
+            col = [n for n in rb.schema.names if n.endswith(":positions")][0]
+            given = np.asarray(rb.column(col).to_pylist()[-1])
+    assert given is not None and given.shape == (40, 3)
+    assert np.allclose(given[:, :2], pts - pts[0], atol=1e-12)   # true coordinates, y < 0
