@@ -302,3 +302,18 @@ def rig_spec(name: str, **overrides: Any) -> RigSpec:
 def quantum(spec: RigSpec) -> np.ndarray:
     """(n_channels,) reading quantum of every channel, rad or m."""
     return np.array([c.resolution for c in spec.channels])
+
+
+#: CANopen node id of each joint's CiA 402 drive (``twinrig run --backend canopen://...``;
+#: ``--node-ids JOINT=ID,...`` overrides). A rig not listed numbers its joints 1, 2, ...
+CANOPEN_NODE_IDS: dict[str, dict[str, int]] = {
+    "belt": {"belt.motor": 1},
+    "arms": {"A.alpha": 1, "A.beta": 2, "B.alpha": 3, "B.beta": 4},
+    "gantry": {"A.x": 1, "A.y": 2, "B.x": 3, "B.y": 4},
+}
+
+
+def canopen_node_ids(spec: RigSpec) -> dict[str, int]:
+    """Joint → CANopen node id of ``spec``'s drives (:data:`CANOPEN_NODE_IDS`)."""
+    table = CANOPEN_NODE_IDS.get(spec.name, {})
+    return {j: table.get(j, i + 1) for i, j in enumerate(spec.joints)}
