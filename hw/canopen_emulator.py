@@ -167,6 +167,8 @@ class EmulatedDrives:
         self.sync_count = 0
         self.last_sync = time.monotonic()
         self.master_hb: float | None = None
+        self.idle_settle = 0.5
+        self._settle_pending = False
         self.units = C.joint_units(spec)
         missing = {f.joint for f in faults if f.kind == "missing"}
         self.network = canopen.Network(open_bus(addr))
@@ -248,6 +250,8 @@ class EmulatedDrives:
         if after is before:
             return
         self._event("state", f"node {d.id} ({d.name}): {before.value} -> {after.value}")
+        if before is C.State.OPERATION_ENABLED:
+            self._settle_pending = True
         if after is C.State.OPERATION_ENABLED:
             d.guard = SetpointGuard(d.sub, self.held[d.j:d.j + 1], what="emulator")
             d.k = 0
@@ -334,6 +338,7 @@ class EmulatedDrives:
             x = float(d.ramp.next()[0])
             if d.ramp.done:
                 d.ramp = None
+                self._settle_pending = True
                 d.sm.reaction_done()
                 d.sm.quick_stop_done()
             return x
@@ -436,12 +441,24 @@ class EmulatedDrives:
                 elif now - max(self.last_sync, d.enabled_at) > self.sync_timeout:
                     self._fault(d, 0x8700, f"no SYNC for {now - self.last_sync:.3g} s while "
                                            f"enabled (sync timeout {self.sync_timeout:g} s)")
+            if self._settle_pending and not any(d.sm.moving for d in self.drives) and \
+                    now - self.last_sync > 0.02:
+                self._settle_idle()
             ramping = any(d.ramp is not None for d in self.drives)
             if ramping and (self.bus_off or now - self.last_sync > 4 * self.spec.period + 0.02):
                 for _ in range(StopRamp.max_length(self.spec) + 1):   # the drive's own clock
                     if not any(d.ramp is not None for d in self.drives):
                         break
                     self._tick()
+
+    def _settle_idle(self) -> None:
+        """After a run, the scene goes on holding the last set-point for ``idle_settle`` s of
+        virtual time (as the UDP emulator between sessions), so the next run finds the rig at
+        rest where it stopped."""
+        self._settle_pending = False
+        for _ in range(int(round(self.idle_settle / self.spec.period))):
+            self.loop.tick(self.held)
+        self._measure_now()
 
     def _consumer_word(self, d: _Drive) -> int:
         try:

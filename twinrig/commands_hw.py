@@ -117,16 +117,22 @@ def _cmd_run(args: argparse.Namespace) -> int:
     # pre-flight: every option and the plan are checked before anything is built or moves
     feedback_timeout = in_range("--feedback-timeout", args.feedback_timeout, 0.01, 60.0, "s")
     in_range("--approach-speed", args.approach_speed, 0.0, 1.0, lo_open=True)
-    udp = None if args.backend == "sim" else parse_udp_url(args.backend)
+    can = args.backend.startswith("canopen://")
+    udp = None if args.backend == "sim" or can else parse_udp_url(args.backend)
     if udp is None and (args.key is not None or args.insecure_loopback or args.bind):
         raise ParameterError("--key, --insecure-loopback and --bind apply to udp:// backends, "
-                             "not to --backend sim")
+                             f"not to --backend {args.backend}")
+    if args.node_ids is not None and not can:
+        raise ParameterError("--node-ids applies to canopen:// backends only")
     opts = run_options_from_args(args, plan, mod)
-    pf = preflight(plan, spec, opts, exact_derivatives=udp is None)
+    pf = preflight(plan, spec, opts, exact_derivatives=udp is None and not can)
     if pf.lowpass_ignored and opts.lowpass is not None:
         print(f"note: --lowpass {opts.lowpass.cutoff_hz:g} is not applied on --backend sim: the "
               f"simulator gives exact velocities and accelerations", file=sys.stderr)
-    if udp is None:
+    if can:
+        from hw.canopen_cli import canopen_actuators
+        act = canopen_actuators(args, spec, feedback_timeout)   # bus budget checked; nothing sent
+    elif udp is None:
         if args.approach:
             print("note: --approach does nothing on --backend sim: the simulated rig starts at "
                   "rest on the plan's first set-point", file=sys.stderr)
@@ -145,7 +151,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         raise
     prog = Progress(f"running on {act.backend}")
     with act:
-        if udp is not None and args.approach and _approach(args, spec, plan, act, out):
+        if (udp is not None or can) and args.approach and _approach(args, spec, plan, act, out):
             act.configure()   # a new session from where the approach left the rig
         run = play(mod, plan, act, options=opts, log=out / RUN_LOG, progress=prog)
     prog.done()
@@ -168,6 +174,9 @@ def timing_metrics(run: Run) -> dict[str, float]:
 
 def _cmd_reset(args: argparse.Namespace) -> int:
     spec = rig_spec(args.rig)
+    if args.backend.startswith("canopen://"):
+        from hw.canopen_cli import reset_drives
+        return reset_drives(args, spec)
     udp = parse_udp_url(args.backend)
     act = _udp_actuators(args, spec, udp)
     with act:
@@ -196,6 +205,9 @@ def _add_link_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _cmd_emulate(args: argparse.Namespace) -> int:
+    if getattr(args, "bus", None) is not None:
+        from hw.canopen_emulator import emulate_drives_from_args
+        return emulate_drives_from_args(args)
     return emulate_from_args(args)
 
 
@@ -236,8 +248,9 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("rig", choices=list(rig_names()), help="the rig the plan is for")
     p.add_argument("--plan", required=True, type=Path, help="plan folder (plan.csv + plan.json)")
     p.add_argument("--backend", default="sim",
-                   help="'sim' (MuJoCo) or 'udp://HOST:PORT' (a rig or `twinrig emulate`); "
-                        "default sim")
+                   help="'sim' (MuJoCo), 'udp://HOST:PORT' (a rig or `twinrig emulate`) or "
+                        "'canopen://INTERFACE/CHANNEL?bitrate=BIT_PER_S' (CiA 402 drives, "
+                        "hw/CANOPEN.md); default sim")
     p.add_argument("--out", required=True, type=Path, help="run folder to write")
     p.add_argument("--settle", type=float, default=None,
                    help="hold the last set-point this long after the plan, s (default: the "
@@ -265,6 +278,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
                         "than the following-error limit)")
     p.add_argument("--yes", action="store_true", help="do not ask before the approach move")
     p.add_argument("--no-record", action="store_true", help="do not write run.rrd")
+    _add_canopen_run_arguments(p)
     p.set_defaults(func=_cmd_run)
 
     p = subparsers.add_parser(
@@ -273,7 +287,10 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
                     "is reset. This connects, prints what was latched and clears it. Make sure "
                     "the rig is safe first.")
     p.add_argument("rig", choices=list(rig_names()), help="the rig")
-    p.add_argument("--backend", required=True, help="the rig: udp://HOST:PORT")
+    p.add_argument("--backend", required=True,
+                   help="the rig: udp://HOST:PORT or canopen://INTERFACE/CHANNEL?bitrate=...")
+    p.add_argument("--node-ids", default=None, metavar="JOINT=ID,...",
+                   help="(canopen://) node ids of the drives (default: the rig's map)")
     p.add_argument("--reason", default="reset by operator", help="logged by the rig")
     _add_link_arguments(p)
     p.set_defaults(func=_cmd_reset)
@@ -289,6 +306,7 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
         description="A rig emulator speaking the twinrig protocol (hw/PROTOCOL.md): encoder "
                     "quantisation, the belt's laser near the target, its own watchdog.")
     add_emulate_arguments(p)
+    _add_canopen_emulate_arguments(p)
     p.set_defaults(func=_cmd_emulate)
 
     p = subparsers.add_parser(
@@ -306,6 +324,20 @@ def add_commands(subparsers: argparse._SubParsersAction) -> None:
                         "/ 2pi; gantry 8192 pulse/rev / 10 mm lead); repeatable")
     p.add_argument("--out", required=True, type=Path, help="file to write")
     p.set_defaults(func=_cmd_export)
+
+
+def _add_canopen_run_arguments(p: argparse.ArgumentParser) -> None:
+    """``--backend canopen://...`` and ``--node-ids`` (hw/CANOPEN.md)."""
+    p.add_argument("--node-ids", default=None, metavar="JOINT=ID,...",
+                   help="(--backend canopen://INTERFACE/CHANNEL?bitrate=BIT_PER_S) CANopen node "
+                        "ids of the joints' CiA 402 drives, overriding the rig's map in "
+                        "hw/rigs.py (see hw/CANOPEN.md)")
+
+
+def _add_canopen_emulate_arguments(p: argparse.ArgumentParser) -> None:
+    """``twinrig emulate <rig> --bus canopen://...``: emulated CiA 402 drives."""
+    from hw.canopen_emulator import add_arguments
+    add_arguments(p, with_rig=False)
 
 
 def main(argv: list[str] | None = None) -> int:
