@@ -30,7 +30,8 @@ def canopen_actuators(args: argparse.Namespace, spec: RigSpec,
 
 def reset_drives(args: argparse.Namespace, spec: RigSpec) -> int:
     """``twinrig reset <rig> --backend canopen://...``: fault reset of every drive in FAULT."""
-    with canopen_actuators(args, spec) as act:
+    act = canopen_actuators(args, spec)
+    with act:
         said = act.reset_latch(args.reason)
     print(f"{spec.name} at {act.backend}: {said}")
     return 0

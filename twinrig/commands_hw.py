@@ -131,12 +131,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
               f"simulator gives exact velocities and accelerations", file=sys.stderr)
     if can:
         from hw.canopen_cli import canopen_actuators
-        act = canopen_actuators(args, spec, feedback_timeout)   # bus budget checked; nothing sent
+        act: Actuators = canopen_actuators(args, spec, feedback_timeout)   # budget checked
     elif udp is None:
         if args.approach:
             print("note: --approach does nothing on --backend sim: the simulated rig starts at "
                   "rest on the plan's first set-point", file=sys.stderr)
-        act: Actuators = SimActuators(spec, mod.scene_for(plan))
+        act = SimActuators(spec, mod.scene_for(plan))
     else:
         udp_act = _udp_actuators(args, spec, udp, feedback_timeout)   # key checked; nothing sent
         act = udp_act
