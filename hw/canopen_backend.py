@@ -554,13 +554,13 @@ class CanopenActuators(Actuators):
         quiet = now - self._last_hb
         lost = [i for i in range(self.spec.n_joints) if quiet[i] > self.opt.consumer_ms / 1000.0]
         if lost:
-            silent = self._sent > done and now - self._t_sent[min(done, self._rows - 1)] > \
-                self.opt.consumer_ms / 1000.0
+            overdue = now - self._t_sent[min(done, self._rows - 1)] if self._sent > done else 0.0
+            silent = overdue > 2 * self.opt.heartbeat_ms / 1000.0
             names = ", ".join(self.who(i) for i in lost)
-            if silent and len(lost) == self.spec.n_joints:
-                text = (f"every drive fell silent ({names}): no heartbeat and no TPDO for "
-                        f"{float(np.min(quiet[lost])):.3g} s (consumer time "
-                        f"{self.opt.consumer_ms} ms): bus-off, cable or power lost?")
+            if silent:
+                text = (f"every drive fell silent: no TPDO for {overdue:.3g} s since SYNC {done}, "
+                        f"no heartbeat from {names} for {float(np.max(quiet[lost])):.3g} s "
+                        f"(consumer time {self.opt.consumer_ms} ms): bus-off, cable or power lost?")
             else:
                 text = (f"no heartbeat from {names} for {float(np.max(quiet[lost])):.3g} s "
                         f"(consumer time {self.opt.consumer_ms} ms)")

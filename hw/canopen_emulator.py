@@ -105,7 +105,13 @@ class _Drive:
         self.j, self.node, self.units = j, node, units
         lim = spec.limits[j]
         self.name = lim.name
-        self.sub = replace(spec, limits=(lim,), channels=(spec.encoder(lim.name),), laser_aim={})
+        # the drive checks its targets in whole increments: a difference of rounded values is
+        # off by up to one increment per rounding (range ½, velocity 1, acceleration 2
+        # increments per period^k), which the limits admit on top of the rig's
+        q, T = 1.0 / units.cf, spec.period
+        own = replace(lim, lower=lim.lower - 0.5 * q, upper=lim.upper + 0.5 * q,
+                      velocity=lim.velocity + q / T, acceleration=lim.acceleration + 2 * q / T**2)
+        self.sub = replace(spec, limits=(own,), channels=(spec.encoder(lim.name),), laser_aim={})
         self.sm = C.DriveStateMachine()
         self.target = 0                    # position units, last RPDO / SDO
         self.mode = 0

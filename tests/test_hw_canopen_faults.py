@@ -1,0 +1,141 @@
+"""Faults of the CANopen path, each injected into emulated CiA 402 drives running in their own
+process (python-can udp_multicast on loopback, a bus of its own per test): the run stops
+safely with the reason, the master's log intact up to the stop, nothing moved when the fault
+is found before the drives were enabled.
+
+- a drive fault with EMCY: the run stops naming node, joint, error code and its meaning; the
+  other drives ramp to rest;
+- a lost heartbeat: the master stops naming the node;
+- a missing node at start and an SDO abort during configuration: refused before any drive
+  was enabled, naming node, joint and object;
+- a bus-off of the drives' controller: every drive falls silent, the master stops saying so;
+- a bus-off of the master's own controller (in one process, on python-can's virtual bus):
+  the master falls silent and the drives' heartbeat consumers stop them.
+Deadlines are generous (noisy shared machine); no speed is asserted.
+"""
+
+from __future__ import annotations
+
+import threading
+
+import numpy as np
+import pytest
+
+from hw.canopen_backend import CanopenActuators, CanopenOptions, DriveMissing
+from hw.canopen_testing import smooth_plan, spawn_drives, stop_drives, unique_bus
+from hw.cia402 import DriveError
+from hw.protocol import Reason
+from hw.rigs import rig_spec
+from hw.runlog import read_log
+from hw.runner import RunStopped, run_plan
+
+pytest.importorskip("canopen")
+SPEC = rig_spec("gantry")
+PLAN = smooth_plan(SPEC, n=300)
+START = ",".join(f"{x:.17g}" for x in PLAN.commands()[0])
+
+
+def _run_with(fault: str, tmp_path, options: CanopenOptions | None = None):
+    bus = unique_bus()
+    proc = spawn_drives("gantry", bus, "--initial", START, "--max-wall", "60", "--fault", fault,
+                        "--log", str(tmp_path / "drives.jsonl"))
+    try:
+        with CanopenActuators(SPEC, bus, options=options) as act:
+            with pytest.raises((RunStopped, DriveError)) as e:
+                run_plan(PLAN, act, log=tmp_path / "run.log.jsonl")
+    finally:
+        out, err = stop_drives(proc)
+    assert "Traceback" not in err, err
+    return e.value, out
+
+
+def _log_intact(path, upto_min: int):
+    log = read_log(path)
+    assert not log.truncated and log.header["joints"] == list(SPEC.joints)
+    k = log.k
+    assert k.size >= upto_min and np.array_equal(k[:upto_min], np.arange(upto_min))
+    stop = log.event("stop")
+    assert stop is not None
+    return log, stop
+
+
+def test_a_drive_fault_with_emcy_stops_the_run_with_its_error_code(tmp_path):
+    err, out = _run_with("emcy:B.x@60", tmp_path)
+    assert isinstance(err, RunStopped) and err.reason == Reason.INTERNAL
+    assert "node 3 (joint B.x) sent EMCY 0x2310 (continuous over-current" in str(err)
+    log, stop = _log_intact(tmp_path / "run.log.jsonl", 60)
+    assert "EMCY 0x2310" in stop["text"]
+    assert "fault: node 3 (B.x): EMCY 0x2310" in out
+    assert "node 1" not in out.split("fault:", 1)[1]   # only B.x faulted: the others were ramped
+    # the other drives were brought to rest by the master's ramp, within their limits
+    tail = log.meas[log.k >= 60]
+    assert tail.shape[0] > 0 and np.all(np.isfinite(tail))
+
+
+def test_a_lost_heartbeat_stops_the_run_naming_the_node(tmp_path):
+    err, out = _run_with("heartbeat:A.y@40", tmp_path)
+    assert isinstance(err, RunStopped) and err.reason == Reason.LINK_QUIET
+    assert "no heartbeat from node 2 (joint A.y)" in str(err)
+    _log_intact(tmp_path / "run.log.jsonl", 40)
+    assert "heartbeat: node 2 (A.y): heartbeat stopped" in out
+
+
+def test_a_missing_node_is_refused_before_anything_is_configured(tmp_path):
+    err, out = _run_with("missing:B.y", tmp_path)
+    assert isinstance(err, DriveMissing)
+    assert "node 4 (joint B.y) does not answer" in str(err) and "nothing was configured" in str(err)
+    assert not (tmp_path / "drives.jsonl").exists()   # no drive was ever enabled
+    assert not (tmp_path / "run.log.jsonl").exists()
+
+
+def test_an_sdo_abort_during_configuration_is_refused_naming_the_object(tmp_path):
+    err, out = _run_with("sdo-abort:A.x:0x6065", tmp_path)
+    assert isinstance(err, DriveError)
+    assert "node 1 (joint A.x) refused the SDO write 0x6065:00 (following error window)" in str(err)
+    assert "0x06090030" in str(err)
+    assert not (tmp_path / "drives.jsonl").exists()
+    assert "sdo-abort: node 1 (A.x)" in out
+
+
+def test_a_bus_off_of_the_drives_stops_the_run(tmp_path):
+    err, out = _run_with("bus-off@50", tmp_path)
+    assert isinstance(err, RunStopped) and err.reason == Reason.LINK_QUIET
+    assert "every drive fell silent" in str(err)
+    _log_intact(tmp_path / "run.log.jsonl", 50)
+    assert "bus-off: bus controller bus-off (injected)" in out
+
+
+def test_a_bus_off_of_the_master_makes_it_fall_silent_and_the_drives_stop(tmp_path):
+    import can
+    from hw.canopen_bus import parse_canopen_url
+    from hw.canopen_emulator import EmulatedDrives
+    addr = parse_canopen_url(f"canopen://virtual/v12can-{id(tmp_path)}")
+    drives = EmulatedDrives(SPEC, addr, {"A.x": 1, "A.y": 2, "B.x": 3, "B.y": 4},
+                            initial=PLAN.commands()[0])
+    stop = threading.Event()
+    th = threading.Thread(target=drives.serve, kwargs=dict(max_wall=60, stop=stop), daemon=True)
+    th.start()
+    try:
+        act = CanopenActuators(SPEC, addr, options=CanopenOptions(consumer_ms=200))
+        with act:
+            act.configure()
+            bus = act.network.bus
+            real_send, sent = bus.send, [0]
+
+            def send(msg, timeout=None):
+                sent[0] += 1
+                if sent[0] > 5 * 80:   # ~80 cycles of RPDOs + SYNC, then the controller is off
+                    raise can.CanOperationError("bus-off (test)")
+                return real_send(msg, timeout)
+            bus.send = send
+            with pytest.raises(RunStopped) as e:
+                run_plan(PLAN, act, log=tmp_path / "run.log.jsonl")
+        assert e.value.reason == Reason.LINK_QUIET
+        assert "the CAN bus refused a frame" in str(e.value) and "fell silent" in str(e.value)
+        _log_intact(tmp_path / "run.log.jsonl", 50)
+        assert any(what == "fault" and "EMCY 0x8130" in text for what, text in drives.events), \
+            drives.events
+    finally:
+        stop.set()
+        th.join(timeout=10)
+        drives.close()
