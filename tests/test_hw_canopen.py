@@ -124,3 +124,21 @@ def test_the_belt_at_125_us_does_not_fit_the_bus_and_nothing_is_opened():
     with pytest.raises(BusBudgetExceeded, match=r"381 bits per 125 µs cycle at 1000 kbit/s.*SYNC"
                                                  r".*RPDO1.*TPDO1.*TPDO2"):
         CanopenActuators(rig_spec("belt"), "canopen://socketcan/can_does_not_exist?bitrate=1000000")
+
+
+def test_an_acceleration_beyond_the_limit_is_refused_across_writes(bus):
+    """Each write alone is smooth; together they reverse 0.1 m/s in one period (100 m/s², ten
+    times the limit): refused by the master before it is sent. (Last: it moves the rig.)"""
+    T, a, v = SPEC.period, 9.5, 0.1
+    n_acc = int(v / (a * T))
+    u0 = PLAN.commands()[0]
+    up = u0[None, :] + (0.5 * a * (np.arange(n_acc + 1) * T) ** 2)[:, None] * [1, 0, 0, 0]
+    with CanopenActuators(SPEC, bus) as act:
+        act.configure()
+        act.activate(400, up)
+        back = up[-1] - (up[-1] - up[-2]) * np.arange(1, 6)[:, None]
+        with pytest.raises(LimitViolation, match=rf"A\.x.*sample {n_acc + 1}\b.*acceleration"):
+            act.write(n_acc + 1, back)
+        act.stop("test over")
+        st = act.deactivate()
+        assert st.state == RigState.STOPPED and st.reason == Reason.REQUESTED
