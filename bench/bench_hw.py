@@ -31,6 +31,14 @@ Every party that matters for timing runs in its own process (``python -m hw.emul
    emulator: within 20 %). The 240 s run dominates the wall time (≈ 100 s: the emulator
    plays and logs ≈ 20 k samples/s).
 
+6. **CANopen cycle statistics at 2 ms** (``canopen``): the gantry's four CiA 402 drives
+   emulated in another process (``python -m hw.canopen_emulator``) on python-can's
+   udp_multicast bus; the master (:class:`hw.canopen_backend.CanopenActuators`, ``paced``)
+   sends RPDOs + SYNC by the wall clock at 2 ms. Printed: configure time (SDO configuration of
+   four drives), SYNC lateness (p50, p99, worst, cycles later than one period), the round trip
+   SYNC → the last drive's TPDO1, the bus budget of the cycle at 1 Mbit/s; and the lockstep
+   rate (cycles/s when the next cycle waits for the answers, as the tests run).
+
 Run: ``/work/main/.venv/bin/python bench/bench_hw.py [--quick] [--only SECTION ...]``
 (default ≈ 3 min on 2 cores at a load of 2, longer on a more loaded machine; ``--quick``
 ≈ 30 s with shorter plans and fewer repetitions). Numbers are measured in this run; nothing
@@ -56,7 +64,7 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve()
-SECTIONS = ("auth", "link", "lateness", "supervision", "rss")
+SECTIONS = ("auth", "link", "lateness", "supervision", "rss", "canopen")
 SUPERVISION_TIMEOUT = 0.1
 #: supervision timeout of the long unpaced runs of section 5, s: on a loaded machine a pause
 #: of the adapter of more than 0.1 s is likely somewhere in 4 minutes and would end the run
@@ -732,6 +740,60 @@ def bench_rss(quick: bool, tmp: Path, key: Path) -> None:
 
 
 # ----------------------------------------------------------------------------- main
+def bench_canopen(quick: bool, tmp: Path) -> None:
+    """Section 6: the CANopen master paced at 2 ms against emulated drives in a process."""
+    print("\n6. CANopen: gantry, 4 emulated CiA 402 drives on udp_multicast, cycle 2 ms")
+    try:
+        import canopen  # noqa: F401
+    except ImportError:
+        print("   skipped: the 'canopen' extra is not installed")
+        return
+    from hw.canopen_backend import CanopenActuators, CanopenOptions
+    from hw.canopen_testing import smooth_plan, spawn_drives, stop_drives, unique_bus
+    from hw.rigs import rig_spec
+    from hw.runner import RunStopped, run_plan
+    spec = rig_spec("gantry")
+    for paced, n in ((True, 500 if quick else 2500), (False, 300 if quick else 1000)):
+        plan = smooth_plan(spec, n=n)
+        start = ",".join(f"{x:.17g}" for x in plan.commands()[0])
+        bus = unique_bus()
+        proc = spawn_drives("gantry", bus, "--initial", start, "--max-wall", "300")
+        stopped = ""
+        try:
+            act = CanopenActuators(spec, bus, options=CanopenOptions(paced=paced))
+            with act:
+                t0 = time.perf_counter()
+                act.configure()
+                t_cfg = time.perf_counter() - t0
+                t0 = time.perf_counter()
+                try:
+                    run_plan(plan, act)
+                except RunStopped as e:   # what a loaded machine does to a 2 ms cycle: said
+                    stopped = str(e).split("; log:")[0]
+                wall = time.perf_counter() - t0
+        except Exception as e:   # noqa: BLE001 - a benchmark reports, it does not stop
+            print(f"   {'paced' if paced else 'lockstep'}: failed: {type(e).__name__}: {e}")
+            continue
+        finally:
+            stop_drives(proc)
+        if stopped:
+            print(f"   {'paced' if paced else 'lockstep'}: {stopped}")
+        if paced:
+            lt = act.lateness
+            rt = np.array(act.round_trip) if act.round_trip else np.zeros(1)
+            print(f"   configure (NMT, SDO configuration and PDO mapping of 4 drives): {t_cfg:.2f} s")
+            print(f"   paced: {lt.count} SYNC cycles in {wall:.2f} s ({lt.count / wall:.0f}/s, "
+                  f"goal {1 / spec.period:.0f}/s); SYNC lateness p50 {ms(lt.quantile(0.5))}, "
+                  f"p99 {ms(lt.quantile(0.99))}, worst {ms(lt.worst)}; "
+                  f"{lt.late_ticks} cycles later than one period")
+            print(f"   round trip SYNC -> last TPDO1: median {ms(float(np.median(rt)))}, "
+                  f"p99 {ms(float(np.quantile(rt, 0.99)))}, max {ms(float(rt.max()))}")
+            print(f"   bus budget at 1 Mbit/s: {act.budget.describe()}")
+        else:
+            print(f"   lockstep: {n} cycles in {wall:.2f} s = {n / wall:.0f} cycles/s "
+                  f"({n / wall * spec.period:.2f} × the rig's rate)")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true",
@@ -754,7 +816,8 @@ def main(argv: list[str] | None = None) -> int:
                 "link": lambda: bench_link(args.quick, tmp, key),
                 "lateness": lambda: bench_lateness(args.quick, tmp, key),
                 "supervision": lambda: bench_supervision(args.quick, tmp, key),
-                "rss": lambda: bench_rss(args.quick, tmp, key)}
+                "rss": lambda: bench_rss(args.quick, tmp, key),
+                "canopen": lambda: bench_canopen(args.quick, tmp)}
         try:
             for name in SECTIONS:
                 if name in todo:

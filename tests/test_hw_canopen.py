@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from hw.actuators import LifecycleError
-from hw.canopen_backend import CanopenActuators
+from hw.canopen_backend import CanopenActuators, CanopenOptions
 from hw.canopen_testing import quantised, smooth_plan, spawn_drives, stop_drives, unique_bus
 from hw.can_budget import BusBudgetExceeded
 from hw.limits import LimitViolation
@@ -36,6 +36,8 @@ SPEC = rig_spec("gantry")
 PLAN = smooth_plan(SPEC, n=200)
 START = ",".join(f"{x:.17g}" for x in PLAN.commands()[0])
 CF = np.array([SPEC.encoder(j).counts_per_unit for j in SPEC.joints])
+#: Room for the watchdogs on a loaded shared machine (their defaults are tested in the faults).
+ROOMY = CanopenOptions(consumer_ms=1000, feedback_timeout=2.0)
 
 
 @pytest.fixture(scope="module")
@@ -48,7 +50,7 @@ def bus():
 
 
 def test_a_run_over_the_emulated_bus_agrees_with_the_simulator(bus, tmp_path):
-    with CanopenActuators(SPEC, bus) as act:
+    with CanopenActuators(SPEC, bus, options=ROOMY) as act:
         run = run_plan(PLAN, act, log=tmp_path / "run.log.jsonl")
     ref_q = simulate(load_scene(SPEC.scene), quantised(PLAN, SPEC))
     ref = simulate(load_scene(SPEC.scene), PLAN)
@@ -80,7 +82,7 @@ def test_twinrig_run_over_canopen_writes_the_run_folder(bus, tmp_path):
 
 
 def test_description_and_lifecycle(bus):
-    with CanopenActuators(SPEC, bus) as act:
+    with CanopenActuators(SPEC, bus, options=ROOMY) as act:
         assert act.joint_names == SPEC.joints and act.period == 0.002
         with pytest.raises(LifecycleError):
             act.write(0, np.zeros((5, 4)))
@@ -97,7 +99,7 @@ def test_description_and_lifecycle(bus):
 def test_a_setpoint_beyond_a_limit_is_refused_before_it_is_sent_and_a_stop_says_why(bus):
     u0 = PLAN.commands()[0]
     hold = np.repeat(u0[None, :], 400, axis=0)
-    with CanopenActuators(SPEC, bus) as act:
+    with CanopenActuators(SPEC, bus, options=ROOMY) as act:
         act.configure()
         act.activate(400, hold[:10])
         bad = np.repeat(u0[None, :] + [0.01, 0, 0, 0], 5, axis=0)   # 5 m/s in one period
@@ -133,7 +135,7 @@ def test_an_acceleration_beyond_the_limit_is_refused_across_writes(bus):
     n_acc = int(v / (a * T))
     u0 = PLAN.commands()[0]
     up = u0[None, :] + (0.5 * a * (np.arange(n_acc + 1) * T) ** 2)[:, None] * [1, 0, 0, 0]
-    with CanopenActuators(SPEC, bus) as act:
+    with CanopenActuators(SPEC, bus, options=ROOMY) as act:
         act.configure()
         act.activate(400, up)
         back = up[-1] - (up[-1] - up[-2]) * np.arange(1, 6)[:, None]

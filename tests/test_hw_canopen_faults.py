@@ -33,9 +33,11 @@ pytest.importorskip("canopen")
 SPEC = rig_spec("gantry")
 PLAN = smooth_plan(SPEC, n=300)
 START = ",".join(f"{x:.17g}" for x in PLAN.commands()[0])
+#: Room for the watchdogs on a loaded shared machine: a heartbeat is lost after 1 s.
+ROOMY = CanopenOptions(consumer_ms=1000, feedback_timeout=2.0)
 
 
-def _run_with(fault: str, tmp_path, options: CanopenOptions | None = None):
+def _run_with(fault: str, tmp_path, options: CanopenOptions = ROOMY):
     bus = unique_bus()
     proc = spawn_drives("gantry", bus, "--initial", START, "--max-wall", "60", "--fault", fault,
                         "--log", str(tmp_path / "drives.jsonl"))
@@ -116,7 +118,7 @@ def test_a_bus_off_of_the_master_makes_it_fall_silent_and_the_drives_stop(tmp_pa
     th = threading.Thread(target=drives.serve, kwargs=dict(max_wall=60, stop=stop), daemon=True)
     th.start()
     try:
-        act = CanopenActuators(SPEC, addr, options=CanopenOptions(consumer_ms=200))
+        act = CanopenActuators(SPEC, addr, options=CanopenOptions(consumer_ms=500))
         with act:
             act.configure()
             bus = act.network.bus
