@@ -467,7 +467,9 @@ class CanopenActuators(Actuators):
             if self._quick_stop:
                 return self._held_counts, C.Command.QUICK_STOP.value
             ramp = self._ramp
-            assert ramp is not None   # made by _begin_stop
+            assert ramp is not None   # made by _local_stop
+            if ramp.done and k > 0:
+                return None   # at rest: nothing more to send; the drives are then disabled
             x = ramp.next()
             if k < self._sp.shape[0]:
                 self._sp[k] = x
@@ -507,7 +509,8 @@ class CanopenActuators(Actuators):
                 due = self._complete() >= k
             if due:
                 nxt = self._next_targets(k)
-                if nxt is None and self._state == RigState.RUNNING and self.opt.paced:
+                if nxt is None and self._state == RigState.RUNNING and self.opt.paced and \
+                        k < self._total:
                     self._local_stop(Reason.BUFFER_DRY, f"set-point buffer ran dry at sample {k} "
                                                         f"of {self._total}")
                 elif nxt is not None:
