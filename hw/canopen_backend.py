@@ -44,7 +44,7 @@ import numpy as np
 from hw import cia402 as C
 from hw.actuators import ActuatorStatus, Actuators, FeedbackBatch, LifecycleError
 from hw.can_budget import BusBudget, cycle_budget
-from hw.canopen_bus import (EDS, MASTER_NODE_ID, BusAddress, BusError, check_node_ids,
+from hw.canopen_bus import (EDS, MASTER_NODE_ID, BusAddress, BusError, arrival, check_node_ids,
                             default_node_ids, encoder_only, open_bus, parse_canopen_url)
 from hw.guard import Lateness, SetpointGuard, check_start
 from hw.protocol import Reason, RigState
@@ -189,6 +189,7 @@ class CanopenActuators(Actuators):
         self._cond = threading.Condition()
         self._emcy: list[tuple[int, int, int, bytes]] = []
         self._last_hb = np.full(spec.n_joints, np.nan)
+        self._suspect: float | None = None
         self._position: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.lateness = Lateness(spec.period)
         self.round_trip: list[float] = []
@@ -286,7 +287,8 @@ class CanopenActuators(Actuators):
 
     def _on_heartbeat(self, i: int):
         def cb(can_id: int, data: bytearray, timestamp: float) -> None:
-            self._last_hb[i] = time.monotonic()
+            self._last_hb[i] = max(self._last_hb[i], arrival(timestamp)) \
+                if np.isfinite(self._last_hb[i]) else arrival(timestamp)
         return cb
 
     # ------------------------------------------------------------------ configure
@@ -556,6 +558,12 @@ class CanopenActuators(Actuators):
                                                   f"{C.decode_statusword(sw).value.upper()}")
         quiet = now - self._last_hb
         lost = [i for i in range(self.spec.n_joints) if quiet[i] > self.opt.consumer_ms / 1000.0]
+        if not lost:
+            self._suspect = None
+        elif self._suspect is None or now - self._suspect < 0.02:
+            # confirmed on a later pass, once the receive thread has run
+            self._suspect = now if self._suspect is None else self._suspect
+            lost = []
         if lost:
             overdue = now - self._t_sent[min(done, self._rows - 1)] if self._sent > done else 0.0
             silent = overdue > 2 * self.opt.heartbeat_ms / 1000.0

@@ -122,6 +122,16 @@ def open_bus(addr: BusAddress):
         raise BusError(f"cannot open CAN bus {addr.url}: {type(e).__name__}: {e}") from None
 
 
+def arrival(timestamp: float) -> float:
+    """A received frame's arrival time on ``time.monotonic``'s clock, from python-can's
+    timestamp (the kernel's, on the epoch clock, where the interface has one): a watchdog
+    judges the link by when frames arrived, not by when a busy process got round to them."""
+    import time
+    mono, wall = time.monotonic(), time.time()
+    age = wall - float(timestamp) if timestamp else 0.0
+    return mono - min(max(0.0, age), 10.0)
+
+
 def default_node_ids(spec: RigSpec) -> dict[str, int]:
     """The node id of each joint's drive: the rig's map in :mod:`hw.rigs`, else 1, 2, ... in
     joint order."""

@@ -48,7 +48,7 @@ from pathlib import Path
 import numpy as np
 
 from hw import cia402 as C
-from hw.canopen_bus import (EDS, MASTER_NODE_ID, BusAddress, encoder_only, open_bus,
+from hw.canopen_bus import (EDS, MASTER_NODE_ID, BusAddress, arrival, encoder_only, open_bus,
                             parse_canopen_url, parse_node_ids)
 from hw.guard import SetpointGuard
 from hw.limits import LimitViolation, check_feedback
@@ -209,8 +209,12 @@ class EmulatedDrives:
     def _reader(self, d: _Drive):
         def read(index: int, subindex: int, od) -> int | None:
             with self.lock:
+                # a drive not in OPERATION ENABLED holds (and reports as its target) the
+                # set-point it stands on, whatever RPDOs it was sent meanwhile
+                target = d.target if d.sm.state is C.State.OPERATION_ENABLED else \
+                    self.units[d.j].to_counts(self.held[d.j])
                 live = {0x6041: d.sm.statusword, 0x6064: d.counts, 0x606C: d.vel_counts,
-                        0x607A: d.target, 0x603F: d.error_code, 0x1001: d.error_register,
+                        0x607A: target, 0x603F: d.error_code, 0x1001: d.error_register,
                         0x6061: d.mode}
                 return live.get(index)
         return read
@@ -270,7 +274,7 @@ class EmulatedDrives:
 
     def _on_master_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
         if not self.bus_off:
-            self.master_hb = time.monotonic()
+            self.master_hb = max(self.master_hb or 0.0, arrival(timestamp))
 
     # ------------------------------------------------------------------ faults
     def _event(self, what: str, text: str, **fields) -> None:
@@ -292,7 +296,9 @@ class EmulatedDrives:
         moving = d.sm.moving
         d.sm.fault()
         d.error_code = code
-        d.error_register = 0x01 | (0x02 if code >> 12 == 0x2 else 0) | (0x10 if code >> 12 == 0x8 else 0)
+        # CiA 301 error register: generic, current, communication (0x81xx), profile (0x8xxx)
+        d.error_register = 0x01 | (0x02 if code >> 12 == 0x2 else 0) | \
+            (0x10 if code >> 8 == 0x81 else 0x20 if code >> 12 == 0x8 else 0)
         if code == 0x8611:
             d.sm.following_error = True
         self._event("fault", f"node {d.id} ({d.name}): EMCY 0x{code:04X} "
@@ -394,7 +400,7 @@ class EmulatedDrives:
             if self.bus_off:
                 return
             self.sync_count += 1
-            self.last_sync = time.monotonic()
+            self.last_sync = max(self.last_sync, arrival(timestamp))
             if self.bus_off_at is not None and self.sync_count > self.bus_off_at and \
                     any(d.sm.moving for d in self.drives):
                 self._go_bus_off()
@@ -428,10 +434,26 @@ class EmulatedDrives:
             self._fault(d, 0x8140, "bus-off: the drive stops on its own")
 
     # ------------------------------------------------------------------ supervision
+    def _quiet(self, now: float) -> bool:
+        """Whether some enabled drive sees the master's heartbeat or SYNC overdue now."""
+        for d in self.drives:
+            if d.sm.state is not C.State.OPERATION_ENABLED or self.bus_off:
+                continue
+            ms = self._consumer_word(d) & 0xFFFF
+            if ms and self.master_hb is not None and now - self.master_hb > ms / 1000.0:
+                return True
+            if now - max(self.last_sync, d.enabled_at) > self.sync_timeout:
+                return True
+        return False
+
     def watchdog(self) -> None:
         """The drives' own supervision (call every few ms): the master's heartbeat within
         each drive's consumer time, SYNC while enabled; and the stop ramps on the drive's own
-        clock once the SYNCs have stopped."""
+        clock once the SYNCs have stopped. Overdue is judged on arrival times, and confirmed
+        after the bus's receive thread had 20 ms to handle what queued while this process was
+        not running."""
+        if self._quiet(time.monotonic()):
+            time.sleep(0.02)
         now = time.monotonic()
         with self.lock:
             for d in self.drives:

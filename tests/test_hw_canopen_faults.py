@@ -21,7 +21,7 @@ import threading
 import numpy as np
 import pytest
 
-from hw.canopen_backend import CanopenActuators, CanopenOptions, DriveMissing
+from hw.canopen_backend import CanopenActuators, CanopenOptions, DriveLatched, DriveMissing
 from hw.canopen_testing import smooth_plan, spawn_drives, stop_drives, unique_bus
 from hw.cia402 import DriveError
 from hw.protocol import Reason
@@ -37,7 +37,8 @@ START = ",".join(f"{x:.17g}" for x in PLAN.commands()[0])
 ROOMY = CanopenOptions(consumer_ms=1000, feedback_timeout=2.0)
 
 
-def _run_with(fault: str, tmp_path, options: CanopenOptions = ROOMY):
+def _run_with(fault: str, tmp_path, options: CanopenOptions = ROOMY, after=None):
+    """Run PLAN against drives with ``fault``; then ``after(bus)`` while they still run."""
     bus = unique_bus()
     proc = spawn_drives("gantry", bus, "--initial", START, "--max-wall", "60", "--fault", fault,
                         "--log", str(tmp_path / "drives.jsonl"))
@@ -45,6 +46,8 @@ def _run_with(fault: str, tmp_path, options: CanopenOptions = ROOMY):
         with CanopenActuators(SPEC, bus, options=options) as act:
             with pytest.raises((RunStopped, DriveError)) as e:
                 run_plan(PLAN, act, log=tmp_path / "run.log.jsonl")
+        if after is not None:
+            after(bus)
     finally:
         out, err = stop_drives(proc)
     assert "Traceback" not in err, err
@@ -61,8 +64,21 @@ def _log_intact(path, upto_min: int):
     return log, stop
 
 
+def _latched_until_reset(bus):
+    """The faulted drive refuses the next run (nothing moves) until a fault reset."""
+    with CanopenActuators(SPEC, bus, options=ROOMY) as act:
+        act.configure()
+        u = np.repeat(act.rig_position()[0][None, :], 10, axis=0)
+        with pytest.raises(DriveLatched, match=r"node 3 \(joint B.x\) is in FAULT \(error code "
+                                               r"0x2310.*twinrig reset gantry"):
+            act.activate(10, u)
+        assert act.reset_latch("test") == ("cleared node 3 (joint B.x): 0x2310 (continuous "
+                                           "over-current (output side))")
+        assert act.reset_latch("again") == "no drive was in FAULT"
+
+
 def test_a_drive_fault_with_emcy_stops_the_run_with_its_error_code(tmp_path):
-    err, out = _run_with("emcy:B.x@60", tmp_path)
+    err, out = _run_with("emcy:B.x@60", tmp_path, after=_latched_until_reset)
     assert isinstance(err, RunStopped) and err.reason == Reason.INTERNAL
     assert "node 3 (joint B.x) sent EMCY 0x2310 (continuous over-current" in str(err)
     log, stop = _log_intact(tmp_path / "run.log.jsonl", 60)
