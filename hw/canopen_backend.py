@@ -103,6 +103,14 @@ class CanopenOptions:
             raise ParameterError(f"capacity must be >= 256 set-points, got {self.capacity}")
 
 
+def _state_of(sw: int) -> C.State | None:
+    """The CiA 402 state of a statusword a drive sent, None if it means none."""
+    try:
+        return C.decode_statusword(sw)
+    except C.DriveError:
+        return None
+
+
 class _NodeLink:
     """:class:`hw.cia402.SdoLink` over a ``canopen.RemoteNode``'s SDO client: every failure
     a DriveError naming the node, the joint, the object and the cause."""
@@ -190,6 +198,8 @@ class CanopenActuators(Actuators):
         self._emcy: list[tuple[int, int, int, bytes]] = []
         self._last_hb = np.full(spec.n_joints, np.nan)
         self._suspect: float | None = None
+        self._nmt = np.full(spec.n_joints, 0x05)   # NMT state in each drive's heartbeat
+        self._nmt_since = float("inf")
         self._position: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.lateness = Lateness(spec.period)
         self.round_trip: list[float] = []
@@ -280,7 +290,7 @@ class CanopenActuators(Actuators):
                 return
             code = int.from_bytes(bytes(data[0:2]), "little")
             with self._cond:
-                if code != 0:
+                if code != 0 and len(self._emcy) < 64:   # a flood is one stop, not a backlog
                     self._emcy.append((i, code, int(data[2]), bytes(data[3:8])))
                 self._cond.notify_all()
         return cb
@@ -289,6 +299,8 @@ class CanopenActuators(Actuators):
         def cb(can_id: int, data: bytearray, timestamp: float) -> None:
             self._last_hb[i] = max(self._last_hb[i], arrival(timestamp)) \
                 if np.isfinite(self._last_hb[i]) else arrival(timestamp)
+            if arrival(timestamp) > self._nmt_since:   # not one sent before our NMT start
+                self._nmt[i] = int(data[0]) & 0x7F if len(data) >= 1 else -1
         return cb
 
     # ------------------------------------------------------------------ configure
@@ -330,6 +342,8 @@ class CanopenActuators(Actuators):
             self._configure_drive(i, link)
         for link in self._links:
             link.node.nmt.send_command(0x01)                  # start: operational
+        self._nmt[:] = 0x05
+        self._nmt_since = time.monotonic() + 2.0 * self.opt.heartbeat_ms / 1000.0
         self._read_positions()
         self._state = RigState.READY
 
@@ -549,13 +563,21 @@ class CanopenActuators(Actuators):
                                      f"error register 0x{reg:02X}, at its sample {sample}")
         if self._state == RigState.RUNNING and done > 0:
             bad = [i for i in range(self.spec.n_joints)
-                   if C.decode_statusword(int(self._sw[done - 1, i])) is not C.State.OPERATION_ENABLED]
+                   if _state_of(int(self._sw[done - 1, i])) is not C.State.OPERATION_ENABLED]
             if bad:
                 i = bad[0]
                 sw = int(self._sw[done - 1, i])
+                st = _state_of(sw)
                 self._local_stop(Reason.INTERNAL, f"{self.who(i)} left OPERATION ENABLED at sample "
                                                   f"{done - 1}: statusword 0x{sw:04X} says "
-                                                  f"{C.decode_statusword(sw).value.upper()}")
+                                                  f"{st.value.upper() if st else 'no CiA 402 state'}")
+        nmt = [i for i in range(self.spec.n_joints) if self._nmt[i] != 0x05]
+        if self._state == RigState.RUNNING and nmt:
+            i = nmt[0]
+            what = {0x00: "boot-up: it restarted", 0x04: "stopped", 0x7F: "pre-operational"}
+            self._local_stop(Reason.INTERNAL, f"{self.who(i)} left NMT operational: its heartbeat "
+                                              f"says state 0x{int(self._nmt[i]):02X} "
+                                              f"({what.get(int(self._nmt[i]), 'unknown')})")
         quiet = now - self._last_hb
         lost = [i for i in range(self.spec.n_joints) if quiet[i] > self.opt.consumer_ms / 1000.0]
         if not lost:
@@ -593,7 +615,7 @@ class CanopenActuators(Actuators):
         if self._state == RigState.STOPPING:
             ramp_done = self._ramp is not None and self._ramp.done
             qs_done = self._quick_stop and done > 0 and all(
-                C.decode_statusword(int(self._sw[done - 1, i])) in
+                _state_of(int(self._sw[done - 1, i])) in
                 (C.State.SWITCH_ON_DISABLED, C.State.FAULT) for i in range(self.spec.n_joints))
             if (ramp_done or qs_done) and done >= self._sent:
                 self._state = RigState.ESTOPPED if self._reason == Reason.ESTOP else RigState.STOPPED

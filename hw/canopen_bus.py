@@ -111,6 +111,9 @@ def parse_canopen_url(url: str) -> BusAddress:
 
 def open_bus(addr: BusAddress):
     """A python-can bus for ``addr``; BusError with python-can's reason if it cannot open."""
+    import logging
+    # canopen logs SDO aborts it handles itself as warnings; the errors raised here say it all
+    logging.getLogger("canopen").addHandler(logging.NullHandler())
     try:
         import can
     except ImportError:

@@ -556,6 +556,7 @@ def emulate_drives_from_args(args: argparse.Namespace) -> int:
     ids = parse_node_ids(spec, args.node_ids)
     faults = tuple(parse_fault(spec, f) for f in (args.fault or []))
     max_wall = None if args.max_wall is None else positive("--max-wall", args.max_wall, "s")
+    in_range("--sync-timeout", args.sync_timeout, 0.01, 10.0, "s")
     drives = EmulatedDrives(spec, addr, ids, faults, initial=parse_initial(spec, args.initial),
                             log=args.log, sync_timeout=args.sync_timeout)
     signal.signal(signal.SIGTERM, _interrupt)
