@@ -411,7 +411,6 @@ class CanopenActuators(Actuators):
         self._written = prefill.shape[0]
         self._total, self._played, self._sent, self._delivered = total, 0, 0, 0
         self._ramp: StopRamp | None = None
-        self._stop_end: int | None = None
         self._quick_stop = False
         self._stop_since = 0.0
         self._emcy.clear()
@@ -466,10 +465,10 @@ class CanopenActuators(Actuators):
         if self._hb is not None:
             self._hb.halt.set()
         self._state = RigState.STOPPED
-        if self._reason == Reason.NONE or self._stop_end is None:
+        if self._reason not in (Reason.PROTOCOL,):
             self._reason = Reason.LINK_QUIET
-            self._text = (f"{text}; the master fell silent so that the drives' heartbeat "
-                          f"consumers ({self.opt.consumer_ms} ms) stop them")
+        self._text = (f"{text}; the master fell silent so that the drives' heartbeat "
+                      f"consumers ({self.opt.consumer_ms} ms) stop them")
 
     def _next_targets(self, k: int) -> tuple[np.ndarray, int] | None:
         """The set-points (position units) and controlword of cycle k, or None when there is
@@ -571,6 +570,14 @@ class CanopenActuators(Actuators):
                 self._local_stop(Reason.INTERNAL, f"{self.who(i)} left OPERATION ENABLED at sample "
                                                   f"{done - 1}: statusword 0x{sw:04X} says "
                                                   f"{st.value.upper() if st else 'no CiA 402 state'}")
+        extra = [i for i in range(self.spec.n_joints) if self._n1[i] > self._sent]
+        if extra and self._state in (RigState.RUNNING, RigState.STOPPING):
+            i = extra[0]
+            self._reason = Reason.PROTOCOL
+            self._fall_silent(f"{self.who(i)} sent {int(self._n1[i])} TPDO1 for {self._sent} SYNCs "
+                              f"(a second node with id {self._ids[i]} on the bus, or a forged "
+                              f"frame): its samples can no longer be told apart")
+            return
         nmt = [i for i in range(self.spec.n_joints) if self._nmt[i] != 0x05]
         if self._state == RigState.RUNNING and nmt:
             i = nmt[0]

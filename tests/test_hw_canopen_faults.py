@@ -157,3 +157,43 @@ def test_a_bus_off_of_the_master_makes_it_fall_silent_and_the_drives_stop(tmp_pa
         stop.set()
         th.join(timeout=10)
         drives.close()
+
+
+@pytest.mark.parametrize("forged, match", [
+    ((0x702, b"\x00"), r"node 2 \(joint A\.y\) left NMT operational: its heartbeat says state "
+                       r"0x00 \(boot-up: it restarted\)"),
+    # a forged TPDO: one too many for the SYNCs sent, and a position of 0 m (whichever the
+    # master sees first stops the run)
+    ((0x183, b"\x01\x00\x00\x00\x00\x00"), r"node 3 \(joint B\.x\) sent \d+ TPDO1 for \d+ SYNCs"
+                                           r"|joint 'B\.x' at sample \d+ .*following error"),
+])
+def test_frames_a_drive_could_not_mean_stop_the_run_naming_it(forged, match, tmp_path):
+    """A third party on the bus (in one process, python-can's virtual bus) sends what a drive
+    that restarted, or a broken one, would send mid-run: the master stops, saying who."""
+    import can
+    from hw.canopen_bus import parse_canopen_url
+    from hw.canopen_emulator import EmulatedDrives
+    addr = parse_canopen_url(f"canopen://virtual/v12can-forge-{id(tmp_path)}")
+    drives = EmulatedDrives(SPEC, addr, {"A.x": 1, "A.y": 2, "B.x": 3, "B.y": 4},
+                            initial=PLAN.commands()[0])
+    stop = threading.Event()
+    th = threading.Thread(target=drives.serve, kwargs=dict(max_wall=60, stop=stop), daemon=True)
+    th.start()
+    intruder = can.Bus(interface="virtual", channel=addr.channel)
+    try:
+        with CanopenActuators(SPEC, addr, options=ROOMY) as act:
+            def progress(frac):
+                if frac >= 0.2 and not sent:
+                    sent.append(1)
+                    intruder.send(can.Message(arbitration_id=forged[0], data=forged[1],
+                                              is_extended_id=False))
+            sent: list[int] = []
+            with pytest.raises(RunStopped, match=match) as e:
+                run_plan(PLAN, act, log=tmp_path / "run.log.jsonl", progress=progress)
+        assert e.value.reason in (Reason.INTERNAL, Reason.PROTOCOL, Reason.LIMIT)
+        _log_intact(tmp_path / "run.log.jsonl", 50)
+    finally:
+        intruder.shutdown()
+        stop.set()
+        th.join(timeout=10)
+        drives.close()
