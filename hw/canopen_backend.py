@@ -299,7 +299,7 @@ class CanopenActuators(Actuators):
         def cb(can_id: int, data: bytearray, timestamp: float) -> None:
             self._last_hb[i] = max(self._last_hb[i], arrival(timestamp)) \
                 if np.isfinite(self._last_hb[i]) else arrival(timestamp)
-            if arrival(timestamp) > self._nmt_since:   # not one sent before our NMT start
+            if arrival(timestamp) >= self._nmt_since:   # not one sent before our NMT start
                 self._nmt[i] = int(data[0]) & 0x7F if len(data) >= 1 else -1
         return cb
 
@@ -342,8 +342,21 @@ class CanopenActuators(Actuators):
             self._configure_drive(i, link)
         for link in self._links:
             link.node.nmt.send_command(0x01)                  # start: operational
-        self._nmt[:] = 0x05
-        self._nmt_since = time.monotonic() + 2.0 * self.opt.heartbeat_ms / 1000.0
+        self._nmt[:] = -1
+        self._nmt_since = time.monotonic() + 1.5 * self.opt.heartbeat_ms / 1000.0
+        t_end = self._nmt_since + self.opt.consumer_ms / 1000.0
+        while time.monotonic() < t_end and not np.all(self._nmt == 0x05):
+            time.sleep(0.005)
+        for i in range(self.spec.n_joints):
+            if self._nmt[i] != 0x05:
+                with self._cond:
+                    emcy = [f"EMCY 0x{c:04X} ({C.emcy_meaning(c)})" for j, c, _, _ in self._emcy if j == i]
+                raise C.DriveError(f"{self.who(i)} did not enter NMT operational within "
+                                   f"{self.opt.consumer_ms} ms of the start command (its heartbeat "
+                                   f"says {'nothing' if self._nmt[i] < 0 else hex(int(self._nmt[i]))}"
+                                   f"{'; ' + ', '.join(emcy) if emcy else ''}); nothing was enabled")
+        with self._cond:
+            self._emcy.clear()
         self._read_positions()
         self._state = RigState.READY
 

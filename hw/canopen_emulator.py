@@ -198,6 +198,7 @@ class EmulatedDrives:
             self.network.add_node(node)
             self.network.subscribe(C.RX_PDO.cob_base + nid, self._rpdo_handler(d))
             self.drives.append(d)
+        self.network.subscribe(0, self._on_nmt)   # after each node's own NMT handler
         self.network.subscribe(0x80, self._on_sync)
         self.network.subscribe(0x700 + MASTER_NODE_ID, self._on_master_heartbeat)
         self.network.connect()
@@ -271,6 +272,35 @@ class EmulatedDrives:
             self._open_log()
         elif after is C.State.QUICK_STOP_ACTIVE:
             self._begin_ramp(d)
+
+    def _mapping_error(self, d: _Drive) -> str | None:
+        """What is wrong with the PDO configuration the master wrote (None: the drive
+        supports it): the drive implements the layer's RPDO1, TPDO1 and TPDO2, synchronous."""
+        store = d.node.data_store
+        for pdo in (C.RX_PDO, *C.TX_PDOS):
+            def word(index: int, sub: int, fmt: str = "<I") -> int | None:
+                raw = store.get(index, {}).get(sub)
+                return None if raw is None else int(struct.unpack(fmt, raw)[0])
+            n = word(pdo.map_index, 0, "<B")
+            got = tuple(word(pdo.map_index, s) for s in range(1, (n or 0) + 1))
+            if got != pdo.mapping_words():
+                return (f"{pdo.name} mapping {[hex(w or 0) for w in got]} is not "
+                        f"{[hex(w) for w in pdo.mapping_words()]}")
+            if word(pdo.comm_index, 1) != pdo.cob_base + d.id or word(pdo.comm_index, 2, "<B") != 1:
+                return f"{pdo.name} is not enabled on COB-ID 0x{pdo.cob_base + d.id:03X}, synchronous"
+        return None
+
+    def _on_nmt(self, can_id: int, data: bytearray, timestamp: float) -> None:
+        """A drive asked to go operational with a PDO configuration it does not support stays
+        pre-operational and says why (EMCY 0x8200, protocol error)."""
+        for d in self.drives:
+            if d.operational:
+                err = self._mapping_error(d)
+                if err is not None:
+                    d.node.nmt.state = "PRE-OPERATIONAL"
+                    self._event("nmt", f"node {d.id} ({d.name}) stays pre-operational: {err}")
+                    if not self.bus_off:
+                        d.node.emcy.send(0x8200, 0x11, b"\0" * 5)
 
     def _on_master_heartbeat(self, can_id: int, data: bytearray, timestamp: float) -> None:
         if not self.bus_off:

@@ -506,6 +506,7 @@ EMCY_CODES: dict[int, str] = {
     0x2310: "continuous over-current (output side)",
     0x8130: "life guard or heartbeat error",
     0x8140: "recovered from bus-off",
+    0x8200: "protocol error (a PDO configuration the drive does not support)",
     0x8400: "velocity speed controller (measured velocity beyond the limit)",
     0x8611: "following error",
     0x8612: "reference limit (a set-point beyond the drive's limits)",

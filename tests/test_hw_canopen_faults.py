@@ -197,3 +197,37 @@ def test_frames_a_drive_could_not_mean_stop_the_run_naming_it(forged, match, tmp
         stop.set()
         th.join(timeout=10)
         drives.close()
+
+
+def test_a_pdo_mapping_the_drive_does_not_support_keeps_it_pre_operational(tmp_path, monkeypatch):
+    """A master bug (TPDO1's objects swapped on node 2) is caught by the drive: it stays
+    pre-operational with EMCY 0x8200, and configure() refuses before anything is enabled."""
+    from hw import cia402 as C
+    from hw.canopen_bus import parse_canopen_url
+    from hw.canopen_emulator import EmulatedDrives
+    addr = parse_canopen_url(f"canopen://virtual/v12can-map-{id(tmp_path)}")
+    drives = EmulatedDrives(SPEC, addr, {"A.x": 1, "A.y": 2, "B.x": 3, "B.y": 4},
+                            initial=PLAN.commands()[0])
+    stop = threading.Event()
+    th = threading.Thread(target=drives.serve, kwargs=dict(max_wall=60, stop=stop), daemon=True)
+    th.start()
+    original = CanopenActuators._configure_drive
+
+    def swapped(self, i, link):
+        original(self, i, link)
+        if i == 1:
+            link.sdo_write(C.Entry(0x1A00, 1, C.UINT32, "TPDO1 mapped object 1"), 0x60640020)
+            link.sdo_write(C.Entry(0x1A00, 2, C.UINT32, "TPDO1 mapped object 2"), 0x60410010)
+    monkeypatch.setattr(CanopenActuators, "_configure_drive", swapped)
+    try:
+        with CanopenActuators(SPEC, addr) as act:
+            with pytest.raises(DriveError, match=r"node 2 \(joint A\.y\) did not enter NMT operational"
+                                                 r".*EMCY 0x8200.*nothing was enabled"):
+                act.configure()
+        assert any("TPDO1 mapping ['0x60640020', '0x60410010'] is not" in text
+                   for what, text in drives.events if what == "nmt")
+        assert all(d.sm.state is C.State.SWITCH_ON_DISABLED for d in drives.drives)
+    finally:
+        stop.set()
+        th.join(timeout=10)
+        drives.close()
