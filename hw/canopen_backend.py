@@ -415,6 +415,7 @@ class CanopenActuators(Actuators):
         for j, lim in enumerate(self.spec.limits):   # hold where it stands if the target is stale
             if not abs(held[j] - meas[j]) <= lim.start_tolerance:
                 held[j] = meas[j]
+        self._held = held.copy()
         self._guard = SetpointGuard(self.spec, held)
         self._guard.check(0, prefill, last=total - 1)
         n_ramp = StopRamp.max_length(self.spec) + 2
@@ -656,7 +657,7 @@ class CanopenActuators(Actuators):
         self._state = RigState.STOPPING
         k = self._sent
         self._quick_stop = emergency
-        u_last = self._sp[k - 1] if k >= 1 else self._guard.last_accepted
+        u_last = self._sp[k - 1] if k >= 1 else self._held   # the last sent, or where it holds
         u_prev = self._sp[k - 2] if k >= 2 else None
         self._ramp = StopRamp(self.spec, u_last, u_prev)
         self._held_counts = np.array([u.to_counts(x) for u, x in zip(self.units, u_last)])

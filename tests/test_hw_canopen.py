@@ -141,6 +141,35 @@ def test_an_acceleration_beyond_the_limit_is_refused_across_writes(bus):
         back = up[-1] - (up[-1] - up[-2]) * np.arange(1, 6)[:, None]
         with pytest.raises(LimitViolation, match=rf"A\.x.*sample {n_acc + 1}\b.*acceleration"):
             act.write(n_acc + 1, back)
-        act.stop("test over")
+        act.stop("test over")   # before any cycle was sent: a stop where it holds
         st = act.deactivate()
         assert st.state == RigState.STOPPED and st.reason == Reason.REQUESTED
+        from hw import cia402 as C
+        for link in act._links:   # no drive was sent anything it had to refuse
+            assert C.decode_statusword(link.sdo_read(C.OD["statusword"])) is C.State.SWITCHED_ON
+
+
+def test_an_emergency_stop_is_the_cia402_quick_stop(bus):
+    """estop(): controlword quick stop; each drive ramps itself to rest at its quick-stop
+    deceleration and ends SWITCH ON DISABLED; the run reports ESTOPPED with the text."""
+    with CanopenActuators(SPEC, bus, options=ROOMY) as act:
+        act.configure()
+        plan = smooth_plan(SPEC, n=300, start=act.rig_position()[0])
+        u = plan.commands()
+        act.activate(u.shape[0], u)
+        got = 0
+        t_end = time.monotonic() + 30
+        while got < 75 and time.monotonic() < t_end:   # a quarter in: moving fast
+            fb = act.read(timeout=0.01)
+            got += fb.count if fb else 0
+        act.estop("operator hit the e-stop")
+        t_end = time.monotonic() + 30
+        while not act.status().stopped and time.monotonic() < t_end:
+            act.read(timeout=0.01)
+        st = act.status()
+        assert st.state == RigState.ESTOPPED and st.reason == Reason.ESTOP
+        assert "operator hit the e-stop" in st.text
+        from hw import cia402 as C
+        for link in act._links:
+            assert C.decode_statusword(link.sdo_read(C.OD["statusword"])) is C.State.SWITCH_ON_DISABLED
+        act.deactivate()
