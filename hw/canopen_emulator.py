@@ -240,6 +240,16 @@ class EmulatedDrives:
                     self._controlword(d, struct.unpack("<H", data)[0])
                 elif index == 0x607A:
                     d.target = struct.unpack("<i", data)[0]
+                elif index == 0x60C2 and subindex == 2:
+                    # the emulated scene advances one rig period per SYNC: no other period
+                    raw = d.node.data_store.get(0x60C2, {}).get(1)
+                    value = raw[0] if raw else 0
+                    period = value * 10.0 ** struct.unpack("<b", data)[0]
+                    if abs(period - self.spec.period) > 1e-9 * self.spec.period:
+                        self._event("sdo-abort", f"node {d.id} ({d.name}): interpolation period "
+                                                 f"{period:g} s refused: this drive runs at the "
+                                                 f"rig's {self.spec.period:g} s")
+                        raise SdoAbortedError(ABORT_VALUE_RANGE)
         return write
 
     def _rpdo_handler(self, d: _Drive):
