@@ -532,8 +532,6 @@ class CanopenActuators(Actuators):
             k = self._sent
             if self.opt.paced:
                 due = now >= self._t0 + k * T
-                if due:
-                    self.lateness.add(now - (self._t0 + k * T))
             else:
                 due = self._complete() >= k
             if due:
@@ -543,6 +541,8 @@ class CanopenActuators(Actuators):
                     self._local_stop(Reason.BUFFER_DRY, f"set-point buffer ran dry at sample {k} "
                                                         f"of {self._total}")
                 elif nxt is not None:
+                    if self.opt.paced:
+                        self.lateness.add(now - (self._t0 + k * T))
                     if self._send_cycle(k, *nxt):
                         self._sent = k + 1
         with self._cond:
