@@ -782,8 +782,9 @@ def bench_canopen(quick: bool, tmp: Path) -> None:
             lt = act.lateness
             rt = np.array(act.round_trip) if act.round_trip else np.zeros(1)
             print(f"   configure (NMT, SDO configuration and PDO mapping of 4 drives): {t_cfg:.2f} s")
-            print(f"   paced: {lt.count} SYNC cycles in {wall:.2f} s ({lt.count / wall:.0f}/s, "
-                  f"goal {1 / spec.period:.0f}/s); SYNC lateness p50 {ms(lt.quantile(0.5))}, "
+            rate = "" if stopped else f" ({lt.count / wall:.0f}/s, goal {1 / spec.period:.0f}/s)"
+            print(f"   paced: {lt.count} SYNC cycles sent in {wall:.2f} s{rate}; "
+                  f"SYNC lateness p50 {ms(lt.quantile(0.5))}, "
                   f"p99 {ms(lt.quantile(0.99))}, worst {ms(lt.worst)}; "
                   f"{lt.late_ticks} cycles later than one period")
             print(f"   round trip SYNC -> last TPDO1: median {ms(float(np.median(rt)))}, "

@@ -78,6 +78,8 @@ class CanopenOptions:
         capacity: set-points the master buffers ahead of the bus; >= 256.
         max_load: fraction of the bus the cycle may take (:mod:`hw.can_budget`).
         stop_timeout: longest a stop (ramp or quick stop) is driven before giving up; [0.05, 10].
+        max_lag: (paced) SYNCs sent but not yet answered by every drive beyond which the run
+            stops (OVERRUN): the drives cannot keep the cycle.
     """
 
     sdo_timeout: float = 0.3
@@ -89,6 +91,7 @@ class CanopenOptions:
     capacity: int = 4096
     max_load: float = 0.8
     stop_timeout: float = 2.0
+    max_lag: int = 10
 
     def __post_init__(self) -> None:
         b = object.__setattr__
@@ -99,6 +102,7 @@ class CanopenOptions:
         b(self, "consumer_ms", int(in_range("consumer_ms", self.consumer_ms, 2 * self.heartbeat_ms,
                                             60_000, "ms")))
         b(self, "capacity", positive_int("capacity", self.capacity))
+        b(self, "max_lag", positive_int("max_lag", self.max_lag))
         if self.capacity < 256:
             raise ParameterError(f"capacity must be >= 256 set-points, got {self.capacity}")
 
@@ -545,13 +549,13 @@ class CanopenActuators(Actuators):
                         self.lateness.add(now - (self._t0 + k * T))
                     if self._send_cycle(k, *nxt):
                         self._sent = k + 1
-        with self._cond:
+        with self._cond:   # never spin: the receive thread needs the GIL to take the TPDOs
             if self.opt.paced and moving:
-                wait = max(0.0, self._t0 + self._sent * T - time.monotonic())
-            else:
-                wait = 0.002
-            if self._complete() < self._sent:
-                self._cond.wait(min(wait, 0.002) if self.opt.paced else 0.002)
+                wait = min(max(0.0, self._t0 + self._sent * T - time.monotonic()), 0.002)
+                if wait > 0:
+                    self._cond.wait(wait)
+            elif self._complete() < self._sent:
+                self._cond.wait(0.002)
         self._supervise()
 
     def _supervise(self) -> None:
@@ -622,6 +626,13 @@ class CanopenActuators(Actuators):
                 self._fall_silent(text)
             else:
                 self._local_stop(Reason.LINK_QUIET, text)
+        if self.opt.paced and self._state == RigState.RUNNING and \
+                self._sent - done > self.opt.max_lag:
+            self._local_stop(Reason.OVERRUN, f"the drives fell {self._sent - done} cycles behind the "
+                                             f"SYNCs (more than {self.opt.max_lag}): sample {done} "
+                                             f"not answered {now - self._t_sent[done]:.3g} s after "
+                                             f"its SYNC; the bus or the drives cannot keep this "
+                                             f"{self.spec.period * 1e3:g} ms cycle")
         if self._sent > done and now - self._t_sent[min(done, self._rows - 1)] > \
                 self.opt.feedback_timeout:
             late = [self.who(i) for i in range(self.spec.n_joints) if self._n1[i] == done]
