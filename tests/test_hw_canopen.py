@@ -50,6 +50,9 @@ def bus():
 
 
 def test_a_run_over_the_emulated_bus_agrees_with_the_simulator(bus, tmp_path):
+    # the start (the middle of each range, 0.2 m) is on whole counts: the emulated rig and the
+    # simulator of the rounded targets start from the same rest state
+    assert np.array_equal(PLAN.commands()[0] * CF, np.round(PLAN.commands()[0] * CF))
     with CanopenActuators(SPEC, bus, options=ROOMY) as act:
         run = run_plan(PLAN, act, log=tmp_path / "run.log.jsonl")
     ref_q = simulate(load_scene(SPEC.scene), quantised(PLAN, SPEC))
@@ -66,6 +69,34 @@ def test_a_run_over_the_emulated_bus_agrees_with_the_simulator(bus, tmp_path):
     log = read_log(tmp_path / "run.log.jsonl")
     assert np.array_equal(log.k, np.arange(PLAN.n)) and log.event("end") is not None
     assert log.header["backend"] == act.backend and log.header["backend"].startswith(bus[:30])
+
+
+def test_the_arms_agree_with_the_simulator_too():
+    """The arms: rad through gear 160 (CF = 8192·160/2π pulse/rad), coupled dynamics. The
+    start is put on whole counts, so that the emulated rig and the simulator of the rounded
+    targets start from the same rest state."""
+    from models.arm import DualArmParams
+    spec = rig_spec("arms")
+    p = DualArmParams()
+    cf = np.array([spec.encoder(j).counts_per_unit for j in spec.joints])
+    start = np.round(np.array([*p.a.home_configuration(), *p.b.home_configuration()]) * cf) / cf
+    plan = smooth_plan(spec, n=150, start=start)
+    url = unique_bus()
+    proc = spawn_drives("arms", url, "--initial", ",".join(f"{x:.17g}" for x in start),
+                        "--max-wall", "60")
+    try:
+        with CanopenActuators(spec, url, options=ROOMY) as act:
+            run = run_plan(plan, act)
+    finally:
+        out, err = stop_drives(proc)
+    assert "Traceback" not in err, err
+    ref_q = simulate(load_scene(spec.scene), quantised(plan, spec))
+    ref = simulate(load_scene(spec.scene), plan)
+    for i, j in enumerate(spec.joints):
+        q = run.position(j)
+        assert np.array_equal(np.round(q * cf[i]), np.round(ref_q.position(j) * cf[i])), j
+        assert np.abs(q - ref_q.position(j)).max() <= 0.5 / cf[i] + 1e-12
+        assert np.abs(q - ref.position(j)).max() <= 1.0 / cf[i]
 
 
 def test_twinrig_run_over_canopen_writes_the_run_folder(bus, tmp_path):
