@@ -101,7 +101,6 @@ class _Drive:
     """One emulated drive: its node, the joint it moves, its state machine and guards."""
 
     def __init__(self, spec: RigSpec, j: int, node, units: C.DriveUnits) -> None:
-        import canopen  # noqa: F401  (the node is a canopen.LocalNode)
         self.j, self.node, self.units = j, node, units
         lim = spec.limits[j]
         self.name = lim.name
@@ -474,17 +473,21 @@ class EmulatedDrives:
             self._fault(d, 0x8140, "bus-off: the drive stops on its own")
 
     # ------------------------------------------------------------------ supervision
-    def _quiet(self, now: float) -> bool:
-        """Whether some enabled drive sees the master's heartbeat or SYNC overdue now."""
-        for d in self.drives:
-            if d.sm.state is not C.State.OPERATION_ENABLED or self.bus_off:
-                continue
-            ms = self._consumer_word(d) & 0xFFFF
-            if ms and self.master_hb is not None and now - self.master_hb > ms / 1000.0:
-                return True
-            if now - max(self.last_sync, d.enabled_at) > self.sync_timeout:
-                return True
-        return False
+    def _overdue(self, d: _Drive, now: float) -> tuple[int, str] | None:
+        """(EMCY code, text) when enabled drive ``d`` misses the master's heartbeat within its
+        consumer time (0x1016) or SYNC within the sync timeout; None when all is well."""
+        if d.sm.state is not C.State.OPERATION_ENABLED or self.bus_off:
+            return None
+        word = self._consumer_word(d)
+        ms = word & 0xFFFF
+        if ms and (word >> 16) & 0x7F == MASTER_NODE_ID and self.master_hb is not None \
+                and now - self.master_hb > ms / 1000.0:
+            return 0x8130, (f"no heartbeat from the master (node {MASTER_NODE_ID}) for "
+                            f"{now - self.master_hb:.3g} s (consumer time {ms} ms)")
+        if now - max(self.last_sync, d.enabled_at) > self.sync_timeout:
+            return 0x8700, (f"no SYNC for {now - self.last_sync:.3g} s while enabled (sync "
+                            f"timeout {self.sync_timeout:g} s)")
+        return None
 
     def watchdog(self) -> None:
         """The drives' own supervision (call every few ms): the master's heartbeat within
@@ -492,23 +495,14 @@ class EmulatedDrives:
         clock once the SYNCs have stopped. Overdue is judged on arrival times, and confirmed
         after the bus's receive thread had 20 ms to handle what queued while this process was
         not running."""
-        if self._quiet(time.monotonic()):
+        if any(self._overdue(d, time.monotonic()) for d in self.drives):
             time.sleep(0.02)
         now = time.monotonic()
         with self.lock:
             for d in self.drives:
-                if d.sm.state is not C.State.OPERATION_ENABLED or self.bus_off:
-                    continue
-                word = self._consumer_word(d)
-                ms = word & 0xFFFF
-                if ms and (word >> 16) & 0x7F == MASTER_NODE_ID and self.master_hb is not None \
-                        and now - self.master_hb > ms / 1000.0:
-                    self._fault(d, 0x8130, f"no heartbeat from the master (node {MASTER_NODE_ID}) "
-                                           f"for {now - self.master_hb:.3g} s (consumer time "
-                                           f"{ms} ms)")
-                elif now - max(self.last_sync, d.enabled_at) > self.sync_timeout:
-                    self._fault(d, 0x8700, f"no SYNC for {now - self.last_sync:.3g} s while "
-                                           f"enabled (sync timeout {self.sync_timeout:g} s)")
+                late = self._overdue(d, now)
+                if late is not None:
+                    self._fault(d, *late)
             if self._settle_pending and not any(d.sm.moving for d in self.drives) and \
                     now - self.last_sync > 0.02:
                 self._settle_idle()
