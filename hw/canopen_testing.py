@@ -31,9 +31,9 @@ def unique_bus() -> str:
 
 
 def spawn_drives(rig: str, bus: str, *extra: str, timeout: float = 60.0) -> subprocess.Popen:
-    """Start ``python -m hw.canopen_emulator RIG --bus BUS ...``; returns once its nodes are
-    on the bus (its first line printed), or raises RuntimeError with its stderr."""
-    proc = spawn(["-m", "hw.canopen_emulator", rig, "--bus", bus, *extra])
+    """Start ``twinrig emulate RIG --bus BUS ...`` (as ``python -m twinrig``); returns once its
+    nodes are on the bus (its first line printed), or raises RuntimeError with its stderr."""
+    proc = spawn(["-m", "twinrig", "emulate", rig, "--bus", bus, *extra])
     assert proc.stdout is not None   # spawn() pipes it
     t_end = time.monotonic() + timeout
     while time.monotonic() < t_end:
