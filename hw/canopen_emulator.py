@@ -585,6 +585,12 @@ def _interrupt(signum: int, frame: object) -> None:
 def emulate_drives_from_args(args: argparse.Namespace) -> int:
     """``twinrig emulate <rig> --bus canopen://...``: every option checked first."""
     from hw.emulator import parse_initial
+    udp_only = [f"--{k.replace('_', '-')}" for k in ("key", "insecure_loopback", "realtime",
+                                                     "sessions")
+                if getattr(args, k, None) not in (None, False)]
+    if udp_only:
+        raise ParameterError(f"{', '.join(udp_only)} apply to the UDP emulator, not to --bus "
+                             f"(a CAN bus has no keys; the drives run at the master's SYNC)")
     spec = rig_spec(args.rig)
     addr = parse_canopen_url(args.bus)
     ids = parse_node_ids(spec, args.node_ids)
