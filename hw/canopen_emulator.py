@@ -589,7 +589,8 @@ def emulate_drives_from_args(args: argparse.Namespace) -> int:
                                                      "sessions")
                 if getattr(args, k, None) not in (None, False)]
     if udp_only:
-        raise ParameterError(f"{', '.join(udp_only)} apply to the UDP emulator, not to --bus "
+        verb = "apply" if len(udp_only) > 1 else "applies"
+        raise ParameterError(f"{', '.join(udp_only)} {verb} to the UDP emulator, not to --bus "
                              f"(a CAN bus has no keys; the drives run at the master's SYNC)")
     spec = rig_spec(args.rig)
     addr = parse_canopen_url(args.bus)
