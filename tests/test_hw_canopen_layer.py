@@ -222,3 +222,23 @@ def test_bus_urls_and_node_ids_are_checked():
                      ("A.x=127", "1–126"), ("A.x", "JOINT=ID")):
         with pytest.raises(ParameterError, match=msg):
             parse_node_ids(GANTRY, bad)
+
+
+def test_the_cli_refuses_what_the_bus_cannot_carry_or_does_not_mean(tmp_path, capsys):
+    """``twinrig run`` checks the backend URL, the node ids and the bus budget before the bus
+    is opened (exit 2, one line)."""
+    from planners.belt import BeltMoveSpec, plan_belt
+    from twinrig.commands_hw import main
+    plan_belt(BeltMoveSpec(q_to=0.1)).save(tmp_path / "belt")
+    args = ["run", "belt", "--plan", str(tmp_path / "belt"), "--out", str(tmp_path / "o")]
+    cases = [(["--backend", "canopen://socketcan/can_nowhere?bitrate=1000000"],
+              "bus budget exceeded: 381 bits per 125 µs cycle"),
+             (["--backend", "canopen://socketcan/can0?bitrate=1000001"], "bitrate must be one of"),
+             (["--backend", "canopen://socketcan/can0", "--node-ids", "belt.motor=200"], "1–126"),
+             (["--backend", "sim", "--node-ids", "belt.motor=2"], "canopen:// backends only"),
+             (["--backend", "canopen://socketcan/can0", "--key", "k"], "apply to udp:// backends")]
+    for extra, msg in cases:
+        assert main(args + extra) == 2
+        err = capsys.readouterr().err
+        assert msg in err and err.count("\n") == 1, err
+    assert not (tmp_path / "o").exists()
