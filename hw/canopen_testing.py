@@ -26,7 +26,7 @@ def unique_bus() -> str:
     n = next(_COUNTER)
     pid = os.getpid()
     group = f"239.74.{(pid >> 8) & 0xFF}.{(pid + n) & 0xFF}"
-    port = 20000 + ((pid * 37 + n * 101) % 30000)
+    port = 20000 + ((pid * 37 + n * 101) % 12000)   # below Linux's ephemeral ports (32768-)
     return f"canopen://udp_multicast/{group}?port={port}"
 
 
