@@ -204,6 +204,7 @@ class CanopenActuators(Actuators):
         self._suspect: float | None = None
         self._nmt = np.full(spec.n_joints, 0x05)   # NMT state in each drive's heartbeat
         self._nmt_since = float("inf")
+        self._left_nmt = np.full(spec.n_joints, -1)   # first non-operational state seen in a run
         self._position: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.lateness = Lateness(spec.period)
         self.round_trip: list[float] = []
@@ -304,7 +305,10 @@ class CanopenActuators(Actuators):
             self._last_hb[i] = max(self._last_hb[i], arrival(timestamp)) \
                 if np.isfinite(self._last_hb[i]) else arrival(timestamp)
             if arrival(timestamp) >= self._nmt_since:   # not one sent before our NMT start
-                self._nmt[i] = int(data[0]) & 0x7F if len(data) >= 1 else -1
+                st = int(data[0]) & 0x7F if len(data) >= 1 else -1
+                self._nmt[i] = st
+                if st != 0x05 and self._left_nmt[i] < 0:
+                    self._left_nmt[i] = st   # kept: the next heartbeat may say 0x05 again
         return cb
 
     # ------------------------------------------------------------------ configure
@@ -442,6 +446,7 @@ class CanopenActuators(Actuators):
         self._last_hb[np.isnan(self._last_hb)] = now
         with self._cond:
             self._collecting = True
+        self._left_nmt[:] = [-1 if n == 0x05 else n for n in self._nmt]
         self._t0 = time.monotonic()
         self._state = RigState.RUNNING
 
@@ -596,13 +601,14 @@ class CanopenActuators(Actuators):
                               f"(a second node with id {self._ids[i]} on the bus, or a forged "
                               f"frame): its samples can no longer be told apart")
             return
-        nmt = [i for i in range(self.spec.n_joints) if self._nmt[i] != 0x05]
+        nmt = [i for i in range(self.spec.n_joints) if self._left_nmt[i] >= 0]
         if self._state == RigState.RUNNING and nmt:
             i = nmt[0]
+            nmt_state = int(self._left_nmt[i])
             what = {0x00: "boot-up: it restarted", 0x04: "stopped", 0x7F: "pre-operational"}
             self._local_stop(Reason.INTERNAL, f"{self.who(i)} left NMT operational: its heartbeat "
-                                              f"says state 0x{int(self._nmt[i]):02X} "
-                                              f"({what.get(int(self._nmt[i]), 'unknown')})")
+                                              f"says state 0x{nmt_state:02X} "
+                                              f"({what.get(nmt_state, 'unknown')})")
         quiet = now - self._last_hb
         lost = [i for i in range(self.spec.n_joints) if quiet[i] > self.opt.consumer_ms / 1000.0]
         if not lost:

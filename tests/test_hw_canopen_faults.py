@@ -182,14 +182,21 @@ def test_frames_a_drive_could_not_mean_stop_the_run_naming_it(forged, match, tmp
     intruder = can.Bus(interface="virtual", channel=addr.channel)
     try:
         with CanopenActuators(SPEC, addr, options=ROOMY) as act:
-            def progress(frac):
-                if frac >= 0.2 and not sent:
-                    sent.append(1)
-                    intruder.send(can.Message(arbitration_id=forged[0], data=forged[1],
-                                              is_extended_id=False))
-            sent: list[int] = []
-            with pytest.raises(RunStopped, match=match) as e:
-                run_plan(PLAN, act, log=tmp_path / "run.log.jsonl", progress=progress)
+            def forge():   # once 60 samples were answered
+                while act.lifecycle.value != "active" or act.status().played < 60:
+                    if done.wait(0.001):
+                        return
+                intruder.send(can.Message(arbitration_id=forged[0], data=forged[1],
+                                          is_extended_id=False))
+            done = threading.Event()
+            third = threading.Thread(target=forge, daemon=True)
+            third.start()
+            try:
+                with pytest.raises(RunStopped, match=match) as e:
+                    run_plan(PLAN, act, log=tmp_path / "run.log.jsonl")
+            finally:
+                done.set()
+                third.join(timeout=5)
         assert e.value.reason in (Reason.INTERNAL, Reason.PROTOCOL, Reason.LIMIT)
         _log_intact(tmp_path / "run.log.jsonl", 50)
     finally:
