@@ -37,15 +37,15 @@ START = ",".join(f"{x:.17g}" for x in PLAN.commands()[0])
 ROOMY = CanopenOptions(consumer_ms=1000, feedback_timeout=2.0)
 
 
-def _run_with(fault: str, tmp_path, options: CanopenOptions = ROOMY, after=None):
-    """Run PLAN against drives with ``fault``; then ``after(bus)`` while they still run."""
+def _run_with(fault: str, tmp_path, options: CanopenOptions = ROOMY, after=None, plan=PLAN):
+    """Run ``plan`` against drives with ``fault``; then ``after(bus)`` while they still run."""
     bus = unique_bus()
     proc = spawn_drives("gantry", bus, "--initial", START, "--max-wall", "60", "--fault", fault,
                         "--log", str(tmp_path / "drives.jsonl"))
     try:
         with CanopenActuators(SPEC, bus, options=options) as act:
             with pytest.raises((RunStopped, DriveError)) as e:
-                run_plan(PLAN, act, log=tmp_path / "run.log.jsonl")
+                run_plan(plan, act, log=tmp_path / "run.log.jsonl")
         if after is not None:
             after(bus)
     finally:
@@ -91,7 +91,10 @@ def test_a_drive_fault_with_emcy_stops_the_run_with_its_error_code(tmp_path):
 
 
 def test_a_lost_heartbeat_stops_the_run_naming_the_node(tmp_path):
-    err, out = _run_with("heartbeat:A.y@40", tmp_path)
+    # the default consumer time (300 ms), and a plan that lasts longer than that however fast
+    # the lockstep cycles run (it stops at the detection)
+    err, out = _run_with("heartbeat:A.y@40", tmp_path, options=CanopenOptions(),
+                         plan=smooth_plan(SPEC, n=3000))
     assert isinstance(err, RunStopped) and err.reason == Reason.LINK_QUIET
     assert "no heartbeat from node 2 (joint A.y)" in str(err)
     _log_intact(tmp_path / "run.log.jsonl", 40)
