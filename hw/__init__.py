@@ -10,6 +10,7 @@ __all__, __getattr__, __dir__ = exports(__name__, {
     "Actuators": "hw.actuators",
     "SimActuators": "hw.sim_backend",
     "UdpActuators": "hw.adapter",
+    "CanopenActuators": "hw.canopen_backend",
     "AdapterOptions": "hw.adapter",
     "Emulator": "hw.emulator",
     "EmulatorOptions": "hw.emulator",

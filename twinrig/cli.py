@@ -151,7 +151,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------------------- parser
 #: The lab commands of ``twinrig.commands_hw``, for the top-level help without importing it.
 HW_COMMANDS = {
-    "run": "run a plan on a backend (simulator or a rig over UDP) through the actuator interface",
+    "run": "run a plan on a backend (simulator, a rig over UDP, CiA 402 drives over CANopen) "
+           "through the actuator interface",
     "emulate": "a rig emulator speaking the twinrig protocol (for rehearsing lab runs)",
     "export": "write a plan as taught data (SI units or encoder pulses)",
     "reset": "clear a rig's latched fault (after an e-stop or a fault while moving)",
