@@ -440,8 +440,12 @@ class CanopenActuators(Actuators):
         self._state, self._reason, self._text = RigState.READY, Reason.NONE, ""
         for i, link in enumerate(self._links):
             link.sdo_write(C.OD["target position"], int(self._held_counts[i]), "hold where it is")
-        for i, link in enumerate(self._links):
-            C.drive_to(link, C.State.OPERATION_ENABLED, self.who(i), self.opt.state_timeout)
+        try:
+            for i, link in enumerate(self._links):
+                C.drive_to(link, C.State.OPERATION_ENABLED, self.who(i), self.opt.state_timeout)
+        except C.DriveError:
+            self._disable("another drive could not be enabled")   # none is left enabled
+            raise
         now = time.monotonic()
         self._last_hb[np.isnan(self._last_hb)] = now
         with self._cond:
