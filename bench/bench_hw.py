@@ -35,7 +35,8 @@ Every party that matters for timing runs in its own process (``python -m hw.emul
    emulated in another process (``python -m hw.canopen_emulator``) on python-can's
    udp_multicast bus; the master (:class:`hw.canopen_backend.CanopenActuators`, ``paced``)
    sends RPDOs + SYNC by the wall clock at 2 ms. Printed: configure time (SDO configuration of
-   four drives), SYNC lateness (p50, p99, worst, cycles later than one period), the round trip
+   four drives), SYNC lateness (p50, p99, worst, cycles later than one period, and how far the
+   schedule slipped: a late SYNC is never caught up with a burst), the round trip
    SYNC → the last drive's TPDO1, the bus budget of the cycle at 1 Mbit/s; and the lockstep
    rate (cycles/s when the next cycle waits for the answers, as the tests run).
 
@@ -786,7 +787,8 @@ def bench_canopen(quick: bool, tmp: Path) -> None:
             print(f"   paced: {lt.count} SYNC cycles sent in {wall:.2f} s{rate}; "
                   f"SYNC lateness p50 {ms(lt.quantile(0.5))}, "
                   f"p99 {ms(lt.quantile(0.99))}, worst {ms(lt.worst)}; "
-                  f"{lt.late_ticks} cycles later than one period")
+                  f"{lt.late_ticks} cycles later than one period; the schedule slipped "
+                  f"{ms(act.slip)} in all (SYNCs are never sent closer than 0.9 periods)")
             print(f"   round trip SYNC -> last TPDO1: median {ms(float(np.median(rt)))}, "
                   f"p99 {ms(float(np.quantile(rt, 0.99)))}, max {ms(float(rt.max()))}")
             print(f"   bus budget at 1 Mbit/s: {act.budget.describe()}")

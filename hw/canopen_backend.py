@@ -80,6 +80,8 @@ class CanopenOptions:
         stop_timeout: longest a stop (ramp or quick stop) is driven before giving up; [0.05, 10].
         max_lag: (paced) SYNCs sent but not yet answered by every drive beyond which the run
             stops (OVERRUN): the drives cannot keep the cycle.
+        max_lateness: (paced) a SYNC later than this stops the run (OVERRUN); a late one is
+            never caught up with a burst (SYNCs at least 0.9 periods apart); [1 ms, 1 s].
     """
 
     sdo_timeout: float = 0.3
@@ -92,11 +94,13 @@ class CanopenOptions:
     max_load: float = 0.8
     stop_timeout: float = 2.0
     max_lag: int = 10
+    max_lateness: float = 0.05
 
     def __post_init__(self) -> None:
         b = object.__setattr__
         for k, lo, hi in (("sdo_timeout", 0.01, 5.0), ("state_timeout", 0.01, 5.0),
-                          ("feedback_timeout", 0.01, 60.0), ("stop_timeout", 0.05, 10.0)):
+                          ("feedback_timeout", 0.01, 60.0), ("stop_timeout", 0.05, 10.0),
+                          ("max_lateness", 0.001, 1.0)):
             b(self, k, in_range(k, getattr(self, k), lo, hi, "s"))
         b(self, "heartbeat_ms", int(in_range("heartbeat_ms", self.heartbeat_ms, 5, 10_000, "ms")))
         b(self, "consumer_ms", int(in_range("consumer_ms", self.consumer_ms, 2 * self.heartbeat_ms,
@@ -208,6 +212,7 @@ class CanopenActuators(Actuators):
         self._position: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.lateness = Lateness(spec.period)
         self.round_trip: list[float] = []
+        self.slip = 0.0   # (paced) how far the SYNC schedule slipped behind k·T, s
         self.cycle_times: list[float] = []
         self._state = RigState.IDLE
         self._reason, self._text = Reason.NONE, ""
@@ -452,6 +457,7 @@ class CanopenActuators(Actuators):
             self._collecting = True
         self._left_nmt[:] = [-1 if n == 0x05 else n for n in self._nmt]
         self._t0 = time.monotonic()
+        self._t_last_sync = -np.inf
         self._state = RigState.RUNNING
 
     # ------------------------------------------------------------------ cyclic part
@@ -544,7 +550,19 @@ class CanopenActuators(Actuators):
         if moving:
             k = self._sent
             if self.opt.paced:
-                due = now >= self._t0 + k * T
+                # never faster than the period: a late cycle is not caught up with a burst of
+                # SYNCs (each one a step of the drives), the schedule slips instead
+                t_due = self._t0 + k * T
+                if k > 0 and t_due < self._t_last_sync + 0.9 * T:
+                    self.slip += self._t_last_sync + 0.9 * T - t_due
+                    self._t0 += self._t_last_sync + 0.9 * T - t_due
+                    t_due = self._t0 + k * T
+                due = now >= t_due
+                late = now - t_due
+                if due and late > self.opt.max_lateness and self._state == RigState.RUNNING:
+                    self._local_stop(Reason.OVERRUN, f"SYNC {k} would go out {late * 1e3:.3g} ms "
+                                                     f"late, more than the {self.opt.max_lateness * 1e3:g}"
+                                                     f" ms allowed (this process stalled)")
             else:
                 due = self._complete() >= k
             if due:
@@ -558,6 +576,7 @@ class CanopenActuators(Actuators):
                         self.lateness.add(now - (self._t0 + k * T))
                     if self._send_cycle(k, *nxt):
                         self._sent = k + 1
+                        self._t_last_sync = time.monotonic()
         with self._cond:   # never spin: the receive thread needs the GIL to take the TPDOs
             if self.opt.paced and moving:
                 wait = min(max(0.0, self._t0 + self._sent * T - time.monotonic()), 0.002)
