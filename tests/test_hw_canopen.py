@@ -204,3 +204,20 @@ def test_an_emergency_stop_is_the_cia402_quick_stop(bus):
         for link in act._links:
             assert C.decode_statusword(link.sdo_read(C.OD["statusword"])) is C.State.SWITCH_ON_DISABLED
         act.deactivate()
+
+
+def test_paced_syncs_are_never_closer_than_the_period_allows(bus):
+    """Paced at the rig's 2 ms by the wall clock (a real bus's mode): whatever this machine's
+    load does to the schedule, no two SYNCs go out closer than 0.9 periods (each SYNC is a
+    step of every drive), and the run either completes or stops as OVERRUN, saying so."""
+    from hw.runner import RunStopped
+    with CanopenActuators(SPEC, bus, options=CanopenOptions(consumer_ms=1000, paced=True)) as act:
+        act.configure()
+        plan = smooth_plan(SPEC, n=300, start=act.rig_position()[0])
+        try:
+            run_plan(plan, act)
+        except RunStopped as e:
+            assert e.reason == Reason.OVERRUN, str(e)
+        sent = act._t_sent[:act._sent]
+    assert sent.size >= 10
+    assert np.diff(sent).min() >= 0.9 * SPEC.period - 1e-4   # 0.1 ms: the clock read after send
