@@ -32,7 +32,7 @@ Every party that matters for timing runs in its own process (``python -m hw.emul
    plays and logs ≈ 20 k samples/s).
 
 6. **CANopen cycle statistics at 2 ms** (``canopen``): the gantry's four CiA 402 drives
-   emulated in another process (``python -m hw.canopen_emulator``) on python-can's
+   emulated in another process (``twinrig emulate gantry --bus ...``) on python-can's
    udp_multicast bus; the master (:class:`hw.canopen_backend.CanopenActuators`, ``paced``)
    sends RPDOs + SYNC by the wall clock at 2 ms. Printed: configure time (SDO configuration of
    four drives), SYNC lateness (p50, p99, worst, cycles later than one period, and how far the
