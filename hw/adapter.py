@@ -100,7 +100,8 @@ class AdapterOptions:
 def parse_udp_url(url: str) -> tuple[str, int]:
     """``udp://HOST:PORT`` → (host, port); ParameterError naming the form otherwise."""
     if not url.startswith("udp://"):
-        raise ParameterError(f"backend must be 'sim' or 'udp://HOST:PORT', got {url!r}")
+        raise ParameterError(f"backend must be 'sim', 'udp://HOST:PORT' or "
+                             f"'canopen://INTERFACE/CHANNEL?bitrate=BIT_PER_S', got {url!r}")
     rest = url[len("udp://"):]
     host, sep, port = rest.rpartition(":")
     if not sep or not host:
