@@ -50,6 +50,17 @@ only slowed by a smaller increment — and A's (shortest point) too when A has t
 velocity ratio. The degree grows one knot at a time; each degree re-plans from ``knot −
 degree`` decelerating until the end.
 
+Reading of steps v–w as the fold-back scenario of steps o–r (fixed in issue 10): "recursively
+go back to previous states using folding back scenario" is read literally, so the end's
+fold-back obeys step r too — a re-planned deceleration that meets a no-solution *before* the
+end while the robots are still faster than stoppage velocity ("inability to find successive
+feasible solutions until surpassing the folding back point") means the degree grows, exactly
+as when it overshoots. It was read as a "short" landing before, which made the fast knot where
+the deceleration got stuck the restart point of a fresh hop: the hop's first step then had no
+solution and nowhere to fold back to ("cannot fold back past its restart point"), which is
+how a circle drawn as a dense polyline (a 5 mm arc at every vertex) and its semicircle failed.
+A short landing is now only a deceleration that reaches stoppage velocity before the end.
+
 Reading that makes the end converge (the thesis does not say how the last knot is placed):
 with the deceleration starting on a knot, it generally either overshoots (degree too small)
 or stops short by up to one step (degree one larger), and "smallest ds" from rest would then
@@ -110,7 +121,7 @@ PROGRESSIVE, FOLD_A, FOLD_B = 0, 1, 2
 #: how a deceleration towards the end went (see :meth:`ThesisGantryPlanner._decelerate_to_end`)
 #: and how the end's fold-back scenario ended (``"creep"``: the hop is re-planned at stoppage
 #: velocity)
-Outcome = Literal["landed", "over", "short", "infeasible", "creep"]
+Outcome = Literal["landed", "over", "short", "stuck", "infeasible", "creep"]
 
 
 @dataclass(frozen=True)
@@ -553,8 +564,10 @@ class ThesisGantryPlanner:
         The first step takes the increment ``first`` when given.
         Leaves the knots in the state and returns ``"landed"`` (at the end, stoppage
         velocity met), ``"over"`` (too fast to stop at the end), ``"short"`` (the robots
-        came to stoppage velocity, or to a no-solution, before the end) or
-        ``"infeasible"`` (the forced first increment is not feasible).
+        came to stoppage velocity before the end), ``"stuck"`` (a no-solution before the end
+        while still faster than stoppage velocity: step r's "inability to find successive
+        feasible solutions until surpassing the folding back point", so the degree must grow)
+        or ``"infeasible"`` (the forced first increment is not feasible).
         """
         st = self.state
         st.truncate(start)
@@ -573,7 +586,9 @@ class ThesisGantryPlanner:
             else:
                 choice = self._next_increment(k, fold_a, True)
             if choice.step is None:
-                return "over" if choice.clipped else "short"
+                if choice.clipped:
+                    return "over"
+                return "short" if k > start and self._at_stoppage_velocity(k) else "stuck"
             self._append_knot(choice.step, mode)
             k += 1
 
@@ -617,7 +632,7 @@ class ThesisGantryPlanner:
             out = self._decelerate_to_end(start, fold_a, None)
             if out == "landed":
                 return out
-            if out == "over":
+            if out in ("over", "stuck"):   # step r: not past the pointer, deeper
                 continue
             if len(st.s) <= start + 1:   # the deceleration found no step at all from here
                 raise InfeasibleError(
@@ -641,7 +656,7 @@ class ThesisGantryPlanner:
                     return out
                 if out == "short":
                     lo_ds = short_ds = mid
-                else:
+                else:               # "over", "stuck" (too fast), "infeasible"
                     hi_ds = mid
                 if hi_ds - lo_ds <= 1e-14 * L:
                     break
