@@ -94,6 +94,7 @@ knot-level solution); :func:`plan` is the same planner behind the one planner AP
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -108,6 +109,7 @@ from planners.api import PlanResult, Progress, ProgressReport
 from planners.coop_trajectory import A_MAX_C, V_MAX_C, CoopTrajectory
 from planners.locus import Locus, s_locus
 from planners.plan import Plan
+from planners.two_stage_seed import SeedSolution, seed_solution
 from planners.quartic import euler_knot_velocities, interpolate_knots, samples_per_segment
 
 JOINTS = ("A.alpha", "A.beta", "B.alpha", "B.beta")
@@ -159,6 +161,8 @@ class TwoStageSpec:
     fairness: Literal["knot", "running"] = "knot"
     ee_speed_max: float | None = None
     motion_weight: float = 0.01
+    seed: Literal["single-robot", "none"] = "single-robot"
+    seed_weight: float = 10.0
 
     def __post_init__(self) -> None:
         s = object.__setattr__
@@ -187,6 +191,9 @@ class TwoStageSpec:
         if self.ee_speed_max is not None:
             s(self, "ee_speed_max", positive("ee_speed_max", self.ee_speed_max, "m/s"))
         s(self, "motion_weight", non_negative("motion_weight", self.motion_weight))
+        if self.seed not in ("single-robot", "none"):
+            raise ParameterError(f"seed must be 'single-robot' or 'none', got {self.seed!r}")
+        s(self, "seed_weight", non_negative("seed_weight", self.seed_weight))
 
     @property
     def trajectory(self) -> CoopTrajectory:
@@ -424,14 +431,21 @@ class _ArmsTree:
     deepest dead end were rejected, for the error message.
     """
 
-    def __init__(self, spec: TwoStageSpec, rel: np.ndarray, a_single: np.ndarray) -> None:
+    def __init__(self, spec: TwoStageSpec, rel: np.ndarray, a_single: np.ndarray,
+                 seed: SeedSolution | None = None, seed_weight: float = 0.0) -> None:
         self.spec = spec
+        self.seed_weight = seed_weight
+        #: A's joints of the initial solution at the knots, (N+1, 2) rad (None: no seed)
+        self.reference = None if seed is None else seed.qa
         self.rel = rel
         self.n = rel.shape[0] - 1  # last knot index N
         self.K = k_grid(spec.grid)
         self.dv = spec.f * spec.T * self.K  # eq. 3.10's velocity increments, (G, 2)
         self.offset = np.zeros(2)  # P_A − P_B at t = 0 (both tips start at the same point)
-        self.band = np.abs(a_single) + spec.allowance  # eq. 3.16, (N+1, 4)
+        anchor = np.abs(a_single)
+        if seed is not None:  # the initial solution lies inside the band too
+            anchor = np.maximum(anchor, np.abs(seed.knot_accelerations(spec.T)))
+        self.band = anchor + spec.allowance  # eq. 3.16, (N+1, 4)
         self.lim = spec.f * (1.0 + _LIMIT_SLACK)
         self.stop_lim = spec.f * spec.T * (1.0 + _LIMIT_SLACK)
         self.ee_lim = (None if spec.ee_speed_max is None
@@ -463,7 +477,14 @@ class _ArmsTree:
     def expand(self, level: int, node: _Node) -> _Children:
         spec, arms, T = self.spec, self.spec.arms, self.spec.T
         i = node.knot
-        va = node.va_prev + self.dv                       # eq. 3.10, (G, 2)
+        dv = self.dv
+        if self.reference is not None:
+            # the initial solution's own continuation (k in [-1, 1]² of eq. 3.10, off the
+            # grid) is a candidate too: the search starts from it (sec. 3.4.5)
+            k_ref = ((self.reference[i + 1] - node.qa) / T - node.va_prev) / (spec.f * T)
+            if np.all(np.abs(k_ref) <= 1.0 + 1e-9):
+                dv = np.vstack([np.clip(k_ref, -1.0, 1.0)[None, :] * spec.f * T, dv])
+        va = node.va_prev + dv                            # eq. 3.10, (G, 2)
         qa = node.qa + va * T                             # eq. 3.11
         xa, ya = arms.fk_global("A", qa[:, 0], qa[:, 1])  # eq. 3.12
         target = self.rel[i + 1] + self.offset
@@ -471,7 +492,7 @@ class _ArmsTree:
         checks: list[tuple[str, np.ndarray]] = [("reach or joint range", reach & _within(
             qa, arms.a.alpha_range, arms.a.beta_range))]
         acc_b = (qb - 2.0 * node.qb + node.qb_prev) / T**2  # eq. 3.15
-        acc_a = (va - node.va_prev) / T                    # = f·k
+        acc_a = dv / T                                     # = f·k
         checks.append(("joint acceleration > f", np.all(np.abs(acc_b) <= self.lim, axis=1)))
         vb = (qb - node.qb) / T
         v = np.hstack([va, vb])
@@ -508,6 +529,10 @@ class _ArmsTree:
         z = np.abs(ra - rb) if spec.fairness == "running" else np.abs(ma - mb)
         if spec.motion_weight > 0.0:
             z = z + spec.motion_weight * (ma + mb)
+        if self.reference is not None and self.seed_weight > 0.0:
+            # sec. 3.4.5: probe the vicinity of the initial solution (two_stage_seed)
+            dev = np.max(np.abs(qa[idx] - self.reference[i + 1]), axis=1) / T
+            z = z + self.seed_weight * dev
         rank = np.argsort(z, kind="stable")
         order = idx[rank]
         return _Children(i + 1, qa[order], va[order], qb[order], node.qb, ra[rank], rb[rank])
@@ -549,6 +574,14 @@ class TwoStageStats:
         peak_ee_speed_knot: ``{"A", "B", "rel"}``: largest end-effector (and relative) speed
             at knot level |ΔP|/T, m/s. peak_ee_speed_sample: the same from the T_s samples.
         wall_time: planning time, s.
+        backtracks: sibling switches over all attempts (a deleted node whose next sibling is
+            tried, Fig. 3.4 (ii)–(iii)); the S at the thesis's speed needs none.
+        search_attempts: per attempt, its seed weight, nodes expanded, backtracks and outcome
+            (``"found"``, ``"budget"``, ``"exhausted"``); see "Where the search starts".
+        seed_peak_acceleration: the initial solution's peak knot-level joint acceleration,
+            rad/s² (None when the first attempt succeeded and no seed was fitted).
+        interp_error_bound: the bound the planner states for the relative position's distance
+            from the objective at every T_s sample (:func:`interpolation_error_bound`), m.
     """
 
     nodes_expanded: int
@@ -568,6 +601,10 @@ class TwoStageStats:
     peak_ee_speed_knot: dict[str, float]
     peak_ee_speed_sample: dict[str, float]
     wall_time: float
+    backtracks: int = 0
+    search_attempts: tuple[dict[str, Any], ...] = ()
+    seed_peak_acceleration: float | None = None
+    interp_error_bound: float = 0.0
 
     def as_dict(self) -> dict[str, Any]:
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
@@ -602,7 +639,8 @@ def _segment_text(seg: int, T: float) -> str:
 
 
 def _failure_text(e: SearchFailed, spec: TwoStageSpec, tree: _ArmsTree, rel: np.ndarray,
-                  n: int) -> str:
+                  n: int, attempts: Sequence[dict[str, Any]] = (),
+                  seed: SeedSolution | None = None) -> str:
     """The error message of a failed search: where, why the candidates there were rejected,
     how sharp the objective is there, and what to change (the hint follows the reasons)."""
     T = spec.T
@@ -626,10 +664,17 @@ def _failure_text(e: SearchFailed, spec: TwoStageSpec, tree: _ArmsTree, rel: np.
             "outside the short-listing band (eq. 3.16)":
         hint = "raise the allowance (inf switches short-listing off)"
     elif here >= 0.5 * float(acc_rel[peak_k - 1]) and here > 0.0:
-        hint = ("the objective is sharp there for f at this speed: lower v_max^c and a_max^c, "
-                "widen its corners (corner radius) or raise f")
+        hint = ("the objective is sharp there for f at this speed: lower v_max^c and a_max^c"
+                f"{_speed_hint(spec, seed)}, widen its corners (corner radius) or raise f")
     else:
         hint = "raise node_budget, the grid or the allowance"
+    if seed is not None:
+        hint += (f"; the initial solution fitted from the single-robot one (A alone "
+                 f"{seed.single_peak_acceleration:.3g} rad/s²) still needs "
+                 f"{seed.peak_acceleration:.3g} rad/s² against f = {spec.f:g}")
+    if attempts:
+        hint += "; searches: " + ", ".join(
+            f"{a['nodes_expanded']} nodes at seed weight {a['seed_weight']:g}" for a in attempts)
     if e.reason == "budget":
         return (f"two-stage planner: node budget of {spec.node_budget} expansions exhausted while "
                 f"expanding {_segment_text(e.level + 1, T)}; the deepest segment reached was "
@@ -638,6 +683,18 @@ def _failure_text(e: SearchFailed, spec: TwoStageSpec, tree: _ArmsTree, rel: np.
             f"{spec.grid} and allowance {spec.allowance:g} rad/s²: every branch of the state "
             f"tree dies, none gets past {_segment_text(stuck, T)} of {n} "
             f"(after {e.stats.nodes_expanded} expansions){why}{sharp} ({hint})")
+
+
+def _speed_hint(spec: TwoStageSpec, seed: SeedSolution | None) -> str:
+    """The speed factor to try: joint accelerations grow between linearly (tangential) and
+    quadratically (centripetal) with a common factor c on v_max^c and a_max^c, so c =
+    √(f / peak) of the initial solution's peak is the estimate (``--fastest`` bisects)."""
+    if seed is None or seed.peak_acceleration <= spec.f:
+        return " (twinrig plan arms --fastest finds the largest factor that plans)"
+    c = math.sqrt(spec.f / seed.peak_acceleration)
+    return (f" by a factor of about {c:.2f} (to {c * spec.v_max:.3g} m/s and "
+            f"{c * spec.a_max:.3g} m/s²; twinrig plan arms --fastest finds the largest that "
+            f"plans)")
 
 
 def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None = None
@@ -663,7 +720,6 @@ def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None
     knot_t, rel, traj = objective_knots(spec)
     n = rel.shape[0] - 1
     a_single = single_robot_accelerations(spec, rel)
-    tree = _ArmsTree(spec, rel, a_single)
     q0 = arms.start_configuration()
     qa0 = np.array([q0["A.alpha"], q0["A.beta"]])
     qb0 = np.array([q0["B.alpha"], q0["B.beta"]])
@@ -680,10 +736,40 @@ def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None
             reported["nodes"], reported["deepest"] = nodes, max(reported["deepest"], level + 1)
             progress(level + 1, n, nodes)
 
-    try:
-        found = backtracking_search(root, n_levels, tree.expand, spec.node_budget, on_progress)
-    except SearchFailed as e:
-        raise InfeasibleError(_failure_text(e, spec, tree, rel, n)) from None
+    # the attempts (module docstring, "Where the search starts"): eq. 3.8's ranking first;
+    # when it gives up, the search is restarted from the initial solution and probes its
+    # vicinity, twice, each time weighting the distance to it more
+    seeded = spec.seed == "single-robot"
+    weights = [0.0] + ([spec.seed_weight, 10.0 * spec.seed_weight] if seeded else [])
+    shares = [spec.node_budget // 4, spec.node_budget // 4] if seeded else []
+    seed: SeedSolution | None = None
+    attempts: list[dict[str, Any]] = []
+    used = 0
+    found = None
+    for a, w in enumerate(weights):
+        last = a == len(weights) - 1
+        budget = spec.node_budget - used if last else shares[a]
+        if a > 0 and seed is None:
+            seed = seed_solution(arms, rel, T, spec.f)
+        tree = _ArmsTree(spec, rel, a_single, seed if a > 0 else None, seed_weight=w)
+        try:
+            found = backtracking_search(root, n_levels, tree.expand, budget,
+                                        lambda lv, nd, u=used: on_progress(lv, u + nd))
+        except SearchFailed as e:
+            used += e.stats.nodes_expanded
+            attempts.append({"seed_weight": w, "nodes_expanded": e.stats.nodes_expanded,
+                             "backtracks": e.stats.deletions, "outcome": e.reason})
+            if last:
+                e.stats = dataclasses.replace(e.stats, nodes_expanded=used)
+                raise InfeasibleError(_failure_text(e, spec, tree, rel, n, attempts, seed)
+                                      ) from None
+            continue
+        attempts.append({"seed_weight": w, "nodes_expanded": found.stats.nodes_expanded,
+                         "backtracks": found.stats.deletions, "outcome": "found"})
+        used += found.stats.nodes_expanded
+        break
+    assert found is not None
+    found = dataclasses.replace(found, stats=dataclasses.replace(found.stats, nodes_expanded=used))
 
     if progress is not None and reported["nodes"] != found.stats.nodes_expanded:
         progress(n - 1, n, found.stats.nodes_expanded)
@@ -728,7 +814,12 @@ def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None
         peak_velocity=per(np.max(np.abs(samples.velocity), axis=0)),
         max_knot_error=float(np.max(err[::m])), max_interp_error=float(np.max(err)),
         peak_ee_speed_knot=speed_knot, peak_ee_speed_sample=speed_sample,
-        wall_time=time.perf_counter() - t0)
+        wall_time=time.perf_counter() - t0,
+        backtracks=sum(a["backtracks"] for a in attempts),
+        search_attempts=tuple(attempts),
+        seed_peak_acceleration=None if seed is None else seed.peak_acceleration,
+        interp_error_bound=interpolation_error_bound(spec, samples.f, knot_v)
+        + float(np.max(err[::m])))
     metrics = _metrics(stats, spec, traj)
     plan = Plan(rig="arms", planner="two-stage", t=t, columns=cols, joints=JOINTS, ts=spec.Ts,
                 params=spec.as_dict(), metrics=metrics,
@@ -737,6 +828,34 @@ def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None
         a.setflags(write=False)
     return TwoStageResult(plan=plan, knot_t=knot_t, knot_q=knot_q, knot_v=knot_v,
                           knot_acc=knot_acc, knot_rel=rel, stats=stats)
+
+
+def interpolation_error_bound(spec: TwoStageSpec, seg_f: np.ndarray, knot_v: np.ndarray
+                              ) -> float:
+    """A bound on |P_A − P_B − objective| between the knots, m (to be added to the error at
+    the knots, which is rounding).
+
+    On segment k the error e(t) vanishes at both knots, so |e(t)| ≤ (t − t_k)(t_k+1 − t)/2 ·
+    sup|ë| ≤ T²/8 · sup|ë|. Each joint's quartic has |p''| ≤ 3|f_k| (eq. 3.24) and |p'| ≤
+    |v_k| + |f_k|·T (eq. 3.18: the cubic term's range on [0, T] is [−0.41, 1]·f_k·T); a 2-link
+    tip then accelerates by at most l2(|α̈| + α̇²) + l3(|α̈ + β̈| + (α̇ + β̇)²) (eq. 3.12
+    differentiated twice), and the objective by at most a_max^c + (v_max^c)²·κ_max. ë is the
+    difference of A's tip, B's tip and the objective, so its sup is at most the sum.
+
+    Args:
+        seg_f: the quartics' apparent accelerations, (N, 4) rad/s², JOINTS order.
+        knot_v: knot velocities, (N+1, 4) rad/s.
+    """
+    T = spec.T
+    F = 3.0 * np.abs(seg_f)                                   # sup |p''| per segment, (N, 4)
+    V = np.abs(knot_v[:-1]) + np.abs(seg_f) * T               # sup |p'| per segment
+    tip = np.zeros(F.shape[0])
+    for c, arm in ((0, spec.arms.a), (2, spec.arms.b)):
+        tip += arm.l2 * (F[:, c] + V[:, c] ** 2) + arm.l3 * (
+            F[:, c] + F[:, c + 1] + (V[:, c] + V[:, c + 1]) ** 2)
+    kappa = max((abs(p.curvature) for p in spec.locus.primitives), default=0.0)
+    obj = spec.a_max + spec.v_max ** 2 * kappa
+    return float(T * T / 8.0 * np.max(tip + obj))
 
 
 def _metrics(stats: TwoStageStats, spec: TwoStageSpec, traj: CoopTrajectory) -> dict[str, Any]:

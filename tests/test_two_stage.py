@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import dataclasses
 import math
 
 import numpy as np
@@ -154,7 +155,8 @@ def test_fairness_statistic_and_progress(thesis):
 
 def test_progress_is_throttled_while_backtracking():
     calls = []
-    spec = TwoStageSpec(locus=v_locus(), node_budget=1000)  # the V's corner at full speed
+    # the V's corner at full speed with eq. 3.8's ranking alone (no restart from the seed)
+    spec = TwoStageSpec(locus=v_locus(), node_budget=1000, seed="none")
     with pytest.raises(InfeasibleError):
         plan_two_stage(spec, progress=lambda *a: calls.append(a))
     assert 5 <= len(calls) <= 1000 // 200 + 30
@@ -329,8 +331,14 @@ def test_k_grid_is_the_equispaced_square():
 
 # ------------------------------------------------------------------------ failures
 def test_no_solution_names_the_segment_and_time():
+    # on the 3-point grid alone (no seed) the tiny case has no decomposition ...
     with pytest.raises(InfeasibleError, match=r"no decomposition.*segment \d+ \(t = [\d.]+\.\.[\d.]+ s\)"):
-        plan_two_stage(_tiny_spec(f=0.05))
+        plan_two_stage(dataclasses.replace(_tiny_spec(f=0.05), seed="none"))
+    # ... but the initial solution's own continuation (k off the grid, within [-1, 1]²) is one
+    spec = _tiny_spec(f=0.05)
+    res = plan_two_stage(spec)
+    _check_plan(res, spec)
+    assert [a["outcome"] for a in res.stats.search_attempts] == ["exhausted", "found"]
     with pytest.raises(InfeasibleError, match=r"segment 1 \(t = 0.1\.\.0.2 s\)"):
         plan_two_stage(TwoStageSpec(f=0.001))
 
@@ -338,7 +346,7 @@ def test_no_solution_names_the_segment_and_time():
 def test_node_budget_exhausted_is_a_clear_error():
     # the V at full speed: its corner (0.235 m/s² relative) is where the search gets stuck,
     # and the hint says so instead of blaming the speed in general or the stop condition
-    spec = TwoStageSpec(locus=v_locus(), node_budget=200)
+    spec = TwoStageSpec(locus=v_locus(), node_budget=200, seed="none")
     with pytest.raises(InfeasibleError, match=r"node budget of 200 .*segment 1[4-7] \(t = ") as e:
         plan_two_stage(spec)
     msg = str(e.value)

@@ -1,0 +1,174 @@
+"""The initial solution of the two-stage planner's search (sec. 3.4.5), made to respect f.
+
+Sec. 3.4.5: "a non-terminating optimal solution search is started with a non-terminating
+solution ... the unique solution corresponding to single-robot case ... can be considered as
+the initial solution", and sec. 3.7 (item 4): "single robot solution is assumed to be the
+initial non-terminating solution to probe for optimal solutions at its vicinity. Shifting the
+initial non-terminating solution in some methodical way ... is a possible direction".
+
+On the thesis's own loci the single-robot solution is *not* within f (robot A alone needs
+≈0.68 rad/s² at knot level on the S; that is why two robots are used), so a search that
+merely starts at it dies at the first sharp segment. Our reading (not in the thesis): the
+initial solution is shifted methodically, starting *from* the single-robot solution — A's
+knot joints are moved, from A doing the whole motion alone (B still), so as to minimise the
+largest knot-level joint acceleration of all four joints (A's, and B's by complementary motion
+and inverse kinematics, eqs 3.13–3.15). The fit is sequential linear programming: B's joints
+are linearised per knot around the current iterate (a 2×2 Jacobian of eq. 3.14 ∘ 3.13), the
+accelerations are then linear in A's knots, and the minimax step within a trust region is an LP
+(:func:`scipy.optimize.linprog`, HiGHS); a step is kept only if the true peak falls. The result
+is the reference the tree search then probes the vicinity of (:mod:`planners.two_stage`
+ranks children by their distance to it besides eq. 3.8). It is only a reference: feasibility
+is still decided by the search's own checks at every knot, so a poor reference costs nodes,
+never a limit.
+
+Shapes: ``rel`` (N+1, 2) m, the objective at the knots (rest segment included: rel_0 =
+rel_1 = 0); returned joints (N+1, 2) rad for A and for B.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from models.arm import DualArmParams
+from models.errors import InfeasibleError
+
+
+@dataclass(frozen=True)
+class SeedSolution:
+    """The reference decomposition at the knots.
+
+    Attributes:
+        qa, qb: A's and B's joints at the knots, (N+1, 2) rad each.
+        peak_acceleration: largest knot-level |q̈| over all four joints, rad/s².
+        single_peak_acceleration: the same for the single-robot solution it started from.
+        evaluations: LP steps of the fit.
+    """
+
+    qa: np.ndarray
+    qb: np.ndarray
+    peak_acceleration: float
+    single_peak_acceleration: float
+    evaluations: int
+
+    def knot_accelerations(self, T: float) -> np.ndarray:
+        """Knot-level accelerations of A's and B's joints, (N+1, 4), rad/s² (JOINTS order)."""
+        return np.hstack([_knot_accelerations(self.qa, T), _knot_accelerations(self.qb, T)])
+
+
+def _knot_accelerations(q: np.ndarray, T: float) -> np.ndarray:
+    """Knot-level accelerations of knots (N+1, k) as the planner defines them: Euler knot
+    velocities v_i = (q_i+1 − q_i)/T, v_N = 0, at rest before knot 0; (N+1, k), rad/s²."""
+    v = np.vstack([np.diff(q, axis=0) / T, np.zeros((1, q.shape[1]))])
+    return np.diff(np.vstack([np.zeros((1, q.shape[1])), v]), axis=0) / T
+
+
+def _b_joints(arms: DualArmParams, qa: np.ndarray, rel: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray]:
+    """B's joints by complementary motion (eq. 3.13) and IK (eq. 3.14); unreachable points
+    are pulled onto B's reach circle so that the fit stays smooth, and flagged."""
+    xa, ya = arms.fk_global("A", qa[:, 0], qa[:, 1])
+    X, Y = xa - rel[:, 0], ya - rel[:, 1]
+    arm = arms.b
+    x, y = arms.to_local("B", X, Y)
+    r = np.hypot(x, y)
+    r_lo, r_hi = abs(arm.l2 - arm.l3) * 1.02, (arm.l2 + arm.l3) * 0.98
+    bad = (r < r_lo) | (r > r_hi)
+    rc = np.clip(r, r_lo, r_hi)
+    x, y = x * rc / r, y * rc / r
+    a, b = arm.ik(x, y, elbow=arms.elbow_b, check_limits=False)
+    return np.stack([a, b], axis=1), bad
+
+
+def _acceleration_operator(n1: int, T: float) -> np.ndarray:
+    """The matrix M with ``_knot_accelerations(q) == M @ q`` for knots (n1, k), (n1, n1)."""
+    return _knot_accelerations(np.eye(n1), T)
+
+
+def seed_solution(arms: DualArmParams, rel: np.ndarray, T: float, f: float,
+                  target: float = 0.9, max_iterations: int = 40) -> SeedSolution:
+    """Shift the single-robot solution (A alone) to minimise the largest knot-level joint
+    acceleration of both robots, stopping once it is within ``target · f`` (module docstring).
+
+    Args:
+        arms: the two robots. rel: objective at the knots, (N+1, 2) m, rel_0 = rel_1 = 0.
+        T: segment time, s. f: joint acceleration limit, rad/s².
+        target: the fit stops at ``target · f`` (< 1 leaves the grid search room), in (0, 1].
+        max_iterations: cap on LP steps.
+    Raises:
+        InfeasibleError: A alone cannot reach the locus from the start point (the
+            single-robot solution does not exist).
+    """
+    from scipy.optimize import linprog
+
+    P0 = np.asarray(arms.start, dtype=float)
+    try:
+        a, b = arms.ik_global("A", P0[0] + rel[:, 0], P0[1] + rel[:, 1])
+    except InfeasibleError as e:
+        raise InfeasibleError(f"the single-robot solution (robot A alone) does not exist: "
+                              f"{e}") from None
+    qa = np.stack([np.asarray(a, float), np.asarray(b, float)], axis=1)
+    n1 = rel.shape[0]
+    qb, bad = _b_joints(arms, qa, rel)
+    qb_still = np.repeat(qb[:1], n1, axis=0)
+    single = float(np.max(np.abs(np.hstack([_knot_accelerations(qa, T),
+                                            _knot_accelerations(qb_still, T)]))))
+
+    def peak(qa_: np.ndarray) -> tuple[float, np.ndarray, bool]:
+        qb_, bad_ = _b_joints(arms, qa_, rel)
+        acc = np.hstack([_knot_accelerations(qa_, T), _knot_accelerations(qb_, T)])
+        return float(np.max(np.abs(acc))), qb_, bool(bad_.any())
+
+    cur, qb, _ = peak(qa)
+    M = _acceleration_operator(n1, T)
+    nf = n1 - 2                               # knots 2..N are free (0, 1: the rest segment)
+    if nf <= 0:
+        return SeedSolution(qa, qb, cur, single, 0)
+    Mf = M[:, 2:]                             # acc = M q; only the free columns vary
+    rho = 0.5 * f * T * T * 10.0              # trust region on A's knot joints, rad
+    h = 1e-7
+    steps = 0
+    for steps in range(1, max_iterations + 1):  # noqa: B007 (reported below)
+        if cur <= target * f or rho < 1e-9:
+            break
+        # per-knot Jacobian of B's joints w.r.t. A's, (n1, 2, 2)
+        G = np.empty((n1, 2, 2))
+        for c in range(2):
+            dq = qa.copy()
+            dq[:, c] += h
+            G[:, :, c] = (_b_joints(arms, dq, rel)[0] - qb) / h
+        acc_a0 = M @ qa                       # (n1, 2)
+        acc_b0 = M @ qb
+        # variables: Δ_A (nf, 2) flattened knot-major, then t
+        nv = 2 * nf + 1
+        rows, rhs = [], []
+        for j in range(2):                    # A's joint j: acc = acc_a0[:, j] + Mf Δ[:, j]
+            A_ = np.zeros((n1, nv))
+            A_[:, j:2 * nf:2] = Mf
+            rows += [np.hstack([A_[:, :-1], -np.ones((n1, 1))]),
+                     np.hstack([-A_[:, :-1], -np.ones((n1, 1))])]
+            rhs += [-acc_a0[:, j], acc_a0[:, j]]
+        for j in range(2):                    # B's joint j: Δqb_k = G_k Δqa_k
+            A_ = np.zeros((n1, 2 * nf))
+            for c in range(2):
+                A_[:, c::2] = Mf * G[2:, j, c][None, :]
+            rows += [np.hstack([A_, -np.ones((n1, 1))]), np.hstack([-A_, -np.ones((n1, 1))])]
+            rhs += [-acc_b0[:, j], acc_b0[:, j]]
+        c_obj = np.zeros(nv)
+        c_obj[-1] = 1.0
+        bounds = [(-rho, rho)] * (2 * nf) + [(0.0, None)]
+        lp = linprog(c_obj, A_ub=np.vstack(rows), b_ub=np.concatenate(rhs), bounds=bounds,
+                     method="highs")
+        if lp.status != 0:
+            rho *= 0.5
+            continue
+        trial = qa.copy()
+        trial[2:] += lp.x[:-1].reshape(nf, 2)
+        new, qb_new, out_of_reach = peak(trial)
+        if new < cur and not out_of_reach:
+            qa, qb, cur = trial, qb_new, new
+            rho *= 1.5
+        else:
+            rho *= 0.5
+    return SeedSolution(qa, qb, cur, single, steps)
