@@ -578,10 +578,22 @@ def resample(spec: SingleArmSpec, t_of_s: np.ndarray, s_grid: np.ndarray, scale:
 
 
 class LimitCheck(NamedTuple):
-    """:func:`check_limits`' answer."""
+    """:func:`check_limits`' answer: the worst ratio and where it is."""
 
     ratio: float                #: worst ratio to a limit over every sample (≤ 1 is within)
     q: dict[str, np.ndarray]    #: robot A's joints ``A.alpha``, ``A.beta`` (N,), rad
+    limit: str = ""             #: which limit: ``"A.alpha acceleration"`` … or ``"tip speed"``
+    value: float = 0.0          #: the value there, rad/s² or m/s
+    bound: float = 0.0          #: the limit, same unit
+    sample: int = 0             #: the sample index (second difference centred on it)
+
+    def where(self, spec: "SingleArmSpec", t: np.ndarray, s: np.ndarray) -> str:
+        """``"A.beta acceleration 0.3006 rad/s² > 0.3 rad/s² at t = 1.234 s (s = 0.0123 m of
+        0.08 m)"``: the limit, the value against it, the time and the place on the locus."""
+        unit = "m/s" if self.limit == "tip speed" else "rad/s²"
+        k = min(max(self.sample, 0), t.size - 1)
+        return (f"{self.limit} {self.value:.5g} {unit} > {self.bound:.5g} {unit} at t = "
+                f"{t[k]:.4g} s (s = {s[k]:.4g} m of {spec.locus.length:.4g} m)")
 
 
 def check_limits(spec: SingleArmSpec, s: np.ndarray) -> LimitCheck:
@@ -591,13 +603,20 @@ def check_limits(spec: SingleArmSpec, s: np.ndarray) -> LimitCheck:
     pts = spec.locus.point(s)
     x0, y0 = (float(v) for v in rig.to_local("A", *rig.start))
     qa, qb = rig.a.ik(x0 + pts[:, 0], y0 + pts[:, 1], elbow=rig.elbow_a)
-    ratio = 0.0
-    for q in (qa, qb):
+    worst = (0.0, "", 0.0, 0.0, 0)
+    for name, q in (("A.alpha", qa), ("A.beta", qb)):
         qp = np.concatenate([q[:1], q, q[-1:]])
-        ratio = max(ratio, float(np.max(np.abs(np.diff(qp, 2)))) / spec.ts ** 2 / rig.a.a_max)
+        acc = np.abs(np.diff(qp, 2)) / spec.ts ** 2      # centred on sample k
+        k = int(np.argmax(acc))
+        if acc[k] / rig.a.a_max > worst[0]:
+            worst = (float(acc[k]) / rig.a.a_max, f"{name} acceleration", float(acc[k]),
+                     rig.a.a_max, k)
     v = np.hypot(*np.diff(pts, axis=0).T) / spec.ts
-    ratio = max(ratio, float(v.max()) / spec.v_max)
-    return LimitCheck(ratio, {"A.alpha": qa, "A.beta": qb})
+    k = int(np.argmax(v)) if v.size else 0
+    if v.size and v[k] / spec.v_max > worst[0]:
+        worst = (float(v[k]) / spec.v_max, "tip speed", float(v[k]), spec.v_max, k + 1)
+    return LimitCheck(worst[0], {"A.alpha": qa, "A.beta": qb}, worst[1], worst[2], worst[3],
+                      worst[4])
 
 
 # ===================================================================== the plans
@@ -687,7 +706,11 @@ def slow_down_within_limits(spec: SingleArmSpec,
             break
         scale *= math.sqrt(ratio) * (1 + 1e-6)
     else:
-        raise InfeasibleError(f"{what} still exceeds a limit by {ratio:.4g}x after slowing down")
+        raise InfeasibleError(
+            f"{what} still exceeds a limit by {ratio:.4g}x after {max_tries} uniform "
+            f"slow-downs (total {scale:.4g}x): {check.where(spec, t, s)}; the time law "
+            f"resampled at T_s keeps a kink there (a sharp corner of the locus or a joint of "
+            f"two passes): try --planner single-optimal, or widen the corner")
     q0 = spec.rig.start_configuration()
     n = t.size
     q = {"A.alpha": check.q["A.alpha"], "A.beta": check.q["A.beta"],

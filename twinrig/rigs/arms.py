@@ -70,6 +70,34 @@ def spec_values(args: argparse.Namespace, locus: Locus, rig: DualArmParams) -> d
             "mode": args.mode, "n_grid": args.n_grid}
 
 
+def _plan_fastest(args: argparse.Namespace, spec: Any) -> Plan:
+    """``--fastest``: the two-stage plan at the largest speed factor that plans."""
+    from models.errors import ParameterError
+    from planners.two_stage_fastest import fastest_factor
+
+    if args.planner != "two-stage":
+        raise ParameterError(f"--fastest needs --planner two-stage, got --planner {args.planner}")
+    try:
+        return fastest_factor(spec, progress=print_progress).result.plan
+    finally:
+        end_line()
+
+
+def _search_lines(plan: Plan) -> list[str]:
+    """The two-stage search's statistics and the speed factor, when the plan has them."""
+    m = plan.metrics
+    if "nodes_expanded" not in m:
+        return []
+    out = [f"search: {m['nodes_expanded']} nodes expanded, {m.get('backtracks', 0)} "
+           f"backtracks, {len(m.get('search_attempts', ()))} attempt(s); locus error between "
+           f"knots {m['max_interp_error'] * 1e3:.3f} mm (bound "
+           f"{m.get('interp_error_bound', float('nan')) * 1e3:.3f} mm)"]
+    if "fastest_factor" in m:
+        out.append(f"fastest speed factor {m['fastest_factor']:.4f} (v_max^c "
+                   f"{plan.params['v_max_c']:.4g} m/s, a_max^c {plan.params['a_max_c']:.4g} m/s²)")
+    return out
+
+
 def plan_with(name: str, spec: Any) -> Plan:
     """The plan of ``spec`` by the table's arms planner ``name``."""
     return planner(NAME, name).plan(spec).plan
@@ -145,6 +173,9 @@ class ArmsRig(CoopRig[DualArmParams, ArmRunMetrics]):
                        help="most node expansions of the tree search (default 20000)")
         g.add_argument("--ee-speed-max", type=float, default=None, metavar="M/S",
                        help="bound each end effector's own knot-level speed, m/s (default none)")
+        g.add_argument("--fastest", action="store_true",
+                       help="plan at the largest factor on --vmax and --amax together that the "
+                            "two-stage planner decomposes (bisection, as 'compare arms' does)")
         g2 = p.add_argument_group("single-robot planners (Appendix E and the optimum)")
         g2.add_argument("--delta", type=float, default=0.01,
                         help="Appendix E bisection tolerance δ on the index (default 0.01)")
@@ -158,6 +189,8 @@ class ArmsRig(CoopRig[DualArmParams, ArmRunMetrics]):
         loc = make_locus(args.locus, args.radius, args.corner_radius)
         info = planner(NAME, args.planner)
         spec = info.spec_from(spec_values(args, loc, rig_with_limit(args.joint_amax)))
+        if getattr(args, "fastest", False):
+            return _plan_fastest(args, spec)
         try:
             return info.plan(spec, progress=print_progress).plan
         finally:
@@ -168,7 +201,7 @@ class ArmsRig(CoopRig[DualArmParams, ArmRunMetrics]):
 
         m = joint_motion_metrics(plan.t, {j: plan[j] for j in JOINTS}, plan.ts,
                                  {j: 1.0 for j in JOINTS}, 0.1)
-        lines = [f"duration {plan.duration:.4f} s ({plan.planner})"]
+        lines = [f"duration {plan.duration:.4f} s ({plan.planner})"] + _search_lines(plan)
         for j in JOINTS:
             lines.append(f"{j:8s} peak acc {m[f'{j}.peak_acc_knot']:.3f} rad/s² knot level, "
                          f"{m[f'{j}.peak_acc_sample']:.3f} rad/s² sample level")
