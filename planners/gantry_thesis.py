@@ -249,7 +249,10 @@ class _IncrementSearch:
             amax = np.abs(dh).max(axis=1)
             mu_lo = np.maximum(mu_lo, np.maximum(-aa * T * T / amax, n - ab * T * T / amax))
             mu_hi = np.minimum(mu_hi, np.minimum(aa * T * T / amax, n + ab * T * T / amax))
-        slack = _TOL * (np.abs(mu_lo) + np.abs(mu_hi) + n)
+        # an axis d does not move along that cannot stop makes the interval empty (mu_lo =
+        # +inf): the slack must stay finite, or inf <= x + inf would call it feasible
+        slack = _TOL * (np.where(np.isfinite(mu_lo), np.abs(mu_lo), 0.0)
+                        + np.where(np.isfinite(mu_hi), np.abs(mu_hi), 0.0) + n)
         if self.single:
             feas_a = (mu_lo <= n + slack) & (n <= mu_hi + slack)
             mu = n
@@ -261,6 +264,7 @@ class _IncrementSearch:
             feas_a = mu_lo <= mu_hi + slack
             mu = np.where(fold_a, mu_lo, mu_hi)            # f) furthest / q) shortest
             mu = np.minimum(np.maximum(mu, mu_lo), np.maximum(mu_hi, mu_lo))
+            mu = np.where(np.isfinite(mu), mu, 0.0)        # empty interval: infeasible anyway
         da = mu[:, None] * dh
         db = np.zeros_like(da) if self.single else da - d  # h) complementary motion, eq. 4.11
         acc_b = (db - vb * T) / (T * T)                    # i) B's acceleration

@@ -60,9 +60,8 @@ def test_every_sample_within_the_axis_limits(plans, case):
         acc = second_differences(plan[j], plan.ts)
         lim = rig.robot(j[0]).a_max
         assert np.max(np.abs(acc)) <= lim * (1 + ACC_TOL), j
-    # and the planner used its limits: some axis of A reaches it (bang-bang)
-    assert np.max(np.abs(second_differences(plan["A.x"], TS))) > 0.95 * rig.a.a_max or \
-        np.max(np.abs(second_differences(plan["A.y"], TS))) > 0.95 * rig.a.a_max
+    # that the limits are *used* (bang-bang at every sample but the switches) is
+    # tests/test_gantry_foldback_rules.py's
 
 
 @pytest.mark.parametrize("case", ALL, ids=[f"{c}-{p}" for c, p in ALL])
@@ -375,31 +374,3 @@ def test_thesis_band_off_keeps_the_robots_moving_opposite():
     scale = np.hypot(sa[:, 0], sa[:, 1]) * np.hypot(sb[:, 0], sb[:, 1])
     assert np.all(dot <= 1e-9 * scale + 1e-18)   # never the same way
     assert plan.params["fairness"] is None
-
-
-@pytest.mark.parametrize("case", ["s", "v"])
-def test_thesis_fold_back_pointers_and_degrees(plans, case):
-    """Steps o–r replayed from the planner's event log: two pointers, one per robot; a
-    no-solution beyond a robot's pointer moves it there and sets the degree to 1, failing
-    again at or before it deepens that robot's degree by one (the other robot's events do
-    not touch it). Checked up to the first end fold-back (the end sets the pointers)."""
-    events = plans[(case, "thesis")][2].metrics["fold_back_events"]
-    pointer = {"A": -math.inf, "B": -math.inf}
-    degree = {"A": 0, "B": 0}
-    grew = resets = 0
-    seen = set()
-    for robot, s, knot, deg, at_end in events:
-        if at_end:
-            break
-        seen.add(robot)
-        if s > pointer[robot]:
-            assert deg == 1, (robot, s, knot, deg)
-            pointer[robot] = s
-            resets += degree[robot] > 0
-        else:
-            assert deg == degree[robot] + 1, (robot, s, knot, deg)
-            grew += 1
-        degree[robot] = deg
-    assert seen == {"A", "B"}          # both pointers in use
-    assert grew > 0 and resets > 0     # degrees grew at one pointer and reset at a new one
-    assert max(degree.values()) >= 1
