@@ -1,0 +1,205 @@
+"""Every planner on loci beyond the thesis's S and V: circles, semicircles, ellipses,
+figure-8s, rounded stars, pentagrams and random smooth curves (planners/loci_library.py).
+
+Each plan is checked against computations of its own (not the planner's metrics):
+
+- gantries: every axis's second difference within its limit (rest before and after),
+  ``|a| ≤ a_max·(1 + 1e-9)``; the relative position on the analytic locus at every 2 ms sample
+  within 1e-9 m (both planners put every sample on the locus); rest at both ends;
+- two-stage arms: P_A − P_B from forward kinematics of the plan's joint columns equals the
+  objective at every knot within 1e-9 m, and at *every* 2 ms sample is within the bound the
+  planner states (``interp_error_bound``, its derivation in
+  ``planners.two_stage.interpolation_error_bound``); knot-level accelerations within f;
+  the samples' second differences within the quartics' 3f;
+- single arm (Appendix E, exact optimum): joint second differences within f and the tip speed
+  within v_max^c at every sample, recomputed from the joint columns; the tool on the locus.
+
+The property tests (hypothesis: few examples, no deadline) draw random smooth curves; a
+planner either plans and passes the checks above, or raises an InfeasibleError that an
+independent check confirms (the gantries have no velocity limit, so a curve within their
+travel always admits a plan and no refusal is accepted; for the arms: the objective's
+relative acceleration beyond what both arms can produce at f).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from models.arm import DualArmParams
+from models.errors import InfeasibleError
+from models.gantry import DualGantryParams
+from planners import loci_library as ll
+from planners.arm_optimal import plan_single_optimal
+from planners.arm_single import SingleArmSpec, plan_single_appendix_e
+from planners.gantry_common import JOINTS as G_JOINTS
+from planners.gantry_common import second_differences
+from planners.gantry_optimal import plan_optimal
+from planners.gantry_thesis import plan_thesis
+from planners.locus import Locus, v_locus
+from planners.two_stage import TwoStageSpec, objective_knots, plan_two_stage
+
+TS = 0.002
+F = 0.3
+KNOT_TOL = 1e-9
+
+
+# ----------------------------------------------------------------------- the checks
+def check_gantry_plan(rig: DualGantryParams, locus: Locus, plan) -> None:
+    for j in G_JOINTS:
+        acc = second_differences(plan[j], plan.ts)
+        assert np.max(np.abs(acc)) <= rig.robot(j[0]).a_max * (1 + 1e-9), j
+    rel = np.stack([plan["A.ee_x"] - plan["B.ee_x"], plan["A.ee_y"] - plan["B.ee_y"]], 1)
+    assert np.max(locus.distance(rel)) <= 1e-9
+    np.testing.assert_allclose(rel[0], 0.0, atol=1e-12)
+    np.testing.assert_allclose(rel[-1], locus.end_point, atol=1e-9)
+    for j in G_JOINTS:
+        assert plan[j][-1] == plan[j][-2]
+
+
+def check_two_stage(res, spec: TwoStageSpec) -> None:
+    arms, T = spec.arms, spec.T
+    q = res.knot_q
+    _, rel, traj = objective_knots(spec)
+    rx, ry = arms.relative((q[:, 0], q[:, 1]), (q[:, 2], q[:, 3]))
+    np.testing.assert_allclose(np.stack([rx, ry], 1), rel, atol=KNOT_TOL, rtol=0)
+    qp = np.vstack([q[:1], q, q[-1:]])
+    assert np.max(np.abs(np.diff(qp, 2, axis=0))) / T**2 <= spec.f * (1 + 1e-9)
+    plan = res.plan
+    cols = {j: np.asarray(plan[j]) for j in ("A.alpha", "A.beta", "B.alpha", "B.beta")}
+    sd = np.diff(np.stack(list(cols.values()), 1), 2, axis=0) / spec.Ts**2
+    assert np.max(np.abs(sd)) <= 3 * spec.f * (1 + 1e-6)
+    # the relative motion at every 2 ms sample, within the bound the planner states
+    xa, ya = arms.fk_global("A", cols["A.alpha"], cols["A.beta"])
+    xb, yb = arms.fk_global("B", cols["B.alpha"], cols["B.beta"])
+    objective = traj.position(np.clip(plan.t - T, 0.0, None))
+    err = np.hypot(xa - xb - objective[:, 0], ya - yb - objective[:, 1])
+    bound = res.stats.interp_error_bound
+    assert np.max(err) <= bound, (np.max(err), bound)
+    assert bound < 5e-3                      # and the bound says something (mm, not metres)
+
+
+def check_single_arm(plan, spec: SingleArmSpec) -> None:
+    for j in ("A.alpha", "A.beta"):
+        q = np.asarray(plan[j])
+        qp = np.concatenate([q[:1], q, q[-1:]])
+        assert np.max(np.abs(np.diff(qp, 2))) / TS**2 <= F * (1 + 1e-9), j
+    x, y = DualArmParams().fk_global("A", np.asarray(plan["A.alpha"]), np.asarray(plan["A.beta"]))
+    assert np.max(np.hypot(np.diff(x), np.diff(y))) / TS <= spec.v_max * (1 + 1e-9)
+    rel = np.stack([plan["rel_x"], plan["rel_y"]], 1)
+    assert np.max(spec.locus.distance(rel)) <= 1e-9
+    assert np.ptp(plan["B.alpha"]) == 0 and np.ptp(plan["B.beta"]) == 0
+
+
+def arms_need_more_than_f(spec: TwoStageSpec) -> bool:
+    """Independent necessary condition: at some knot the objective's relative acceleration
+    exceeds what both arms' tips can produce with every joint within f, bounded by
+    Σ_robots (l2 + l3)·2√2·f + (l2 + l3)·(2ω)² with ω the largest joint speed either could
+    have (f·t from rest, and f·(t_end − t) to be at rest at the end): l2(|α̈| + α̇²) +
+    l3(|α̈ + β̈| + (α̇ + β̇)²) is at most that. Crude: it confirms only gross infeasibility."""
+    _, rel, _ = objective_knots(spec)
+    acc_rel = np.linalg.norm(np.diff(rel, n=2, axis=0), axis=1) / spec.T**2
+    t = np.arange(1, acc_rel.size + 1) * spec.T
+    t_left = np.minimum(t, t[-1] + spec.T - t)      # from rest, and to rest by the end
+    cap = 0.0
+    for arm in (spec.arms.a, spec.arms.b):
+        reach = arm.l2 + arm.l3
+        cap = cap + reach * (2 * np.sqrt(2) * spec.f) + reach * (2 * spec.f * t_left) ** 2
+    return bool(np.any(acc_rel > cap))
+
+
+# ------------------------------------------------------------------- the named loci
+GANTRY_LOCI = ["circle", "semicircle", "ellipse", "figure8", "rounded_star"]
+
+
+@pytest.mark.parametrize("name", GANTRY_LOCI)
+@pytest.mark.parametrize("planner", ["optimal", "thesis"])
+def test_gantry_planners_on_every_locus(name, planner):
+    rig = DualGantryParams().with_limits(1.0)
+    locus = ll.named()[name]
+    plan = plan_optimal(rig, locus) if planner == "optimal" else plan_thesis(rig, locus)
+    check_gantry_plan(rig, locus, plan)
+
+
+@pytest.mark.parametrize("name, factor", [
+    ("circle", 1.0), ("semicircle", 1.0),
+    ("ellipse", 0.69), ("figure8", 0.88),     # tighter curvature: below the default speed
+])
+def test_two_stage_on_every_locus_with_the_locus_error_bounded(name, factor):
+    spec = TwoStageSpec(locus=ll.named()[name], v_max=0.035 * factor, a_max=0.08 * factor,
+                        node_budget=4000)
+    check_two_stage(plan_two_stage(spec), spec)
+
+
+def test_two_stage_plans_the_thesis_v_at_the_full_default_speed():
+    # the issue: node budget exhausted at segment 15 of 32; an offline fit found a
+    # decomposition 2 % under f. The search now restarts from that initial solution.
+    spec = TwoStageSpec(locus=v_locus())
+    res = plan_two_stage(spec)
+    check_two_stage(res, spec)
+    st_ = res.stats
+    assert st_.search_attempts[0]["outcome"] == "budget"
+    assert st_.search_attempts[-1]["outcome"] == "found"
+    assert st_.seed_peak_acceleration is not None and st_.seed_peak_acceleration <= F
+    assert st_.nodes_expanded == sum(a["nodes_expanded"] for a in st_.search_attempts)
+    assert st_.backtracks == sum(a["backtracks"] for a in st_.search_attempts) > 0
+    assert res.plan.metrics["backtracks"] == st_.backtracks     # into plan.json
+
+
+def test_two_stage_refusal_gives_a_speed_factor():
+    spec = TwoStageSpec(locus=ll.named()["pentagram"], node_budget=600)
+    with pytest.raises(InfeasibleError, match=r"lower v_max\^c and a_max\^c by a factor of "
+                                              r"about 0\.\d\d .*--fastest") as e:
+        plan_two_stage(spec)
+    assert "rad/s² against f = 0.3" in str(e.value)
+
+
+@pytest.mark.parametrize("name", ["circle", "figure8", "pentagram"])
+def test_single_arm_planners_on_every_locus(name):
+    spec = SingleArmSpec(ll.named()[name])
+    check_single_arm(plan_single_appendix_e(spec), spec)
+    check_single_arm(plan_single_optimal(spec, n_grid=600), spec)
+
+
+# ------------------------------------------------------------------- property tests
+PROPERTY = settings(max_examples=3, deadline=None, derandomize=True,
+                    suppress_health_check=[HealthCheck.too_slow])
+
+
+@PROPERTY
+@given(seed=st.integers(0, 10_000), a=st.sampled_from([0.5, 1.0]))
+def test_gantry_planners_on_random_smooth_curves(seed, a):
+    rig = DualGantryParams().with_limits(a)
+    locus = ll.random_smooth(seed, n=5, r_min=0.006, size=0.03, length=0.05)
+    # a 30 mm curve is far inside both gantries' travel and has no velocity limit to break:
+    # it always admits a plan, so no refusal is acceptable
+    for planner in (plan_optimal, plan_thesis):
+        check_gantry_plan(rig, locus, planner(rig, locus))
+
+
+@PROPERTY
+@given(seed=st.integers(0, 10_000))
+def test_arm_planners_on_random_smooth_curves(seed):
+    locus = ll.random_smooth(seed, n=4, r_min=0.008, size=0.04, length=0.04)
+    spec = TwoStageSpec(locus=locus, v_max=0.035 * 0.6, a_max=0.08 * 0.6, node_budget=4000)
+    try:
+        res = plan_two_stage(spec)
+    except InfeasibleError:
+        assert arms_need_more_than_f(spec), "a search that gave up is not infeasible"
+    else:
+        check_two_stage(res, spec)
+    single = SingleArmSpec(locus)
+    check_single_arm(plan_single_appendix_e(single), single)
+
+
+def test_the_independent_arms_check_confirms_a_gross_infeasibility():
+    # the check itself can fail: a 20 mm circle at 0.3 m/s needs ~4 m/s² of relative
+    # acceleration, several times what both arms can produce at f (under 1 m/s² here)
+    fast = TwoStageSpec(locus=ll.circle(0.02), v_max=0.3, a_max=3.0)
+    assert arms_need_more_than_f(fast)
+    assert not arms_need_more_than_f(dataclasses.replace(fast, v_max=0.035, a_max=0.08,
+                                                         locus=ll.circle(0.01)))
