@@ -725,4 +725,13 @@ def plan_thesis(rig: DualGantryParams, locus: Locus,
         progressive mode and 1/2/3 when A/B/both are folding back.
     """
     t_start = time.perf_counter()
-    return ThesisGantryPlanner(rig, locus, fairness, single, max_steps).plan(t_start)
+    try:
+        return ThesisGantryPlanner(rig, locus, fairness, single, max_steps).plan(t_start)
+    except InfeasibleError as e:
+        # with no velocity limits every locus within the travel admits a plan: a refusal
+        # here is the algorithm giving up, and says which planner plans it
+        raise InfeasibleError(
+            f"{e}; this is the thesis algorithm giving up, not a proof that the locus is "
+            f"infeasible: the exact cooperative planner (--planner optimal"
+            f"{', or single' if single else ''}) plans every locus within the travel"
+        ) from None

@@ -77,6 +77,34 @@ Readings where the thesis is open (SPEC.md §2 asks us to choose and state them)
   do not keep the relative motion on the locus exactly, and ``metrics`` reports that
   interpolation contour error.
 
+Where the search starts (sec. 3.4.5, fixed in issue 10). The thesis starts the search "with
+a non-terminating solution", the single-robot solution, and probes its vicinity; on these arms
+the single-robot solution is not within f (A alone needs 0.68 rad/s² on the S, 1.01 on the
+V), so it is first shifted (:mod:`planners.two_stage_seed`: a minimax LP fit over A's knots,
+starting from A alone, until every joint's knot-level acceleration is within 0.9 f or no
+longer falls; on the V it reaches 0.98 f, the "2 % under f" of an offline fit). The search
+runs in up to three attempts that share ``node_budget``:
+
+1. eq. 3.8's ranking (plus the motion weight) from the root, a quarter of the budget — the
+   thesis case (the S at its speed) is found here in 27 expansions without backtracking, so
+   its plan is unchanged;
+2. if that gives up, the seed is fitted and the search restarts from it: the seed's own
+   continuation is a candidate at every knot (its k lies in [−1, 1]² of eq. 3.10, off the
+   grid), the band of eq. 3.16 is widened to contain it (|a| ≤ max(|a_single|, |a_seed|) +
+   allowance), and children are ranked by eq. 3.8 + ``seed_weight`` × (distance of A's
+   knot from the seed's, rad, over T), a quarter of the budget;
+3. the same with ten times the weight, the rest of the budget.
+
+The V at the full default speed fails attempt 1 (5000 expansions) and is found by attempt 2
+in 31. ``stats.search_attempts`` lists each attempt (weight, nodes, backtracks, outcome);
+``nodes_expanded`` and ``backtracks`` are their sums. ``seed="none"`` gives attempt 1 alone
+with the whole budget.
+
+Locus error between knots: the interpolated relative position is within the bound
+:func:`interpolation_error_bound` states (T²/8 × the largest relative acceleration the
+quartics and the objective can have), reported as ``stats.interp_error_bound`` beside the
+measured ``max_interp_error`` (0.11 mm against a bound of 1.45 mm on the S).
+
 Failure: no feasible decomposition → :class:`InfeasibleError` naming the deepest segment any
 branch reached and its time span; running out of the node budget → InfeasibleError naming the
 segment being expanded and the deepest reached. Both say why the candidates of the deepest
@@ -84,8 +112,11 @@ dead end failed (reach or joint range, joint acceleration > f, rest or braking b
 short-listing band, end-effector speed) and the objective's relative acceleration there
 against its peak, and the hint follows: out of reach → the locus; a sharp corner (the
 relative acceleration there at least half its peak) → lower the speed or widen the corner;
-the band → the allowance; otherwise the budget or the grid. Running out of budget is not a
-proof of infeasibility. A partial plan is never returned.
+the band → the allowance; otherwise the budget or the grid. The sharp-corner hint gives the
+speed factor to try, √(f / the seed's peak) (joint accelerations grow between linearly and
+quadratically with a common factor on v_max^c and a_max^c; an estimate), and names
+``twinrig plan arms --fastest``, which bisects it (:mod:`planners.two_stage_fastest`).
+Running out of budget is not a proof of infeasibility. A partial plan is never returned.
 
 Entry points: :func:`plan_two_stage` returns the :class:`TwoStageResult` (the plan with its
 knot-level solution); :func:`plan` is the same planner behind the one planner API
@@ -146,6 +177,11 @@ class TwoStageSpec:
             (0.01; 0 ranks by eq. 3.8 alone). Not in the thesis: eq. 3.8 is indifferent to a
             common-mode motion of both robots, which the search otherwise accumulates (see
             the module docstring).
+        seed: ``"single-robot"`` (default): when eq. 3.8's search gives up, restart it from
+            the initial solution of sec. 3.4.5 (module docstring, "Where the search
+            starts"); ``"none"``: eq. 3.8's search alone, with the whole budget.
+        seed_weight: the weight of the distance from the initial solution in the restarts'
+            ranking, dimensionless, ≥ 0 (10; the last attempt uses ten times it).
     """
 
     arms: DualArmParams = field(default_factory=DualArmParams)
@@ -209,6 +245,7 @@ class TwoStageSpec:
                 "short_listing": not math.isinf(self.allowance),
                 "node_budget": self.node_budget, "fairness": self.fairness,
                 "ee_speed_max": self.ee_speed_max, "motion_weight": self.motion_weight,
+                "seed": self.seed, "seed_weight": self.seed_weight,
                 "readings": {
                     "boundary": "one rest segment before the specified trajectory; "
                                 "velocity 0 at the last knot (stop condition within f)",
@@ -218,6 +255,8 @@ class TwoStageSpec:
                     "pruning": "necessary conditions at every knot: |v_j,i| <= f T (N - i) "
                                "(rest reachable by the end) and braking within the joint ranges",
                     "eq_3_16": "per joint |a_dual| <= |a_single-robot| + allowance",
+                    "start": "eq. 3.8's search; if it gives up, restarts from the initial "
+                             "solution (single-robot solution shifted within f, sec. 3.4.5)",
                 }}
 
 

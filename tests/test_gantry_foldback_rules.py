@@ -218,3 +218,9 @@ def test_optimum_is_bang_bang_in_the_relative_acceleration(name, loc, a):
     allowed[[0, -1]] = True
     bad = np.flatnonzero(~at_limit & ~allowed)
     assert bad.size == 0, (name, bad[:20])
+
+
+def test_a_thesis_planner_that_gives_up_names_the_planner_that_plans():
+    rig = DualGantryParams().with_limits(1.0)
+    with pytest.raises(Exception, match=r"giving up, not a proof.*--planner optimal"):
+        plan_thesis(rig, s_locus(), max_steps=50)
