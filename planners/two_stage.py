@@ -724,16 +724,27 @@ def _failure_text(e: SearchFailed, spec: TwoStageSpec, tree: _ArmsTree, rel: np.
             f"(after {e.stats.nodes_expanded} expansions){why}{sharp} ({hint})")
 
 
-def _speed_hint(spec: TwoStageSpec, seed: SeedSolution | None) -> str:
+def _speed_hint(spec: TwoStageSpec, seed: SeedSolution | None, refits: int = 4) -> str:
     """The speed factor to try: joint accelerations grow between linearly (tangential) and
     quadratically (centripetal) with a common factor c on v_max^c and a_max^c, so c =
-    √(f / peak) of the initial solution's peak is the estimate (``--fastest`` bisects)."""
+    √(0.95 f / peak) of the initial solution's peak is the estimate; the initial solution is
+    refitted at it up to ``refits`` times until its peak is within 0.95 f (``--fastest``
+    bisects on the search itself)."""
     if seed is None or seed.peak_acceleration <= spec.f:
         return " (twinrig plan arms --fastest finds the largest factor that plans)"
-    c = math.sqrt(spec.f / seed.peak_acceleration)
+    c, peak = 1.0, seed.peak_acceleration
+    for _ in range(refits + 1):
+        c *= math.sqrt(0.95 * spec.f / peak)
+        slower = dataclasses.replace(spec, v_max=spec.v_max * c, a_max=spec.a_max * c)
+        _, rel, _ = objective_knots(slower)
+        peak = seed_solution(spec.arms, rel, spec.T, spec.f).peak_acceleration
+        if peak <= 0.95 * spec.f * (1 + 1e-6):
+            break
+    there = ("" if peak <= 0.95 * spec.f * (1 + 1e-6) else
+             f", where the initial solution still needs {peak:.3g} rad/s²: lower still")
     return (f" by a factor of about {c:.2f} (to {c * spec.v_max:.3g} m/s and "
-            f"{c * spec.a_max:.3g} m/s²; twinrig plan arms --fastest finds the largest that "
-            f"plans)")
+            f"{c * spec.a_max:.3g} m/s²{there}; twinrig plan arms --fastest finds the largest "
+            f"that plans)")
 
 
 def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None = None
@@ -785,15 +796,18 @@ def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None
     attempts: list[dict[str, Any]] = []
     used = 0
     found = None
-    for a, w in enumerate(weights):
-        last = a == len(weights) - 1
-        budget = spec.node_budget - used if last else shares[a]
-        if a > 0 and seed is None:
+    for attempt, w in enumerate(weights):
+        last = attempt == len(weights) - 1
+        budget = spec.node_budget - used if last else shares[attempt]
+        if attempt > 0 and seed is None:
             seed = seed_solution(arms, rel, T, spec.f)
-        tree = _ArmsTree(spec, rel, a_single, seed if a > 0 else None, seed_weight=w)
+        tree = _ArmsTree(spec, rel, a_single, seed if attempt > 0 else None, seed_weight=w)
+
+        def counted(level: int, nodes: int, before: int = used) -> None:
+            on_progress(level, before + nodes)
+
         try:
-            found = backtracking_search(root, n_levels, tree.expand, budget,
-                                        lambda lv, nd, u=used: on_progress(lv, u + nd))
+            found = backtracking_search(root, n_levels, tree.expand, budget, counted)
         except SearchFailed as e:
             used += e.stats.nodes_expanded
             attempts.append({"seed_weight": w, "nodes_expanded": e.stats.nodes_expanded,

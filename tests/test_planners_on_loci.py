@@ -24,6 +24,7 @@ relative acceleration beyond what both arms can produce at f).
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -42,6 +43,8 @@ from planners.gantry_optimal import plan_optimal
 from planners.gantry_thesis import plan_thesis
 from planners.locus import Locus, v_locus
 from planners.two_stage import TwoStageSpec, objective_knots, plan_two_stage
+from planners.two_stage_fastest import fastest_factor
+from planners.two_stage_fastest import scaled as fastest_scaled
 
 TS = 0.002
 F = 0.3
@@ -150,12 +153,20 @@ def test_two_stage_plans_the_thesis_v_at_the_full_default_speed():
     assert res.plan.metrics["backtracks"] == st_.backtracks     # into plan.json
 
 
-def test_two_stage_refusal_gives_a_speed_factor():
-    spec = TwoStageSpec(locus=ll.named()["pentagram"], node_budget=600)
+@pytest.mark.parametrize("name", ["pentagram", "rounded_star"])
+def test_two_stage_refusal_gives_a_speed_factor_that_plans(name):
+    # at the default speed the search gives up on their 2–3 mm corners; the refusal gives a
+    # factor (the initial solution refitted until within 0.95 f), and at it the locus plans
+    spec = TwoStageSpec(locus=ll.named()[name], node_budget=600)
     with pytest.raises(InfeasibleError, match=r"lower v_max\^c and a_max\^c by a factor of "
                                               r"about 0\.\d\d .*--fastest") as e:
         plan_two_stage(spec)
-    assert "rad/s² against f = 0.3" in str(e.value)
+    msg = str(e.value)
+    assert "rad/s² against f = 0.3" in msg
+    c = float(re.search(r"by a factor of about (0\.\d\d)", msg).group(1))
+    slow = dataclasses.replace(spec, v_max=spec.v_max * c, a_max=spec.a_max * c,
+                               node_budget=4000)
+    check_two_stage(plan_two_stage(slow), slow)
 
 
 @pytest.mark.parametrize("name", ["circle", "figure8", "pentagram"])
@@ -203,3 +214,20 @@ def test_the_independent_arms_check_confirms_a_gross_infeasibility():
     assert arms_need_more_than_f(fast)
     assert not arms_need_more_than_f(dataclasses.replace(fast, v_max=0.035, a_max=0.08,
                                                          locus=ll.circle(0.01)))
+
+
+def test_fastest_factor_bisects_to_a_factor_that_plans_below_one_that_does_not():
+    # eq. 3.8's search alone (seed "none") keeps each attempt cheap; the semicircle plans at
+    # the default speed, so the bracket is [1, 2]
+    spec = TwoStageSpec(locus=ll.semicircle(), node_budget=300, seed="none")
+    reports = []
+    out = fastest_factor(spec, hi=2.0, iterations=4, progress=reports.append)
+    planned = [c for c, ok in out.attempts if ok]
+    failed = [c for c, ok in out.attempts if not ok]
+    assert out.factor == max(planned) >= 1.0
+    assert not failed or min(c for c in failed if c > out.factor) - out.factor <= 1.0 / 2**4 + 1e-12
+    assert len(reports) == len(out.attempts)
+    assert all("two-stage --fastest: factor" in r.message for r in reports)
+    # the plan returned is the one at the factor, limits and locus error checked
+    check_two_stage(out.result, fastest_scaled(spec, out.factor))
+    assert out.result.plan.metrics["fastest_factor"] == out.factor
