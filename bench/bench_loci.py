@@ -10,8 +10,9 @@ For the circle (r = 10 mm), ellipse (15 × 8 mm), figure-8 (two 8 mm circles), r
   its fold-backs (all / at the end) and short landings;
 - where its extra time goes: Δ(s) = t_thesis(s) − t_optimum(s) along the locus (both plans'
   time of arc length), split at the start of its final deceleration (the last peak of its
-  tangential speed): "mid" is the loss accumulated before it (mid-locus fold-backs: the
-  bang-bang knots fall short of the optimum's speed profile), "end" the loss of the final
+  tangential speed of at least half its maximum): "mid" is the loss accumulated before it
+  (mid-locus fold-backs: the bang-bang knots fall short of the optimum's speed profile),
+  "end" the loss of the final
   deceleration and landing (the end's fold-back scenario, steps u–w);
 - the single-gantry optimum (B stopped) as a ratio to the cooperative one (1/√2 = 0.707 for
   equal robots inverted: 1.414).
@@ -46,9 +47,11 @@ def where_the_time_goes(thesis: Plan, optimum: Plan) -> tuple[float, float, floa
     """(loss before the final deceleration, loss in it, s where it starts), s, s, m."""
     ss = np.asarray(thesis["locus_s"])
     v = np.diff(ss) / thesis.ts
-    k_peak = int(np.argmax(v[: len(v) - 1])) if len(v) > 1 else 0
-    # the last local maximum of the tangential speed before the stop
-    peaks = np.flatnonzero((v[1:-1] >= v[:-2]) & (v[1:-1] >= v[2:])) + 1
+    k_peak = 0
+    # the last local maximum of the tangential speed of at least half its peak (a short
+    # landing's hop at stoppage velocity has peaks of its own, which belong to the end)
+    peaks = np.flatnonzero((v[1:-1] >= v[:-2]) & (v[1:-1] >= v[2:])
+                           & (v[1:-1] >= 0.5 * v.max())) + 1
     if peaks.size:
         k_peak = int(peaks[-1])
     s_dec = float(ss[k_peak])
