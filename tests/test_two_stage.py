@@ -6,9 +6,9 @@ exact; rounding is ~1e-16 m); knot-level accelerations within f·(1 + 1e-9).
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
-import dataclasses
 import math
 
 import numpy as np
@@ -466,3 +466,19 @@ def test_the_stop_bound_holds_at_every_knot_and_eq_3_8_alone_plans_the_thesis_ca
 def test_motion_weight_validation():
     with pytest.raises(ParameterError, match="motion_weight"):
         TwoStageSpec(motion_weight=-0.1)
+
+
+def test_between_knots_the_locus_error_is_within_the_stated_bound(thesis):
+    # issue 10: the 0.11 mm between knots was reported, never bounded. P_A − P_B from forward
+    # kinematics of the plan's joint columns against the (delayed) objective at every 2 ms
+    # sample, within interp_error_bound (T²/8 × the largest relative acceleration the
+    # quartics and the objective can have; planners.two_stage.interpolation_error_bound)
+    res, _ = thesis
+    plan, arms = res.plan, DualArmParams()
+    xa, ya = arms.fk_global("A", np.asarray(plan["A.alpha"]), np.asarray(plan["A.beta"]))
+    xb, yb = arms.fk_global("B", np.asarray(plan["B.alpha"]), np.asarray(plan["B.beta"]))
+    traj = CoopTrajectory(s_locus(), 0.035, 0.08)
+    obj = traj.position(np.clip(plan.t - 0.1, 0.0, None))
+    err = np.hypot(xa - xb - obj[:, 0], ya - yb - obj[:, 1])
+    assert 0.05e-3 < np.max(err) <= res.stats.interp_error_bound < 2e-3
+    assert res.stats.max_interp_error == pytest.approx(np.max(err), rel=1e-9)
