@@ -205,6 +205,7 @@ def test_arm_planners_on_random_smooth_curves(seed):
         check_two_stage(res, spec)
     single = SingleArmSpec(locus)
     check_single_arm(plan_single_appendix_e(single), single)
+    check_single_arm(plan_single_optimal(single, n_grid=600), single)
 
 
 def test_the_independent_arms_check_confirms_a_gross_infeasibility():
