@@ -50,6 +50,17 @@ only slowed by a smaller increment — and A's (shortest point) too when A has t
 velocity ratio. The degree grows one knot at a time; each degree re-plans from ``knot −
 degree`` decelerating until the end.
 
+Reading of steps v–w as the fold-back scenario of steps o–r (fixed in issue 10): "recursively
+go back to previous states using folding back scenario" is read literally, so the end's
+fold-back obeys step r too — a re-planned deceleration that meets a no-solution *before* the
+end while the robots are still faster than stoppage velocity ("inability to find successive
+feasible solutions until surpassing the folding back point") means the degree grows, exactly
+as when it overshoots. It was read as a "short" landing before, which made the fast knot where
+the deceleration got stuck the restart point of a fresh hop: the hop's first step then had no
+solution and nowhere to fold back to ("cannot fold back past its restart point"), which is
+how a circle drawn as a dense polyline (a 5 mm arc at every vertex) and its semicircle failed.
+A short landing is now only a deceleration that reaches stoppage velocity before the end.
+
 Reading that makes the end converge (the thesis does not say how the last knot is placed):
 with the deceleration starting on a knot, it generally either overshoots (degree too small)
 or stops short by up to one step (degree one larger), and "smallest ds" from rest would then
@@ -110,7 +121,7 @@ PROGRESSIVE, FOLD_A, FOLD_B = 0, 1, 2
 #: how a deceleration towards the end went (see :meth:`ThesisGantryPlanner._decelerate_to_end`)
 #: and how the end's fold-back scenario ended (``"creep"``: the hop is re-planned at stoppage
 #: velocity)
-Outcome = Literal["landed", "over", "short", "infeasible", "creep"]
+Outcome = Literal["landed", "over", "short", "stuck", "infeasible", "creep"]
 
 
 @dataclass(frozen=True)
@@ -238,7 +249,10 @@ class _IncrementSearch:
             amax = np.abs(dh).max(axis=1)
             mu_lo = np.maximum(mu_lo, np.maximum(-aa * T * T / amax, n - ab * T * T / amax))
             mu_hi = np.minimum(mu_hi, np.minimum(aa * T * T / amax, n + ab * T * T / amax))
-        slack = _TOL * (np.abs(mu_lo) + np.abs(mu_hi) + n)
+        # an axis d does not move along that cannot stop makes the interval empty (mu_lo =
+        # +inf): the slack must stay finite, or inf <= x + inf would call it feasible
+        slack = _TOL * (np.where(np.isfinite(mu_lo), np.abs(mu_lo), 0.0)
+                        + np.where(np.isfinite(mu_hi), np.abs(mu_hi), 0.0) + n)
         if self.single:
             feas_a = (mu_lo <= n + slack) & (n <= mu_hi + slack)
             mu = n
@@ -250,6 +264,7 @@ class _IncrementSearch:
             feas_a = mu_lo <= mu_hi + slack
             mu = np.where(fold_a, mu_lo, mu_hi)            # f) furthest / q) shortest
             mu = np.minimum(np.maximum(mu, mu_lo), np.maximum(mu_hi, mu_lo))
+            mu = np.where(np.isfinite(mu), mu, 0.0)        # empty interval: infeasible anyway
         da = mu[:, None] * dh
         db = np.zeros_like(da) if self.single else da - d  # h) complementary motion, eq. 4.11
         acc_b = (db - vb * T) / (T * T)                    # i) B's acceleration
@@ -553,8 +568,10 @@ class ThesisGantryPlanner:
         The first step takes the increment ``first`` when given.
         Leaves the knots in the state and returns ``"landed"`` (at the end, stoppage
         velocity met), ``"over"`` (too fast to stop at the end), ``"short"`` (the robots
-        came to stoppage velocity, or to a no-solution, before the end) or
-        ``"infeasible"`` (the forced first increment is not feasible).
+        came to stoppage velocity before the end), ``"stuck"`` (a no-solution before the end
+        while still faster than stoppage velocity: step r's "inability to find successive
+        feasible solutions until surpassing the folding back point", so the degree must grow)
+        or ``"infeasible"`` (the forced first increment is not feasible).
         """
         st = self.state
         st.truncate(start)
@@ -573,7 +590,9 @@ class ThesisGantryPlanner:
             else:
                 choice = self._next_increment(k, fold_a, True)
             if choice.step is None:
-                return "over" if choice.clipped else "short"
+                if choice.clipped:
+                    return "over"
+                return "short" if k > start and self._at_stoppage_velocity(k) else "stuck"
             self._append_knot(choice.step, mode)
             k += 1
 
@@ -617,7 +636,7 @@ class ThesisGantryPlanner:
             out = self._decelerate_to_end(start, fold_a, None)
             if out == "landed":
                 return out
-            if out == "over":
+            if out in ("over", "stuck"):   # step r: not past the pointer, deeper
                 continue
             if len(st.s) <= start + 1:   # the deceleration found no step at all from here
                 raise InfeasibleError(
@@ -641,7 +660,7 @@ class ThesisGantryPlanner:
                     return out
                 if out == "short":
                     lo_ds = short_ds = mid
-                else:
+                else:               # "over", "stuck" (too fast), "infeasible"
                     hi_ds = mid
                 if hi_ds - lo_ds <= 1e-14 * L:
                     break
@@ -706,4 +725,13 @@ def plan_thesis(rig: DualGantryParams, locus: Locus,
         progressive mode and 1/2/3 when A/B/both are folding back.
     """
     t_start = time.perf_counter()
-    return ThesisGantryPlanner(rig, locus, fairness, single, max_steps).plan(t_start)
+    try:
+        return ThesisGantryPlanner(rig, locus, fairness, single, max_steps).plan(t_start)
+    except InfeasibleError as e:
+        # with no velocity limits every locus within the travel admits a plan: a refusal
+        # here is the algorithm giving up, and says which planner plans it
+        raise InfeasibleError(
+            f"{e}; this is the thesis algorithm giving up, not a proof that the locus is "
+            f"infeasible: the exact cooperative planner (--planner optimal"
+            f"{', or single' if single else ''}) plans every locus within the travel"
+        ) from None

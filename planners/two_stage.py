@@ -77,6 +77,34 @@ Readings where the thesis is open (docs/readings.md §2 asks us to choose and st
   do not keep the relative motion on the locus exactly, and ``metrics`` reports that
   interpolation contour error.
 
+Where the search starts (sec. 3.4.5, fixed in issue 10). The thesis starts the search "with
+a non-terminating solution", the single-robot solution, and probes its vicinity; on these arms
+the single-robot solution is not within f (A alone needs 0.68 rad/s² on the S, 1.01 on the
+V), so it is first shifted (:mod:`planners.two_stage_seed`: a minimax LP fit over A's knots,
+starting from A alone, until every joint's knot-level acceleration is within 0.9 f or no
+longer falls; on the V it reaches 0.98 f, the "2 % under f" of an offline fit). The search
+runs in up to three attempts that share ``node_budget``:
+
+1. eq. 3.8's ranking (plus the motion weight) from the root, a quarter of the budget — the
+   thesis case (the S at its speed) is found here in 27 expansions without backtracking, so
+   its plan is unchanged;
+2. if that gives up, the seed is fitted and the search restarts from it: the seed's own
+   continuation is a candidate at every knot (its k lies in [−1, 1]² of eq. 3.10, off the
+   grid), the band of eq. 3.16 is widened to contain it (|a| ≤ max(|a_single|, |a_seed|) +
+   allowance), and children are ranked by eq. 3.8 + ``seed_weight`` × (distance of A's
+   knot from the seed's, rad, over T), a quarter of the budget;
+3. the same with ten times the weight, the rest of the budget.
+
+The V at the full default speed fails attempt 1 (5000 expansions) and is found by attempt 2
+in 31. ``stats.search_attempts`` lists each attempt (weight, nodes, backtracks, outcome);
+``nodes_expanded`` and ``backtracks`` are their sums. ``seed="none"`` gives attempt 1 alone
+with the whole budget.
+
+Locus error between knots: the interpolated relative position is within the bound
+:func:`interpolation_error_bound` states (T²/8 × the largest relative acceleration the
+quartics and the objective can have), reported as ``stats.interp_error_bound`` beside the
+measured ``max_interp_error`` (0.11 mm against a bound of 1.45 mm on the S).
+
 Failure: no feasible decomposition → :class:`InfeasibleError` naming the deepest segment any
 branch reached and its time span; running out of the node budget → InfeasibleError naming the
 segment being expanded and the deepest reached. Both say why the candidates of the deepest
@@ -84,8 +112,11 @@ dead end failed (reach or joint range, joint acceleration > f, rest or braking b
 short-listing band, end-effector speed) and the objective's relative acceleration there
 against its peak, and the hint follows: out of reach → the locus; a sharp corner (the
 relative acceleration there at least half its peak) → lower the speed or widen the corner;
-the band → the allowance; otherwise the budget or the grid. Running out of budget is not a
-proof of infeasibility. A partial plan is never returned.
+the band → the allowance; otherwise the budget or the grid. The sharp-corner hint gives the
+speed factor to try, √(f / the seed's peak) (joint accelerations grow between linearly and
+quadratically with a common factor on v_max^c and a_max^c; an estimate), and names
+``twinrig plan arms --fastest``, which bisects it (:mod:`planners.two_stage_fastest`).
+Running out of budget is not a proof of infeasibility. A partial plan is never returned.
 
 Entry points: :func:`plan_two_stage` returns the :class:`TwoStageResult` (the plan with its
 knot-level solution); :func:`plan` is the same planner behind the one planner API
@@ -94,6 +125,7 @@ knot-level solution); :func:`plan` is the same planner behind the one planner AP
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -108,6 +140,7 @@ from planners.api import PlanResult, Progress, ProgressReport
 from planners.coop_trajectory import A_MAX_C, V_MAX_C, CoopTrajectory
 from planners.locus import Locus, s_locus
 from planners.plan import Plan
+from planners.two_stage_seed import SeedSolution, seed_solution
 from planners.quartic import euler_knot_velocities, interpolate_knots, samples_per_segment
 
 JOINTS = ("A.alpha", "A.beta", "B.alpha", "B.beta")
@@ -144,6 +177,11 @@ class TwoStageSpec:
             (0.01; 0 ranks by eq. 3.8 alone). Not in the thesis: eq. 3.8 is indifferent to a
             common-mode motion of both robots, which the search otherwise accumulates (see
             the module docstring).
+        seed: ``"single-robot"`` (default): when eq. 3.8's search gives up, restart it from
+            the initial solution of sec. 3.4.5 (module docstring, "Where the search
+            starts"); ``"none"``: eq. 3.8's search alone, with the whole budget.
+        seed_weight: the weight of the distance from the initial solution in the restarts'
+            ranking, dimensionless, ≥ 0 (10; the last attempt uses ten times it).
     """
 
     arms: DualArmParams = field(default_factory=DualArmParams)
@@ -159,6 +197,8 @@ class TwoStageSpec:
     fairness: Literal["knot", "running"] = "knot"
     ee_speed_max: float | None = None
     motion_weight: float = 0.01
+    seed: Literal["single-robot", "none"] = "single-robot"
+    seed_weight: float = 10.0
 
     def __post_init__(self) -> None:
         s = object.__setattr__
@@ -187,6 +227,9 @@ class TwoStageSpec:
         if self.ee_speed_max is not None:
             s(self, "ee_speed_max", positive("ee_speed_max", self.ee_speed_max, "m/s"))
         s(self, "motion_weight", non_negative("motion_weight", self.motion_weight))
+        if self.seed not in ("single-robot", "none"):
+            raise ParameterError(f"seed must be 'single-robot' or 'none', got {self.seed!r}")
+        s(self, "seed_weight", non_negative("seed_weight", self.seed_weight))
 
     @property
     def trajectory(self) -> CoopTrajectory:
@@ -202,6 +245,7 @@ class TwoStageSpec:
                 "short_listing": not math.isinf(self.allowance),
                 "node_budget": self.node_budget, "fairness": self.fairness,
                 "ee_speed_max": self.ee_speed_max, "motion_weight": self.motion_weight,
+                "seed": self.seed, "seed_weight": self.seed_weight,
                 "readings": {
                     "boundary": "one rest segment before the specified trajectory; "
                                 "velocity 0 at the last knot (stop condition within f)",
@@ -211,6 +255,8 @@ class TwoStageSpec:
                     "pruning": "necessary conditions at every knot: |v_j,i| <= f T (N - i) "
                                "(rest reachable by the end) and braking within the joint ranges",
                     "eq_3_16": "per joint |a_dual| <= |a_single-robot| + allowance",
+                    "start": "eq. 3.8's search; if it gives up, restarts from the initial "
+                             "solution (single-robot solution shifted within f, sec. 3.4.5)",
                 }}
 
 
@@ -424,14 +470,21 @@ class _ArmsTree:
     deepest dead end were rejected, for the error message.
     """
 
-    def __init__(self, spec: TwoStageSpec, rel: np.ndarray, a_single: np.ndarray) -> None:
+    def __init__(self, spec: TwoStageSpec, rel: np.ndarray, a_single: np.ndarray,
+                 seed: SeedSolution | None = None, seed_weight: float = 0.0) -> None:
         self.spec = spec
+        self.seed_weight = seed_weight
+        #: A's joints of the initial solution at the knots, (N+1, 2) rad (None: no seed)
+        self.reference = None if seed is None else seed.qa
         self.rel = rel
         self.n = rel.shape[0] - 1  # last knot index N
         self.K = k_grid(spec.grid)
         self.dv = spec.f * spec.T * self.K  # eq. 3.10's velocity increments, (G, 2)
         self.offset = np.zeros(2)  # P_A − P_B at t = 0 (both tips start at the same point)
-        self.band = np.abs(a_single) + spec.allowance  # eq. 3.16, (N+1, 4)
+        anchor = np.abs(a_single)
+        if seed is not None:  # the initial solution lies inside the band too
+            anchor = np.maximum(anchor, np.abs(seed.knot_accelerations(spec.T)))
+        self.band = anchor + spec.allowance  # eq. 3.16, (N+1, 4)
         self.lim = spec.f * (1.0 + _LIMIT_SLACK)
         self.stop_lim = spec.f * spec.T * (1.0 + _LIMIT_SLACK)
         self.ee_lim = (None if spec.ee_speed_max is None
@@ -463,7 +516,14 @@ class _ArmsTree:
     def expand(self, level: int, node: _Node) -> _Children:
         spec, arms, T = self.spec, self.spec.arms, self.spec.T
         i = node.knot
-        va = node.va_prev + self.dv                       # eq. 3.10, (G, 2)
+        dv = self.dv
+        if self.reference is not None:
+            # the initial solution's own continuation (k in [-1, 1]² of eq. 3.10, off the
+            # grid) is a candidate too: the search starts from it (sec. 3.4.5)
+            k_ref = ((self.reference[i + 1] - node.qa) / T - node.va_prev) / (spec.f * T)
+            if np.all(np.abs(k_ref) <= 1.0 + 1e-9):
+                dv = np.vstack([np.clip(k_ref, -1.0, 1.0)[None, :] * spec.f * T, dv])
+        va = node.va_prev + dv                            # eq. 3.10, (G, 2)
         qa = node.qa + va * T                             # eq. 3.11
         xa, ya = arms.fk_global("A", qa[:, 0], qa[:, 1])  # eq. 3.12
         target = self.rel[i + 1] + self.offset
@@ -471,7 +531,7 @@ class _ArmsTree:
         checks: list[tuple[str, np.ndarray]] = [("reach or joint range", reach & _within(
             qa, arms.a.alpha_range, arms.a.beta_range))]
         acc_b = (qb - 2.0 * node.qb + node.qb_prev) / T**2  # eq. 3.15
-        acc_a = (va - node.va_prev) / T                    # = f·k
+        acc_a = dv / T                                     # = f·k
         checks.append(("joint acceleration > f", np.all(np.abs(acc_b) <= self.lim, axis=1)))
         vb = (qb - node.qb) / T
         v = np.hstack([va, vb])
@@ -508,6 +568,10 @@ class _ArmsTree:
         z = np.abs(ra - rb) if spec.fairness == "running" else np.abs(ma - mb)
         if spec.motion_weight > 0.0:
             z = z + spec.motion_weight * (ma + mb)
+        if self.reference is not None and self.seed_weight > 0.0:
+            # sec. 3.4.5: probe the vicinity of the initial solution (two_stage_seed)
+            dev = np.max(np.abs(qa[idx] - self.reference[i + 1]), axis=1) / T
+            z = z + self.seed_weight * dev
         rank = np.argsort(z, kind="stable")
         order = idx[rank]
         return _Children(i + 1, qa[order], va[order], qb[order], node.qb, ra[rank], rb[rank])
@@ -549,6 +613,14 @@ class TwoStageStats:
         peak_ee_speed_knot: ``{"A", "B", "rel"}``: largest end-effector (and relative) speed
             at knot level |ΔP|/T, m/s. peak_ee_speed_sample: the same from the T_s samples.
         wall_time: planning time, s.
+        backtracks: sibling switches over all attempts (a deleted node whose next sibling is
+            tried, Fig. 3.4 (ii)–(iii)); the S at the thesis's speed needs none.
+        search_attempts: per attempt, its seed weight, nodes expanded, backtracks and outcome
+            (``"found"``, ``"budget"``, ``"exhausted"``); see "Where the search starts".
+        seed_peak_acceleration: the initial solution's peak knot-level joint acceleration,
+            rad/s² (None when the first attempt succeeded and no seed was fitted).
+        interp_error_bound: the bound the planner states for the relative position's distance
+            from the objective at every T_s sample (:func:`interpolation_error_bound`), m.
     """
 
     nodes_expanded: int
@@ -568,6 +640,10 @@ class TwoStageStats:
     peak_ee_speed_knot: dict[str, float]
     peak_ee_speed_sample: dict[str, float]
     wall_time: float
+    backtracks: int = 0
+    search_attempts: tuple[dict[str, Any], ...] = ()
+    seed_peak_acceleration: float | None = None
+    interp_error_bound: float = 0.0
 
     def as_dict(self) -> dict[str, Any]:
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
@@ -602,7 +678,8 @@ def _segment_text(seg: int, T: float) -> str:
 
 
 def _failure_text(e: SearchFailed, spec: TwoStageSpec, tree: _ArmsTree, rel: np.ndarray,
-                  n: int) -> str:
+                  n: int, attempts: Sequence[dict[str, Any]] = (),
+                  seed: SeedSolution | None = None) -> str:
     """The error message of a failed search: where, why the candidates there were rejected,
     how sharp the objective is there, and what to change (the hint follows the reasons)."""
     T = spec.T
@@ -626,10 +703,17 @@ def _failure_text(e: SearchFailed, spec: TwoStageSpec, tree: _ArmsTree, rel: np.
             "outside the short-listing band (eq. 3.16)":
         hint = "raise the allowance (inf switches short-listing off)"
     elif here >= 0.5 * float(acc_rel[peak_k - 1]) and here > 0.0:
-        hint = ("the objective is sharp there for f at this speed: lower v_max^c and a_max^c, "
-                "widen its corners (corner radius) or raise f")
+        hint = ("the objective is sharp there for f at this speed: lower v_max^c and a_max^c"
+                f"{_speed_hint(spec, seed)}, widen its corners (corner radius) or raise f")
     else:
         hint = "raise node_budget, the grid or the allowance"
+    if seed is not None:
+        hint += (f"; the initial solution fitted from the single-robot one (A alone "
+                 f"{seed.single_peak_acceleration:.3g} rad/s²) still needs "
+                 f"{seed.peak_acceleration:.3g} rad/s² against f = {spec.f:g}")
+    if attempts:
+        hint += "; searches: " + ", ".join(
+            f"{a['nodes_expanded']} nodes at seed weight {a['seed_weight']:g}" for a in attempts)
     if e.reason == "budget":
         return (f"two-stage planner: node budget of {spec.node_budget} expansions exhausted while "
                 f"expanding {_segment_text(e.level + 1, T)}; the deepest segment reached was "
@@ -638,6 +722,29 @@ def _failure_text(e: SearchFailed, spec: TwoStageSpec, tree: _ArmsTree, rel: np.
             f"{spec.grid} and allowance {spec.allowance:g} rad/s²: every branch of the state "
             f"tree dies, none gets past {_segment_text(stuck, T)} of {n} "
             f"(after {e.stats.nodes_expanded} expansions){why}{sharp} ({hint})")
+
+
+def _speed_hint(spec: TwoStageSpec, seed: SeedSolution | None, refits: int = 4) -> str:
+    """The speed factor to try: joint accelerations grow between linearly (tangential) and
+    quadratically (centripetal) with a common factor c on v_max^c and a_max^c, so c =
+    √(0.95 f / peak) of the initial solution's peak is the estimate; the initial solution is
+    refitted at it up to ``refits`` times until its peak is within 0.95 f (``--fastest``
+    bisects on the search itself)."""
+    if seed is None or seed.peak_acceleration <= spec.f:
+        return " (twinrig plan arms --fastest finds the largest factor that plans)"
+    c, peak = 1.0, seed.peak_acceleration
+    for _ in range(refits + 1):
+        c *= math.sqrt(0.95 * spec.f / peak)
+        slower = dataclasses.replace(spec, v_max=spec.v_max * c, a_max=spec.a_max * c)
+        _, rel, _ = objective_knots(slower)
+        peak = seed_solution(spec.arms, rel, spec.T, spec.f).peak_acceleration
+        if peak <= 0.95 * spec.f * (1 + 1e-6):
+            break
+    there = ("" if peak <= 0.95 * spec.f * (1 + 1e-6) else
+             f", where the initial solution still needs {peak:.3g} rad/s²: lower still")
+    return (f" by a factor of about {c:.2f} (to {c * spec.v_max:.3g} m/s and "
+            f"{c * spec.a_max:.3g} m/s²{there}; twinrig plan arms --fastest finds the largest "
+            f"that plans)")
 
 
 def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None = None
@@ -663,7 +770,6 @@ def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None
     knot_t, rel, traj = objective_knots(spec)
     n = rel.shape[0] - 1
     a_single = single_robot_accelerations(spec, rel)
-    tree = _ArmsTree(spec, rel, a_single)
     q0 = arms.start_configuration()
     qa0 = np.array([q0["A.alpha"], q0["A.beta"]])
     qb0 = np.array([q0["B.alpha"], q0["B.beta"]])
@@ -680,10 +786,43 @@ def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None
             reported["nodes"], reported["deepest"] = nodes, max(reported["deepest"], level + 1)
             progress(level + 1, n, nodes)
 
-    try:
-        found = backtracking_search(root, n_levels, tree.expand, spec.node_budget, on_progress)
-    except SearchFailed as e:
-        raise InfeasibleError(_failure_text(e, spec, tree, rel, n)) from None
+    # the attempts (module docstring, "Where the search starts"): eq. 3.8's ranking first;
+    # when it gives up, the search is restarted from the initial solution and probes its
+    # vicinity, twice, each time weighting the distance to it more
+    seeded = spec.seed == "single-robot"
+    weights = [0.0] + ([spec.seed_weight, 10.0 * spec.seed_weight] if seeded else [])
+    shares = [spec.node_budget // 4, spec.node_budget // 4] if seeded else []
+    seed: SeedSolution | None = None
+    attempts: list[dict[str, Any]] = []
+    used = 0
+    found = None
+    for attempt, w in enumerate(weights):
+        last = attempt == len(weights) - 1
+        budget = spec.node_budget - used if last else shares[attempt]
+        if attempt > 0 and seed is None:
+            seed = seed_solution(arms, rel, T, spec.f)
+        tree = _ArmsTree(spec, rel, a_single, seed if attempt > 0 else None, seed_weight=w)
+
+        def counted(level: int, nodes: int, before: int = used) -> None:
+            on_progress(level, before + nodes)
+
+        try:
+            found = backtracking_search(root, n_levels, tree.expand, budget, counted)
+        except SearchFailed as e:
+            used += e.stats.nodes_expanded
+            attempts.append({"seed_weight": w, "nodes_expanded": e.stats.nodes_expanded,
+                             "backtracks": e.stats.deletions, "outcome": e.reason})
+            if last:
+                e.stats = dataclasses.replace(e.stats, nodes_expanded=used)
+                raise InfeasibleError(_failure_text(e, spec, tree, rel, n, attempts, seed)
+                                      ) from None
+            continue
+        attempts.append({"seed_weight": w, "nodes_expanded": found.stats.nodes_expanded,
+                         "backtracks": found.stats.deletions, "outcome": "found"})
+        used += found.stats.nodes_expanded
+        break
+    assert found is not None
+    found = dataclasses.replace(found, stats=dataclasses.replace(found.stats, nodes_expanded=used))
 
     if progress is not None and reported["nodes"] != found.stats.nodes_expanded:
         progress(n - 1, n, found.stats.nodes_expanded)
@@ -728,7 +867,12 @@ def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None
         peak_velocity=per(np.max(np.abs(samples.velocity), axis=0)),
         max_knot_error=float(np.max(err[::m])), max_interp_error=float(np.max(err)),
         peak_ee_speed_knot=speed_knot, peak_ee_speed_sample=speed_sample,
-        wall_time=time.perf_counter() - t0)
+        wall_time=time.perf_counter() - t0,
+        backtracks=sum(a["backtracks"] for a in attempts),
+        search_attempts=tuple(attempts),
+        seed_peak_acceleration=None if seed is None else seed.peak_acceleration,
+        interp_error_bound=interpolation_error_bound(spec, samples.f, knot_v)
+        + float(np.max(err[::m])))
     metrics = _metrics(stats, spec, traj)
     plan = Plan(rig="arms", planner="two-stage", t=t, columns=cols, joints=JOINTS, ts=spec.Ts,
                 params=spec.as_dict(), metrics=metrics,
@@ -737,6 +881,34 @@ def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None
         a.setflags(write=False)
     return TwoStageResult(plan=plan, knot_t=knot_t, knot_q=knot_q, knot_v=knot_v,
                           knot_acc=knot_acc, knot_rel=rel, stats=stats)
+
+
+def interpolation_error_bound(spec: TwoStageSpec, seg_f: np.ndarray, knot_v: np.ndarray
+                              ) -> float:
+    """A bound on |P_A − P_B − objective| between the knots, m (to be added to the error at
+    the knots, which is rounding).
+
+    On segment k the error e(t) vanishes at both knots, so |e(t)| ≤ (t − t_k)(t_k+1 − t)/2 ·
+    sup|ë| ≤ T²/8 · sup|ë|. Each joint's quartic has |p''| ≤ 3|f_k| (eq. 3.24) and |p'| ≤
+    |v_k| + |f_k|·T (eq. 3.18: the cubic term's range on [0, T] is [−0.41, 1]·f_k·T); a 2-link
+    tip then accelerates by at most l2(|α̈| + α̇²) + l3(|α̈ + β̈| + (α̇ + β̇)²) (eq. 3.12
+    differentiated twice), and the objective by at most a_max^c + (v_max^c)²·κ_max. ë is the
+    difference of A's tip, B's tip and the objective, so its sup is at most the sum.
+
+    Args:
+        seg_f: the quartics' apparent accelerations, (N, 4) rad/s², JOINTS order.
+        knot_v: knot velocities, (N+1, 4) rad/s.
+    """
+    T = spec.T
+    F = 3.0 * np.abs(seg_f)                                   # sup |p''| per segment, (N, 4)
+    V = np.abs(knot_v[:-1]) + np.abs(seg_f) * T               # sup |p'| per segment
+    tip = np.zeros(F.shape[0])
+    for c, arm in ((0, spec.arms.a), (2, spec.arms.b)):
+        tip += arm.l2 * (F[:, c] + V[:, c] ** 2) + arm.l3 * (
+            F[:, c] + F[:, c + 1] + (V[:, c] + V[:, c + 1]) ** 2)
+    kappa = max((abs(p.curvature) for p in spec.locus.primitives), default=0.0)
+    obj = spec.a_max + spec.v_max ** 2 * kappa
+    return float(T * T / 8.0 * np.max(tip + obj))
 
 
 def _metrics(stats: TwoStageStats, spec: TwoStageSpec, traj: CoopTrajectory) -> dict[str, Any]:

@@ -6,6 +6,7 @@ exact; rounding is ~1e-16 m); knot-level accelerations within f·(1 + 1e-9).
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import math
@@ -154,7 +155,8 @@ def test_fairness_statistic_and_progress(thesis):
 
 def test_progress_is_throttled_while_backtracking():
     calls = []
-    spec = TwoStageSpec(locus=v_locus(), node_budget=1000)  # the V's corner at full speed
+    # the V's corner at full speed with eq. 3.8's ranking alone (no restart from the seed)
+    spec = TwoStageSpec(locus=v_locus(), node_budget=1000, seed="none")
     with pytest.raises(InfeasibleError):
         plan_two_stage(spec, progress=lambda *a: calls.append(a))
     assert 5 <= len(calls) <= 1000 // 200 + 30
@@ -329,8 +331,14 @@ def test_k_grid_is_the_equispaced_square():
 
 # ------------------------------------------------------------------------ failures
 def test_no_solution_names_the_segment_and_time():
+    # on the 3-point grid alone (no seed) the tiny case has no decomposition ...
     with pytest.raises(InfeasibleError, match=r"no decomposition.*segment \d+ \(t = [\d.]+\.\.[\d.]+ s\)"):
-        plan_two_stage(_tiny_spec(f=0.05))
+        plan_two_stage(dataclasses.replace(_tiny_spec(f=0.05), seed="none"))
+    # ... but the initial solution's own continuation (k off the grid, within [-1, 1]²) is one
+    spec = _tiny_spec(f=0.05)
+    res = plan_two_stage(spec)
+    _check_plan(res, spec)
+    assert [a["outcome"] for a in res.stats.search_attempts] == ["exhausted", "found"]
     with pytest.raises(InfeasibleError, match=r"segment 1 \(t = 0.1\.\.0.2 s\)"):
         plan_two_stage(TwoStageSpec(f=0.001))
 
@@ -338,7 +346,7 @@ def test_no_solution_names_the_segment_and_time():
 def test_node_budget_exhausted_is_a_clear_error():
     # the V at full speed: its corner (0.235 m/s² relative) is where the search gets stuck,
     # and the hint says so instead of blaming the speed in general or the stop condition
-    spec = TwoStageSpec(locus=v_locus(), node_budget=200)
+    spec = TwoStageSpec(locus=v_locus(), node_budget=200, seed="none")
     with pytest.raises(InfeasibleError, match=r"node budget of 200 .*segment 1[4-7] \(t = ") as e:
         plan_two_stage(spec)
     msg = str(e.value)
@@ -458,3 +466,19 @@ def test_the_stop_bound_holds_at_every_knot_and_eq_3_8_alone_plans_the_thesis_ca
 def test_motion_weight_validation():
     with pytest.raises(ParameterError, match="motion_weight"):
         TwoStageSpec(motion_weight=-0.1)
+
+
+def test_between_knots_the_locus_error_is_within_the_stated_bound(thesis):
+    # issue 10: the 0.11 mm between knots was reported, never bounded. P_A − P_B from forward
+    # kinematics of the plan's joint columns against the (delayed) objective at every 2 ms
+    # sample, within interp_error_bound (T²/8 × the largest relative acceleration the
+    # quartics and the objective can have; planners.two_stage.interpolation_error_bound)
+    res, _ = thesis
+    plan, arms = res.plan, DualArmParams()
+    xa, ya = arms.fk_global("A", np.asarray(plan["A.alpha"]), np.asarray(plan["A.beta"]))
+    xb, yb = arms.fk_global("B", np.asarray(plan["B.alpha"]), np.asarray(plan["B.beta"]))
+    traj = CoopTrajectory(s_locus(), 0.035, 0.08)
+    obj = traj.position(np.clip(plan.t - 0.1, 0.0, None))
+    err = np.hypot(xa - xb - obj[:, 0], ya - yb - obj[:, 1])
+    assert 0.05e-3 < np.max(err) <= res.stats.interp_error_bound < 2e-3
+    assert res.stats.max_interp_error == pytest.approx(np.max(err), rel=1e-9)
