@@ -259,6 +259,10 @@ def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
             mod.add_compare_arguments(cp)
             cp.set_defaults(func=cmd_compare)
 
+    from twinrig.study.command import add_commands as add_study_commands
+
+    add_study_commands(sub)  # sweep, identify (twinrig/study/; heavy imports when they run)
+
     if importlib.util.find_spec("twinrig.commands_hw") is not None:
         if cmd in HW_COMMANDS:
             hwmod = importlib.import_module("twinrig.commands_hw")

@@ -1,0 +1,169 @@
+"""What a study needs to know of a rig: its planner spec's and parameter set's fields with
+units, its typed metrics with units, and how one point is planned, simulated and measured.
+
+A point goes through the one pipeline (:func:`twinrig.pipeline.play`) on a scene compiled with
+the *plant*'s parameters, while the planner (the compensator) is given the *model*'s: the
+two are separate so that a study can ask how a plan made for one drive behaves on another.
+The metrics are the rig's typed run metrics (:class:`sim.belt_metrics.BeltRunMetrics`),
+computed against the plant (the belt mode that vibrates is the plant's, not the model's).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any, Callable
+
+from models.errors import ParameterError
+
+
+@dataclass(frozen=True)
+class Field:
+    """One settable number (or flag) of a study: its name, unit and type.
+
+    Attributes:
+        name: the dataclass field.
+        unit: its SI unit as the docstrings write it (``kg·m²``), "" for a pure number,
+            ``"bool"`` / ``"str"`` for a flag or a choice.
+        kind: ``float``, ``bool`` or ``str``.
+    """
+
+    name: str
+    unit: str
+    kind: type
+
+
+@dataclass(frozen=True)
+class StudyRig:
+    """A rig as the study layer sees it.
+
+    Attributes:
+        name: the registered rig.
+        planner: the default planner name of :mod:`planners.api`.
+        plan_fields: the planner spec's settable fields.
+        param_fields: the parameter set's fields (model and plant alike).
+        metrics: metric name → unit.
+        param_type: the parameter set's class (``BeltDriveParams``).
+        evaluate: ``evaluate(planner, plan_kwargs, model, plant, settle) -> {metric: value}``
+            — one point: plan, simulate (``settle`` s after the plan; None: the rig's own),
+            measure.
+    """
+
+    name: str
+    planner: str
+    plan_fields: Mapping[str, Field]
+    param_fields: Mapping[str, Field]
+    metrics: Mapping[str, str]
+    param_type: type
+    evaluate: Callable[[str, Mapping[str, Any], Any, Any, float | None], dict[str, Any]]
+
+
+# ------------------------------------------------------------------------------ belt
+_BELT_PARAM_UNITS = {"K_p": "1/s", "K_vg": "N·m·s/rad", "K_L": "N·m/rad", "D_L": "N·m·s/rad",
+                     "J_M": "kg·m²", "J_L": "kg·m²"}
+_BELT_PLAN_UNITS = {"q_to": "rad", "q_from": "rad", "v_max": "rad/s", "a_max": "rad/s²",
+                    "ts": "s", "gamma": "rad/s", "compensate": "bool", "profile": "str",
+                    "step_duration": "s", "tail_tolerance": "rad"}
+_BELT_METRIC_UNITS = {
+    "move_time": "s", "velocity_spike": "rad/s", "spike_time": "s",
+    "velocity_spike_derived": "rad/s", "peak_motor_velocity": "rad/s",
+    "peak_motor_acc_filtered": "rad/s²", "peak_tracking_error": "rad",
+    "error_at_move_end": "rad", "final_error": "rad", "residual_vibration": "rad",
+    "belt_mode_peak": "rad", "overshoot": "rad", "settling_time": "s",
+    "peak_motor_torque": "N·m", "belt_mode_hz": "Hz"}
+
+
+def _fields_of(cls: type, units: Mapping[str, str]) -> dict[str, Field]:
+    """The fields of dataclass ``cls`` that ``units`` names (only those may be set by a study)."""
+    out = {}
+    for f in dataclasses.fields(cls):
+        if f.name in units:
+            unit = units[f.name]
+            kind = bool if unit == "bool" else str if unit == "str" else float
+            out[f.name] = Field(f.name, unit, kind)
+    return out
+
+
+def _belt_evaluate(planner_name: str, plan_kwargs: Mapping[str, Any], model: Any,
+                   plant: Any, settle: float | None = None) -> dict[str, Any]:
+    """Plan with the compensator on ``model``, play on a scene with ``plant``, measure."""
+    from models.belt import belt_mode
+    from sim.belt_metrics import belt_metrics
+    from sim.belt_scene import load_belt_scene
+    from twinrig.pipeline import play
+
+    plan = _plan(planner_name, "belt", plan_kwargs, model)
+    run = play(_study_glue("belt"), plan, settle=settle, scene=_scene(load_belt_scene, plant))
+    m = belt_metrics(plan, run, plant).as_dict()
+    m.pop("band", None)
+    m["belt_mode_hz"] = belt_mode(plant)[0]
+    return m
+
+
+_PLANS: dict[Any, Any] = {}
+
+
+def _plan(planner_name: str, rig: str, plan_kwargs: Mapping[str, Any], model: Any) -> Any:
+    """The plan of one point, through the planner table; the same spec is planned once per
+    process (a robustness study plays one plan, made on the nominal model, on many plants)."""
+    from planners.api import planner
+
+    info = planner(rig, planner_name)
+    spec = info.spec_type(params=model, **plan_kwargs)
+    plan = _PLANS.get(spec)
+    if plan is None:
+        if len(_PLANS) > 16:
+            _PLANS.clear()
+        plan = _PLANS[spec] = info.plan(spec).plan
+    return plan
+
+
+def _study_glue(rig: str) -> Any:
+    """The rig's CLI glue without its run signals: a study keeps metrics, not run.csv
+    columns, so the derived signals ``play`` would add are not computed."""
+    from twinrig import rigs
+
+    base = rigs.load(rig)
+
+    class StudyGlue(type(base)):  # type: ignore[misc]
+        def run_signals(self, plan: Any, run: Any) -> dict[str, Any]:
+            return {}
+
+    return StudyGlue()
+
+
+_SCENES: dict[Any, Any] = {}
+
+
+def _scene(load: Callable[[Any], Any], plant: Any) -> Any:
+    """The compiled belt scene for ``plant`` (a study replays a plant many times: compile it
+    once per process; a few dozen kept)."""
+    sc = _SCENES.get(plant)
+    if sc is None:
+        if len(_SCENES) > 64:
+            _SCENES.clear()
+        sc = _SCENES[plant] = load(plant)
+    return sc
+
+
+def _belt() -> StudyRig:
+    from models.belt import BeltDriveParams
+    from planners.belt import BeltMoveSpec
+
+    return StudyRig("belt", "trapezoid", _fields_of(BeltMoveSpec, _BELT_PLAN_UNITS),
+                    _fields_of(BeltDriveParams, _BELT_PARAM_UNITS), dict(_BELT_METRIC_UNITS),
+                    BeltDriveParams, _belt_evaluate)
+
+
+_RIGS: dict[str, Callable[[], StudyRig]] = {"belt": _belt}
+
+
+def study_rig(name: str) -> StudyRig:
+    """The study description of rig ``name``; ParameterError naming the rigs that have one."""
+    try:
+        make = _RIGS[name]
+    except (KeyError, TypeError):
+        raise ParameterError(f"study.rig must be one of {', '.join(_RIGS)} (the rigs studies "
+                             f"know), got {name!r}") from None
+    return make()
