@@ -26,7 +26,7 @@ from planners.compensator import check_gamma, check_sampling, compensate, input_
 from planners.plan import Plan, check_sample_count
 from planners.trapezoid import trapezoid
 
-PROFILES = ("trapezoid", "step")
+PROFILES = ("trapezoid", "step", "chirp")
 
 
 @dataclass(frozen=True)
@@ -39,7 +39,12 @@ class BeltMoveSpec:
         ts: sampling time T, s (Table 2.1: 125 µs).
         gamma: pole location of H(s), rad/s (Table 2.1: −130).
         compensate: apply F(s) = H(s)/G_L(s) (the modified taught data).
-        profile: ``"trapezoid"`` (minimum time) or ``"step"`` (r jumps to q_to at t = ts).
+        profile: ``"trapezoid"`` (minimum time), ``"step"`` (r jumps to q_to at t = ts) or
+            ``"chirp"`` (an identification excitation, :func:`planners.belt_chirp.chirp`:
+            a tapered log sweep about q_from of amplitude up to |q_to − q_from|, within
+            v_max and a_max at every sample; only without compensation).
+        chirp_f0, chirp_f1: the chirp's start and end frequency, Hz.
+        chirp_duration: the chirp's length, s.
         step_duration: length of a step plan, s (before any tail); the step is at t = ts.
         tail_tolerance: the compensated command must be within this of q_to at the end, rad.
         torque_limit: if set, refuse a plan whose command asks more motor torque, N·m.
@@ -56,6 +61,9 @@ class BeltMoveSpec:
     compensate: bool = True
     profile: str = "trapezoid"
     step_duration: float = 0.1
+    chirp_f0: float = 5.0
+    chirp_f1: float = 600.0
+    chirp_duration: float = 2.0
     tail_tolerance: float = 1e-8
     torque_limit: float | None = None
     speed_limit: float | None = None
@@ -83,8 +91,27 @@ class BeltMoveSpec:
         if self.speed_limit is not None:
             object.__setattr__(self, "speed_limit",
                                positive("speed_limit", self.speed_limit, "rad/s"))
+        if self.profile == "chirp":
+            _check_chirp(self)
         if self.compensate:
             check_sampling(self.params, self.gamma, self.ts)
+
+
+def _check_chirp(spec: BeltMoveSpec) -> None:
+    for name in ("chirp_f0", "chirp_f1", "chirp_duration"):
+        object.__setattr__(spec, name, positive(name, getattr(spec, name),
+                                                "s" if name == "chirp_duration" else "Hz"))
+    if not spec.chirp_f0 < spec.chirp_f1:
+        raise ParameterError(f"chirp_f1 must be > chirp_f0 = {spec.chirp_f0:g} Hz, got "
+                             f"{spec.chirp_f1:g} Hz")
+    nyquist = 0.5 / spec.ts
+    if spec.chirp_f1 > 0.25 * nyquist:
+        raise ParameterError(f"chirp_f1 must be <= {0.25 * nyquist:g} Hz (a quarter of the "
+                             f"Nyquist frequency at ts = {spec.ts:g} s), got {spec.chirp_f1:g} Hz")
+    if spec.compensate:
+        raise ParameterError("profile 'chirp' excites the drive itself for identification: "
+                             "plan it without compensation (compensate = False, "
+                             "--no-compensation)")
 
 
 def _settle_tail(spec: BeltMoveSpec, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -117,6 +144,15 @@ def plan_belt(spec: BeltMoveSpec) -> Plan:
         switches = prof.switch_times().tolist()
         shape = {"triangular": prof.triangular, "t_acc": prof.t_acc, "t_cruise": prof.t_cruise,
                  "v_peak": prof.v_peak}
+    elif spec.profile == "chirp":
+        from planners.belt_chirp import chirp
+
+        ch = chirp(spec.q_from, abs(spec.q_to - spec.q_from), spec.chirp_f0, spec.chirp_f1,
+                   spec.chirp_duration, spec.v_max, spec.a_max, spec.ts)
+        r = ch.r
+        move_time = ch.duration
+        switches = []
+        shape = {"chirp_peak_amplitude": ch.peak_amplitude, "chirp_scale": ch.scale}
     else:
         # The rig rests at q_from at t = 0; r jumps to q_to at t = ts (one sample in).
         check_sample_count("the step", spec.step_duration, spec.ts)
@@ -157,7 +193,7 @@ def plan_belt(spec: BeltMoveSpec) -> Plan:
         "planning_wall_time": wall,
         **shape,
     }
-    name = ("trapezoid" if spec.profile == "trapezoid" else "step") + (
+    name = spec.profile + (
         "+compensator" if spec.compensate else "")
     return Plan(rig="belt", planner=name, t=t,
                 columns={"belt.motor": u, "belt.reference": r},

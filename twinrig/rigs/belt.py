@@ -55,8 +55,11 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"the 4 coincident poles of H(s), rad/s, < 0 (default {d.gamma:g}, Table 2.1)")
     p.add_argument("--ts", type=float, default=d.ts, metavar="S",
                    help=f"sampling time T, s (default {d.ts:g} = 125 µs, the COSMOS interface)")
-    p.add_argument("--profile", choices=("trapezoid", "step"), default="trapezoid",
-                   help="minimum-time trapezoid (eqs. 2.3-2.5) or a step at t = ts (default trapezoid)")
+    p.add_argument("--profile", choices=("trapezoid", "step", "chirp"), default="trapezoid",
+                   help="minimum-time trapezoid (eqs. 2.3-2.5), a step at t = ts, or chirp: an "
+                        "identification excitation about --from of amplitude up to |--to − --from| "
+                        "within --vmax/--amax (with --no-compensation; default trapezoid)")
+    add_identification_arguments(p, d)
     p.add_argument("--step-duration", type=float, default=d.step_duration, metavar="S",
                    help=f"length of a step plan, s (default {d.step_duration:g})")
     p.add_argument("--no-compensation", action="store_true",
@@ -73,7 +76,30 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
                        help=f"{name}, {unit} (default {getattr(bp, name):g})")
 
 
+def add_identification_arguments(p: argparse.ArgumentParser, d: BeltMoveSpec) -> None:
+    """The chirp's options and ``--params FILE`` (issue 13: identify, then plan with the fit)."""
+    p.add_argument("--chirp-f0", type=float, default=d.chirp_f0, metavar="HZ",
+                   help=f"chirp start frequency, Hz (default {d.chirp_f0:g})")
+    p.add_argument("--chirp-f1", type=float, default=d.chirp_f1, metavar="HZ",
+                   help=f"chirp end frequency, Hz (default {d.chirp_f1:g}; above the belt mode)")
+    p.add_argument("--chirp-duration", type=float, default=d.chirp_duration, metavar="S",
+                   help=f"chirp length, s (default {d.chirp_duration:g})")
+    p.add_argument("--params", dest="params_file", default=None, metavar="FILE",
+                   help="belt parameters from this file (twinrig identify belt writes one); "
+                        "the parameter options below override single values")
+
+
 def params_from_args(args: argparse.Namespace) -> BeltDriveParams:
+    names = ("K_p", "K_vg", "K_L", "D_L", "J_M", "J_L")
+    if getattr(args, "params_file", None):
+        from dataclasses import replace
+
+        from twinrig.study.identify_cmd import read_params_file
+
+        base, default = read_params_file(args.params_file), BeltDriveParams()
+        # an option left at its default keeps the file's value; one given differently wins
+        return replace(base, **{n: getattr(args, n) for n in names
+                                if getattr(args, n) != getattr(default, n)})
     return BeltDriveParams(K_p=args.K_p, K_vg=args.K_vg, K_L=args.K_L, D_L=args.D_L,
                            J_M=args.J_M, J_L=args.J_L)
 
@@ -82,6 +108,8 @@ def plan_from_args(args: argparse.Namespace) -> Plan:
     spec = BeltMoveSpec(q_to=args.q_to, q_from=args.q_from, v_max=args.vmax, a_max=args.amax,
                         ts=args.ts, gamma=args.gamma, compensate=not args.no_compensation,
                         profile=args.profile, step_duration=args.step_duration,
+                        chirp_f0=args.chirp_f0, chirp_f1=args.chirp_f1,
+                        chirp_duration=args.chirp_duration,
                         torque_limit=args.torque_limit, speed_limit=args.speed_limit,
                         params=params_from_args(args))
     return plan_spec(spec)
