@@ -27,10 +27,14 @@ def _combos(study: Study, choice_axes: Sequence[Axis]) -> list[dict[str, Any]]:
             for c in itertools.product(*(a.grid() for a in choice_axes))]
 
 
-def _title(study: Study, metric: str, n_bad: int) -> str:
+def _title(study: Study, metric: str, n_bad: int, n_none: int) -> str:
     unit = study.rig.metrics.get(metric, "")
     t = f"{study.name}: {metric}" + (f", {unit}" if unit else "")
-    return t + (f"  ({n_bad} points not ok)" if n_bad else "")
+    if n_bad:
+        t += f"  ({n_bad} points not ok)"
+    if n_none:
+        t += f"\nblank: {n_none} points have no value (e.g. never settled within the run)"
+    return t
 
 
 def _value(r: Mapping[str, Any], metric: str) -> float:
@@ -59,13 +63,14 @@ def write_figures(study: Study, rows: Mapping[int, Mapping[str, Any]], folder: s
     rs = [rows[i] for i in sorted(rows)]
     for metric in study.metrics:
         n_bad = sum(1 for r in rs if r.get(STATUS) != "ok")
+        n_none = sum(1 for r in rs if r.get(STATUS) == "ok" and not math.isfinite(_value(r, metric)))
         if study.sampling == "random" or len(numeric) not in (1, 2):
             fig = _scatter(plt, study, rs, metric, numeric or list(study.axes))
         elif len(numeric) == 1:
             fig = _lines(plt, study, rs, metric, numeric[0], choice)
         else:
             fig = _heatmaps(plt, study, rs, metric, numeric[0], numeric[1], choice)
-        fig.suptitle(_title(study, metric, n_bad), fontsize=10)
+        fig.suptitle(_title(study, metric, n_bad, n_none), fontsize=10)
         p = folder / f"{metric}.png"
         fig.savefig(p, dpi=110)
         plt.close(fig)
