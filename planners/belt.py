@@ -26,7 +26,7 @@ from planners.compensator import check_gamma, check_sampling, compensate, input_
 from planners.plan import Plan, check_sample_count
 from planners.trapezoid import trapezoid
 
-PROFILES = ("trapezoid", "step", "chirp")
+PROFILES = ("trapezoid", "step", "chirp", "scurve")
 
 
 @dataclass(frozen=True)
@@ -43,8 +43,14 @@ class BeltMoveSpec:
             ``"chirp"`` (an identification excitation, :func:`planners.belt_chirp.chirp`:
             a tapered log sweep about q_from of amplitude up to |q_to − q_from|, within
             v_max and a_max at every sample; only without compensation).
+            ``"scurve"``: the jerk-limited minimum-time move of ruckig (not from the
+            thesis; ruckig is imported only then) within v_max, a_max and ``jerk``.
+        jerk: the S-curve's jerk limit, rad/s³.
         chirp_f0, chirp_f1: the chirp's start and end frequency, Hz.
         chirp_duration: the chirp's length, s.
+        shaper: ``"none"``, ``"zv"``, ``"zvd"`` or ``"ei"``: convolve the reference with that
+            input shaper (:mod:`planners.shapers`, not from the thesis) tuned to the belt mode
+            of ``params`` — what a user might pick instead of the compensator.
         step_duration: length of a step plan, s (before any tail); the step is at t = ts.
         tail_tolerance: the compensated command must be within this of q_to at the end, rad.
         torque_limit: if set, refuse a plan whose command asks more motor torque, N·m.
@@ -64,6 +70,8 @@ class BeltMoveSpec:
     chirp_f0: float = 5.0
     chirp_f1: float = 600.0
     chirp_duration: float = 2.0
+    shaper: str = "none"
+    jerk: float = 2.0e6
     tail_tolerance: float = 1e-8
     torque_limit: float | None = None
     speed_limit: float | None = None
@@ -93,6 +101,11 @@ class BeltMoveSpec:
                                positive("speed_limit", self.speed_limit, "rad/s"))
         if self.profile == "chirp":
             _check_chirp(self)
+        object.__setattr__(self, "jerk", positive("jerk", self.jerk, "rad/s³"))
+        from planners.shapers import SHAPERS
+
+        if self.shaper not in SHAPERS:
+            raise ParameterError(f"shaper must be one of {', '.join(SHAPERS)}, got {self.shaper!r}")
         if self.compensate:
             check_sampling(self.params, self.gamma, self.ts)
 
@@ -137,6 +150,7 @@ def _settle_tail(spec: BeltMoveSpec, r: np.ndarray) -> tuple[np.ndarray, np.ndar
 def plan_belt(spec: BeltMoveSpec) -> Plan:
     """Plan a belt-drive move; see :class:`BeltMoveSpec`. Returns a ``belt`` Plan."""
     t0 = time.perf_counter()
+    shape_info: dict[str, float] = {}
     if spec.profile == "trapezoid":
         prof = trapezoid(spec.q_from, spec.q_to, spec.v_max, spec.a_max)
         _, r = prof.sample(spec.ts)
@@ -144,6 +158,12 @@ def plan_belt(spec: BeltMoveSpec) -> Plan:
         switches = prof.switch_times().tolist()
         shape = {"triangular": prof.triangular, "t_acc": prof.t_acc, "t_cruise": prof.t_cruise,
                  "v_peak": prof.v_peak}
+    elif spec.profile == "scurve":
+        from planners.scurve import scurve
+
+        r, move_time = scurve(spec.q_from, spec.q_to, spec.v_max, spec.a_max, spec.jerk, spec.ts)
+        switches = []
+        shape = {}
     elif spec.profile == "chirp":
         from planners.belt_chirp import chirp
 
@@ -161,6 +181,14 @@ def plan_belt(spec: BeltMoveSpec) -> Plan:
         move_time = spec.ts
         switches = [spec.ts]
         shape = {}
+    if spec.shaper != "none":
+        from models.belt import belt_mode
+        from planners.shapers import shape as shaped, shaper as make_shaper
+
+        sh = make_shaper(spec.shaper, *belt_mode(spec.params))
+        r = shaped(r, spec.ts, sh)
+        move_time += sh.span
+        shape_info["shaper_span"] = sh.span
     if spec.compensate:
         r, u = _settle_tail(spec, r)
     else:
@@ -192,8 +220,9 @@ def plan_belt(spec: BeltMoveSpec) -> Plan:
         "command_demand": demand.as_dict(),
         "planning_wall_time": wall,
         **shape,
+        **shape_info,
     }
-    name = spec.profile + (
+    name = spec.profile + ("" if spec.shaper == "none" else f"+{spec.shaper}") + (
         "+compensator" if spec.compensate else "")
     return Plan(rig="belt", planner=name, t=t,
                 columns={"belt.motor": u, "belt.reference": r},

@@ -55,10 +55,11 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"the 4 coincident poles of H(s), rad/s, < 0 (default {d.gamma:g}, Table 2.1)")
     p.add_argument("--ts", type=float, default=d.ts, metavar="S",
                    help=f"sampling time T, s (default {d.ts:g} = 125 µs, the COSMOS interface)")
-    p.add_argument("--profile", choices=("trapezoid", "step", "chirp"), default="trapezoid",
-                   help="minimum-time trapezoid (eqs. 2.3-2.5), a step at t = ts, or chirp: an "
+    p.add_argument("--profile", choices=("trapezoid", "step", "chirp", "scurve"), default="trapezoid",
+                   help="minimum-time trapezoid (eqs. 2.3-2.5), a step at t = ts, chirp: an "
                         "identification excitation about --from of amplitude up to |--to − --from| "
-                        "within --vmax/--amax (with --no-compensation; default trapezoid)")
+                        "within --vmax/--amax (with --no-compensation), or scurve: ruckig's "
+                        "jerk-limited move (not from the thesis; default trapezoid)")
     add_identification_arguments(p, d)
     p.add_argument("--step-duration", type=float, default=d.step_duration, metavar="S",
                    help=f"length of a step plan, s (default {d.step_duration:g})")
@@ -77,13 +78,19 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def add_identification_arguments(p: argparse.ArgumentParser, d: BeltMoveSpec) -> None:
-    """The chirp's options and ``--params FILE`` (issue 13: identify, then plan with the fit)."""
+    """The chirp's, the shaper's and the S-curve's options, and ``--params FILE`` (issue 13:
+    identify, then plan with the fit; what a user would pick instead of the compensator)."""
     p.add_argument("--chirp-f0", type=float, default=d.chirp_f0, metavar="HZ",
                    help=f"chirp start frequency, Hz (default {d.chirp_f0:g})")
     p.add_argument("--chirp-f1", type=float, default=d.chirp_f1, metavar="HZ",
                    help=f"chirp end frequency, Hz (default {d.chirp_f1:g}; above the belt mode)")
     p.add_argument("--chirp-duration", type=float, default=d.chirp_duration, metavar="S",
                    help=f"chirp length, s (default {d.chirp_duration:g})")
+    p.add_argument("--shaper", choices=("none", "zv", "zvd", "ei"), default=d.shaper,
+                   help="shape the reference with this input shaper tuned to the model's belt "
+                        "mode (not from the thesis; default none)")
+    p.add_argument("--jerk", type=float, default=d.jerk, metavar="RAD/S3",
+                   help=f"jerk limit of --profile scurve, rad/s³ (default {d.jerk:g})")
     p.add_argument("--params", dest="params_file", default=None, metavar="FILE",
                    help="belt parameters from this file (twinrig identify belt writes one); "
                         "the parameter options below override single values")
@@ -109,7 +116,7 @@ def plan_from_args(args: argparse.Namespace) -> Plan:
                         ts=args.ts, gamma=args.gamma, compensate=not args.no_compensation,
                         profile=args.profile, step_duration=args.step_duration,
                         chirp_f0=args.chirp_f0, chirp_f1=args.chirp_f1,
-                        chirp_duration=args.chirp_duration,
+                        chirp_duration=args.chirp_duration, shaper=args.shaper, jerk=args.jerk,
                         torque_limit=args.torque_limit, speed_limit=args.speed_limit,
                         params=params_from_args(args))
     return plan_spec(spec)

@@ -64,7 +64,8 @@ _BELT_PARAM_UNITS = {"K_p": "1/s", "K_vg": "N·m·s/rad", "K_L": "N·m/rad", "D_
                      "J_M": "kg·m²", "J_L": "kg·m²"}
 _BELT_PLAN_UNITS = {"q_to": "rad", "q_from": "rad", "v_max": "rad/s", "a_max": "rad/s²",
                     "ts": "s", "gamma": "rad/s", "compensate": "bool", "profile": "str",
-                    "step_duration": "s", "tail_tolerance": "rad"}
+                    "step_duration": "s", "tail_tolerance": "rad",
+                    "shaper": "str", "jerk": "rad/s³"}
 _BELT_METRIC_UNITS = {
     "move_time": "s", "velocity_spike": "rad/s", "spike_time": "s",
     "velocity_spike_derived": "rad/s", "peak_motor_velocity": "rad/s",
