@@ -174,3 +174,35 @@ def test_builtin_studies_parse(name: str) -> None:
     st = load_study(path)
     assert st.n_points >= 2
     assert tomllib.loads(path.read_text())["study"]["rig"] == st.rig.name
+
+
+def test_sweep_command_writes_table_figures_and_recording(tmp_path: Path,
+                                                          capsys: pytest.CaptureFixture[str]) -> None:
+    text = """
+[study]
+name = "cli"
+rig = "belt"
+settle = 0.1
+metrics = ["residual_vibration", "final_error"]
+[plan]
+q_to = 0.05
+[[vary]]
+name = "plan.compensate"
+values = [true, false]
+[[vary]]
+name = "plant.D_L"
+relative = [-0.5, 0.5]
+points = 2
+"""
+    out = tmp_path / "o"
+    assert main(["sweep", str(_write(tmp_path, text)), "--out", str(out)]) == 0
+    printed = capsys.readouterr()
+    assert "4 points computed (in-process)" in printed.out
+    assert "sweep: 4/4 points" in printed.err  # plain progress lines when not on a terminal
+    for name in ("residual_vibration.png", "final_error.png", "study.rrd", "points.parquet"):
+        assert (out / name).stat().st_size > 0
+    # started again: nothing to compute, the same table
+    before = (out / "points.csv").read_text()
+    assert main(["sweep", str(tmp_path / "s.toml"), "--out", str(out)]) == 0
+    assert "0 points computed" in capsys.readouterr().out
+    assert (out / "points.csv").read_text() == before
