@@ -206,3 +206,21 @@ points = 2
     assert main(["sweep", str(tmp_path / "s.toml"), "--out", str(out)]) == 0
     assert "0 points computed" in capsys.readouterr().out
     assert (out / "points.csv").read_text() == before
+
+
+def test_batched_rollout_gives_the_pipelines_rows(tmp_path: Path) -> None:
+    """The points that share a plan, rolled out together, against each point alone through
+    the pipeline: every metric from positions and velocities bit for bit; the motor torque
+    (the servo law on the state instead of MuJoCo's own forward pass) to rounding."""
+    doc = {**SMALL, "study": {**SMALL["study"],
+                              "metrics": ["residual_vibration", "final_error", "overshoot",
+                                          "settling_time", "velocity_spike", "peak_motor_torque"]}}
+    st = parse_study(doc)
+    a = run_study(st, tmp_path / "batched", progress=False)
+    b = run_study(st, tmp_path / "alone", progress=False, batch=False)
+    exact = [c for c in columns(st) if c != "peak_motor_torque"]
+    assert tables_equal(a.rows, b.rows, exact)
+    for i in a.rows:
+        assert a.rows[i]["peak_motor_torque"] == pytest.approx(b.rows[i]["peak_motor_torque"],
+                                                               rel=1e-12)
+    assert json.loads((tmp_path / "batched" / "study.json").read_text())["sessions"][0]["batched"]

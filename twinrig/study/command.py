@@ -54,6 +54,9 @@ def add_commands(sub: Any) -> None:
                    help="run on the Dask cluster of this scheduler (extra [cluster])")
     sp.add_argument("--fresh", action="store_true",
                     help="forget the rows already in the folder and compute every point")
+    sp.add_argument("--no-batch", dest="batch", action="store_false",
+                    help="simulate every point alone through the pipeline instead of rolling "
+                         "out the points that share a plan together (MuJoCo's threaded rollout)")
     sp.add_argument("--no-figures", dest="figures", action="store_false",
                     help="do not write the PNG figures")
     sp.add_argument("--no-rerun", dest="rerun", action="store_false",
@@ -93,7 +96,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("studies") / study.name
     print(f"study {study.name!r}: {study.n_points} points of {study.rig.name}/{study.planner} "
           f"({study.sampling}; varies {', '.join(a.name for a in study.axes)}) -> {out}")
-    res = run_study(study, out, workers=args.workers, scheduler=args.scheduler, fresh=args.fresh)
+    res = run_study(study, out, workers=args.workers, scheduler=args.scheduler, fresh=args.fresh,
+                    batch=args.batch)
     n_bad = sum(1 for r in res.rows.values() if r.get("status") != "ok")
     print(f"  {res.computed} points computed ({res.executor}), {res.reused} read back, "
           f"{res.wall_time:.1f} s wall"

@@ -11,7 +11,7 @@ computed against the plant (the belt mode that vibrates is the plant's, not the 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Callable
 
@@ -47,7 +47,10 @@ class StudyRig:
         param_type: the parameter set's class (``BeltDriveParams``).
         evaluate: ``evaluate(planner, plan_kwargs, model, plant, settle) -> {metric: value}``
             — one point: plan, simulate (``settle`` s after the plan; None: the rig's own),
-            measure.
+            measure, through :func:`twinrig.pipeline.play`.
+        evaluate_batch: ``evaluate_batch(planner, plan_kwargs, model, plants, settle) ->
+            [{metric: value}, ...]`` — one plan on several plants of one model structure,
+            simulated together (:mod:`twinrig.study.batch`); None if the rig has none.
     """
 
     name: str
@@ -57,6 +60,8 @@ class StudyRig:
     metrics: Mapping[str, str]
     param_type: type
     evaluate: Callable[[str, Mapping[str, Any], Any, Any, float | None], dict[str, Any]]
+    evaluate_batch: Callable[[str, Mapping[str, Any], Any, Sequence[Any], float | None],
+                             list[dict[str, Any]]] | None = None
 
 
 # ------------------------------------------------------------------------------ belt
@@ -100,6 +105,27 @@ def _belt_evaluate(planner_name: str, plan_kwargs: Mapping[str, Any], model: Any
     m.pop("band", None)
     m["belt_mode_hz"] = belt_mode(plant)[0]
     return m
+
+
+def _belt_evaluate_batch(planner_name: str, plan_kwargs: Mapping[str, Any], model: Any,
+                         plants: Sequence[Any], settle: float | None = None
+                         ) -> list[dict[str, Any]]:
+    """One plan (the compensator on ``model``) on every plant, by one batched rollout."""
+    from models.belt import belt_mode
+    from sim.belt_metrics import belt_metrics
+    from sim.belt_scene import load_belt_scene
+    from twinrig.study.batch import simulate_batch
+
+    plan = _plan(planner_name, "belt", plan_kwargs, model)
+    s = _study_glue("belt").settle_time(plan) if settle is None else settle
+    runs = simulate_batch([_scene(load_belt_scene, p) for p in plants], plan, s)
+    out = []
+    for plant, run in zip(plants, runs):
+        m = belt_metrics(plan, run, plant).as_dict()
+        m.pop("band", None)
+        m["belt_mode_hz"] = belt_mode(plant)[0]
+        out.append(m)
+    return out
 
 
 _PLANS: dict[Any, Any] = {}
@@ -154,7 +180,7 @@ def _belt() -> StudyRig:
 
     return StudyRig("belt", "trapezoid", _fields_of(BeltMoveSpec, _BELT_PLAN_UNITS),
                     _fields_of(BeltDriveParams, _BELT_PARAM_UNITS), dict(_BELT_METRIC_UNITS),
-                    BeltDriveParams, _belt_evaluate)
+                    BeltDriveParams, _belt_evaluate, _belt_evaluate_batch)
 
 
 _RIGS: dict[str, Callable[[], StudyRig]] = {"belt": _belt}

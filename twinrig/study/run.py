@@ -101,10 +101,15 @@ def chunks(items: Items, size: int) -> Iterator[Items]:
 
 
 # ------------------------------------------------------------------------------ executors
+#: points per in-process chunk when batching (a chunk's points that share a plan are rolled
+#: out together; the rows are written as each chunk finishes)
+IN_PROCESS_CHUNK = 16
+
+
 def _in_process(study: Study, todo: Items, emit: Callable[[list[dict[str, Any]]], None],
-                ) -> None:
-    for chunk in chunks(todo, 1):
-        emit(evaluate_chunk(study.source, chunk))
+                batch: bool) -> None:
+    for chunk in chunks(todo, IN_PROCESS_CHUNK if batch else 1):
+        emit(evaluate_chunk(study.source, chunk, batch))
 
 
 def _distributed() -> Any:
@@ -117,12 +122,12 @@ def _distributed() -> Any:
 
 
 def _on_dask(study: Study, todo: Items, emit: Callable[[list[dict[str, Any]]], None],
-             client: Any, n_workers: int) -> None:
+             client: Any, n_workers: int, batch: bool) -> None:
     distributed = _distributed()
     # a few chunks per worker at a time: small enough to balance, large enough that a task's
     # overhead (tens of ms on the scheduler) stays small beside its points
     size = max(1, min(16, len(todo) // max(1, 4 * n_workers)))
-    futures = [client.submit(evaluate_chunk, study.source, c, pure=False)
+    futures = [client.submit(evaluate_chunk, study.source, c, batch, pure=False)
                for c in chunks(todo, size)]
     try:
         for fut in distributed.as_completed(futures):
@@ -154,7 +159,7 @@ def _connect(workers: int | None, scheduler: str | None) -> tuple[Any, Any, str,
 def run_study(study: Study, out: str | Path, workers: int | None = None,
               scheduler: str | None = None, fresh: bool = False,
               progress: bool = True, stream: TextIO | None = None,
-              stop_after: int | None = None) -> SweepResult:
+              stop_after: int | None = None, batch: bool = True) -> SweepResult:
     """Compute every point the folder ``out`` lacks and write the folder.
 
     Args:
@@ -164,6 +169,9 @@ def run_study(study: Study, out: str | Path, workers: int | None = None,
         progress: report progress on ``stream`` (default stderr).
         stop_after: stop after this many new points (the table and figures are then those of
             the points so far, ``complete`` False) — a resumable stop, as an interrupt is.
+        batch: simulate the points of a chunk that share a plan together by MuJoCo's threaded
+            rollout (:mod:`twinrig.study.batch`; measured faster, ``bench/bench_sweep.py``);
+            False: each point alone through :func:`twinrig.pipeline.play`.
     """
     if workers is not None and scheduler is not None:
         raise ParameterError("give --workers or --scheduler, not both")
@@ -194,13 +202,13 @@ def run_study(study: Study, out: str | Path, workers: int | None = None,
         if todo and (workers is not None or scheduler is not None):
             client, cluster, executor, n = _connect(workers, scheduler)
             try:
-                _on_dask(study, todo, emit, client, n)
+                _on_dask(study, todo, emit, client, n, batch)
             finally:
                 client.close()
                 if cluster is not None:
                     cluster.close()
         elif todo:
-            _in_process(study, todo, emit)
+            _in_process(study, todo, emit, batch)
     except KeyboardInterrupt:
         interrupted = True
     finally:
@@ -209,7 +217,8 @@ def run_study(study: Study, out: str | Path, workers: int | None = None,
             prog.close()
     wall = time.perf_counter() - t0
     complete = len(rows) == len(points)
-    folder.write_study_json(complete, {"executor": executor, "computed": computed,
+    folder.write_study_json(complete, {"executor": executor, "batched": batch,
+                                       "computed": computed,
                                        "reused": reused, "wall_time": wall,
                                        "interrupted": interrupted})
     if rows:
