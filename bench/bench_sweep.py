@@ -4,14 +4,15 @@ rollout would gain, and how a local Dask cluster scales from one worker to two.
 On a robustness-style study of the belt (one compensated 2π plan made on the nominal model,
 played on plants whose K_L is off by up to ±50 %), it prints, as ratios measured in this run:
 
-1. points per second of ``run_study`` in process (plan cache, pipeline, belt metrics, the
-   rows file, the tables) against a bare loop of the same simulations
-   (``sim.simulator.simulate`` on scenes compiled beforehand, nothing else);
+1. points per second of ``run_study`` in process, batched (the points sharing a plan rolled
+   out together, the default) and each point alone through the pipeline (``--no-batch``),
+   against a bare loop of the same simulations (``sim.simulator.simulate`` on scenes
+   compiled beforehand, nothing else);
 2. the rollout batching's gain: the same plants' physics by one ``mujoco.rollout.rollout``
    call over all of them (threads = cores, every substep an ``mj_step``) against the
    sequential per-plant ``mj_step`` loop of those substeps — the most batching could save;
-3. points per second on a local Dask cluster of two workers against one worker (each
-   includes the cluster's start-up, as a user's run does).
+3. points per second on a local Dask cluster of two workers against one worker (the
+   workers started and warmed up first: the cluster's start-up, ~5 s, is left out).
 
 Run: ``python bench/bench_sweep.py [--points N] [--repeat R]``. Nothing here is pass/fail.
 """
@@ -113,26 +114,39 @@ def main() -> None:
     n = st.n_points
     t_bare, jobs = bare_loop(st)
     with tempfile.TemporaryDirectory() as tmp:
-        res = run_study(st, Path(tmp) / "in", progress=False)
-        t_study = res.wall_time
+        run_study(st, Path(tmp) / "warm", progress=False)  # imports, plan cache, scenes
+        t_batch = run_study(st, Path(tmp) / "in", progress=False).wall_time
+        t_alone = run_study(st, Path(tmp) / "alone", progress=False, batch=False).wall_time
         print(f"belt study, {n} points (2π compensated move + 1 s settle, plant K_L ±50 %)")
-        print(f"  in process: {n / t_study:.3g} points/s; bare simulate loop: {n / t_bare:.3g} "
-              f"points/s; ratio {t_bare / t_study:.3f} (share of the time that is simulation)")
+        print(f"  in process: batched {n / t_batch:.3g} points/s, each alone {n / t_alone:.3g} "
+              f"points/s (batching {t_alone / t_batch:.3f}×); bare simulate loop "
+              f"{n / t_bare:.3g} points/s (study/bare {t_bare / t_batch:.3f} batched, "
+              f"{t_bare / t_alone:.3f} alone)")
         ts, tb, nt = rollout_gain(jobs, args.repeat)
         print(f"  physics only: sequential mj_step loop {ts:.3f} s, mujoco.rollout over the "
               f"{n} plants ({nt} threads) {tb:.3f} s: gain {ts / tb:.3f}×")
         if not args.no_dask:
             try:
-                import distributed  # noqa: F401
+                import distributed
             except ImportError:
                 print("  dask: not installed (pip install 'twinrig[cluster]')")
                 return
-            r1 = run_study(st, Path(tmp) / "d1", workers=1, progress=False)
-            r2 = run_study(st, Path(tmp) / "d2", workers=2, progress=False)
-            print(f"  dask, 1 worker: {n / r1.wall_time:.3g} points/s; 2 workers: "
-                  f"{n / r2.wall_time:.3g} points/s; scaling {r1.wall_time / r2.wall_time:.3f}× "
-                  f"(cluster start-up included; {os.cpu_count()} cores, shared)")
-
+            rates = {}
+            for nw in (1, 2):
+                cluster = distributed.LocalCluster(n_workers=nw, threads_per_worker=1,
+                                                   processes=True, dashboard_address=None)
+                try:
+                    addr = cluster.scheduler_address
+                    # warm the workers (imports, plan, scenes) on a small study first
+                    run_study(parse_study(study(2 * nw)), Path(tmp) / f"w{nw}", scheduler=addr,
+                              progress=False)
+                    r = run_study(st, Path(tmp) / f"d{nw}", scheduler=addr, progress=False)
+                    rates[nw] = n / r.wall_time
+                finally:
+                    cluster.close()
+            print(f"  dask (workers started and warm): 1 worker {rates[1]:.3g} points/s, "
+                  f"2 workers {rates[2]:.3g} points/s: scaling {rates[2] / rates[1]:.3f}× "
+                  f"({os.cpu_count()} cores, shared with other users)")
 
 if __name__ == "__main__":
     main()

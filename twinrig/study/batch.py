@@ -27,8 +27,19 @@ from sim.scene import Scene, SimulationError
 from sim.simulator import Simulator, substeps_for
 
 _FULL = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
-_THREADS = max(1, os.cpu_count() or 1)
-_DATAS: dict[int, list[mujoco.MjData]] = {}
+_DATAS: dict[tuple[int, int], list[mujoco.MjData]] = {}
+
+
+def rollout_threads() -> int:
+    """Threads of one rollout: every core in a process of its own, one inside a Dask worker
+    (there the cluster's processes are the parallelism; more threads would only contend)."""
+    try:
+        from distributed import get_worker
+
+        get_worker()
+        return 1
+    except (ImportError, ValueError):
+        return max(1, os.cpu_count() or 1)
 
 
 def simulate_batch(scenes: Sequence[Scene], plan: Plan, settle: float) -> list[Run]:
@@ -50,11 +61,12 @@ def simulate_batch(scenes: Sequence[Scene], plan: Plan, settle: float) -> list[R
         sim = Simulator(sc, plan.ts)
         sim.reset(cmds[0])
         mujoco.mj_getState(sc.model, sim.data, init[i], _FULL)
-    key = id(m0)
+    nthread = rollout_threads()
+    key = (id(m0), nthread)
     datas = _DATAS.get(key)
     if datas is None:
         _DATAS.clear()
-        datas = _DATAS[key] = [mujoco.MjData(m0) for _ in range(_THREADS)]
+        datas = _DATAS[key] = [mujoco.MjData(m0) for _ in range(nthread)]
     ctrl = np.repeat(cmds, sub, axis=0)[None]
     ctrl = np.broadcast_to(ctrl, (len(scenes),) + ctrl.shape[1:])
     state, _ = mujoco.rollout.rollout([sc.model for sc in scenes], datas, init,
