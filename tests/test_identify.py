@@ -150,6 +150,12 @@ def test_identify_cli_writes_a_parameter_file_that_plan_uses(tmp_path: Path,
                  "--out", str(tmp_path / "fit.json")]) == 0
     out = capsys.readouterr().out
     assert "J_L" in out and "95 %" in out and "identified" in out
+    assert "warning" not in out
+    # exact readings said to come from a 767 µrad encoder: far cleaner than its rounding, so
+    # the command warns that the intervals may be optimistic
+    assert main(["identify", "belt", "--run", str(tmp_path / "r"), "--encoder-resolution",
+                 str(ENCODER), "--out", str(tmp_path / "fit2.json")]) == 0
+    assert "warning: the motor encoder's residual" in capsys.readouterr().out
     doc = json.loads((tmp_path / "fit.json").read_text())
     for n, v in (("J_M", 1.2e-5), ("J_L", 1.3e-5), ("K_L", 60.0), ("D_L", 4e-4)):
         assert doc["params"][n] == pytest.approx(v, rel=1e-4)

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 from typing import Any, TextIO
 
@@ -16,6 +17,8 @@ from models.errors import FileFormatError, ParameterError
 
 UNITS = {"J_M": "kg·m²", "J_L": "kg·m²", "K_L": "N·m/rad", "D_L": "N·m·s/rad", "K_p": "1/s",
          "K_vg": "N·m·s/rad"}
+#: a residual below this fraction of quantum/√12 means readings without noise (undithered)
+UNDITHERED = 0.7
 #: the ``kind`` of a parameter file
 KIND = "twinrig belt parameters"
 
@@ -94,9 +97,17 @@ def identify_belt_command(args: argparse.Namespace, out: TextIO) -> int:
     for w in fit.weakest:
         print(f"  left open: the direction {w} (in log-parameters) barely changes the response",
               file=out)
+    for name, rms, q in (("motor encoder", fit.rms_motor, meas.motor_resolution),
+                         ("load sensor", fit.rms_load, meas.load_resolution)):
+        if q > 0 and rms < UNDITHERED * q / math.sqrt(12.0):
+            print(f"  warning: the {name}'s residual ({rms:.3g} rad RMS) is well below its "
+                  f"quantum's {q / math.sqrt(12.0):.3g} rad (q/√12): its readings look free of "
+                  "noise, so the rounding follows the signal and the intervals may be "
+                  "optimistic", file=out)
     if fit.open:
-        print("  to pin down the open parameters, excite the belt mode: "
-              "twinrig plan belt --profile chirp --no-compensation ...", file=out)
+        print("  to pin down the open parameters, excite the belt mode (more): "
+              "twinrig plan belt --profile chirp --no-compensation, longer or with a larger "
+              "--amax within the rig's limits", file=out)
     path = Path(args.out) if args.out else Path(args.run) / "identified.json"
     doc = {"kind": KIND, "rig": "belt", "params": fit.params.as_dict(),
            "fit": {k: v for k, v in fit.as_dict().items() if k != "params"},
