@@ -92,7 +92,7 @@ def _lines(plt: Any, study: Study, rs: list[Mapping[str, Any]], metric: str, x: 
     if np.any(vals[np.isfinite(vals)] > 0) and _spans_decades(vals):
         ax.set_yscale("log")
     ax.set_xlabel(x.label)
-    ax.set_ylabel(f"{metric}, {study.rig.metrics.get(metric, '')}")
+    ax.set_ylabel(_metric_label(study, metric))
     ax.grid(True, which="both", alpha=0.3)
     if choice:
         ax.legend(fontsize=8)
@@ -137,7 +137,7 @@ def _heatmaps(plt: Any, study: Study, rs: list[Mapping[str, Any]], metric: str, 
         ax.set_ylabel(y.label)
         if choice:
             ax.set_title(_combo_label(combo), fontsize=9)
-    fig.colorbar(im, ax=list(axes[0]), label=f"{metric}, {study.rig.metrics.get(metric, '')}")
+    fig.colorbar(im, ax=list(axes[0]), label=_metric_label(study, metric))
     return fig
 
 
@@ -216,3 +216,9 @@ def write_recording(study: Study, rows: Mapping[int, Mapping[str, Any]], folder:
                            recording=rec, static=True)
     rec.flush()
     return path
+
+
+def _metric_label(study: Study, metric: str) -> str:
+    """``metric, unit`` (just ``metric`` for a dimensionless one)."""
+    unit = study.rig.metrics.get(metric, "")
+    return f"{metric}, {unit}" if unit else metric

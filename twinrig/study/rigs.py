@@ -62,6 +62,8 @@ class StudyRig:
     evaluate: Callable[[str, Mapping[str, Any], Any, Any, float | None], dict[str, Any]]
     evaluate_batch: Callable[[str, Mapping[str, Any], Any, Sequence[Any], float | None],
                              list[dict[str, Any]]] | None = None
+    #: the request the parser checks at every axis's end (None: the planner's spec type)
+    spec_type: type | None = None
 
 
 # ------------------------------------------------------------------------------ belt
@@ -183,7 +185,16 @@ def _belt() -> StudyRig:
                     BeltDriveParams, _belt_evaluate, _belt_evaluate_batch)
 
 
-_RIGS: dict[str, Callable[[], StudyRig]] = {"belt": _belt}
+def _arms() -> StudyRig:
+    from twinrig.study.arms import (ARMS_METRIC_UNITS, ArmsStudyParams, ArmsStudySpec,
+                                    arms_evaluate)
+
+    return StudyRig("arms", "two-stage", {}, _fields_of(ArmsStudyParams, {"force_margin": ""}),
+                    dict(ARMS_METRIC_UNITS), ArmsStudyParams, arms_evaluate,
+                    spec_type=ArmsStudySpec)
+
+
+_RIGS: dict[str, Callable[[], StudyRig]] = {"belt": _belt, "arms": _arms}
 
 
 def study_rig(name: str) -> StudyRig:

@@ -252,7 +252,7 @@ def _fixed(where: str, section: str, d: Any, fields: Mapping[str, Field]) -> dic
     for k, v in d.items():
         if k not in fields:
             raise _err(where, f"{section}.{k}", f"is not a settable field (known: "
-                                                f"{', '.join(fields)})")
+                                                f"{', '.join(fields) or 'none'})")
         out[k] = _value(where, f"{section}.{k}", fields[k], v)
     return out
 
@@ -274,7 +274,7 @@ def _axis(where: str, i: int, d: Any, rig: StudyRig, sampling: str) -> Axis:
     fields = rig.plan_fields if section == "plan" else rig.param_fields
     if fname not in fields:
         raise _err(where, f"{at}.name", f"names no settable field {fname!r} of {section} "
-                                        f"(known: {', '.join(fields)})")
+                                        f"(known: {', '.join(fields) or 'none'})")
     f = fields[fname]
     kinds = [k for k in ("range", "relative", "values") if k in d]
     if len(kinds) != 1:
@@ -439,4 +439,6 @@ def _check_ends(study: Study, where: str) -> None:
 def _spec_type(study: Study) -> type:
     from planners.api import planner
 
+    if study.rig.spec_type is not None:
+        return study.rig.spec_type
     return planner(study.rig.name, study.planner).spec_type
