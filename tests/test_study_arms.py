@@ -5,6 +5,8 @@ unedited scene and against the 2nd-order servo model (no torque limit)."""
 from __future__ import annotations
 
 from pathlib import Path
+from collections.abc import Mapping
+from typing import Any
 
 import pytest
 
@@ -12,9 +14,9 @@ from models.errors import ParameterError
 from twinrig.study.arms import equal_time_plans
 from twinrig.study.folder import columns, read_table
 from twinrig.study.run import run_study
-from twinrig.study.spec import parse_study
+from twinrig.study.spec import Study, parse_study
 
-TINY = {
+TINY: dict[str, Any] = {
     "study": {"name": "tiny_arms", "rig": "arms",
               "metrics": ["single.max_err_x", "single.max_err_y", "coop.max_err_x",
                           "coop.max_err_y", "gain_x", "gain_y", "single.saturated_fraction",
@@ -24,8 +26,12 @@ TINY = {
 }
 
 
+#: the tiny study, its results folder, its rows by force margin
+Tiny = tuple[Study, Path, dict[float, Mapping[str, Any]]]
+
+
 @pytest.fixture(scope="module")
-def tiny(tmp_path_factory: pytest.TempPathFactory) -> tuple[object, Path, dict]:
+def tiny(tmp_path_factory: pytest.TempPathFactory) -> Tiny:
     st = parse_study(TINY)
     out = tmp_path_factory.mktemp("arms") / "s"
     res = run_study(st, out, progress=False)
@@ -33,7 +39,7 @@ def tiny(tmp_path_factory: pytest.TempPathFactory) -> tuple[object, Path, dict]:
     return st, out, {r["rig.force_margin"]: r for r in res.rows.values()}
 
 
-def test_default_margin_reproduces_the_rigs_own_run(tiny: tuple[object, Path, dict]) -> None:
+def test_default_margin_reproduces_the_rigs_own_run(tiny: Tiny) -> None:
     """At 1.5 (the margin scenes/dual_arm.xml is written with) the edited scene gives the
     errors of the arms rig's own pipeline run on the file as it is (Table 3.2's column)."""
     from twinrig.pipeline import measure, play
@@ -48,7 +54,7 @@ def test_default_margin_reproduces_the_rigs_own_run(tiny: tuple[object, Path, di
         assert row[f"{key}.saturated_fraction"] == pytest.approx(m["saturated_fraction"])
 
 
-def test_gain_comes_from_the_torque_limit(tiny: tuple[object, Path, dict]) -> None:
+def test_gain_comes_from_the_torque_limit(tiny: Tiny) -> None:
     rows = tiny[2]
     for r in rows.values():  # MuJoCo's forcerange holds at every sample
         assert r["single.peak_force_ratio"] <= 1 + 1e-9
@@ -76,7 +82,7 @@ def test_gain_comes_from_the_torque_limit(tiny: tuple[object, Path, dict]) -> No
     assert wide["single.max_err_x"] == pytest.approx(m["model2.max_err_x"], rel=0.05)
 
 
-def test_table_columns(tiny: tuple[object, Path, dict]) -> None:
+def test_table_columns(tiny: Tiny) -> None:
     st, out, _ = tiny
     tab = read_table(out)
     assert list(tab) == columns(st)
@@ -91,7 +97,7 @@ def test_table_columns(tiny: tuple[object, Path, dict]) -> None:
      "vary[0].unit"),
     ({"name": "rig.force_margin", "unit": "", "range": [0.5, 2.0], "points": 2}, "vary[0]"),
 ])
-def test_bad_arms_keys_are_one_line_errors(axis: dict, key: str) -> None:
+def test_bad_arms_keys_are_one_line_errors(axis: dict[str, Any], key: str) -> None:
     with pytest.raises(ParameterError) as e:
         parse_study({**TINY, "vary": [axis]})
     msg = str(e.value)

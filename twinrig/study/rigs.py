@@ -6,6 +6,8 @@ the *plant*'s parameters, while the planner (the compensator) is given the *mode
 two are separate so that a study can ask how a plan made for one drive behaves on another.
 The metrics are the rig's typed run metrics (:class:`sim.belt_metrics.BeltRunMetrics`),
 computed against the plant (the belt mode that vibrates is the plant's, not the model's).
+The arms (:mod:`twinrig.study.arms`) vary the actuators' force margin under Table 3.2's
+equal-time comparison.
 """
 
 from __future__ import annotations
