@@ -6,6 +6,8 @@ the *plant*'s parameters, while the planner (the compensator) is given the *mode
 two are separate so that a study can ask how a plan made for one drive behaves on another.
 The metrics are the rig's typed run metrics (:class:`sim.belt_metrics.BeltRunMetrics`),
 computed against the plant (the belt mode that vibrates is the plant's, not the model's).
+The arms (:mod:`twinrig.study.arms`) vary the actuators' force margin under Table 3.2's
+equal-time comparison.
 """
 
 from __future__ import annotations
@@ -62,6 +64,8 @@ class StudyRig:
     evaluate: Callable[[str, Mapping[str, Any], Any, Any, float | None], dict[str, Any]]
     evaluate_batch: Callable[[str, Mapping[str, Any], Any, Sequence[Any], float | None],
                              list[dict[str, Any]]] | None = None
+    #: the request the parser checks at every axis's end (None: the planner's spec type)
+    spec_type: type | None = None
 
 
 # ------------------------------------------------------------------------------ belt
@@ -183,7 +187,16 @@ def _belt() -> StudyRig:
                     BeltDriveParams, _belt_evaluate, _belt_evaluate_batch)
 
 
-_RIGS: dict[str, Callable[[], StudyRig]] = {"belt": _belt}
+def _arms() -> StudyRig:
+    from twinrig.study.arms import (ARMS_METRIC_UNITS, ArmsStudyParams, ArmsStudySpec,
+                                    arms_evaluate)
+
+    return StudyRig("arms", "two-stage", {}, _fields_of(ArmsStudyParams, {"force_margin": ""}),
+                    dict(ARMS_METRIC_UNITS), ArmsStudyParams, arms_evaluate,
+                    spec_type=ArmsStudySpec)
+
+
+_RIGS: dict[str, Callable[[], StudyRig]] = {"belt": _belt, "arms": _arms}
 
 
 def study_rig(name: str) -> StudyRig:
