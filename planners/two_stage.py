@@ -733,6 +733,9 @@ def _speed_hint(spec: TwoStageSpec, seed: SeedSolution | None, refits: int = 4) 
     if seed is None or seed.peak_acceleration <= spec.f:
         return " (twinrig plan arms --fastest finds the largest factor that plans)"
     c, peak = 1.0, seed.peak_acceleration
+    if math.sqrt(0.95 * spec.f / peak) < 0.25:   # a trajectory > 4x longer: refitting it
+        refits = -1                               # costs minutes; the estimate says enough
+        c = math.sqrt(0.95 * spec.f / peak)
     for _ in range(refits + 1):
         c *= math.sqrt(0.95 * spec.f / peak)
         slower = dataclasses.replace(spec, v_max=spec.v_max * c, a_max=spec.a_max * c)
@@ -740,8 +743,11 @@ def _speed_hint(spec: TwoStageSpec, seed: SeedSolution | None, refits: int = 4) 
         peak = seed_solution(spec.arms, rel, spec.T, spec.f).peak_acceleration
         if peak <= 0.95 * spec.f * (1 + 1e-6):
             break
-    there = ("" if peak <= 0.95 * spec.f * (1 + 1e-6) else
-             f", where the initial solution still needs {peak:.3g} rad/s²: lower still")
+    if refits < 0:
+        there = ", an estimate from the initial solution's peak, not refitted"
+    else:
+        there = ("" if peak <= 0.95 * spec.f * (1 + 1e-6) else
+                 f", where the initial solution still needs {peak:.3g} rad/s²: lower still")
     return (f" by a factor of about {c:.2f} (to {c * spec.v_max:.3g} m/s and "
             f"{c * spec.a_max:.3g} m/s²{there}; twinrig plan arms --fastest finds the largest "
             f"that plans)")
