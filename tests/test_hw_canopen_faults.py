@@ -17,6 +17,7 @@ Deadlines are generous (noisy shared machine); no speed is asserted.
 from __future__ import annotations
 
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -154,6 +155,12 @@ def test_a_bus_off_of_the_master_makes_it_fall_silent_and_the_drives_stop(tmp_pa
         assert e.value.reason == Reason.LINK_QUIET
         assert "the CAN bus refused a frame" in str(e.value) and "fell silent" in str(e.value)
         _log_intact(tmp_path / "run.log.jsonl", 50)
+        # the drives notice the master's silence after their heartbeat-consumer time (0.5 s)
+        # on their own thread: wait for it, generously (a shared, loaded machine)
+        deadline = time.monotonic() + 20.0
+        while time.monotonic() < deadline and not any(
+                what == "fault" and "EMCY 0x8130" in text for what, text in drives.events):
+            time.sleep(0.05)
         assert any(what == "fault" and "EMCY 0x8130" in text for what, text in drives.events), \
             drives.events
     finally:
