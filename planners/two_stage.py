@@ -717,7 +717,8 @@ def _failure_text(e: SearchFailed, spec: TwoStageSpec, tree: _ArmsTree, rel: np.
     if e.reason == "budget":
         return (f"two-stage planner: node budget of {spec.node_budget} expansions exhausted while "
                 f"expanding {_segment_text(e.level + 1, T)}; the deepest segment reached was "
-                f"{_segment_text(stuck, T)} of {n}{why}{sharp} ({hint})")
+                f"{_segment_text(stuck, T)} of {n}{why}{sharp} ({hint}); the search gave up: "
+                f"this is not a proof that no decomposition exists at this speed")
     return (f"two-stage planner: no decomposition exists under f = {spec.f:g} rad/s² with grid "
             f"{spec.grid} and allowance {spec.allowance:g} rad/s²: every branch of the state "
             f"tree dies, none gets past {_segment_text(stuck, T)} of {n} "

@@ -163,6 +163,8 @@ def test_two_stage_refusal_gives_a_speed_factor_that_plans(name):
         plan_two_stage(spec)
     msg = str(e.value)
     assert "rad/s² against f = 0.3" in msg
+    assert msg.endswith("the search gave up: this is not a proof that no decomposition "
+                        "exists at this speed")      # neither found nor proven: said plainly
     c = float(re.search(r"by a factor of about (0\.\d\d)", msg).group(1))
     slow = dataclasses.replace(spec, v_max=spec.v_max * c, a_max=spec.a_max * c,
                                node_budget=4000)
