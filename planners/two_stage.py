@@ -141,6 +141,7 @@ from planners.coop_trajectory import A_MAX_C, V_MAX_C, CoopTrajectory
 from planners.locus import Locus, s_locus
 from planners.plan import Plan
 from planners.two_stage_seed import SeedSolution, seed_solution
+from planners.two_stage_certificate import knot_certificate
 from planners.quartic import euler_knot_velocities, interpolate_knots, samples_per_segment
 
 JOINTS = ("A.alpha", "A.beta", "B.alpha", "B.beta")
@@ -748,6 +749,18 @@ def _speed_hint(spec: TwoStageSpec, seed: SeedSolution | None, refits: int = 4) 
             f"that plans)")
 
 
+def _refuse_if_certified(spec: TwoStageSpec, rel: np.ndarray, traj: CoopTrajectory) -> None:
+    """Refuse at once, proven infeasible, when the knot-level necessary condition of
+    ``planners.two_stage_certificate`` fails at some knot (no search can find a plan)."""
+    s_knots = traj.knots(spec.T).s
+    s_rel = np.concatenate([s_knots[:1], s_knots])          # rel_i = spec((i − 1)T)
+    cert = knot_certificate(spec.arms, rel, spec.T, spec.f, s_rel)
+    if cert is not None:
+        seed = seed_solution(spec.arms, rel, spec.T, spec.f)
+        raise InfeasibleError(f"two-stage planner: {cert.text()}; lower v_max^c and a_max^c"
+                              f"{_speed_hint(spec, seed)}")
+
+
 def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None = None
                    ) -> TwoStageResult:
     """Decompose the cooperative trajectory between the two arms and interpolate it.
@@ -770,6 +783,7 @@ def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None
     arms, T = spec.arms, spec.T
     knot_t, rel, traj = objective_knots(spec)
     n = rel.shape[0] - 1
+    _refuse_if_certified(spec, rel, traj)
     a_single = single_robot_accelerations(spec, rel)
     q0 = arms.start_configuration()
     qa0 = np.array([q0["A.alpha"], q0["A.beta"]])

@@ -162,9 +162,12 @@ def test_two_stage_refusal_gives_a_speed_factor_that_plans(name):
                                               r"about 0\.\d\d .*--fastest") as e:
         plan_two_stage(spec)
     msg = str(e.value)
-    assert "rad/s² against f = 0.3" in msg
-    assert msg.endswith("the search gave up: this is not a proof that no decomposition "
-                        "exists at this speed")      # neither found nor proven: said plainly
+    if name == "pentagram":                           # neither found nor proven: said plainly
+        assert "rad/s² against f = 0.3" in msg
+        assert msg.endswith("the search gave up: this is not a proof that no decomposition "
+                            "exists at this speed")
+    else:                                             # proven (test_two_stage_certificate.py)
+        assert "infeasible at this speed: at t = 0.6 s" in msg
     c = float(re.search(r"by a factor of about (0\.\d\d)", msg).group(1))
     slow = dataclasses.replace(spec, v_max=spec.v_max * c, a_max=spec.a_max * c,
                                node_budget=4000)
