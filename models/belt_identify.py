@@ -17,6 +17,18 @@ change of each parameter. From the Jacobian J at the optimum:
 Quantisation of the measurements (encoder counts, a laser sensor's step) is taken as noise of
 standard deviation quantum/√12 per sample; that only weights the two channels against each
 other (the covariance is scaled by the residual variance actually found).
+
+Quantisation error is bounded and deterministic, not white, so a statistical interval alone
+does not hold on a quantised, noiseless run. Each reported interval is therefore the
+statistical one widened by a worst-case quantisation bound: linearised at the optimum, the
+estimate moves by Δz = J⁺ Δr for a change Δr of the weighted residuals, and a measurement
+error |e_i| ≤ q_i/2 (q_i the channel's quantum: ``motor_resolution``, ``load_resolution``)
+moves log-parameter k by at most b_k = Σ_i |J⁺_{k,i}| · q_i / (2 w_i) (w_i the channel's
+weight). ``quant_bound`` holds each b_k and ``ci_worst`` the interval p·exp(±(1.96 σ_k + b_k))
+(statistical plus worst-case quantisation), which holds on quantised, noiseless runs too.
+``ci95``, ``rel_halfwidth`` and ``identified`` stay statistical: the worst case adds |J⁺_ki|
+over every sample as if each rounding error had the worst sign, which real rounding never
+does, so the bound is loose (a factor of several on a chirp) — rigorous, not tight.
 """
 
 from __future__ import annotations
@@ -147,6 +159,10 @@ class BeltFit:
         cost: the final ½·Σ r², weighted.
         inflation: the variance factor for correlated residuals, (1 + ρ)/(1 − ρ) ≥ 1.
         nfev: model evaluations.
+        quant_bound: each free parameter's worst-case relative (log) shift from the
+            quantisation (not included in ``ci95`` or ``rel_halfwidth``).
+        ci_worst: each free parameter's interval p·exp(±(1.96 σ + quant_bound)).
+        inertia_sum_worst: J_M + J_L with the quantisation bound added (value, low, high).
     """
 
     params: BeltDriveParams
@@ -165,12 +181,17 @@ class BeltFit:
     cost: float
     nfev: int
     inflation: float = 1.0
+    quant_bound: dict[str, float] = dataclasses.field(default_factory=dict)
+    ci_worst: dict[str, tuple[float, float]] = dataclasses.field(default_factory=dict)
+    inertia_sum_worst: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def as_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["params"] = self.params.as_dict()
         d["ci95"] = {k: list(v) for k, v in self.ci95.items()}
         d["inertia_sum"] = list(self.inertia_sum)
+        d["ci_worst"] = {k: list(v) for k, v in self.ci_worst.items()}
+        d["inertia_sum_worst"] = list(self.inertia_sum_worst)
         return d
 
 
@@ -240,12 +261,19 @@ def fit_belt(meas: BeltMeasurement, start: BeltDriveParams | None = None,
     inv = np.where(sv > sv[0] * 1e-13, 1.0 / np.maximum(sv, 1e-300) ** 2, 1e26 / sv[0] ** 2)
     C = s2 * (Vt.T * inv) @ Vt
     sig = np.sqrt(np.maximum(np.diag(C), 0.0))
+    # worst-case quantisation bound: |Δz_k| ≤ Σ_i |J⁺_ki| q_i/(2 w_i), J⁺ = V diag(1/sv) Uᵀ
+    pinv = (Vt.T * np.sqrt(inv)) @ U.T
+    half_q = np.concatenate([np.full(n_m, meas.motor_resolution / (2.0 * sm)),
+                             np.full(m_res - n_m, meas.load_resolution / (2.0 * sl))])
+    qb = np.abs(pinv) @ half_q
     zf = sol.x
     pf = params_of(zf)
     values = {n: float(math.exp(v)) for n, v in zip(free, zf)}
     rel = {n: float(min(Z95 * s, 1e6)) for n, s in zip(free, sig)}
     ci = {n: (values[n] * math.exp(-min(Z95 * s, 700.0)), values[n] * math.exp(min(Z95 * s, 700.0)))
           for n, s in zip(free, sig)}
+    worst = {n: float(min(Z95 * s + b, 700.0)) for n, s, b in zip(free, sig, qb)}
+    ci_w = {n: (values[n] * math.exp(-h), values[n] * math.exp(h)) for n, h in worst.items()}
     identified = tuple(n for n in free if rel[n] < IDENTIFIED_REL)
     opened = tuple(n for n in free if n not in identified)
     # J_M + J_L: d(sum)/dz = (J_M, J_L) for the free ones
@@ -253,6 +281,7 @@ def fit_belt(meas: BeltMeasurement, start: BeltDriveParams | None = None,
     g = np.array([values[n] if n in ("J_M", "J_L") else 0.0 for n in free])
     var_sum = float(g @ C @ g) if g.any() else 0.0
     hw = Z95 * math.sqrt(max(var_sum, 0.0))
+    hw_w = hw + float(np.abs(g @ pinv) @ half_q)
     sv_scaled = sv / math.sqrt(s2 if s2 > 0 else 1.0)
     weakest = []
     for k in range(sv.size):
@@ -270,7 +299,9 @@ def fit_belt(meas: BeltMeasurement, start: BeltDriveParams | None = None,
         rms_motor=float(np.sqrt(np.mean((m_fit - meas.motor) ** 2))),
         rms_load=float(np.sqrt(np.mean((l_fit[seen] - ld) ** 2))),
         samples=int(m_res), cost=float(sol.cost), nfev=int(sol.nfev),
-        inflation=float(inflation))
+        inflation=float(inflation),
+        quant_bound={n: float(b) for n, b in zip(free, qb)}, ci_worst=ci_w,
+        inertia_sum_worst=(jsum, jsum - hw_w, jsum + hw_w))
 
 
 def _ar1_factor(r: np.ndarray) -> float:

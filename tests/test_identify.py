@@ -177,3 +177,30 @@ def test_bad_parameter_file_is_one_line(tmp_path: Path, capsys: pytest.CaptureFi
     assert err.startswith("twinrig: error: parameter file") and "missing key" in err
     assert main(["identify", "belt", "--run", str(tmp_path / "nope")]) == 2
     assert "twinrig: error:" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("profile", ["chirp", "trapezoid"])
+def test_quantised_noiseless_runs_stay_inside_the_intervals_with_the_quantisation_bound(
+        profile: str) -> None:
+    """Quantised, noiseless readings: a deterministic, bounded error the statistical interval
+    alone misses; in the intervals with the worst-case quantisation bound added
+    (``ci_worst``) the true values lie inside."""
+    from hw.rigs import belt_rig
+
+    lim = belt_rig().limits[0]
+    if profile == "chirp":
+        plan = plan_belt(BeltMoveSpec(q_to=0.04, compensate=False, profile="chirp", params=TRUE,
+                                      chirp_duration=1.5, chirp_f0=20.0, chirp_f1=700.0,
+                                      v_max=lim.velocity, a_max=lim.acceleration))
+    else:
+        plan = plan_belt(BeltMoveSpec(q_to=2 * math.pi, compensate=False, params=TRUE))
+    fit = fit_belt(_measured(plan, TRUE, 0, noise=False), BeltDriveParams())
+    assert all(b > 0 for b in fit.quant_bound.values())
+    for n in fit.free:
+        lo, hi = fit.ci_worst[n]
+        assert lo <= getattr(TRUE, n) <= hi, (n, fit.values[n], lo, hi)
+        assert fit.ci_worst[n][0] <= fit.ci95[n][0] and fit.ci95[n][1] <= fit.ci_worst[n][1]
+    s, lo, hi = fit.inertia_sum_worst
+    assert lo <= TRUE.J_M + TRUE.J_L <= hi
+    if profile == "trapezoid":
+        assert {"J_M", "J_L", "K_L"} <= set(fit.open)

@@ -88,6 +88,14 @@ def identify_belt_command(args: argparse.Namespace, out: TextIO) -> int:
               f"±{100 * fit.rel_halfwidth[n]:.3g} %  {tag}", file=out)
     s, lo, hi = fit.inertia_sum
     print(f"  J_M + J_L = {s:.6g} kg·m²  95 % [{lo:.4g}, {hi:.4g}]", file=out)
+    if meas.motor_resolution > 0 or meas.load_resolution > 0:
+        # statistical interval plus the worst-case shift any rounding within ±q/2 can cause
+        for n in fit.free:
+            wl, wh = fit.ci_worst[n]
+            print(f"  {n:<5} with the worst-case quantisation bound ±{100 * fit.quant_bound[n]:.3g} %"
+                  f" (log): [{wl:.4g}, {wh:.4g}]", file=out)
+        s, wl, wh = fit.inertia_sum_worst
+        print(f"  J_M + J_L with it: [{wl:.4g}, {wh:.4g}]", file=out)
     print(f"  residual RMS: motor {fit.rms_motor:.3g} rad, load {fit.rms_load:.3g} rad", file=out)
     try:
         f_hz, zeta = belt_mode(fit.params)
