@@ -339,7 +339,10 @@ def test_no_solution_names_the_segment_and_time():
     res = plan_two_stage(spec)
     _check_plan(res, spec)
     assert [a["outcome"] for a in res.stats.search_attempts] == ["exhausted", "found"]
-    with pytest.raises(InfeasibleError, match=r"segment 1 \(t = 0.1\.\.0.2 s\)"):
+    # far below what the S needs, the infeasibility certificate refuses it before any search,
+    # at the first knot, with the numbers
+    with pytest.raises(InfeasibleError, match=r"infeasible at this speed: at t = 0.1 s .* the "
+                                              r"two arms can give at most [\d.e-]+ m/s²"):
         plan_two_stage(TwoStageSpec(f=0.001))
 
 
