@@ -72,6 +72,14 @@ def in_range(name: str, value: Any, lo: float, hi: float, unit: str = "",
     return x
 
 
+def instance_of(name: str, value: Any, cls: type, qualname: str) -> Any:
+    """``value`` if it is a ``cls``, else a ParameterError naming ``qualname`` (the class as a
+    user imports it, e.g. ``"planners.locus.Locus"``) and the type given."""
+    if not isinstance(value, cls):
+        raise ParameterError(f"{name} must be a {qualname}, got {type(value).__name__}")
+    return value
+
+
 def positive_int(name: str, value: Any) -> int:
     """A whole number ``>= 1``."""
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):

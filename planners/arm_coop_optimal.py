@@ -80,7 +80,7 @@ from scipy.optimize import minimize, minimize_scalar
 
 from models.arm import DualArmParams
 from models.errors import InfeasibleError, ParameterError
-from models.validate import non_negative, positive, positive_int
+from models.validate import instance_of, non_negative, positive, positive_int
 from planners.api import PlanResult, Progress, ProgressReport
 from planners.arm_optimal import resample_const_accel, time_from_speed
 from planners.arm_single import JOINTS, V_MAX, SingleArmSpec, arm_plan
@@ -157,12 +157,8 @@ class CoopOptimalSpec:
 
     def __post_init__(self) -> None:
         s = object.__setattr__
-        if not isinstance(self.locus, Locus):
-            raise ParameterError(f"locus must be a planners.locus.Locus, got "
-                                 f"{type(self.locus).__name__}")
-        if not isinstance(self.rig, DualArmParams):
-            raise ParameterError(f"rig must be a models.arm.DualArmParams, got "
-                                 f"{type(self.rig).__name__}")
+        instance_of("locus", self.locus, Locus, "planners.locus.Locus")
+        instance_of("rig", self.rig, DualArmParams, "models.arm.DualArmParams")
         s(self, "v_max", positive("v_max^c (each end effector's speed limit)", self.v_max, "m/s"))
         s(self, "joint_v_max", positive("joint_v_max", self.joint_v_max, "rad/s"))
         s(self, "ts", positive("ts", self.ts, "s"))

@@ -27,7 +27,7 @@ import numpy as np
 
 from models.errors import InfeasibleError, ParameterError
 from models.gantry import DualGantryParams
-from models.validate import as_float
+from models.validate import as_float, instance_of
 from planners.locus import Locus, s_locus
 from planners.plan import Plan
 
@@ -91,12 +91,8 @@ class GantryTask:
     locus: Locus = field(default_factory=s_locus)
 
     def __post_init__(self) -> None:
-        if not isinstance(self.rig, DualGantryParams):
-            raise ParameterError(f"rig must be a models.gantry.DualGantryParams, got "
-                                 f"{type(self.rig).__name__}")
-        if not isinstance(self.locus, Locus):
-            raise ParameterError(f"locus must be a planners.locus.Locus, got "
-                                 f"{type(self.locus).__name__}")
+        instance_of("rig", self.rig, DualGantryParams, "models.gantry.DualGantryParams")
+        instance_of("locus", self.locus, Locus, "planners.locus.Locus")
 
 
 def check_fairness(fairness: object) -> FairnessBand | None:

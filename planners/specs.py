@@ -24,8 +24,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from models.arm import DualArmParams
-from models.errors import ParameterError
-from models.validate import non_negative, positive, positive_int
+from models.validate import instance_of, non_negative, positive, positive_int
 from planners.api import PlanResult, Progress, message_progress, result_from_plan
 from planners.coop_trajectory import A_MAX_C, V_MAX_C
 from planners.gantry_common import FairnessBand, GantryTask, check_fairness
@@ -127,12 +126,8 @@ class SingleSpecifiedSpec:
 
     def __post_init__(self) -> None:
         s = object.__setattr__
-        if not isinstance(self.locus, Locus):
-            raise ParameterError(f"locus must be a planners.locus.Locus, got "
-                                 f"{type(self.locus).__name__}")
-        if not isinstance(self.rig, DualArmParams):
-            raise ParameterError(f"rig must be a models.arm.DualArmParams, got "
-                                 f"{type(self.rig).__name__}")
+        instance_of("locus", self.locus, Locus, "planners.locus.Locus")
+        instance_of("rig", self.rig, DualArmParams, "models.arm.DualArmParams")
         s(self, "v_max", positive("v_max^c", self.v_max, "m/s"))
         s(self, "a_max", positive("a_max^c", self.a_max, "m/s²"))
         s(self, "ts", positive("ts", self.ts, "s"))
