@@ -248,3 +248,62 @@ def test_a_pdo_mapping_the_drive_does_not_support_keeps_it_pre_operational(tmp_p
         stop.set()
         th.join(timeout=10)
         drives.close()
+
+
+#: A stranger on the bus, in a process of its own: heartbeats, TPDOs and SDO requests of a
+#: node id no drive of the rig has (127), and frames with ids nothing on the bus uses, about
+#: 1 000 a second until killed.
+STRANGER = r"""
+import sys, time, can
+kw = dict(interface="udp_multicast", channel=sys.argv[1], fd=False, port=int(sys.argv[2]))
+bus = can.Bus(**kw)
+frames = [(0x77F, b"\x05"), (0x1FF, b"\x00" * 6), (0x67F, b"\x40\x41\x60\x00\x00\x00\x00\x00"),
+          (0x555, b"\xde\xad\xbe\xef"), (0x7E5, b"\x04\x00")]
+while True:
+    for cob, data in frames:
+        bus.send(can.Message(arbitration_id=cob, data=data, is_extended_id=False))
+    time.sleep(0.005)
+"""
+
+
+def test_drives_standing_elsewhere_refuse_the_plan_while_a_stranger_talks(tmp_path):
+    """Across processes (drives, a stranger, the master): the drives stand 5 mm from the
+    plan's first set-point on A.x; the master refuses the plan naming the joint, where it
+    stands and where the plan starts, and nothing moves; the stranger's frames change none
+    of it."""
+    import subprocess
+    import sys
+
+    from hw.canopen_bus import parse_canopen_url
+    from hw.guard import StartMismatch
+
+    bus = unique_bus()
+    addr = parse_canopen_url(bus)
+    elsewhere = np.array(PLAN.commands()[0], dtype=float)
+    elsewhere[0] += 0.005
+    proc = spawn_drives("gantry", bus, "--initial", ",".join(f"{x:.17g}" for x in elsewhere),
+                        "--max-wall", "60")
+    stranger = subprocess.Popen([sys.executable, "-c", STRANGER, addr.channel, str(addr.port)],
+                                stderr=subprocess.PIPE, text=True)
+    try:
+        time.sleep(0.3)
+        assert stranger.poll() is None, stranger.stderr.read() if stranger.stderr else ""
+        with CanopenActuators(SPEC, bus, options=ROOMY) as act:
+            with pytest.raises(StartMismatch, match=r"joint 'A\.x' stands at 0\.205 m, the plan "
+                                                    r"starts at 0\.2 m.*--approach"):
+                run_plan(PLAN, act, log=tmp_path / "run.log.jsonl")
+        with CanopenActuators(SPEC, bus, options=ROOMY) as again:   # a fresh reading, by SDO
+            again.configure()
+            read = again.rig_position()
+        assert read is not None
+        held, actual, valid = read
+        count = 1.0 / SPEC.encoder("A.x").counts_per_unit
+        assert all(valid)
+        # nothing moved: the drives hold and stand where they were started
+        assert np.allclose(held, elsewhere, atol=count), (held, elsewhere)
+        assert np.allclose(actual, elsewhere, atol=count), (actual, elsewhere)
+    finally:
+        stranger.kill()
+        stranger.communicate(timeout=10)
+        out, err = stop_drives(proc)
+    assert "Traceback" not in err, err
