@@ -177,8 +177,8 @@ def write_report(src: ReportSource, out: str | Path, *, title: str | None = None
     if src.run is not None:
         # the units the run's writer declared (sim/*_metrics.py via Run.metric_units); the
         # name rules of figures.units only for folders written before they were recorded
-        declared = next((d for d in (src.metrics_doc.get("metric_units"), src.metrics_doc.get("units"))
-                         if isinstance(d, dict)), None)
+        old = src.metrics_doc.get("units")
+        declared = dict(src.run.metric_units) or (old if isinstance(old, dict) else None)
         rows = list(run_rows) if run_rows is not None else metric_rows(rig, src.run.metrics, declared)
         sections.append(("Run metrics", metrics_table(rows)))
     elif run_rows is not None:

@@ -18,25 +18,33 @@ from __future__ import annotations
 
 from typing import Mapping
 
-#: Metrics whose unit is fixed by definition, whatever the rig (SI; "1" dimensionless).
+def _run_metric_units() -> dict[str, str]:
+    """The run metrics' units as their typed classes declare them (``units()`` of
+    :mod:`sim.belt_metrics`, :mod:`sim.arm_metrics`, :mod:`sim.gantry_metrics`; "-" read as
+    "1"), except ``final_error``, whose unit is the rig's (rad or m; :func:`metric_unit`)."""
+    from sim.arm_metrics import ArmRunMetrics
+    from sim.belt_metrics import BeltRunMetrics
+    from sim.gantry_metrics import GantryRunMetrics
+
+    out: dict[str, str] = {}
+    for cls in (BeltRunMetrics, ArmRunMetrics, GantryRunMetrics):
+        out.update({k: "1" if u == "-" else u for k, u in cls.units().items()})
+    out.pop("final_error", None)
+    return out
+
+
+#: Metrics whose unit is fixed by definition, whatever the rig (SI; "1" dimensionless): the
+#: run metrics from their classes, the plan and lab metrics no class declares listed here.
 EXACT: Mapping[str, str] = {
-    # belt run (sim/belt_metrics.py) and plan (planners/belt.py)
-    "move_time": "s", "velocity_spike": "rad/s", "spike_time": "s",
-    "velocity_spike_derived": "rad/s", "peak_motor_velocity": "rad/s",
-    "peak_motor_acc_filtered": "rad/s²", "peak_tracking_error": "rad",
-    "error_at_move_end": "rad", "residual_vibration": "rad", "belt_mode_peak": "rad",
-    "overshoot": "rad", "settling_time": "s", "peak_motor_torque": "N·m", "band": "rad",
+    **_run_metric_units(),
+    # belt plan (planners/belt.py)
+    "band": "rad",
     "peak_reference_velocity": "rad/s", "peak_reference_acceleration": "rad/s²",
     "t_acc": "s", "t_cruise": "s", "v_peak": "rad/s", "triangular": "",
     "command_demand.peak_torque": "N·m", "command_demand.t_peak_torque": "s",
     "command_demand.peak_motor_speed": "rad/s", "command_demand.t_peak_motor_speed": "s",
     "command_demand.peak_motor_acc": "rad/s²", "command_demand.peak_input_rate": "rad/s",
     "acceleration_switch_times": "s",
-    # cooperative runs (sim/coop_metrics.py, arm_metrics.py, gantry_metrics.py)
-    "max_err_x": "m", "max_err_y": "m", "max_contour_error": "m", "rms_contour_error": "m",
-    "rigid_plate.max_contour_error": "m", "rigid_plate.max_angle_deg": "deg",
-    "peak_force_ratio": "1", "saturated_fraction": "1", "scene_a_max_A": "m/s²",
-    "plan_a_max_A": "m/s²",
     # arms plans (planners/two_stage.py, arm_single.py, arm_optimal.py) and scenarios
     "peak_acc_knot": "rad/s²", "peak_acc_sample": "rad/s²", "acceleration_limit": "rad/s²",
     "spec_duration": "s", "lead_in": "s", "max_knot_error": "m", "max_interp_error": "m",
