@@ -441,7 +441,7 @@ class CanopenActuators(Actuators):
         self._quick_stop = False
         self._stop_since = 0.0
         self._emcy.clear()
-        self._held_counts = np.array([u.to_counts(h) for u, h in zip(self.units, held)])
+        self._held_counts = self._counts(held)
         self._state, self._reason, self._text = RigState.READY, Reason.NONE, ""
         for i, link in enumerate(self._links):
             link.sdo_write(C.OD["target position"], int(self._held_counts[i]), "hold where it is")
@@ -503,13 +503,25 @@ class CanopenActuators(Actuators):
         self._text = (f"{text}; the master fell silent so that the drives' heartbeat "
                       f"consumers ({self.opt.consumer_ms} ms) stop them")
 
+    def _counts(self, x: np.ndarray) -> np.ndarray:
+        """Joint positions (n_joints,), SI, as drive position units: round(x·CF) per joint, ties
+        to even (:meth:`hw.cia402.DriveUnits.to_counts`, vectorised for the per-cycle path),
+        with its rule: ParameterError naming the joint when one is not a finite INTEGER32."""
+        v = np.asarray(x, dtype=float) * self._cf
+        n = np.rint(v)
+        bad = ~(np.isfinite(v) & (n >= -2.0**31) & (n < 2.0**31))
+        if bad.any():
+            i = int(np.flatnonzero(bad)[0])
+            self.units[i].to_counts(float(x[i]))   # raises with the joint, value and rule
+        return n.astype(np.int64)
+
     def _next_targets(self, k: int) -> tuple[np.ndarray, int] | None:
         """The set-points (position units) and controlword of cycle k, or None when there is
         nothing to send yet."""
         if self._state == RigState.RUNNING:
             if k >= self._written:
                 return None
-            return np.array([u.to_counts(x) for u, x in zip(self.units, self._sp[k])]), \
+            return self._counts(self._sp[k]), \
                 C.Command.ENABLE_OPERATION.value
         if self._state == RigState.STOPPING:
             if self._quick_stop:
@@ -521,7 +533,7 @@ class CanopenActuators(Actuators):
             x = ramp.next()
             if k < self._sp.shape[0]:
                 self._sp[k] = x
-            return np.array([u.to_counts(v) for u, v in zip(self.units, x)]), \
+            return self._counts(x), \
                 C.Command.ENABLE_OPERATION.value
         return None
 
@@ -700,7 +712,7 @@ class CanopenActuators(Actuators):
         u_last = self._sp[k - 1] if k >= 1 else self._held   # the last sent, or where it holds
         u_prev = self._sp[k - 2] if k >= 2 else None
         self._ramp = StopRamp(self.spec, u_last, u_prev)
-        self._held_counts = np.array([u.to_counts(x) for u, x in zip(self.units, u_last)])
+        self._held_counts = self._counts(u_last)
 
     def _disable(self, why: str) -> None:
         """Disable operation on every drive still enabled (they hold where they are)."""
