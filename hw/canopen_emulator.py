@@ -50,7 +50,7 @@ import numpy as np
 from hw import cia402 as C
 from hw.canopen_bus import (EDS, MASTER_NODE_ID, BusAddress, arrival, encoder_only, open_bus,
                             parse_canopen_url, parse_node_ids)
-from hw.guard import SetpointGuard
+from hw.guard import SetpointGuard, check_start
 from hw.limits import LimitViolation, check_feedback
 from hw.rigs import RigSpec, rig_names, rig_spec
 from hw.runlog import LogWriteError, RunLogWriter, check_log_path
@@ -366,15 +366,10 @@ class EmulatedDrives:
             guard = d.guard
             assert guard is not None   # made on the transition to OPERATION ENABLED
             try:
-                if d.k == 0:
+                if d.k == 0:   # the first set-point: where the joint stands (its one encoder)
                     q = self.units[d.j].from_counts(d.counts)
-                    lim = d.sub.limits[0]
-                    if not abs(x - q) <= lim.start_tolerance:
-                        raise LimitViolation(lim.name, 0, "start_position", x, lim.start_tolerance,
-                                             what="emulator", unit=lim.unit,
-                                             rule=f"the first set-point must be within "
-                                                  f"{lim.start_tolerance:g} {lim.unit} of where "
-                                                  f"the joint stands ({q:.6g} {lim.unit})")
+                    check_start(d.sub, np.array([q]), np.array([True]), np.array([x]),
+                                what="emulator")
                 guard.check(d.k, np.array([[x]]))
             except LimitViolation as e:
                 self._fault(d, 0x8612, str(e))
