@@ -202,6 +202,12 @@ class Latch:
         return was
 
 
+#: The units of the lab runs' timing metrics (``twinrig.commands_hw.timing_metrics``, from a
+#: :class:`Lateness` of the rig's ticks).
+TIMING_UNITS = {"rig_ticks": "ticks", "rig_late_ticks": "ticks", "rig_late_p99_s": "s",
+                "rig_late_worst_s": "s"}
+
+
 class Lateness:
     """Servo-tick lateness in constant memory: a histogram of 10 µs bins up to 1 s
     (later ticks count in the last bin; the worst is kept exactly).

@@ -17,6 +17,7 @@ from hw.actuators import Actuators
 from hw.adapter import AdapterOptions, UdpActuators, parse_udp_url
 from hw.approach import describe_approach, plan_approach
 from hw.emulator import add_emulate_arguments, emulate_from_args
+from hw.guard import TIMING_UNITS
 from hw.limits import command_matrix
 from hw.protocol import load_key, write_key
 from hw.runlog import check_log_path
@@ -176,9 +177,6 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
-#: The units of :func:`timing_metrics`' names.
-TIMING_UNITS = {"rig_ticks": "ticks", "rig_late_ticks": "ticks", "rig_late_p99_s": "s",
-                "rig_late_worst_s": "s"}
 
 
 def measurement_notes(run: Run) -> list[str]:

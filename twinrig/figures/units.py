@@ -18,6 +18,8 @@ from __future__ import annotations
 
 from typing import Mapping
 
+from hw.guard import TIMING_UNITS
+
 def _run_metric_units() -> dict[str, str]:
     """The run metrics' units as their typed classes declare them (``units()`` of
     :mod:`sim.belt_metrics`, :mod:`sim.arm_metrics`, :mod:`sim.gantry_metrics`; "-" read as
@@ -59,7 +61,7 @@ EXACT: Mapping[str, str] = {
     "stoppage_velocity_hops": "1", "peak_acceleration_ratio": "1", "fairness_min": "1",
     "fairness_max": "1", "fairness_overall": "1", "ratio_to_optimum": "1",
     # lab runs (twinrig/commands_hw.py)
-    "rig_late_ticks": "1", "rig_late_p99_s": "s", "rig_late_worst_s": "s",
+    **TIMING_UNITS,
 }
 
 #: Nested metrics (a dict by joint or robot, flattened as ``<name>.<key>``) and their unit.
