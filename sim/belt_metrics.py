@@ -106,11 +106,7 @@ class BeltRunMetrics:
 
 def rigid_belt_velocity(params: BeltDriveParams, u: np.ndarray, ts: float) -> np.ndarray:
     """Motor velocity of the rigid-belt servo under the ZOH command u, rad/s (N,)."""
-    J = params.J_M + params.J_L
-    A = np.array([[0.0, 1.0], [-params.servo_kp / J, -(params.K_vg + params.D_L) / J]])
-    B = np.array([[0.0], [params.servo_kp / J]])
-    ss = StateSpace(A, B, np.array([[0.0, 1.0]]), np.zeros((1, 1)))
-    return simulate_zoh(ss, u, ts, x0=np.array([u[0], 0.0])).outputs[0][:-1]
+    return rigid_belt_motion(params, u, ts)[1]
 
 
 def rigid_belt_motion(params: BeltDriveParams, u: np.ndarray, ts: float
@@ -127,14 +123,16 @@ def rigid_belt_motion(params: BeltDriveParams, u: np.ndarray, ts: float
 
 def velocity_quantisation_floor(params: BeltDriveParams, u: np.ndarray, ts: float,
                                 resolution: float, lowpass: ChebyshevLowPass = BELT_LOWPASS,
-                                filter_velocity: bool = False) -> float:
+                                filter_velocity: bool = False,
+                                motion: tuple[np.ndarray, np.ndarray] | None = None) -> float:
     """What encoder quantisation alone makes a derived velocity spike read, rad/s: the
     rigid-belt motor motion under the command u (N,), read through an encoder of
     ``resolution`` rad per count (rounded to whole counts, as the emulator's encoders do),
     differentiated (:func:`models.signal.differentiate` with ``lowpass`` and
     ``filter_velocity``: by default as ``velocity_spike_derived`` is, the velocity unfiltered),
-    against the rigid-belt velocity itself; the largest over samples 1 … N−2."""
-    pos, vel = rigid_belt_motion(params, u, ts)
+    against the rigid-belt velocity itself; the largest over samples 1 … N−2. ``motion``:
+    :func:`rigid_belt_motion` of the same u, when the caller has it already."""
+    pos, vel = motion if motion is not None else rigid_belt_motion(params, u, ts)
     counts = np.round(pos / positive("encoder resolution", resolution, "rad"))
     der = differentiate(counts * resolution, ts, lowpass=lowpass,
                         filter_velocity=filter_velocity)
@@ -204,7 +202,8 @@ def belt_metrics(plan: Plan, run: Run, params: BeltDriveParams,
     target = float(plan["belt.reference"][-1])
     move_time = float(plan.metrics.get("move_time", 0.0))
 
-    rigid = rigid_belt_velocity(params, u, ts)
+    motion = rigid_belt_motion(params, u, ts)   # once: the spikes and the floors read it
+    rigid = motion[1]
     dev = np.abs(motor.velocity - rigid)
     k_spike = int(np.argmax(dev))
     der = differentiate(motor.position, ts, lowpass=BELT_LOWPASS)
@@ -238,11 +237,12 @@ def belt_metrics(plan: Plan, run: Run, params: BeltDriveParams,
         settling_time=settling,
         peak_motor_torque=float(np.max(np.abs(run.extra["belt.motor.force"]))),
         band=band,
-        **_floors_if_measured(params, run, u, ts),
+        **_floors_if_measured(params, run, u, ts, motion),
     )
 
 
-def _floors_if_measured(params: BeltDriveParams, run: Run, u: np.ndarray, ts: float
+def _floors_if_measured(params: BeltDriveParams, run: Run, u: np.ndarray, ts: float,
+                        motion: tuple[np.ndarray, np.ndarray] | None = None
                         ) -> dict[str, float]:
     """:func:`velocity_quantisation_floor` (as ``velocity_spike_derived`` differentiates, and
     as the run derived its measured velocity: ``run.meta`` ``lowpass_hz``,
@@ -253,9 +253,12 @@ def _floors_if_measured(params: BeltDriveParams, run: Run, u: np.ndarray, ts: fl
     if not run.meta.get("measured") or not isinstance(q, (int, float)) or not q > 0:
         return {}
     lp = ChebyshevLowPass(float(run.meta.get("lowpass_hz") or BELT_LOWPASS.cutoff_hz))
-    return {"velocity_quantisation_floor": velocity_quantisation_floor(params, u, ts, float(q)),
+    motion = motion if motion is not None else rigid_belt_motion(params, u, ts)
+    return {"velocity_quantisation_floor": velocity_quantisation_floor(
+                params, u, ts, float(q), motion=motion),
             "velocity_spike_floor": velocity_quantisation_floor(
-                params, u, ts, float(q), lp, bool(run.meta.get("filter_velocity", True))),
+                params, u, ts, float(q), lp, bool(run.meta.get("filter_velocity", True)),
+                motion=motion),
             "belt_mode_floor": belt_mode_floor(params, run, u, ts, res)}
 
 
