@@ -8,6 +8,7 @@ sample) on the ``time`` timeline (simulated time, as a duration). Recordings are
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 from typing import Mapping, Sequence
 
@@ -198,6 +199,16 @@ def metrics_lines(metrics: Mapping[str, object]) -> list[str]:
             for k, v in metrics.items()]
 
 
+@lru_cache(maxsize=8)
+def scene_model(scene: str):
+    """The compiled MjModel of the registered ``scene`` (``sim.scene.load_scene``), compiled
+    once per process: a recording reads it for body frames, geometry and force ranges, and
+    must not change it."""
+    from sim.scene import load_scene
+
+    return load_scene(scene).model
+
+
 def body_positions(scene: str, q: Mapping[str, np.ndarray], idx: np.ndarray,
                    bodies: Mapping[str, Sequence[str]]) -> dict[str, np.ndarray]:
     """World positions of named bodies of ``scene`` posed at the joint positions ``q`` (by
@@ -208,9 +219,7 @@ def body_positions(scene: str, q: Mapping[str, np.ndarray], idx: np.ndarray,
     """
     import mujoco
 
-    from sim.scene import load_scene
-
-    m = load_scene(scene).model
+    m = scene_model(scene)
     d = mujoco.MjData(m)
     ids = {g: [m.body(b).id for b in names] for g, names in bodies.items()}
     adr = {j: m.joint(j).qposadr[0] for j in q}
@@ -247,9 +256,7 @@ def send_mujoco_geometry(rec: rr.RecordingStream, root: str, scene: str,
     """
     import mujoco
 
-    from sim.scene import load_scene
-
-    m = load_scene(scene).model
+    m = scene_model(scene)
     d = mujoco.MjData(m)
     adr = {j: m.joint(j).qposadr[0] for j in q}
     F = idx.size

@@ -39,7 +39,7 @@ import rerun.blueprint as rrb
 from planners.locus import Locus
 from planners.plan import Plan
 from sim.recording import (BLUE, GREY, ORANGE, RED, body_positions, close_recording,
-                           decimate, metrics_lines, open_recording, plane_view,
+                           decimate, metrics_lines, open_recording, plane_view, scene_model,
                            planned_derivatives, send_limit, send_mujoco_geometry, send_path3d,
                            send_planar_strip, send_points_over_time, send_scalars, send_text,
                            time_column, unit_label)
@@ -252,9 +252,7 @@ class CoopRecorder(Generic[R]):
 
     def force_ranges(self) -> dict[str, tuple[float, float]]:
         """Each joint's actuator force range in the scene (N or N·m), where it has one."""
-        from sim.scene import load_scene
-
-        m = load_scene(self.scene).model
+        m = scene_model(self.scene)
         out = {}
         for j in self.joints:
             a = m.actuator(j).id
