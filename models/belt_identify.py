@@ -44,6 +44,7 @@ import scipy.signal
 
 from models.belt import BeltDriveParams, belt_state_space
 from models.errors import InfeasibleError, ParameterError
+from models.lti import simulate_zoh
 from models.validate import finite_array, non_negative, positive
 
 #: the parameters a fit may free, in this order
@@ -125,14 +126,8 @@ def belt_zoh_response(p: BeltDriveParams, u: np.ndarray, ts: float) -> tuple[np.
         for i in range(poles.size):
             W[i] = scipy.signal.lfilter([0.0, c[i]], [1.0, -z[i]], v)
         X = (V[[0, 2]] @ W).real
-    else:
-        Ad, Bd = ss.discretize_zoh(ts)
-        x = np.zeros(4)
-        X = np.empty((2, v.size))
-        bd = Bd[:, 0]
-        for k in range(v.size):
-            X[:, k] = x[[0, 2]]
-            x = Ad @ x + bd * v[k]
+    else:   # a defective or singular A: the plain ZOH recursion
+        X = simulate_zoh(ss, v, ts).states[[0, 2], :-1]
     return X[0] + u[0], X[1] + u[0]
 
 

@@ -26,7 +26,6 @@ time. A rig outside this repository adds its planners with :func:`register`.
 from __future__ import annotations
 
 import dataclasses
-import importlib
 import math
 import time
 from collections.abc import Callable, Mapping
@@ -35,6 +34,7 @@ from types import MappingProxyType
 from typing import TYPE_CHECKING, Any
 
 from models.errors import ParameterError
+from models.rigs import resolve
 
 if TYPE_CHECKING:
     from planners.plan import Plan
@@ -148,11 +148,6 @@ def result_from_plan(plan: Plan, t_start: float | None = None) -> PlanResult:
 
 
 # ======================================================================= the table
-def _resolve(path: str) -> Any:
-    mod, _, attr = path.partition(":")
-    return getattr(importlib.import_module(mod), attr)
-
-
 @dataclass(frozen=True)
 class PlannerInfo:
     """One planner of one rig, as the table holds it.
@@ -188,12 +183,12 @@ class PlannerInfo:
     @property
     def spec_type(self) -> type:
         """The planner's spec class."""
-        return _resolve(self.spec) if isinstance(self.spec, str) else self.spec
+        return resolve(self.spec) if isinstance(self.spec, str) else self.spec
 
     @property
     def function(self) -> Callable[..., PlanResult]:
         """The planner's entry point ``plan(spec, progress=None) -> PlanResult``."""
-        return _resolve(self.entry) if isinstance(self.entry, str) else self.entry
+        return resolve(self.entry) if isinstance(self.entry, str) else self.entry
 
     def plan(self, spec: Any, progress: Progress | None = None) -> PlanResult:
         """Plan ``spec`` (an instance of :attr:`spec_type`); ParameterError for another type."""
