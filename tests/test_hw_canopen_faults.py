@@ -29,6 +29,7 @@ from hw.protocol import Reason
 from hw.rigs import rig_spec
 from hw.runlog import read_log
 from hw.runner import RunStopped, run_plan
+from hw.testing import wait_for
 
 pytest.importorskip("canopen")
 SPEC = rig_spec("gantry")
@@ -157,12 +158,8 @@ def test_a_bus_off_of_the_master_makes_it_fall_silent_and_the_drives_stop(tmp_pa
         _log_intact(tmp_path / "run.log.jsonl", 50)
         # the drives notice the master's silence after their heartbeat-consumer time (0.5 s)
         # on their own thread: wait for it, generously (a shared, loaded machine)
-        deadline = time.monotonic() + 20.0
-        while time.monotonic() < deadline and not any(
-                what == "fault" and "EMCY 0x8130" in text for what, text in drives.events):
-            time.sleep(0.05)
-        assert any(what == "fault" and "EMCY 0x8130" in text for what, text in drives.events), \
-            drives.events
+        assert wait_for(lambda: any(what == "fault" and "EMCY 0x8130" in text
+                                    for what, text in drives.events), 20.0, 0.05), drives.events
     finally:
         stop.set()
         th.join(timeout=10)
