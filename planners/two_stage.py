@@ -105,6 +105,13 @@ Locus error between knots: the interpolated relative position is within the boun
 quartics and the objective can have), reported as ``stats.interp_error_bound`` beside the
 measured ``max_interp_error`` (0.11 mm against a bound of 1.45 mm on the S).
 
+Proven infeasible: before the search, :mod:`planners.two_stage_certificate` tries to prove at
+the six sharpest knots that no knot-level decomposition exists (a necessary condition over
+every configuration the arms can have by then, by branch and bound; ≈0.1 s when it proves
+nothing), and again at every knot when the search has given up; a proof is refused at once
+with where, the relative acceleration needed and the speed factor to try (the ellipse,
+pentagram and rounded star of ``planners.loci_library`` at the default speed).
+
 Failure: no feasible decomposition → :class:`InfeasibleError` naming the deepest segment any
 branch reached and its time span; running out of the node budget → InfeasibleError naming the
 segment being expanded and the deepest reached. Both say why the candidates of the deepest
@@ -116,7 +123,8 @@ the band → the allowance; otherwise the budget or the grid. The sharp-corner h
 speed factor to try, √(f / the seed's peak) (joint accelerations grow between linearly and
 quadratically with a common factor on v_max^c and a_max^c; an estimate), and names
 ``twinrig plan arms --fastest``, which bisects it (:mod:`planners.two_stage_fastest`).
-Running out of budget is not a proof of infeasibility. A partial plan is never returned.
+Running out of budget is not a proof of infeasibility, and the message says so when the
+certificate proves nothing either. A partial plan is never returned.
 
 Entry points: :func:`plan_two_stage` returns the :class:`TwoStageResult` (the plan with its
 knot-level solution); :func:`plan` is the same planner behind the one planner API
@@ -755,12 +763,18 @@ def _speed_hint(spec: TwoStageSpec, seed: SeedSolution | None, refits: int = 4) 
             f"that plans)")
 
 
-def _refuse_if_certified(spec: TwoStageSpec, rel: np.ndarray, traj: CoopTrajectory) -> None:
-    """Refuse at once, proven infeasible, when the knot-level necessary condition of
-    ``planners.two_stage_certificate`` fails at some knot (no search can find a plan)."""
+def _refuse_if_certified(spec: TwoStageSpec, rel: np.ndarray, traj: CoopTrajectory,
+                         thorough: bool = False) -> None:
+    """Refuse, proven infeasible, when the knot-level necessary condition of
+    ``planners.two_stage_certificate`` fails at some knot (no search can find a plan).
+
+    Before the search it tries the six sharpest knots with 6000 boxes each (≈0.1 s when it
+    proves nothing); ``thorough`` (after the search gave up) tries every knot with 30 000."""
     s_knots = traj.knots(spec.T).s
     s_rel = np.concatenate([s_knots[:1], s_knots])          # rel_i = spec((i − 1)T)
-    cert = knot_certificate(spec.arms, rel, spec.T, spec.f, s_rel)
+    knots, cells = (rel.shape[0], 30000) if thorough else (6, 6000)
+    cert = knot_certificate(spec.arms, rel, spec.T, spec.f, s_rel, knots=knots,
+                            max_cells=cells)
     if cert is not None:
         seed = seed_solution(spec.arms, rel, spec.T, spec.f)
         raise InfeasibleError(f"two-stage planner: {cert.text()}; lower v_max^c and a_max^c"
@@ -834,6 +848,8 @@ def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None
             attempts.append({"seed_weight": w, "nodes_expanded": e.stats.nodes_expanded,
                              "backtracks": e.stats.deletions, "outcome": e.reason})
             if last:
+                # a search that gave up is not a proof: try the certificate on every knot
+                _refuse_if_certified(spec, rel, traj, thorough=True)
                 e.stats = dataclasses.replace(e.stats, nodes_expanded=used)
                 raise InfeasibleError(_failure_text(e, spec, tree, rel, n, attempts, seed)
                                       ) from None

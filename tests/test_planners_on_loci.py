@@ -153,25 +153,36 @@ def test_two_stage_plans_the_thesis_v_at_the_full_default_speed():
     assert res.plan.metrics["backtracks"] == st_.backtracks     # into plan.json
 
 
-@pytest.mark.parametrize("name", ["pentagram", "rounded_star"])
-def test_two_stage_refusal_gives_a_speed_factor_that_plans(name):
-    # at the default speed the search gives up on their 2–3 mm corners; the refusal gives a
-    # factor (the initial solution refitted until within 0.95 f), and at it the locus plans
+@pytest.mark.parametrize("name", ["pentagram", "rounded_star", "ellipse"])
+def test_two_stage_refuses_proven_infeasible_with_a_speed_factor_that_plans(name):
+    # at the default speed their corners (2–3 mm) and the ellipse's ends (4.3 mm) need more
+    # relative acceleration than the arms can give within f in any configuration they can
+    # have by then: proven before the search (tests/test_two_stage_certificate.py); the
+    # refusal gives a factor, and at it the locus plans
     spec = TwoStageSpec(locus=ll.named()[name], node_budget=600)
     with pytest.raises(InfeasibleError, match=r"lower v_max\^c and a_max\^c by a factor of "
                                               r"about 0\.\d\d .*--fastest") as e:
         plan_two_stage(spec)
     msg = str(e.value)
-    if name == "pentagram":                           # neither found nor proven: said plainly
-        assert "rad/s² against f = 0.3" in msg
-        assert msg.endswith("the search gave up: this is not a proof that no decomposition "
-                            "exists at this speed")
-    else:                                             # proven (test_two_stage_certificate.py)
-        assert "infeasible at this speed: at t = 0.6 s" in msg
+    assert "infeasible at this speed: at t = " in msg
+    assert "gives it with every joint within f = 0.3 rad/s²" in msg
+    assert "not a proof" not in msg
     c = float(re.search(r"by a factor of about (0\.\d\d)", msg).group(1))
     slow = dataclasses.replace(spec, v_max=spec.v_max * c, a_max=spec.a_max * c,
                                node_budget=4000)
     check_two_stage(plan_two_stage(slow), slow)
+
+
+def test_two_stage_says_plainly_when_it_gives_up_unproven():
+    # the figure-8 (8 mm) at the default speed: the initial-solution fit needs 0.307 rad/s²
+    # against f = 0.3 and no knot is certified either way; the refusal must say so
+    spec = TwoStageSpec(locus=ll.named()["figure8"], node_budget=300)
+    with pytest.raises(InfeasibleError) as e:
+        plan_two_stage(spec)
+    msg = str(e.value)
+    assert "rad/s² against f = 0.3" in msg and "by a factor of about 0.9" in msg
+    assert msg.endswith("the search gave up: this is not a proof that no decomposition "
+                        "exists at this speed")
 
 
 @pytest.mark.parametrize("name", ["circle", "figure8", "pentagram"])

@@ -1,73 +1,154 @@
-"""The two-stage planner's infeasibility certificate (planners/two_stage_certificate.py),
-checked by independent computations: an LP over the knot (scipy) that finds no joint
-accelerations within f reproducing the locus's relative second difference even with the
-error bound as a box, and the error bound itself against sampled configurations and steps."""
+"""The two-stage planner's infeasibility certificate (planners/two_stage_certificate.py).
+
+Checked against what it claims, by independent means:
+
+- its inequality holds for sampled decompositions: three knots of both arms with every bound
+  of the knot model, the relative second difference from forward kinematics (no identity of
+  the module used), against the bound over a box containing the sample;
+- its knot bounds (w, m̄, fT²) hold on the knots of real plans (the S, and the V, which
+  backtracks);
+- it never certifies a request that plans: every knot of loci the planner plans (the S, the V,
+  the circle, the semicircle at the default speed; the ellipse and figure-8 slowed down) is
+  left unproven;
+- where it certifies (ellipse, pentagram, rounded star at the default speed), a local minimax
+  fit of the three knots around the certified knot, from many starts within the same bounds,
+  finds no decomposition within f there either.
+"""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
-from scipy.optimize import linprog
+import pytest
+from scipy.optimize import minimize
 
+from models.arm import DualArmParams
+from models.errors import InfeasibleError
 from planners import loci_library as ll
-from planners.two_stage import TwoStageSpec, objective_knots
-from planners.two_stage_certificate import global_jacobians, knot_certificate, tip_error_bound
+from planners.locus import s_locus, v_locus
+from planners.two_stage import TwoStageSpec, objective_knots, plan_two_stage
+from planners.two_stage_certificate import KnotBounds, bound_at, certify_knot, knot_certificate
+
+ARMS = DualArmParams()
+Q0 = ARMS.start_configuration()
+JOINTS = ("A.alpha", "A.beta", "B.alpha", "B.beta")
 
 
-def _cert(name: str):
-    spec = TwoStageSpec(locus=ll.named()[name])
+def _spec(name: str, factor: float = 1.0) -> TwoStageSpec:
+    loc = {"S": s_locus(), "V": v_locus()}.get(name) or ll.named()[name]
+    return TwoStageSpec(locus=loc, v_max=0.035 * factor, a_max=0.08 * factor)
+
+
+def _tips(q: np.ndarray) -> np.ndarray:
+    """P_A − P_B from forward kinematics, q (..., 4) rad → (..., 2) m."""
+    xa, ya = ARMS.fk_global("A", q[..., 0], q[..., 1])
+    xb, yb = ARMS.fk_global("B", q[..., 2], q[..., 3])
+    return np.stack([xa - xb, ya - yb], -1)
+
+
+def test_the_inequality_holds_on_sampled_decompositions():
+    rng = np.random.default_rng(7)
+    q0 = np.array([Q0[j] for j in JOINTS])
+    th = np.linspace(0, 2 * np.pi, 48, endpoint=False)
+    n = np.stack([np.cos(th), np.sin(th)], 1)
+    worst_ratio = 0.0
+    for i, n_knots in ((3, 30), (9, 30), (15, 30), (27, 30)):
+        b = KnotBounds.at(i, n_knots, 0.1, 0.3)
+        d0max = b.fT2 * min(i - 1, n_knots - i + 1)
+        d1max = b.fT2 * min(i, n_knots - i)
+        for _ in range(300):
+            # a box somewhere in the reachable configurations, a point in it
+            half = rng.uniform(0.0, 0.05, 4)
+            c = q0 + rng.uniform(-1, 1, 4) * max(b.w - 0.05, 0.0)
+            q = c + rng.uniform(-1, 1, 4) * half
+            d0 = rng.uniform(-d0max, d0max, 4)
+            # the extreme second differences are the interesting ones
+            u = rng.choice([-1.0, 1.0], 4) * b.fT2 * rng.uniform(0.8, 1.0, 4)
+            d1 = np.clip(d0 + u, -d1max, d1max)
+            p = _tips(np.stack([q - d0, q, q + d1]))
+            d2 = p[2] - 2 * p[1] + p[0]
+            bound = bound_at(ARMS, b, c[None], half[None], n)[0]
+            assert np.all(n @ d2 <= bound), (i, c, half)
+            worst_ratio = max(worst_ratio, float(np.max(n @ d2 / bound)))
+    assert worst_ratio > 0.5          # and the bound is not vacuous
+
+
+@pytest.mark.parametrize("name", ["S", "V"])
+def test_the_knot_bounds_hold_on_real_plans(name):
+    spec = _spec(name)
+    res = plan_two_stage(spec)
+    q, n_knots = res.knot_q, res.knot_q.shape[0] - 1
+    q0 = np.array([Q0[j] for j in JOINTS])
+    for i in range(1, n_knots):
+        b = KnotBounds.at(i, n_knots, spec.T, spec.f)
+        d0, d1 = q[i] - q[i - 1], q[i + 1] - q[i]
+        assert np.all(np.abs(q[i] - q0) <= b.w + 1e-12)
+        assert np.all(np.abs(0.5 * (d0 + d1)) <= b.m_bar + 1e-12)
+        assert np.all(np.abs(d1 - d0) <= b.fT2 * (1 + 1e-9))
+
+
+@pytest.mark.parametrize("name, factor", [("S", 1.0), ("V", 1.0), ("circle", 1.0),
+                                          ("semicircle", 1.0), ("ellipse", 0.69),
+                                          ("figure8", 0.88)])
+def test_requests_that_plan_are_never_certified(name, factor):
+    # the planner plans every one of these (tests/test_planners_on_loci.py), so a knot-level
+    # decomposition exists and no knot may be certified
+    spec = _spec(name, factor)
+    _, rel, _ = objective_knots(spec)
+    for i in range(1, rel.shape[0] - 1):
+        proven, _, _ = certify_knot(spec.arms, rel, spec.T, spec.f, i, max_cells=20000)
+        assert not proven, (name, i)
+
+
+def _local_minimax(spec: TwoStageSpec, rel: np.ndarray, i: int, starts: int, seed: int) -> float:
+    """Least peak |knot acceleration| of all four joints at knot i over A's three knots
+    i−1, i, i+1 (B by inverse kinematics of P_A − rel), within the certificate's bounds,
+    by Nelder–Mead from random starts, rad/s² (a second method, local)."""
+    n_knots = rel.shape[0] - 1
+    b = KnotBounds.at(i, n_knots, spec.T, spec.f)
+    d0max, d1max = b.fT2 * min(i - 1, n_knots - i + 1), b.fT2 * min(i, n_knots - i)
+    q0 = np.array([Q0[j] for j in JOINTS])
+    rng = np.random.default_rng(seed)
+
+    def peak(x: np.ndarray) -> float:
+        qa = x.reshape(3, 2)
+        xa, ya = ARMS.fk_global("A", qa[:, 0], qa[:, 1])
+        try:
+            a, bb = ARMS.ik_global("B", xa - rel[i - 1:i + 2, 0], ya - rel[i - 1:i + 2, 1],
+                                   check_limits=False)
+        except InfeasibleError:                # out of B's reach: not a decomposition
+            return 1e3
+        q = np.hstack([qa, np.stack([a, bb], 1)])
+        over = (np.sum(np.maximum(0, np.abs(q[1] - q0) - b.w))
+                + np.sum(np.maximum(0, np.abs(q[1] - q[0]) - d0max))
+                + np.sum(np.maximum(0, np.abs(q[2] - q[1]) - d1max)))
+        return float(np.max(np.abs(q[2] - 2 * q[1] + q[0]))) / spec.T**2 + 1e3 * over
+
+    best = np.inf
+    for _ in range(starts):
+        c = q0[:2] + rng.uniform(-b.w, b.w, 2)
+        d = rng.uniform(-min(d0max, d1max), min(d0max, d1max), 2)
+        r = minimize(peak, np.concatenate([c - d, c, c + d]), method="Nelder-Mead",
+                     options={"maxiter": 3000, "xatol": 1e-10, "fatol": 1e-10})
+        best = min(best, float(r.fun))
+    return best
+
+
+@pytest.mark.parametrize("name", ["ellipse", "pentagram", "rounded_star"])
+def test_certified_at_the_default_speed_and_a_local_fit_agrees(name):
+    spec = _spec(name)
     _, rel, traj = objective_knots(spec)
     s = traj.knots(spec.T).s
-    return spec, rel, knot_certificate(spec.arms, rel, spec.T, spec.f, np.r_[s[:1], s])
-
-
-def test_rounded_star_certified_infeasible_and_an_lp_agrees():
-    spec, rel, cert = _cert("rounded_star")
-    assert cert is not None and cert.needed > cert.available
-    i, T, f = cert.knot, spec.T, spec.f
-    n_knots = rel.shape[0] - 1
-    d2 = rel[i + 1] - 2 * rel[i] + rel[i - 1]
-    fT2 = f * T * T
-    delta = fT2 * (min(i, n_knots - i) + 1)
-    w = fT2 * i * (i + 1) / 2
-    err = sum(tip_error_bound(spec.arms.arm(r).l2, spec.arms.arm(r).l3, w, delta, fT2)
-              for r in ("A", "B"))
-    # LP: G^T u + e = d2, |u| <= fT2 per joint, e in a 64-gon circumscribing the disc
-    # |e| <= err (so it holds the disc): infeasible means no knot-level decomposition
-    # reaches d2 at this knot
-    G = global_jacobians(spec.arms)
-    th = np.linspace(0, 2 * np.pi, 64, endpoint=False)
-    A_ub = np.hstack([np.zeros((64, 4)), np.stack([np.cos(th), np.sin(th)], 1)])
-    A_eq = np.hstack([G.T, np.eye(2)])
-
-    def lp(scale: float) -> int:
-        bounds = [(-fT2 * scale, fT2 * scale)] * 4 + [(None, None)] * 2
-        return linprog(np.zeros(6), A_ub=A_ub, b_ub=np.full(64, err), A_eq=A_eq, b_eq=d2,
-                       bounds=bounds, method="highs").status
-
-    assert lp(1.0) == 2                                       # infeasible
-    assert lp(1.3) == 0          # and a little more room is feasible: the bound is not vacuous
-
-def test_tip_error_bound_holds_on_sampled_configurations():
-    rng = np.random.default_rng(3)
-    arms = TwoStageSpec().arms
-    fT2, w, delta = 0.003, 0.1, 0.02
-    for robot in ("A", "B"):
-        arm = arms.arm(robot)
-        q0 = np.array([arms.start_configuration()[f"{robot}.{j}"] for j in ("alpha", "beta")])
-        J0 = arm.jacobian(*q0)
-        bound = tip_error_bound(arm.l2, arm.l3, w, delta, fT2)
-        worst = 0.0
-        for _ in range(2000):
-            q = q0 + rng.uniform(-w, w, 2)
-            d0 = rng.uniform(-delta, delta, 2)
-            u = rng.uniform(-fT2, fT2, 2)
-            d1 = np.clip(d0 + u, -delta, delta)
-            u = d1 - d0
-            p = [np.array(arm.fk(*qq)) for qq in (q - d0, q, q + d1)]
-            worst = max(worst, float(np.linalg.norm(p[2] - 2 * p[1] + p[0] - J0 @ u)))
-        assert worst <= bound and worst > 0.1 * bound
-
-
-def test_planned_loci_are_not_certified():
-    for name in ("circle", "semicircle", "ellipse", "figure8", "pentagram"):
-        assert _cert(name)[2] is None, name
+    cert = knot_certificate(spec.arms, rel, spec.T, spec.f, np.r_[s[:1], s])
+    assert cert is not None
+    assert cert.shortfall > 1.0 and cert.cells >= 1
+    assert cert.needed == pytest.approx(
+        np.linalg.norm(rel[cert.knot + 1] - 2 * rel[cert.knot] + rel[cert.knot - 1]) / spec.T**2)
+    assert _local_minimax(spec, rel, cert.knot, starts=12, seed=1) > spec.f
+    # the certificate is about this speed: slowed down to the factor the planner suggests,
+    # the same knot is no longer certified
+    slow = dataclasses.replace(spec, v_max=spec.v_max * 0.45, a_max=spec.a_max * 0.45)
+    _, rel_slow, _ = objective_knots(slow)
+    assert not any(certify_knot(slow.arms, rel_slow, slow.T, slow.f, i, max_cells=5000)[0]
+                   for i in range(1, rel_slow.shape[0] - 1))
