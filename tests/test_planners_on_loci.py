@@ -116,7 +116,7 @@ def arms_need_more_than_f(spec: TwoStageSpec) -> bool:
 
 
 # ------------------------------------------------------------------- the named loci
-GANTRY_LOCI = ["circle", "semicircle", "ellipse", "figure8", "rounded_star"]
+GANTRY_LOCI = ["circle", "semicircle", "ellipse", "figure8", "rounded_star", "pentagram"]
 
 
 @pytest.mark.parametrize("name", GANTRY_LOCI)
@@ -185,7 +185,7 @@ def test_two_stage_says_plainly_when_it_gives_up_unproven():
                         "exists at this speed")
 
 
-@pytest.mark.parametrize("name", ["circle", "figure8", "pentagram"])
+@pytest.mark.parametrize("name", sorted(ll.named()))
 def test_single_arm_planners_on_every_locus(name):
     spec = SingleArmSpec(ll.named()[name])
     check_single_arm(plan_single_appendix_e(spec), spec)
