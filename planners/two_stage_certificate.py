@@ -93,8 +93,9 @@ class KnotCertificate:
 
     def text(self) -> str:
         if not np.isfinite(self.shortfall):
-            return (f"infeasible: at t = {self.t:.3g} s (s = {self.s:.4g} m) no configuration "
-                    f"the two arms can have by then (each joint within "
+            return (f"infeasible at this speed: at t = {self.t:.3g} s (s = {self.s:.4g} m) no "
+                    f"configuration the two arms can reach by then from rest with every joint "
+                    f"within f = {self.f:g} rad/s² (each joint within "
                     f"{self.box_half_width:.3g} rad of its start and its range) puts P_A − P_B "
                     f"on the locus (proven over {self.cells} configuration boxes by "
                     f"planners/two_stage_certificate.py)")

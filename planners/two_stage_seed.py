@@ -87,7 +87,7 @@ def _acceleration_operator(n1: int, T: float) -> np.ndarray:
 
 
 def seed_solution(arms: DualArmParams, rel: np.ndarray, T: float, f: float,
-                  target: float = 0.9, max_iterations: int = 40) -> SeedSolution:
+                  target: float = 0.9, max_iterations: int = 400) -> SeedSolution:
     """Shift the single-robot solution (A alone) to minimise the largest knot-level joint
     acceleration of both robots, stopping once it is within ``target · f`` (module docstring).
 
@@ -95,7 +95,10 @@ def seed_solution(arms: DualArmParams, rel: np.ndarray, T: float, f: float,
         arms: the two robots. rel: objective at the knots, (N+1, 2) m, rel_0 = rel_1 = 0.
         T: segment time, s. f: joint acceleration limit, rad/s².
         target: the fit stops at ``target · f`` (< 1 leaves the grid search room), in (0, 1].
-        max_iterations: cap on LP steps.
+        max_iterations: cap on LP steps; the fit also stops when 25 steps in a row lowered
+            the peak by less than 1e-5 · f in all (converged: a fit stopped early had left
+            the figure-8 at 0.98 of the default speed at 0.3015 rad/s² where it converges to
+            0.2971, within f, and the search refused a request that has a decomposition).
     Raises:
         InfeasibleError: A alone cannot reach the locus from the start point (the
             single-robot solution does not exist).
@@ -129,9 +132,13 @@ def seed_solution(arms: DualArmParams, rel: np.ndarray, T: float, f: float,
     rho = 0.5 * f * T * T * 10.0              # trust region on A's knot joints, rad
     h = 1e-7
     steps = 0
+    history = [cur]
     for steps in range(1, max_iterations + 1):  # noqa: B007 (reported below)
         if cur <= target * f or rho < 1e-9:
             break
+        if len(history) > 25 and history[-26] - cur < 1e-5 * f:
+            break
+        history.append(cur)
         # per-knot Jacobian of B's joints w.r.t. A's, (n1, 2, 2)
         G = np.empty((n1, 2, 2))
         for c in range(2):

@@ -173,6 +173,17 @@ def test_two_stage_refuses_proven_infeasible_with_a_speed_factor_that_plans(name
     check_two_stage(plan_two_stage(slow), slow)
 
 
+def test_two_stage_plans_the_figure8_close_to_the_default_speed():
+    # at 0.98 of the default speed the initial-solution fit converges to 0.2971 rad/s², within
+    # f; stopped after 40 LP steps it had left 0.3015 and the planner refused a request that
+    # has a decomposition
+    spec = TwoStageSpec(locus=ll.named()["figure8"], v_max=0.035 * 0.98, a_max=0.08 * 0.98)
+    res = plan_two_stage(spec)
+    check_two_stage(res, spec)
+    assert res.stats.seed_peak_acceleration is not None
+    assert res.stats.seed_peak_acceleration <= F
+
+
 def test_two_stage_says_plainly_when_it_gives_up_unproven():
     # the figure-8 (8 mm) at the default speed: the initial-solution fit needs 0.307 rad/s²
     # against f = 0.3 and no knot is certified either way; the refusal must say so

@@ -339,11 +339,16 @@ def test_no_solution_names_the_segment_and_time():
     res = plan_two_stage(spec)
     _check_plan(res, spec)
     assert [a["outcome"] for a in res.stats.search_attempts] == ["exhausted", "found"]
-    # far below what the S needs, the infeasibility certificate refuses it before any search,
-    # at the first knot, with the numbers
-    with pytest.raises(InfeasibleError, match=r"infeasible at this speed: at t = 0.1 s .* the "
-                                              r"two arms can give at most [\d.e-]+ m/s²"):
+    # far below what the S needs, the infeasibility certificate refuses it before any search:
+    # the arms cannot even have moved far enough by then, with the numbers
+    with pytest.raises(InfeasibleError, match=r"infeasible at this speed: at t = [\d.]+ s .* no "
+                                              r"configuration .* within f = 0.001 rad/s² \(each "
+                                              r"joint within [\d.e-]+ rad of its start"):
         plan_two_stage(TwoStageSpec(f=0.001))
+    # and a little less below it, the locus point is reachable but its acceleration is not
+    with pytest.raises(InfeasibleError, match=r"infeasible at this speed: at t = [\d.]+ s .* the "
+                                              r"locus needs [\d.]+ m/s² of relative acceleration"):
+        plan_two_stage(TwoStageSpec(f=0.1))
 
 
 def test_node_budget_exhausted_is_a_clear_error():
@@ -446,9 +451,11 @@ def test_csv_polyline_plans_where_it_is_feasible_and_says_why_where_not(tmp_path
     path.write_text(POLYLINE)
     spec = TwoStageSpec(locus=csv_locus(str(path), 0.005), v_max=0.02, node_budget=3000)
     _check_plan(plan_two_stage(spec), spec)
-    # at full speed its 5 mm corners need 0.228 m/s² relative acceleration: the error names
-    # the corner's segment and the cause (not the stop condition, not the budget alone)
-    with pytest.raises(InfeasibleError, match=r"segment [4-7] .*joint acceleration > f.*0\.228 m/s².*corner"):
+    # at full speed its 5 mm corners need 0.228 m/s² relative acceleration, more than the
+    # arms can give there: proven before any search, naming the corner's time, the need and
+    # the factor to try (not the stop condition, not the budget)
+    with pytest.raises(InfeasibleError, match=r"infeasible at this speed: at t = 0\.[4-7] s .*"
+                                              r"needs 0\.228 m/s² .*by a factor of about 0\.\d\d"):
         plan_two_stage(TwoStageSpec(locus=csv_locus(str(path), 0.005), node_budget=300))
 
 
