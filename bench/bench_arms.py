@@ -152,4 +152,5 @@ def split_along_the_locus_only(loc: Locus, stages: tuple[int, ...] = (2, 4, 8, 1
 
 
 if __name__ == "__main__":
-    main()
+    from models.entry_point import run_script
+    raise SystemExit(run_script(__file__, main))

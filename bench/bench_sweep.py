@@ -149,4 +149,5 @@ def main() -> None:
                   f"({os.cpu_count()} cores, shared with other users)")
 
 if __name__ == "__main__":
-    main()
+    from models.entry_point import run_script
+    raise SystemExit(run_script(__file__, main))

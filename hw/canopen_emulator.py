@@ -55,6 +55,7 @@ from hw.limits import LimitViolation, check_feedback
 from hw.rigs import RigSpec, rig_names, rig_spec
 from hw.runlog import LogWriteError, RunLogWriter, check_log_path
 from hw.servo import ServoLoop, StopRamp
+from models.entry_point import run_program
 from models.errors import ParameterError, TwinrigError
 from models.validate import in_range, positive
 
@@ -611,18 +612,17 @@ def emulate_drives_from_args(args: argparse.Namespace) -> int:
     return 0
 
 
+#: How a user starts this module (its errors' prefix, :mod:`models.entry_point`).
+PROG = "python -m hw.canopen_emulator"
+
+
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m hw.canopen_emulator",
-                                description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n")[0])
     add_arguments(p)
     args = p.parse_args(argv)
     if args.bus is None:
         p.error("--bus is required")
-    try:
-        return emulate_drives_from_args(args)
-    except TwinrigError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    return run_program(PROG, lambda: emulate_drives_from_args(args))
 
 
 if __name__ == "__main__":

@@ -59,7 +59,8 @@ from hw.rigs import RigSpec, rig_names, rig_spec
 from hw.runlog import LogBudget, LogWriteError, RunLogWriter, check_log_path
 from hw.servo import ServoLoop, StopRamp
 from hw.udp import open_socket, receive, session_socket
-from models.errors import ParameterError, TwinrigError
+from models.entry_point import run_program
+from models.errors import ParameterError
 from models.output_paths import LOG_FILE, check_output_file
 from models.provenance import software_versions
 from models.validate import in_range, positive, positive_int
@@ -1153,15 +1154,15 @@ def startup_lines(emu: Emulator, args: argparse.Namespace) -> list[str]:
     ]
 
 
+#: How a user starts this module (its errors' prefix, :mod:`models.entry_point`).
+PROG = "python -m hw.emulator"
+
+
 def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(prog="python -m hw.emulator", description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(prog=PROG, description=__doc__.split("\n")[0])
     add_emulate_arguments(p)
     args = p.parse_args(argv)
-    try:
-        return emulate_from_args(args)
-    except TwinrigError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    return run_program(PROG, lambda: emulate_from_args(args))
 
 
 if __name__ == "__main__":

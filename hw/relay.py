@@ -22,7 +22,8 @@ prints ``relaying on HOST:PORT -> HOST:PORT`` once bound, serves until SIGTERM/S
 ``--max-wall`` s (default 600), and on exit prints one line ``stats {...}`` (JSON: the
 :class:`RelayStats` fields plus ``pending``, datagrams still held back when it stopped, and
 ``ended``: ``"signal"`` or ``"max_wall"``). Tests start and stop it with :func:`spawn_relay` and
-:func:`stop_relay`. Bad options: exit 2 with one line ``error: ...``.
+:func:`stop_relay`. Bad options: exit 2 with one line ``python -m hw.relay: error: ...``
+(:mod:`models.entry_point`).
 
 Timing: every datagram gets its own release time (arrival + ``delay`` + uniform [0, ``jitter``]
 + ``reorder_delay`` when picked), kept in a heap; the loop sleeps in ``select`` until the
@@ -54,7 +55,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, NoReturn
 
-from models.errors import ParameterError, TwinrigError
+from models.entry_point import EXIT_ERROR, error_line, run_program
+from models.errors import ParameterError
 from models.validate import in_range, non_negative
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -307,14 +309,18 @@ MAX_WALL_LIMIT = 86400.0
 MAX_DELAY = 10.0
 
 
+#: How a user starts the relay (its errors' prefix, :mod:`models.entry_point`).
+PROG = "python -m hw.relay"
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:  # one line, exit 2 (argparse prints usage too)
-        print(f"error: {message}", file=sys.stderr)
-        sys.exit(2)
+        print(error_line(self.prog, message), file=sys.stderr)
+        sys.exit(EXIT_ERROR)
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="python -m hw.relay",
+    p = _Parser(prog=PROG,
                 description="A fault-injecting UDP relay in its own process (a test tool).")
     a = p.add_argument
     a("--to", required=True, metavar="HOST:PORT", help="the rig (emulator) to forward to")
@@ -431,17 +437,17 @@ def stats_dict(relay: Relay) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    return run_program(PROG, lambda: _relay_main(args))
+
+
+def _relay_main(args: argparse.Namespace) -> int:
+    o = options_from_args(args)
     try:
-        o = options_from_args(args)
-        try:
-            relay = Relay(o["to"], o["faults"], host=o["host"], port=o["port"],
-                          back_host=o["back_host"])
-        except OSError as e:
-            raise ParameterError(f"--host/--port: cannot relay from {o['host']}:{o['port']} to "
-                                 f"{o['to'][0]}:{o['to'][1]}: {e.strerror or e}") from None
-    except TwinrigError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+        relay = Relay(o["to"], o["faults"], host=o["host"], port=o["port"],
+                      back_host=o["back_host"])
+    except OSError as e:
+        raise ParameterError(f"--host/--port: cannot relay from {o['host']}:{o['port']} to "
+                             f"{o['to'][0]}:{o['to'][1]}: {e.strerror or e}") from None
     signal.signal(signal.SIGTERM, lambda *_: relay.request_stop())
     signal.signal(signal.SIGINT, lambda *_: relay.request_stop())
     _low_timer_slack()

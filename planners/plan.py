@@ -39,7 +39,6 @@ import json
 import math
 import os
 import re
-import sys
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -876,19 +875,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     """``python -m planners.plan --resave DIR...``: record samples, sha256 and units in plan
     folders written before they were (see :func:`resave_legacy`)."""
     import argparse
-    ap = argparse.ArgumentParser(prog="python -m planners.plan", description=main.__doc__)
+
+    from models.entry_point import run_program
+    prog = "python -m planners.plan"
+    ap = argparse.ArgumentParser(prog=prog, description=main.__doc__)
     ap.add_argument("--resave", nargs="+", type=Path, required=True, metavar="DIR",
                     help="plan folders to load (units inferred) and write again")
     args = ap.parse_args(argv)
-    for d in args.resave:
-        try:
+
+    def resave_all() -> int:
+        for d in args.resave:
             plan = resave_legacy(d)
-        except FileFormatError as e:
-            print(f"planners.plan: {e}", file=sys.stderr)
-            return 2
-        units = ", ".join(f"{k} {u}" for k, u in plan.units.items())
-        print(f"{d}: {plan.n:,} samples re-saved with units {units}")
-    return 0
+            units = ", ".join(f"{k} {u}" for k, u in plan.units.items())
+            print(f"{d}: {plan.n:,} samples re-saved with units {units}")
+        return 0
+
+    return run_program(prog, resave_all)
 
 
 if __name__ == "__main__":

@@ -7,7 +7,7 @@ peers in the test process (127.0.0.1 only).
   the seed, see ``Relay._enqueue``) and within a generous bound above it; without jitter the
   order is kept;
 - ``--drop 1`` delivers nothing; datagrams still held back at the end are counted as pending;
-- every bad option exits 2 with one line ``error: ...``; ``--max-wall`` ends it by itself;
+- every bad option exits 2 with one line ``python -m hw.relay: error: ...``; ``--max-wall`` ends it by itself;
   SIGTERM and SIGINT end it with its stats.
 Every wait is bounded; no speed is asserted (the bounds are seconds, the measured precision is
 a fraction of a millisecond).
@@ -297,7 +297,7 @@ def test_bad_options_exit_2_with_one_line(args, message, busy_port):
     r = _run_cli(*args)
     assert r.returncode == 2, (r.stdout, r.stderr)
     lines = r.stderr.splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: "), r.stderr
+    assert len(lines) == 1 and lines[0].startswith("python -m hw.relay: error: "), r.stderr
     assert message in lines[0]
     assert r.stdout == "", "nothing was relayed"
 

@@ -383,33 +383,16 @@ def _fresh_line() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    try:
+    """``twinrig``: every error one line ``twinrig: error: ...`` (the rule of every entry
+    point of the project, :func:`models.entry_point.run_program`)."""
+    from models.entry_point import run_program
+
+    def body() -> int:
         ap = build_parser(argv)
         args = ap.parse_args(argv)
         return int(args.func(args) or 0)
-    except TwinrigError as e:
-        print(f"{_fresh_line()}twinrig: error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("\ntwinrig: interrupted", file=sys.stderr)
-        return 130
-    except BrokenPipeError:  # an OSError: before that branch (`twinrig ... | head`)
-        return 0
-    except OSError as e:  # a file or socket the user named: say which and why
-        where = f" {e.filename!r}" if getattr(e, "filename", None) else ""
-        print(f"{_fresh_line()}twinrig: error:{where} {e.strerror or e}", file=sys.stderr)
-        return 2
-    except MemoryError:
-        print(f"{_fresh_line()}twinrig: error: out of memory — the request is too large for this machine",
-              file=sys.stderr)
-        return 2
-    except Exception as e:  # a bug: say so plainly, keep the traceback for TWINRIG_DEBUG
-        if os.environ.get("TWINRIG_DEBUG"):
-            traceback.print_exc()
-        print(f"twinrig: internal error: {type(e).__name__}: {e} "
-              "(set TWINRIG_DEBUG=1 for the traceback, and please report it)", file=sys.stderr)
-        return 3
 
+    return run_program("twinrig", body, fresh_line=_fresh_line)
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -25,6 +25,7 @@ from hw.rigs import rig_names, rig_spec
 from hw.runner import RunOptions, preflight, run_plan
 from hw.sim_backend import SimActuators
 from hw.taught import sidecar_path, to_taught, write_taught
+from models.entry_point import run_program
 from models.errors import ParameterError, TwinrigError
 from models.output_paths import (JSON_FILE, RUN_FOLDER, TAUGHT_FILE, check_output_file,
                                  check_output_folder)
@@ -398,16 +399,16 @@ def _add_canopen_emulate_arguments(p: argparse.ArgumentParser) -> None:
     add_arguments(p, with_rig=False)
 
 
+#: How a user starts this module's own entry point (its errors' prefix, models.entry_point).
+PROG = "python -m twinrig.commands_hw"
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m twinrig.commands_hw")
+    parser = argparse.ArgumentParser(prog=PROG)
     sub = parser.add_subparsers(dest="command", required=True)
     add_commands(sub)
     args = parser.parse_args(argv)
-    try:
-        return args.func(args)
-    except TwinrigError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
+    return run_program(PROG, lambda: args.func(args))
 
 
 if __name__ == "__main__":

@@ -108,4 +108,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from models.entry_point import run_script
+    raise SystemExit(run_script(__file__, main))
