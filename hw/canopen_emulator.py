@@ -53,7 +53,7 @@ from hw.canopen_bus import (EDS, MASTER_NODE_ID, BusAddress, arrival, encoder_on
 from hw.guard import SetpointGuard, check_start
 from hw.limits import LimitViolation, check_feedback
 from hw.rigs import RigSpec, rig_names, rig_spec
-from hw.runlog import LogWriteError, RunLogWriter, check_log_path
+from hw.runlog import LogWriteError, RunLogWriter, check_log_file, check_log_path, log_header
 from hw.servo import ServoLoop, StopRamp
 from models.entry_point import run_program
 from models.errors import ParameterError, TwinrigError
@@ -167,6 +167,7 @@ class EmulatedDrives:
             self.loop.reset(self.held)
         self.log_path = check_log_path(log) if log else None
         self.log: RunLogWriter | None = None
+        self._log_failed = False
         self.events: list[tuple[str, str]] = []
         self.bus_off_at = next((f.at for f in faults if f.kind == "bus-off"), None)
         self.bus_off = False
@@ -322,8 +323,8 @@ class EmulatedDrives:
         if self.log is not None:
             try:
                 self.log.event(what, text=text, **fields)
-            except LogWriteError:
-                self.log = None
+            except LogWriteError as e:
+                self._lost_log(e)
 
     def _begin_ramp(self, d: _Drive) -> None:
         u_last = self.held[d.j] if d.u_last is None else d.u_last
@@ -427,8 +428,8 @@ class EmulatedDrives:
             try:
                 self.log.samples_batch(self.sync_count - 1, u[None, :], vals[None, :],
                                        valid[None, :], st)
-            except LogWriteError:
-                self.log = None
+            except LogWriteError as e:
+                self._lost_log(e)
 
     def _on_sync(self, can_id: int, data: bytearray, timestamp: float) -> None:
         with self.lock:
@@ -525,14 +526,23 @@ class EmulatedDrives:
             return 0
 
     def _open_log(self) -> None:
-        if self.log_path is None or self.log is not None:
+        if self.log_path is None or self.log is not None or self._log_failed:
             return
         try:
-            self.log = RunLogWriter(self.log_path, {"role": "canopen drives", **self.spec.as_dict(),
-                                                    "bus": self.addr.url,
-                                                    "nodes": {d.name: d.id for d in self.drives}})
-        except (TwinrigError, OSError):
-            self.log = None
+            self.log = RunLogWriter(self.log_path, log_header(
+                "canopen drives", self.spec.as_dict(), bus=self.addr.url,
+                peer=f"the CANopen master on {self.addr.url}",
+                nodes={d.name: d.id for d in self.drives}))
+        except (TwinrigError, OSError) as e:
+            self._lost_log(e)
+
+    def _lost_log(self, e: BaseException) -> None:
+        """The log cannot be written (any more): said once, as an event printed at exit, and
+        the drives go on (a drive does not fault on its log)."""
+        self.log = None
+        self._log_failed = True
+        self.events.append(("log", f"run log {str(self.log_path)!r} cannot be written, nothing "
+                                   f"more is logged: {e}"))
 
     def serve(self, max_wall: float | None = None, stop: threading.Event | None = None) -> None:
         t_end = None if max_wall is None else time.monotonic() + max_wall
@@ -594,8 +604,11 @@ def emulate_drives_from_args(args: argparse.Namespace) -> int:
     faults = tuple(parse_fault(spec, f) for f in (args.fault or []))
     max_wall = None if args.max_wall is None else positive("--max-wall", args.max_wall, "s")
     in_range("--sync-timeout", args.sync_timeout, 0.01, 10.0, "s")
-    drives = EmulatedDrives(spec, addr, ids, faults, initial=parse_initial(spec, args.initial),
-                            log=args.log, sync_timeout=args.sync_timeout)
+    initial = parse_initial(spec, args.initial)
+    if args.log is not None:
+        check_log_file(args.log, "--log")    # never a file not a log; writable, before any work
+    drives = EmulatedDrives(spec, addr, ids, faults, initial=initial, log=args.log,
+                            sync_timeout=args.sync_timeout)
     signal.signal(signal.SIGTERM, _interrupt)
     nodes = ", ".join(f"{d.name}={d.id}" for d in drives.drives)
     print(f"drives on {addr.url} (rig {spec.name}, CiA 402, nodes {nodes or 'none'}; holding "
@@ -607,7 +620,7 @@ def emulate_drives_from_args(args: argparse.Namespace) -> int:
     finally:
         drives.close()
     for what, text in drives.events:
-        if what in ("fault", "bus-off", "heartbeat", "sdo-abort"):
+        if what in ("fault", "bus-off", "heartbeat", "sdo-abort", "log"):
             print(f"{what}: {text}", flush=True)
     return 0
 

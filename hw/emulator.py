@@ -56,12 +56,12 @@ from hw import protocol as P
 from hw.guard import Latch, Lateness, SetpointGuard, StartMismatch, TokenBucket, check_start
 from hw.limits import LimitViolation, check_feedback
 from hw.rigs import RigSpec, rig_names, rig_spec
-from hw.runlog import LogBudget, LogWriteError, RunLogWriter, check_log_path
+from hw.runlog import (LogBudget, LogWriteError, RunLogWriter, check_log_file, check_log_path,
+                       log_header)
 from hw.servo import ServoLoop, StopRamp
 from hw.udp import open_socket, receive, session_socket
 from models.entry_point import run_program
 from models.errors import ParameterError
-from models.output_paths import LOG_FILE, check_output_file
 from models.provenance import software_versions
 from models.validate import in_range, positive, positive_int
 from sim.scene import SimulationError
@@ -239,7 +239,7 @@ class Emulator:
         self._console = console
         self._console_bucket = TokenBucket(CONSOLE_RATE, CONSOLE_BURST, t=time.monotonic())
         self._console_dropped = 0
-        self._versions = software_versions()    # read now (a git call), never in the loop
+        software_versions()    # read now (a git call, then cached), never in the loop
         self.realtime = realtime
         self.opt = options or EmulatorOptions()
         self._psk = P.authentication(key, insecure_loopback, (host,), "emulator")
@@ -683,12 +683,10 @@ class Emulator:
             self._log_n += 1
             path = self.log_path if n == 0 else self.log_path.with_name(f"{self.log_path.name}.{n}")
             try:
-                s.log = RunLogWriter(path, {"role": "emulator", **self.spec.as_dict(),
-                                            "session": s.id, "realtime": self.realtime,
-                                            "peer": list(s.peer),
-                                            "held": [float(x) for x in self.held],
-                                            "latched": P.Reason(self.latch.reason).name,
-                                            "versions": self._versions})
+                s.log = RunLogWriter(path, log_header(
+                    "emulator", self.spec.as_dict(), session=s.id, realtime=self.realtime,
+                    peer=list(s.peer), held=[float(x) for x in self.held],
+                    latched=P.Reason(self.latch.reason).name))
             except (LogWriteError, ParameterError) as e:
                 s.log = None
                 self.state, self.reason = P.RigState.STOPPED, P.Reason.LOG
@@ -1108,12 +1106,12 @@ def emulate_from_args(args: argparse.Namespace) -> int:
         dry_timeout=in_range("--dry-timeout", args.dry_timeout, 0.01, 10.0, "s"),
         max_lateness=in_range("--max-lateness", args.max_lateness, 0.001, 1.0, "s"))
     key = P.load_key(args.key) if args.key is not None else None
+    initial = parse_initial(spec, args.initial)
     if args.log is not None:
-        check_output_file(args.log, "--log", LOG_FILE)    # never overwrite a file not a log
+        check_log_file(args.log, "--log")    # never a file not a log; writable, before any work
     emu = Emulator(spec, args.host, args.port, realtime=args.realtime, options=options,
                    log=args.log, key=key, insecure_loopback=args.insecure_loopback,
-                   initial=parse_initial(spec, args.initial),
-                   console=lambda line: print(line, flush=True))
+                   initial=initial, console=lambda line: print(line, flush=True))
     for line in startup_lines(emu, args):
         print(line, flush=True)
     try:

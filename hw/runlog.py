@@ -2,9 +2,12 @@
 
 One JSON object per line:
 
-- ``{"type": "header", "role": "adapter"|"emulator", "rig": ..., "joints": [...],
-  "channels": [...], "period": s, "session": id, "versions": {...}, ...}`` first (the
-  writers put the software versions there, :func:`models.provenance.software_versions`);
+- ``{"type": "header", "role": "adapter"|"emulator"|"canopen drives", "rig": ...,
+  "joints": [...], "channels": [...], "period": s, "started": ISO 8601 UTC, "versions":
+  {...}, ...}`` first. Every writer of the project builds it with :func:`log_header`, so all
+  logs carry the same fields (:data:`HEADER_FIELDS`: role, when it started, which process on
+  which host with which command line, the software versions of
+  :func:`models.provenance.software_versions`), then their own (backend, peer, session, ...);
 - ``{"type": "sample", "k": index, "cmd": [...] | null, "meas": [...], "valid": [0/1, ...],
   "state": "RUNNING"}`` per measured sample (commanded and measured);
 - ``{"type": "event", "what": "start"|"stop"|"end"|..., ...}`` for lifecycle events and
@@ -18,7 +21,9 @@ its last complete line: a line cut by a crash is dropped and reported (``truncat
 Safe to depend on in a long session (issue 8 item 7):
 
 - :func:`check_log_path` is called at start-up, before any session, so that a log path that
-  can never be written is a refusal at start rather than a crash at the first HELLO.
+  can never be written is a refusal at start rather than a crash at the first HELLO; a log
+  path the user gave (``--log``, the run folder's log) is checked with :func:`check_log_file`,
+  which also refuses to overwrite a file that is not a log.
 - When the OS refuses a write, an fsync or the close (disk full, EIO, ...), every
   :class:`RunLogWriter` method raises :class:`LogWriteError` naming the file and the OS error,
   once; the writer is then closed and inert (later calls do nothing), so the caller can make a
@@ -36,9 +41,13 @@ import errno as _errno
 import json
 import math
 import os
+import socket
 import stat
+import sys
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
+from datetime import datetime, timezone
 from enum import Enum
 from pathlib import Path
 from typing import Any
@@ -46,6 +55,8 @@ from typing import Any
 import numpy as np
 
 from models.errors import FileFormatError, ParameterError, TwinrigError
+from models.output_paths import LOG_FILE, check_output_file
+from models.provenance import software_versions
 from models.validate import non_negative, positive, positive_int
 
 
@@ -62,6 +73,43 @@ class LogWriteError(TwinrigError):
         self.path = path
         self.op = op
         self.errno = error.errno
+
+
+#: The header fields every log the project writes carries (:func:`log_header`).
+HEADER_FIELDS = ("role", "started", "started_wall", "host", "pid", "argv", "versions")
+
+
+def log_header(role: str, rig: Mapping[str, Any], **fields: Any) -> dict[str, Any]:
+    """The header line's fields of a log the project writes (the run's, the emulator's, the
+    emulated drives'): one place, so every log says the same about where it came from.
+
+    Args:
+        role: who writes it (``"adapter"``, ``"emulator"``, ``"canopen drives"``).
+        rig: the rig's description (:meth:`hw.rigs.RigSpec.as_dict`: rig, joints, channels,
+            period, limits).
+        fields: the writer's own fields (backend, peer, session, ...), after the common ones.
+
+    Returns:
+        ``{"role", **rig, "started": ISO 8601 UTC, "started_wall": s since the epoch,
+        "host", "pid", "argv": the command line, "versions": software_versions(), **fields}``.
+    """
+    now = time.time()
+    return {"role": role, **rig,
+            "started": datetime.fromtimestamp(now, timezone.utc).isoformat(timespec="milliseconds"),
+            "started_wall": now, "host": socket.gethostname(), "pid": os.getpid(),
+            "argv": list(sys.argv), "versions": software_versions(), **fields}
+
+
+def check_log_file(path: str | Path, option: str) -> Path:
+    """Check a log path the user gave (``--log FILE``, a run folder's log) before any work:
+    never a file that is not a log (:data:`models.output_paths.LOG_FILE`: ``.jsonl`` or JSON
+    lines), and really writable (:func:`check_log_path`). Returns it as a Path.
+
+    Raises:
+        ParameterError: naming ``option``, the path and the rule.
+    """
+    check_output_file(path, option, LOG_FILE)
+    return check_log_path(path)
 
 
 def check_log_path(path: str | Path) -> Path:
@@ -89,9 +137,11 @@ def check_log_path(path: str | Path) -> Path:
     d = p.parent
     if d.exists() and not d.is_dir():
         raise ParameterError(f"log directory {str(d)!r} is not a directory")
+    created = [a for a in (d, *d.parents) if not a.exists()]   # deepest first
     try:
         d.mkdir(parents=True, exist_ok=True)
     except OSError as e:
+        _remove_empty(created)
         raise ParameterError(f"log directory {str(d)!r} cannot be created: {e}") from None
     probe = d / f".{p.name}.probe-{os.getpid()}-{time.monotonic_ns()}"
     try:
@@ -104,6 +154,7 @@ def check_log_path(path: str | Path) -> Path:
             os.close(fd)
             os.unlink(probe)
     except OSError as e:
+        _remove_empty(created)   # a refused path leaves no folder behind
         why = f"[Errno {e.errno}] {e.strerror}" if e.errno else str(e)  # not the probe's name
         raise ParameterError(f"log directory {str(d)!r} is not writable: {why}") from None
     if p.exists():
@@ -113,6 +164,15 @@ def check_log_path(path: str | Path) -> Path:
         except OSError as e:
             raise ParameterError(f"log file {str(p)!r} is not writable: {e}") from None
     return p
+
+
+def _remove_empty(folders: list[Path]) -> None:
+    """Remove the folders (deepest first) that a refused check created, if still empty."""
+    for f in folders:
+        try:
+            f.rmdir()
+        except OSError:
+            return
 
 
 # ---------------------------------------------------------------------------- encoding
