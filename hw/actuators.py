@@ -31,6 +31,7 @@ from __future__ import annotations
 import enum
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -138,6 +139,12 @@ class Actuators(ABC):
     @property
     def backend(self) -> str:
         return type(self).__name__
+
+    def link(self) -> dict[str, Any]:
+        """What this backend talks to, for the run log's header before anything is sent:
+        ``{"peer": a description of the far end, ...}`` plus the backend's own details
+        (address, bus, node ids, authentication). JSON-ready."""
+        return {"peer": self.backend}
 
     @property
     def exact_derivatives(self) -> bool:

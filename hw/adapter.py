@@ -37,6 +37,7 @@ import secrets
 import socket
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -211,6 +212,14 @@ class UdpActuators(Actuators):
     @property
     def authenticated(self) -> bool:
         return self._psk != b""
+
+    def link(self) -> dict[str, Any]:
+        """The rig's address, the local one the datagrams leave from, and the link's
+        authentication (run log header)."""
+        local = self.sock.getsockname()
+        return {"peer": f"{self.peer[0]}:{self.peer[1]}", "local": f"{local[0]}:{local[1]}",
+                "transport": "udp", "authenticated": self.authenticated,
+                "protocol_version": P.VERSION}
 
     def timing(self) -> dict[str, float]:
         r = self.realtime

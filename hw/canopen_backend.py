@@ -229,6 +229,13 @@ class CanopenActuators(Actuators):
     def backend(self) -> str:
         return self.addr.url
 
+    def link(self) -> dict[str, Any]:
+        """The bus and the drives' node ids (run log header)."""
+        return {"peer": "CiA 402 drives " + ", ".join(f"{j}=node {n}" for j, n in
+                                                     self.node_ids.items())
+                + f" on {self.addr.url}", "bus": self.addr.url, "bitrate": self.addr.bitrate,
+                "nodes": dict(self.node_ids)}
+
     def who(self, i: int) -> str:
         return f"node {self._ids[i]} (joint {self.spec.joints[i]})"
 

@@ -38,7 +38,7 @@ import math
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable, NamedTuple
+from typing import Any, Callable, NamedTuple
 
 import numpy as np
 
@@ -46,9 +46,8 @@ from hw.actuators import ActuatorStatus, Actuators, FeedbackBatch
 from hw.limits import LimitViolation, PlanCheck, check_feedback, check_plan, command_matrix
 from hw.protocol import Reason, RigState
 from hw.rigs import Encoder, RigSpec
-from hw.runlog import LogWriteError, RunLogWriter, check_log_path
+from hw.runlog import LogWriteError, RunLogWriter, check_log_path, log_header
 from models.errors import ParameterError, TwinrigError
-from models.provenance import software_versions
 from models.signal import ChebyshevLowPass, differentiate
 from models.validate import non_negative, positive
 from planners.plan import Plan, check_sample_count
@@ -237,14 +236,17 @@ class _RunSession:
     checks and the log, and why it ended (``stop``)."""
 
     def __init__(self, plan: Plan, act: Actuators, opt: RunOptions, pf: Preflight,
-                 log_path: Path | None, progress: Callable[[float], None] | None) -> None:
+                 log: "AttemptLog | None", owned: bool,
+                 progress: Callable[[float], None] | None) -> None:
         self.plan, self.act, self.opt, self.pf = plan, act, opt, pf
         self.spec = act.spec
         self.u = pf.commands
         self.N = self.u.shape[0]
         self.m = _Measurements.empty(self.N, self.spec.n_channels)
-        self.log_path, self.progress = log_path, progress
-        self.writer: _Log | None = None
+        self.log_path = log.path if log is not None else None
+        self.progress = progress
+        self.writer = log
+        self._owned = owned        # this session closes the log (else its caller does)
         self.stop: StopCause | None = None
         self.status: ActuatorStatus | None = None
         self.next_write = 0
@@ -253,12 +255,9 @@ class _RunSession:
                          else 30.0 + 20.0 * self.N * plan.ts)
 
     # ------------------------------------------------------------------ phases
-    def open_log(self) -> None:
-        if self.log_path:
-            self.writer = _Log(RunLogWriter(self.log_path, {
-                "role": "adapter", **self.spec.as_dict(), "backend": self.act.backend,
-                "samples": self.N, "plan_rig": self.plan.rig, "planner": self.plan.planner,
-                "versions": software_versions()}))
+    def close_log(self) -> None:
+        if self.writer is not None and self._owned:
+            self.writer.close()
 
     def start(self) -> None:
         """Activate with as many set-points as the rig buffers."""
@@ -332,8 +331,8 @@ class _RunSession:
     def abort(self, e: BaseException) -> None:
         """Anything unexpected: log it, e-stop the rig, leave it inactive."""
         if self.writer:
-            self.writer.event("abort", error=f"{type(e).__name__}: {e}")
-            self.writer.close()
+            self.writer.abort(e)
+            self.close_log()
         if self.act.lifecycle.value == "active":
             try:
                 self.act.estop(f"adapter aborted: {type(e).__name__}")
@@ -349,17 +348,23 @@ class _RunSession:
             if self.writer:
                 self.writer.event("stop", reason=self.stop.reason.name, text=self.stop.text,
                                   received=self.m.received)
-                self.writer.close()
+                self.close_log()
             raise RunStopped(st, int(self.m.got.sum()), self.N, self.log_path)
         if self.writer:
             self.writer.event("end", received=int(self.m.got.sum()), wall_time=wall)
-            self.writer.close()
+            self.close_log()
 
 
 def run_plan(plan: Plan, act: Actuators, options: RunOptions | None = None,
-             log: str | Path | None = None,
+             log: "str | Path | AttemptLog | None" = None,
              progress: Callable[[float], None] | None = None) -> Run:
     """Play ``plan`` through ``act`` (configured here if it is not yet) and return the Run.
+
+    ``log``: a path: the run log is opened there after the pre-flight and before ``act`` is
+    configured, so that a rig that cannot be reached leaves a log saying what was attempted
+    and why it ended (:class:`AttemptLog`), and closed at the end; an :class:`AttemptLog`:
+    its caller's (which may hold more of the attempt, e.g. an approach move) — written to,
+    not closed.
 
     Raises:
         LimitViolation: pre-flight refusal (nothing moved) or a set-point beyond a limit.
@@ -368,13 +373,17 @@ def run_plan(plan: Plan, act: Actuators, options: RunOptions | None = None,
     """
     opt = options or RunOptions()
     pf = preflight(plan, act.spec, opt, act.exact_derivatives)
-    log_path = check_log_path(log) if log else None
-    if act.lifecycle.value == "unconfigured":
-        act.configure()
-    session = _RunSession(plan, act, opt, pf, log_path, progress)
-    session.open_log()
-    t_wall0 = time.perf_counter()
+    owned = not isinstance(log, AttemptLog)
+    attempt = (log if isinstance(log, AttemptLog) else
+               AttemptLog(check_log_path(log), plan, act, pf.commands.shape[0]) if log else None)
+    session = _RunSession(plan, act, opt, pf, attempt, owned, progress)
     try:
+        if act.lifecycle.value == "unconfigured":
+            if attempt is not None:
+                attempt.configure(act)
+            else:
+                act.configure()
+        t_wall0 = time.perf_counter()
         session.loop()
     except BaseException as e:
         session.abort(e)
@@ -384,6 +393,88 @@ def run_plan(plan: Plan, act: Actuators, options: RunOptions | None = None,
     m = session.m
     return _build_run(plan, act, pf.commands, m.vals, m.valid, m.exact_v, m.exact_a, m.extras,
                       opt, wall, pf)
+
+
+#: The events that end an attempt's log: the run ended, stopped, or was aborted.
+ENDING_EVENTS = ("end", "stop", "abort")
+
+
+def run_log_header(plan: Plan, act: Actuators, samples: int) -> dict[str, Any]:
+    """The run log's header (:func:`hw.runlog.log_header`, role ``adapter``): the rig, the
+    backend and its peer (:meth:`hw.actuators.Actuators.link`), the plan, how many samples
+    (settle included), when, which process, the versions."""
+    return log_header("adapter", act.spec.as_dict(), backend=act.backend, **act.link(),
+                      samples=int(samples), plan_rig=plan.rig, planner=plan.planner)
+
+
+class AttemptLog:
+    """The run log of one attempt to run a plan on a rig, opened before anything is sent.
+
+    Its header says what is attempted (:func:`run_log_header`: backend, peer, plan, time,
+    versions) before the backend connects; each step follows as an event when it happens
+    (``configure`` — ``configured``, ``start``, the samples, ``end`` or ``stop``); and whatever
+    ends the attempt early — a rig nobody answers, a refusal, Ctrl-C, an error of this process
+    — is an ``abort`` event naming it (:meth:`abort`; as a context manager on any exception).
+    A kill of the process leaves the header and the events written so far (every line goes to
+    the OS as it is written, :class:`hw.runlog.RunLogWriter`). A write the OS refuses does not
+    raise here: :attr:`failed` holds it and the run turns it into a controlled stop.
+
+    Args:
+        path: the log file (checked by the caller, :func:`hw.runlog.check_log_path`).
+        plan, act: what is attempted. samples: the run's set-points, settle included.
+    """
+
+    def __init__(self, path: str | Path, plan: Plan, act: Actuators, samples: int) -> None:
+        self.path = Path(path)
+        self._w = _Log(RunLogWriter(self.path, run_log_header(plan, act, samples)))
+        #: the ending event written (:data:`ENDING_EVENTS`), or None while the attempt runs
+        self.ended: str | None = None
+        self._logged_error: BaseException | None = None
+
+    @property
+    def failed(self) -> LogWriteError | None:
+        return self._w.failed
+
+    def event(self, what: str, **fields: Any) -> None:
+        self._w.event(what, **fields)
+        if what in ENDING_EVENTS:
+            self.ended = what
+
+    def samples_batch(self, first: int, cmd: np.ndarray | None, meas: np.ndarray,
+                      valid: np.ndarray, state: str = "") -> None:
+        self._w.samples_batch(first, cmd, meas, valid, state)
+
+    def configure(self, act: Actuators) -> None:
+        """``act.configure()`` between a ``configure`` event and a ``configured`` one (its
+        failure is the caller's to log: :meth:`abort`)."""
+        self.event("configure", backend=act.backend)
+        act.configure()
+        self.event("configured", capacity=int(act.capacity))
+
+    def abort(self, e: BaseException, **fields: Any) -> None:
+        """Log why the attempt ended early (``abort`` with the error and ``fields``;
+        ``error`` when the run had already ended and something after it failed). Once per
+        error."""
+        if e is self._logged_error:
+            return
+        self._logged_error = e
+        text = f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
+        if self.ended is None:
+            self.event("abort", error=text, **fields)
+        else:
+            self.event("error", error=text, after=self.ended, **fields)
+
+    def close(self) -> None:
+        self._w.close()
+
+    def __enter__(self) -> "AttemptLog":
+        return self
+
+    def __exit__(self, typ: type[BaseException] | None, e: BaseException | None,
+                 tb: object) -> None:
+        if e is not None and not isinstance(e, RunStopped):   # a stop is logged as "stop"
+            self.abort(e)
+        self.close()
 
 
 class _Log:
@@ -409,7 +500,7 @@ class _Log:
         return call
 
 
-def _drain(act: Actuators, writer: "_Log | None", drain: float, u: np.ndarray, N: int) -> None:
+def _drain(act: Actuators, writer: "AttemptLog | None", drain: float, u: np.ndarray, N: int) -> None:
     """Log what the rig still reports after a stop (its stop ramp), for up to ``drain`` s."""
     t_end = time.monotonic() + drain
     while time.monotonic() < t_end:

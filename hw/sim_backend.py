@@ -13,6 +13,8 @@ as on a rig. The simulated rig is a fresh one per run, at rest on the plan's fir
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from hw.actuators import ActuatorStatus, Actuators, FeedbackBatch, LifecycleError
@@ -57,6 +59,11 @@ class SimActuators(Actuators):
     @property
     def exact_derivatives(self) -> bool:
         return True
+
+    def link(self) -> dict[str, Any]:
+        """The simulated rig: its scene (run log header)."""
+        scene = self._scene.name if self._scene is not None else self.spec.scene
+        return {"peer": f"the MuJoCo simulator, scene {scene}", "scene": str(scene)}
 
     def _configure(self) -> None:
         if self._loop is None:

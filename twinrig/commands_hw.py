@@ -20,9 +20,9 @@ from hw.emulator import add_emulate_arguments, emulate_from_args
 from hw.guard import TIMING_UNITS
 from hw.limits import command_matrix
 from hw.protocol import load_key, write_key
-from hw.runlog import check_log_path
+from hw.runlog import check_log_file
 from hw.rigs import rig_names, rig_spec
-from hw.runner import RunOptions, preflight, run_plan
+from hw.runner import AttemptLog, RunOptions, RunStopped, preflight, run_plan
 from hw.sim_backend import SimActuators
 from hw.taught import sidecar_path, to_taught, write_taught
 from models.entry_point import run_program
@@ -81,10 +81,13 @@ def _confirm(question: str, assume_yes: bool) -> bool:
         return False
 
 
-def _approach(args: argparse.Namespace, spec, plan: Plan, act, out: Path) -> bool:
+def _approach(args: argparse.Namespace, spec, plan: Plan, act, out: Path,
+              log: AttemptLog) -> bool:
     """``--approach``: move the rig from the set-point it holds to the plan's first, at
-    ``--approach-speed`` × its limits, shown before it runs. Returns whether it moved."""
-    act.configure()
+    ``--approach-speed`` × its limits, shown before it runs. Returns whether it moved. The
+    run's ``log`` gets the connection and the approach as events (the move's own samples go
+    to ``approach/run.log.jsonl``)."""
+    log.configure(act)
     pos = act.rig_position()
     if pos is None:
         return False
@@ -102,9 +105,16 @@ def _approach(args: argparse.Namespace, spec, plan: Plan, act, out: Path) -> boo
     ap.save(sub)
     mod = _rig_module(spec.name)
     settle = max(APPROACH_SETTLE, float(mod.settle_time(ap)))
+    log.event("approach", log=str(sub / RUN_LOG), duration=float(ap.t[-1]),
+              held=[float(x) for x in held], to=[float(x) for x in u0])
     with Progress("approach") as prog:
-        run_plan(ap, act, RunOptions(settle=settle), log=sub / RUN_LOG, progress=prog)
+        try:
+            run_plan(ap, act, RunOptions(settle=settle), log=sub / RUN_LOG, progress=prog)
+        except BaseException as e:
+            log.abort(e, during="approach", log=str(sub / RUN_LOG))
+            raise
         prog.done()
+    log.event("approach done")
     return True
 
 
@@ -150,17 +160,27 @@ def _cmd_run(args: argparse.Namespace) -> int:
             print("warning: unauthenticated session (--insecure-loopback): anyone on this "
                   "machine can send this rig datagrams", file=sys.stderr)
     out = Path(args.out)
-    try:
-        check_log_path(out / RUN_LOG)
+    try:   # the folder is made here, after every check: bad arguments leave none behind
+        log_path = check_log_file(out / RUN_LOG, "--out's run log")
     except TwinrigError:
         act.close()
         raise
-    with act:
-        if (udp is not None or can) and args.approach and _approach(args, spec, plan, act, out):
-            act.configure()   # a new session from where the approach left the rig
-        with Progress(f"running on {act.backend}") as prog:
-            run = play(mod, plan, act, options=opts, log=out / RUN_LOG, progress=prog)
-            prog.done()
+    # the log is opened before anything is sent: a rig that cannot be reached, a refusal or
+    # a crash leaves it saying what was attempted and why it ended (hw.runner.AttemptLog)
+    with act, AttemptLog(log_path, plan, act, pf.commands.shape[0]) as log:
+        try:
+            if (udp is not None or can) and args.approach and \
+                    _approach(args, spec, plan, act, out, log):
+                log.configure(act)   # a new session from where the approach left the rig
+            with Progress(f"running on {act.backend}") as prog:
+                run = play(mod, plan, act, options=opts, log=log, progress=prog)
+                prog.done()
+        except RunStopped:
+            raise                    # its message names the log
+        except BaseException:
+            print(f"note: the run log {str(log_path)!r} says what was "
+                  f"attempted and why it ended", file=sys.stderr)
+            raise
     timing = timing_metrics(run)
     run = measure(mod, plan, run, timing, {k: TIMING_UNITS.get(k, "") for k in timing})
     notes = measurement_notes(run)

@@ -17,16 +17,20 @@ from __future__ import annotations
 
 from dataclasses import replace
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import TYPE_CHECKING, Any, Callable, Mapping
 
 from planners.plan import Plan
 from sim.run import Run
 from sim.scene import Scene
 from twinrig.rigs.base import RigModule
 
+if TYPE_CHECKING:
+    from hw.runner import AttemptLog
+
 
 def play(rig: RigModule, plan: Plan, actuators: Any = None, settle: float | None = None,
-         scene: Scene | None = None, options: Any = None, log: str | Path | None = None,
+         scene: Scene | None = None, options: Any = None,
+         log: "str | Path | AttemptLog | None" = None,
          progress: Callable[[float], None] | None = None) -> Run:
     """Play ``plan`` on ``rig``: simulated (``actuators`` None) or through ``actuators``.
 
@@ -36,7 +40,8 @@ def play(rig: RigModule, plan: Plan, actuators: Any = None, settle: float | None
             with ``actuators``, ``options.settle`` when options are given).
         scene: the compiled scene (default: the rig's scene for this plan).
         options: :class:`hw.runner.RunOptions` (``actuators`` only).
-        log: path of the run log (``actuators`` only).
+        log: path of the run log, or the caller's open :class:`hw.runner.AttemptLog`
+            (``actuators`` only).
         progress: ``progress(fraction)``.
     """
     if actuators is None:
