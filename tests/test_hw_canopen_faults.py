@@ -108,7 +108,9 @@ def test_a_missing_node_is_refused_before_anything_is_configured(tmp_path):
     assert isinstance(err, DriveMissing)
     assert "node 4 (joint B.y) does not answer" in str(err) and "nothing was configured" in str(err)
     assert not (tmp_path / "drives.jsonl").exists()   # no drive was ever enabled
-    assert not (tmp_path / "run.log.jsonl").exists()
+    log = read_log(tmp_path / "run.log.jsonl")         # the attempt is logged, nothing ran
+    assert [e["what"] for e in log.events] == ["configure", "abort"] and log.k.size == 0
+    assert "node 4 (joint B.y) does not answer" in log.event("abort")["error"]
 
 
 def test_an_sdo_abort_during_configuration_is_refused_naming_the_object(tmp_path):
