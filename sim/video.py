@@ -25,6 +25,7 @@ import io
 import os
 import subprocess
 import sys
+from collections.abc import Callable
 from pathlib import Path
 
 import mujoco
@@ -124,7 +125,8 @@ def _camera(physics: dm_mujoco.Physics, camera: str | int | None, width: int,
 
 def render_frames(plan: Plan, scene: Scene | str | None = None, camera: str | int | None = None,
                   every_n: int | None = None, width: int = 320, height: int = 240, *,
-                  settle: float = 0.0, fps: float = DEFAULT_FPS
+                  settle: float = 0.0, fps: float = DEFAULT_FPS,
+                  progress: Callable[[float], None] | None = None
                   ) -> tuple[np.ndarray, np.ndarray]:
     """Replay ``plan`` on ``scene`` and render camera frames.
 
@@ -137,6 +139,8 @@ def render_frames(plan: Plan, scene: Scene | str | None = None, camera: str | in
         width, height: image size, pixels (the offscreen buffer is enlarged if needed).
         settle: extra time after the plan, s, as in :func:`sim.simulator.simulate`.
         fps: frame rate used when ``every_n`` is None, frames per simulated second.
+        progress: called with the fraction of the replay done (control steps played, 0..1),
+            about a hundred times and at the last step (``twinrig sim --video``'s bar).
     Returns:
         ``(t, frames)``: t (F,) sample times, s (k·ts for every n-th k, the first and the last
         step included); frames (F, height, width, 3) uint8 RGB.
@@ -163,7 +167,11 @@ def render_frames(plan: Plan, scene: Scene | str | None = None, camera: str | in
     frames: list[np.ndarray] = []
     cam: list[dm_mujoco.Camera] = []
 
+    tick = max(1, last // 100)
+
     def grab(k: int, physics: dm_mujoco.Physics) -> None:
+        if progress is not None and (k % tick == 0 or k == last):
+            progress(k / last if last else 1.0)
         if k % every_n and k != last:
             return
         try:
@@ -290,14 +298,17 @@ def _append(path: Path, t: np.ndarray, frames: np.ndarray, entity: str, encoding
 def add_video(plan: Plan, rrd_path: str | Path, scene: Scene | str | None = None, *,
               settle: float = 0.0, camera: str | int | None = None, every_n: int | None = None,
               width: int = 320, height: int = 240, fps: float = DEFAULT_FPS,
-              entity: str = VIDEO_ENTITY, encoding: str = "jpeg") -> int:
+              entity: str = VIDEO_ENTITY, encoding: str = "jpeg",
+              progress: Callable[[float], None] | None = None) -> int:
     """Render the run of ``plan`` and add its frames to the recording at ``rrd_path``.
 
     What ``twinrig sim <rig> --video`` calls after writing ``run.rrd``; pass the same scene
-    and settle time as the simulation so the frames show that run. Returns the frame count.
+    and settle time as the simulation so the frames show that run. ``progress``: the
+    rendering's, as in :func:`render_frames` (the rendering is most of the work; encoding and
+    merging the frames into the file follow it). Returns the frame count.
     """
     t, frames = render_frames(plan, scene, camera, every_n, width, height, settle=settle,
-                              fps=fps)
+                              fps=fps, progress=progress)
     log_video(rrd_path, t, frames, entity, encoding=encoding)
     return int(t.size)
 

@@ -160,9 +160,10 @@ def cmd_sim(args: argparse.Namespace) -> int:
     if args.video:
         from sim.video import RenderingError, add_video
 
-        print("  rendering camera frames offscreen ...", file=sys.stderr, flush=True)
         try:
-            nframes = add_video(plan, out / "run.rrd", scene, settle=settle)
+            with Progress("rendering camera frames offscreen") as prog:
+                nframes = add_video(plan, out / "run.rrd", scene, settle=settle, progress=prog)
+                prog.done()
         except RenderingError as e:
             raise TwinrigError(f"--video: {e}") from None
         print(f"  video: {nframes} camera frames added to {out / 'run.rrd'} (entity /camera)")

@@ -149,7 +149,8 @@ def _plan_json(folder: Path | None) -> dict[str, Any]:
 
 def write_report(src: ReportSource, out: str | Path, *, title: str | None = None,
                  run_rows: Sequence[MetricRow] | None = None,
-                 keep_figures: bool = False) -> Report:
+                 keep_figures: bool = False,
+                 progress: Callable[[float], None] | None = None) -> Report:
     """Draw ``src``'s figures into ``out`` (created) as PNGs and write ``out/report.html``.
 
     Args:
@@ -157,16 +158,22 @@ def write_report(src: ReportSource, out: str | Path, *, title: str | None = None
         run_rows: the metrics table to show instead of the run's own metrics (the regression
             passes its comparison with the golden values).
         keep_figures: keep the figure objects in the result (tests inspect their axes).
+        progress: called with the fraction of the figures drawn and saved (0 once they are
+            laid out, then after each PNG), for ``twinrig report``'s bar.
     """
     t0 = time.perf_counter()
     out = check_out_dir(out)
     out.mkdir(parents=True, exist_ok=True)
     figs = draw(src.plan, src.run)
     pngs, embedded = [], []
-    for f in figs:
+    if progress is not None:
+        progress(0.0)
+    for i, f in enumerate(figs):
         path = save(f, out)
         pngs.append(path)
         embedded.append(EmbeddedFigure(f.name, f.title, f.caption, path))
+        if progress is not None:
+            progress((i + 1) / len(figs))
     rig = src.rig
     planner = src.plan.planner if src.plan is not None else str(
         (src.run.meta if src.run is not None else {}).get("plan_planner", "?"))

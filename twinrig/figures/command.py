@@ -50,12 +50,14 @@ def cmd_report(args: argparse.Namespace) -> int:
     if args.plan is not None:
         classify(Path(args.plan))
     t0 = time.perf_counter()
-    print(f"  drawing the figures of {folder} ...", file=sys.stderr, flush=True)
     from twinrig.figures.build import write_report
     from twinrig.figures.source import open_source
+    from twinrig.report import Progress
 
-    src = open_source(folder, args.plan)
-    rep = write_report(src, out)
+    with Progress(f"drawing the figures of {folder}") as prog:
+        src = open_source(folder, args.plan)
+        rep = write_report(src, out, progress=prog)
+        prog.done()
     for note in src.notes:
         print(f"twinrig: note: {note}", file=sys.stderr)
     print(f"{src.rig} {src.kind} report: {len(rep.pngs)} figures "
