@@ -4,8 +4,10 @@
 
 1. pre-flight: :func:`hw.limits.check_plan` refuses a plan that breaks a rig limit, naming
    the joint, the sample and the limit, before anything is configured;
-2. configure, activate with the first set-points, then keep the rig's buffer filled
-   (:meth:`Actuators.space`) while reading feedback;
+2. the run log is opened (:class:`AttemptLog`: what is attempted, before anything is sent, so
+   that a rig that cannot be reached still leaves a log saying why); configure, activate with
+   the first set-points, then keep the rig's buffer filled (:meth:`Actuators.space`) while
+   reading feedback;
 3. every measured sample is checked (position range, following error) and written to the
    run log as it arrives (:mod:`hw.runlog`);
 4. a stop (requested, by the rig's watchdog, or by a check here) ends the run with
