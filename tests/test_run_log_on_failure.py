@@ -174,6 +174,32 @@ def test_a_run_that_ends_well_logs_the_attempt_before_the_run(belt_plan, tmp_pat
     assert log.k.size == log.header["samples"]
 
 
+def test_a_refused_run_and_an_approach_are_in_the_runs_log(belt_plan, tmp_path, capsys):
+    """The rig stands away from the plan's start: the refusal is the log's abort; with
+    --approach the run's log holds the approach (its samples in approach/) and the run."""
+    from hw.rigs import rig_spec
+    from hw.testing import emulator_thread, write_test_key
+
+    key = write_test_key(tmp_path)
+    with emulator_thread(rig_spec("belt"), initial=np.array([0.3])) as emu:
+        args = ["run", "belt", "--plan", belt_plan, "--backend",
+                f"udp://{emu.address[0]}:{emu.address[1]}", "--key", key, "--no-record",
+                "--settle", "0.01"]
+        rc, _, err = run_cli(capsys, *args, "--out", tmp_path / "refused")
+        assert rc == 2 and "stands at" in err, err
+        log = read_log(tmp_path / "refused" / RUN_LOG)
+        assert _events(log) == ["configure", "configured", "abort"] and log.k.size == 0
+        assert "stands at" in log.event("abort")["error"] and log.header["authenticated"]
+        rc, _, err = run_cli(capsys, *args, "--out", tmp_path / "ok", "--approach", "--yes")
+        assert rc == 0, err
+    log = read_log(tmp_path / "ok" / RUN_LOG)
+    assert _events(log) == ["configure", "configured", "approach", "approach done",
+                            "configure", "configured", "start", "end"]
+    ap = log.event("approach")
+    assert ap["held"] == [0.3] and Path(ap["log"]) == tmp_path / "ok" / "approach" / RUN_LOG
+    assert read_log(ap["log"]).event("end") is not None
+
+
 # ---------------------------------------------------------------------------- one header
 def test_the_emulators_logs_carry_the_same_header(tmp_path):
     from hw.rigs import rig_spec
