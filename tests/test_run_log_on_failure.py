@@ -239,3 +239,25 @@ def test_emulate_bus_log_refuses_a_file_that_is_not_a_log(tmp_path, capsys):
                            "--log", notes, "--max-wall", "0.1")
     assert rc == 2 and err.startswith("twinrig: error: --log ") and "refusing to overwrite" in err
     assert notes.read_text() == "my notes\n" and out == "", "refused before the bus was opened"
+
+
+def test_a_refused_log_path_leaves_no_folder_behind(tmp_path, monkeypatch):
+    """The probe of an unwritable folder fails (as on a read-only mount, which permission
+    bits do not show to root): the folders the check made are removed again."""
+    import errno
+    import os
+
+    import hw.runlog as runlog
+    from models.errors import ParameterError
+
+    real_open = os.open
+
+    def refuse_probe(path, *a, **kw):
+        if ".probe-" in str(path):
+            raise OSError(errno.EROFS, "Read-only file system")
+        return real_open(path, *a, **kw)
+
+    monkeypatch.setattr(runlog.os, "open", refuse_probe)
+    with pytest.raises(ParameterError, match="is not writable: .*Read-only file system"):
+        runlog.check_log_file(tmp_path / "a" / "b" / "run.log.jsonl", "--log")
+    assert list(tmp_path.iterdir()) == []
