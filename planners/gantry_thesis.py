@@ -268,7 +268,8 @@ class _IncrementSearch:
         da = mu[:, None] * dh
         db = np.zeros_like(da) if self.single else da - d  # h) complementary motion, eq. 4.11
         acc_b = (db - vb * T) / (T * T)                    # i) B's acceleration
-        feas_b = (np.abs(acc_b) <= ab * (1 + 1e-9)).all(axis=1)  # j)
+        feas_b = (np.abs(acc_b) <= ab * (1 + _TOL)).all(axis=1)  # j) (rounding only: a 1e-9
+        # slack here let the sampled plan exceed B's limit by 1.0002e-9 of it)
         return _Trials(feas_a, feas_a & feas_b, da, db)
 
     def _slow(self, da: np.ndarray, db: np.ndarray) -> np.ndarray:

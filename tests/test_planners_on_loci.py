@@ -219,6 +219,16 @@ def test_gantry_planners_on_random_smooth_curves(seed, a):
         check_gantry_plan(rig, locus, planner(rig, locus))
 
 
+@pytest.mark.parametrize("seed, n, a", [(420114, 6, 0.5), (387835, 8, 1.0)])
+def test_gantry_planners_hold_the_limits_on_curves_found_by_a_wider_scan(seed, n, a):
+    # a scan over 40 random curves found these two: the thesis planner's B check accepted
+    # 1e-9 of slack, and the sampled B.y then exceeded its limit by 1.0002e-9 of it
+    rig = DualGantryParams().with_limits(a)
+    locus = ll.random_smooth(seed, n=n, r_min=0.006, size=0.05, length=0.06)
+    for planner in (plan_optimal, plan_thesis):
+        check_gantry_plan(rig, locus, planner(rig, locus))
+
+
 @PROPERTY
 @given(seed=st.integers(0, 10_000))
 def test_arm_planners_on_random_smooth_curves(seed):
