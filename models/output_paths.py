@@ -46,7 +46,8 @@ class OutputKind:
 
 
 PLAN_FOLDER = OutputKind("plan folder", markers=("plan.json", "plan.csv"))
-RUN_FOLDER = OutputKind("run folder", markers=("metrics.json", "run.csv", "run.log.jsonl"))
+RUN_FOLDER = OutputKind("run folder", markers=("metrics.json", "run.csv", "run.log.jsonl",
+                                              "previous/run.log.jsonl"))
 REGRESS_FOLDER = OutputKind("regression output folder",
                             markers=("*/plan/plan.json", "*/run/metrics.json"))
 JSON_FILE = OutputKind("JSON file", suffixes=(".json",))

@@ -261,3 +261,27 @@ def test_a_refused_log_path_leaves_no_folder_behind(tmp_path, monkeypatch):
     with pytest.raises(ParameterError, match="is not writable: .*Read-only file system"):
         runlog.check_log_file(tmp_path / "a" / "b" / "run.log.jsonl", "--log")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_failed_attempt_in_an_earlier_runs_folder_sets_that_run_aside(belt_plan, tmp_path,
+                                                                         capsys):
+    # the earlier run's results must not sit beside the log of an attempt that failed, and a
+    # connection failure must not destroy them either: they move to previous/
+    out = tmp_path / "run"
+    rc, _, _ = run_cli(capsys, "run", "belt", "--plan", belt_plan, "--out", out, "--no-record")
+    assert rc == 0 and (out / "run.csv").is_file()
+    first = (out / "metrics.json").read_text()
+    port = _silent_port()
+    rc, _, err = run_cli(capsys, "run", "belt", "--plan", belt_plan, "--backend",
+                         f"udp://127.0.0.1:{port}", "--insecure-loopback", "--out", out)
+    assert rc == 2
+    assert "held an earlier run" in err and "previous" in err
+    assert not (out / "run.csv").exists() and not (out / "metrics.json").exists()
+    assert (out / "previous" / "metrics.json").read_text() == first
+    assert (out / "previous" / "run.csv").is_file()
+    assert _events(read_log(out / RUN_LOG))[-1] == "abort"
+    assert _events(read_log(out / "previous" / RUN_LOG))[-1] == "end"
+    # and the folder is still a run folder a third attempt may use
+    rc, _, _ = run_cli(capsys, "run", "belt", "--plan", belt_plan, "--out", out, "--no-record")
+    assert rc == 0 and (out / "run.csv").is_file()
+    assert _events(read_log(out / "previous" / RUN_LOG))[-1] == "abort"

@@ -32,11 +32,36 @@ from models.output_paths import (JSON_FILE, RUN_FOLDER, TAUGHT_FILE, check_outpu
 from models.signal import ChebyshevLowPass
 from models.validate import in_range, non_negative, positive
 from planners.plan import Plan
-from sim.run import RUN_RRD, Run
+from sim.run import METRICS_JSON, RUN_CSV, RUN_RRD, Run
 from twinrig.pipeline import measure, play
 from twinrig.report import Progress, print_metrics, print_notes
 
 RUN_LOG = "run.log.jsonl"
+#: where an earlier run's files go when ``--out`` names its folder again
+PREVIOUS = "previous"
+
+
+def set_aside_previous_run(out: Path) -> list[str]:
+    """Move an earlier run's files in ``out`` (run.csv, metrics.json, run.rrd, its log) into
+    ``out/previous/`` (replacing an older one), so that an attempt that fails leaves its own
+    log beside nothing that looks like its result, and loses no good earlier run. Returns the
+    names moved."""
+    names = [n for n in (RUN_CSV, METRICS_JSON, RUN_RRD, RUN_LOG) if (out / n).is_file()]
+    if not names:
+        return []
+    prev = out / PREVIOUS
+    try:
+        if prev.is_dir():
+            for old in prev.iterdir():
+                if old.is_file():
+                    old.unlink()
+        prev.mkdir(exist_ok=True)
+        for n in names:
+            (out / n).replace(prev / n)
+    except OSError as e:
+        raise ParameterError(f"--out {str(out)!r}: cannot move the earlier run into "
+                             f"{PREVIOUS}/: {e.strerror}") from None
+    return names
 
 
 def _rig_module(name: str):
@@ -161,6 +186,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
                   "machine can send this rig datagrams", file=sys.stderr)
     out = Path(args.out)
     try:   # the folder is made here, after every check: bad arguments leave none behind
+        moved = set_aside_previous_run(out)
+        if moved:
+            print(f"note: {out} held an earlier run: its {', '.join(moved)} moved to "
+                  f"{out / PREVIOUS}", file=sys.stderr)
         log_path = check_log_file(out / RUN_LOG, "--out's run log")
     except TwinrigError:
         act.close()
