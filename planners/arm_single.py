@@ -44,7 +44,9 @@ P_A − P_B equals the locus point). Appendix E, as read here (docs/readings.md 
 - The resampled plan is then checked at every sample (second differences, with rest before
   the first and after the last sample). Where the join or the resampling makes it exceed a
   limit by a ratio ρ > 1, time is stretched uniformly by √ρ (accelerations scale with the
-  inverse square of a time scaling) and the check repeated; the factor is reported as
+  inverse square of a time scaling) and the check repeated, then by ρ^(1/p) with p measured
+  from the last two tries (a kink of the resampled law falls only as the inverse of the
+  stretch, :func:`stretch_exponent`); the factor is reported as
   ``metrics["slowdown"]`` (1.0 when none was needed).
 
 The plan's columns follow docs/readings.md §3: ``A.alpha, A.beta, B.alpha, B.beta`` (commanded),
@@ -685,6 +687,46 @@ class TimedPoses(NamedTuple):
     q: dict[str, np.ndarray]    #: commanded positions of ``JOINTS`` by name (N,), rad
 
 
+def stretch_exponent(before: tuple[float, float] | None, now: tuple[float, float]) -> float:
+    """How the worst ratio falls with the time stretch, ρ ∝ scale^−p, p in [1, 2].
+
+    A smooth time law's accelerations fall as 1/scale² (p = 2, the first try); a kink of the
+    resampled law (a velocity step between two samples) gives a second difference that falls
+    only as 1/scale (p = 1): stretching by √ρ then leaves √ρ, and never reaches 1 (a random
+    arc chain was refused at 1.006x after 8 tries). From the second try on, p is measured from
+    the two last tries ``(scale, ratio)`` and clamped to [1, 2] (1 when the ratio did not fall).
+    """
+    if before is None:
+        return 2.0
+    (s0, r0), (s1, r1) = before, now
+    if s1 <= s0 or r1 >= r0:
+        return 1.0
+    return min(2.0, max(1.0, math.log(r0 / r1) / math.log(s1 / s0)))
+
+
+#: slow-down tries by √ρ before the stretch exponent is measured (:func:`stretch_exponent`)
+_SQRT_TRIES = 3
+
+
+def _least_stretch(spec: SingleArmSpec,
+                   resample_at: Callable[[float], tuple[np.ndarray, np.ndarray]],
+                   lo: float, hi: float, at_hi: tuple[np.ndarray, np.ndarray, LimitCheck],
+                   rel_tol: float = 1e-4) -> tuple[np.ndarray, np.ndarray, LimitCheck]:
+    """Bisect the stretch between ``lo`` (breaks a limit) and ``hi`` (within, its samples
+    ``at_hi``) down to ``rel_tol``: a step by ρ^(1/p) with p < 2 may stretch more than needed.
+    Returns the samples and check of the least stretch found within the limits."""
+    best = at_hi
+    while hi / lo > 1.0 + rel_tol:
+        mid = math.sqrt(lo * hi)
+        t, s = resample_at(mid)
+        check = check_limits(spec, s)
+        if check.ratio <= 1.0 + LIMIT_TOL:
+            hi, best = mid, (t, s, check)
+        else:
+            lo = mid
+    return best
+
+
 def slow_down_within_limits(spec: SingleArmSpec,
                             resample_at: Callable[[float], tuple[np.ndarray, np.ndarray]],
                             what: str, max_tries: int
@@ -693,17 +735,26 @@ def slow_down_within_limits(spec: SingleArmSpec,
     the limits, and pose robot A on it with B holding still at the start.
 
     ``resample_at(scale) -> (t, s)`` gives the samples for a time stretch ``scale``; a limit
-    exceeded by a ratio ρ is cured by stretching √ρ more (accelerations scale as 1/scale²).
+    exceeded by a ratio ρ is cured by stretching ρ^(1/p) more, p = 2 at first (accelerations
+    scale as 1/scale²) and then as measured (:func:`stretch_exponent`).
     Returns ``(t, s, ratio, q)`` with ``q`` the four joints' commanded positions by name.
     """
     scale = 1.0
-    for _ in range(max_tries):
+    before: tuple[float, float] | None = None      # (scale, ratio) of the try before
+    for k in range(max_tries):
         t, s = resample_at(scale)
         check = check_limits(spec, s)
         ratio = check.ratio
         if ratio <= 1.0 + LIMIT_TOL:
+            if k > _SQRT_TRIES and before is not None:
+                t, s, check = _least_stretch(spec, resample_at, before[0], scale, (t, s, check))
+            ratio = check.ratio
             break
-        scale *= math.sqrt(ratio) * (1 + 1e-6)
+        # √ρ while that converges (the thesis's loci need one or two); then ρ^(1/p), p as
+        # measured, and a bisection back to the least stretch within the limits
+        p = 2.0 if k < _SQRT_TRIES else stretch_exponent(before, (scale, ratio))
+        before = (scale, ratio)
+        scale *= ratio ** (1.0 / p) * (1 + 1e-6)
     else:
         raise InfeasibleError(
             f"{what} still exceeds a limit by {ratio:.4g}x after {max_tries} uniform "

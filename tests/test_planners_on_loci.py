@@ -229,6 +229,18 @@ def test_gantry_planners_hold_the_limits_on_curves_found_by_a_wider_scan(seed, n
         check_gantry_plan(rig, locus, planner(rig, locus))
 
 
+@pytest.mark.parametrize("seed, n, r_min", [(868334, 3, 0.006), (720778, 6, 0.01),
+                                             (857504, 3, 0.003), (923233, 3, 0.006)])
+def test_appendix_e_plans_curves_its_slow_down_had_refused(seed, n, r_min):
+    # a scan over 60 random curves found these: Appendix E's slow-down stretched by √ρ each
+    # time, a kink of its resampled law falls only as 1/stretch, and it was refused at
+    # 1.002–1.008x after 8 tries while the exact optimum planned them
+    spec = SingleArmSpec(ll.random_smooth(seed, n=n, r_min=r_min, size=0.05, length=0.06))
+    plan = plan_single_appendix_e(spec)
+    check_single_arm(plan, spec)
+    assert plan.t[-1] >= plan_single_optimal(spec, n_grid=600).t[-1] * (1 - 0.01)
+
+
 @PROPERTY
 @given(seed=st.integers(0, 10_000))
 def test_arm_planners_on_random_smooth_curves(seed):
