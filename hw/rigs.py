@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from models import command_ranges
 from models import rigs as registry
 from models.errors import ParameterError
 from models.validate import as_float, positive
@@ -237,13 +238,15 @@ def screw_counts_per_m(pulses_per_rev: float = ENCODER_PULSES_PER_REV, lead: flo
     return positive("pulses_per_rev", pulses_per_rev, "pulse/rev") / positive("lead", lead, "m/rev")
 
 
-def belt_rig(period: float = registry.rig("belt").period, position_range: float = 100.0,
+def belt_rig(period: float = registry.rig("belt").period,
+             position_range: float = command_ranges.BELT_POSITION_RANGE,
              velocity: float = 100.0, acceleration: float = 2e4, following_error: float = 5.0,
              laser_half_range: float = 0.05, laser_resolution: float = 1e-5,
              start_tolerance: float = 0.01) -> RigSpec:
     """The belt-driven machine (ch. 2); defaults in the module docstring."""
-    lim = JointLimits("belt.motor", -position_range, position_range, velocity, acceleration,
-                      following_error, start_tolerance=start_tolerance)
+    lo, hi = command_ranges.belt(position_range)["belt.motor"]
+    lim = JointLimits("belt.motor", lo, hi, velocity, acceleration, following_error,
+                      start_tolerance=start_tolerance)
     d = registry.rig("belt")
     return RigSpec(d.name, d.scene, period, (lim,),
                    (Encoder("belt.motor", "belt.motor", rotary_counts_per_rad()),
@@ -257,11 +260,13 @@ def arms_rig(period: float = registry.rig("arms").period, velocity: float = 2.0,
     """The two Performer arms (ch. 3); joint ranges and encoders from ``models.arm``."""
     from models.arm import DualArmParams
     p = params if params is not None else DualArmParams()
+    ranges = command_ranges.arms(p)
     limits, chans = [], []
     for robot, arm in (("A", p.a), ("B", p.b)):
         cf = arm.counts_per_rad
-        for i, (j, rng) in enumerate((("alpha", arm.alpha_range), ("beta", arm.beta_range))):
+        for i, j in enumerate(("alpha", "beta")):
             name = f"{robot}.{j}"
+            rng = ranges[name]
             limits.append(JointLimits(name, rng[0], rng[1], velocity, acceleration, following_error,
                                       start_tolerance=start_tolerance))
             chans.append(Encoder(name, name, cf[i]))
@@ -276,10 +281,12 @@ def gantry_rig(period: float = registry.rig("gantry").period, velocity: float = 
     from models.gantry import DualGantryParams
     p = params if params is not None else DualGantryParams()
     cf = screw_counts_per_m(lead=screw_lead)
+    ranges = command_ranges.gantry(p)
     limits, chans = [], []
-    for robot, g in (("A", p.a), ("B", p.b)):
-        for ax, rng in (("x", g.x_range), ("y", g.y_range)):
+    for robot in ("A", "B"):
+        for ax in ("x", "y"):
             name = f"{robot}.{ax}"
+            rng = ranges[name]
             limits.append(JointLimits(name, rng[0], rng[1], velocity, acceleration, following_error,
                                       unit="m", start_tolerance=start_tolerance))
             chans.append(Encoder(name, name, cf))

@@ -9,6 +9,8 @@ dotted paths (imported only when wanted, so the layers keep pointing one way):
 - ``cli``: the rig's CLI glue (``twinrig.rigs.<name>``: planning options, metrics, recording,
   scenarios — a :class:`twinrig.rigs.base.Rig`);
 - ``hw_spec``: a function returning its :class:`hw.rigs.RigSpec` (limits, sensors);
+- ``command_ranges``: a function in ``models`` returning each joint's command range
+  (:mod:`models.command_ranges`), which ``hw_spec`` and the simulator's action bounds share;
 - ``scene_for``: optionally, a function ``plan -> Scene`` when a plan's own parameters must be
   written into the scene (the belt's); otherwise the scene file as it is.
 
@@ -44,6 +46,8 @@ class RigDescription:
         help: one line for help texts.
         cli: dotted module path of the rig's CLI glue.
         hw_spec: ``module:function`` returning the rig's ``hw.rigs.RigSpec``.
+        command_ranges: ``module:function`` (a module of ``models``) returning
+            ``{joint: (lower, upper)}``, rad or m; "" when the rig states none.
         scene_for: ``module:function`` ``plan -> Scene``, or "" for the scene file as it is.
         compare: one line saying what ``twinrig compare <rig>`` reproduces, or "" if none.
     """
@@ -59,6 +63,7 @@ class RigDescription:
     hw_spec: str
     scene_for: str = ""
     compare: str = ""
+    command_ranges: str = ""
 
     def __post_init__(self) -> None:
         if not self.name or not self.name.isidentifier():
@@ -75,7 +80,7 @@ class RigDescription:
             v = getattr(self, k)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
                 raise ParameterError(f"rig {self.name!r}: {k} must be > 0, got {v!r}")
-        for k in ("hw_spec", "scene_for"):
+        for k in ("hw_spec", "scene_for", "command_ranges"):
             v = getattr(self, k)
             if v and ":" not in v:
                 raise ParameterError(f"rig {self.name!r}: {k} must be 'module:function', "
@@ -132,16 +137,19 @@ register(RigDescription(
     lowpass_hz=100.0,
     help="belt-driven machine (thesis ch. 2): trapezoid + feed-forward compensator",
     cli="twinrig.rigs.belt", hw_spec="hw.rigs:belt_rig",
+    command_ranges="models.command_ranges:belt",
     scene_for="sim.belt_scene:scene_for_plan"))
 register(RigDescription(
     name="arms", scene="dual_arm", joints=("A.alpha", "A.beta", "B.alpha", "B.beta"),
     units=("rad",) * 4, period=2e-3, lowpass_hz=20.0,
     help="two Performer-style arms (thesis ch. 3): two-stage cooperative planner vs one arm",
     cli="twinrig.rigs.arms", hw_spec="hw.rigs:arms_rig",
+    command_ranges="models.command_ranges:arms",
     compare="Table 3.2: one arm vs the pair, minimum time and equal-time accuracy"))
 register(RigDescription(
     name="gantry", scene="dual_gantry", joints=("A.x", "A.y", "B.x", "B.y"), units=("m",) * 4,
     period=2e-3, lowpass_hz=20.0,
     help="two XY gantries (thesis ch. 4): minimum-time cooperative planning, thesis vs optimum",
     cli="twinrig.rigs.gantry", hw_spec="hw.rigs:gantry_rig",
+    command_ranges="models.command_ranges:gantry",
     compare="Table 4.3: single gantry, thesis planner and exact optimum on the S and V"))

@@ -18,13 +18,14 @@ with dm_env agents and dm_control's viewer:
   actuator by the intersection of (:func:`action_bounds`, which says for each bound where it
   comes from): the actuator's ``ctrlrange`` where ``ctrllimited``; for a position servo, its
   joint's ``range`` where limited; and the rig's command range — the ``lower``/``upper`` of
-  its hardware description's joint limits (:func:`rig_limits`). For the thesis rigs: the
+  command ranges the hardware description enforces too (:func:`rig_limits`). For the thesis rigs: the
   arms' and gantries' MJCF give each actuator a ``ctrlrange`` equal to its joint's range (the
   gantries' travel [0, 0.4] m; the arms' joint ranges of ``models.arm``), which the rigs'
   limits repeat; the belt's motor pulley turns without a range and its actuator has no
   ``ctrlrange`` (MuJoCo would clamp ``twinrig sim``'s commands silently, and ``sim`` studies
   plans a rig would refuse), so its bound is the rig's command range, ±100 rad
-  (``hw.rigs.belt_rig``). Only an actuator that none of these bounds gets ±``mjMAXVAL`` as in
+  (:mod:`models.command_ranges`). Only an actuator that none of these bounds gets
+  ±``mjMAXVAL`` as in
   dm_control. An action of the wrong shape, not finite or outside the bounds is refused
   (:class:`ParameterError` naming the bound and its source), never clipped.
 - **Observation** (dict of float64 arrays):
@@ -196,20 +197,19 @@ class ActionBounds:
 
 def rig_limits(rig: str) -> dict[str, tuple[float, float]]:
     """The command range (lower, upper), rad or m, of each joint of the registered ``rig``:
-    its hardware description's joint limits (``hw.rigs``, the ``RigSpec`` the emulator and the
-    pre-flight check enforce), reached through the registry's ``hw_spec`` path (resolved when
-    called: no module of ``sim`` imports ``hw``). ``{}`` for a rig that is not registered or
-    has no hardware description."""
+    the registry's ``command_ranges`` (:mod:`models.command_ranges`, the same ranges the
+    hardware description ``hw.rigs`` enforces; ``sim`` imports nothing of ``hw``). ``{}`` for
+    a rig that is not registered or states none."""
     from models import rigs as registry
 
     try:
         desc = registry.rig(rig)
     except ParameterError:
         return {}
-    if not desc.hw_spec:
+    if not desc.command_ranges:
         return {}
-    spec = registry.resolve(desc.hw_spec)()
-    return {lim.name: (float(lim.lower), float(lim.upper)) for lim in spec.limits}
+    ranges = registry.resolve(desc.command_ranges)()
+    return {name: (float(lo), float(hi)) for name, (lo, hi) in ranges.items()}
 
 
 def action_bounds(scene: Scene, limits: Mapping[str, tuple[float, float]] | None = None

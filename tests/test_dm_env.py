@@ -141,7 +141,7 @@ def test_action_bounds_from_ctrlrange_and_bad_actions(belt_plan):
                       ("x", "numbers")):
         with pytest.raises(ParameterError, match=what):
             env.step(bad)
-    # the belt's MJCF has no ctrlrange: the rig's command range bounds it (hw.rigs)
+    # the belt's MJCF has no ctrlrange: the rig's command range bounds it (models.command_ranges)
     rig = make_env(belt_plan).action_spec()
     assert rig.minimum.tolist() == [-100.0] and rig.maximum.tolist() == [100.0]
     unlimited = make_env(belt_plan, limits={}).action_spec()
@@ -391,3 +391,22 @@ def test_an_action_outside_the_gantry_travel_is_refused_naming_the_bound():
     with pytest.raises(ParameterError, match=r"'A.x'.*\[0, 0.4\] m \(ctrlrange ∩ joint range ∩ "
                                              r"rig limits\), got 0.41"):
         env.step(bad)
+
+
+def test_the_simulator_needs_nothing_of_hw_for_its_action_bounds():
+    # layers point one way (models <- planners <- sim, hw): the bounds come from
+    # models.command_ranges, the same ranges hw.rigs enforces; checked in a fresh process
+    import subprocess
+    import sys
+
+    code = ("import sys; import sim.dm_env as d; "
+            "r = {k: d.rig_limits(k) for k in ('belt', 'arms', 'gantry')}; "
+            "assert all(r.values()), r; "
+            "bad = [m for m in sys.modules if m == 'hw' or m.startswith('hw.')]; "
+            "assert not bad, bad")
+    subprocess.run([sys.executable, "-c", code], check=True)
+    from hw.rigs import rig_spec
+    from sim.dm_env import rig_limits
+    for rig in ("belt", "arms", "gantry"):
+        spec = rig_spec(rig)
+        assert rig_limits(rig) == {lim.name: (lim.lower, lim.upper) for lim in spec.limits}
