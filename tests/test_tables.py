@@ -77,15 +77,32 @@ def test_fastest_cooperative_bisects_on_what_decomposes(monkeypatch, tmp_path):
     # 2 converges on it from below, and the result is cached by its key
     from models.errors import InfeasibleError
 
+    import dataclasses
+
+    import planners.two_stage_fastest as fastest
+    from planners.coop_trajectory import V_MAX_C
+
+    @dataclasses.dataclass(frozen=True)
+    class StandInPlan:
+        duration: float
+        metrics: dict
+        params: dict
+
+    @dataclasses.dataclass(frozen=True)
+    class StandInResult:
+        plan: StandInPlan
+
     tried = []
 
-    def two_stage_plan(factor, ee_speed_max=None, node_budget=20000, locus=None):
+    def plan_two_stage(spec):       # the bisection is the one of `plan arms --fastest`
+        factor = spec.v_max / V_MAX_C
+        assert spec.ee_speed_max == V_MAX_C and spec.node_budget == 50
         tried.append(factor)
-        if factor > 1.3:
+        if factor > 1.3 + 1e-12:
             raise InfeasibleError("too fast")
-        return types.SimpleNamespace(plan=types.SimpleNamespace(duration=2.0 / factor))
+        return StandInResult(StandInPlan(duration=2.0 / factor, metrics={}, params={}))
 
-    monkeypatch.setattr(t32, "two_stage_plan", two_stage_plan)
+    monkeypatch.setattr(fastest, "plan_two_stage", plan_two_stage)
     cache = tmp_path / "fc.json"
     fc = t32.fastest_cooperative(iterations=10, node_budget=50, cache=cache)
     assert 1.3 - 1 / 2 ** 10 <= fc["factor"] <= 1.3

@@ -113,34 +113,20 @@ def fastest_cooperative(hi: float = 2.0, iterations: int = 8, node_budget: int =
                 return d["result"]
         except (json.JSONDecodeError, KeyError):
             pass
-    attempts = []
+    # the same bisection as `twinrig plan arms --fastest` (planners.two_stage_fastest): 1 must
+    # plan, then hi, then `iterations` halvings of [1, hi]; the plan at the factor is kept
+    from planners.two_stage_fastest import fastest_factor
 
-    def ok(f: float) -> bool:
-        try:
-            two_stage_plan(f, ee_speed_max=V_MAX_C, node_budget=node_budget)
-            attempts.append((f, True))
-            return True
-        except InfeasibleError:
-            attempts.append((f, False))
-            return False
-
-    lo = 1.0
-    if not ok(lo):
+    try:
+        found = fastest_factor(two_stage_spec(1.0, ee_speed_max=V_MAX_C, node_budget=node_budget),
+                               hi=hi, iterations=iterations, halvings=0)
+    except InfeasibleError:
         raise InfeasibleError("the two-stage planner cannot decompose even the specified "
-                              "trajectory with each end effector within v_max^c")
-    h = hi
-    if ok(h):
-        lo = h
-    else:
-        for _ in range(iterations):
-            mid = 0.5 * (lo + h)
-            if ok(mid):
-                lo = mid
-            else:
-                h = mid
-    res = two_stage_plan(lo, ee_speed_max=V_MAX_C, node_budget=node_budget)
+                              "trajectory with each end effector within v_max^c") from None
+    lo = found.factor
     out = {"factor": lo, "duration": CoopTrajectory(s_locus(), V_MAX_C * lo, A_MAX_C * lo).duration,
-           "plan_duration": res.plan.duration, "attempts": attempts}
+           "plan_duration": found.result.plan.duration,
+           "attempts": [list(a) for a in found.attempts]}
     if cache is not None:
         cache.parent.mkdir(parents=True, exist_ok=True)
         cache.write_text(json.dumps({"key": key, "result": out}, indent=1))
