@@ -778,7 +778,8 @@ def _refuse_if_certified(spec: TwoStageSpec, rel: np.ndarray, traj: CoopTrajecto
     if cert is not None:
         seed = seed_solution(spec.arms, rel, spec.T, spec.f)
         raise InfeasibleError(f"two-stage planner: {cert.text()}; lower v_max^c and a_max^c"
-                              f"{_speed_hint(spec, seed)}")
+                              f"{_speed_hint(spec, seed)}, or plan both arms' own minimum-time "
+                              f"motion along the locus with --planner coop-optimal")
 
 
 def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None = None

@@ -42,6 +42,7 @@ from planners.gantry_common import second_differences
 from planners.gantry_optimal import plan_optimal
 from planners.gantry_thesis import plan_thesis
 from planners.locus import Locus, v_locus
+from planners.arm_coop_optimal import CoopOptimalSpec, plan_coop_optimal
 from planners.two_stage import TwoStageSpec, objective_knots, plan_two_stage
 from planners.two_stage_fastest import fastest_factor
 from planners.two_stage_fastest import scaled as fastest_scaled
@@ -171,6 +172,14 @@ def test_two_stage_refuses_proven_infeasible_with_a_speed_factor_that_plans(name
     slow = dataclasses.replace(spec, v_max=spec.v_max * c, a_max=spec.a_max * c,
                                node_budget=4000)
     check_two_stage(plan_two_stage(slow), slow)
+    # the other planner it names plans the locus too (a reduced search: the constant split)
+    assert "--planner coop-optimal" in msg
+    coop = plan_coop_optimal(CoopOptimalSpec(spec.locus, evaluations=0, n_grid=400))
+    rel = np.stack([coop["rel_x"], coop["rel_y"]], 1)
+    assert np.max(spec.locus.distance(rel)) <= 1e-9
+    sd = np.diff(np.stack([coop[j] for j in ("A.alpha", "A.beta", "B.alpha", "B.beta")], 1),
+                 2, axis=0) / TS**2
+    assert np.max(np.abs(sd)) <= F * (1 + 1e-6)
 
 
 def test_two_stage_plans_the_figure8_close_to_the_default_speed():
