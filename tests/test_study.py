@@ -5,6 +5,8 @@ the pipeline's own (plan → MuJoCo → belt metrics)."""
 
 from __future__ import annotations
 
+import re
+
 import json
 import math
 import tomllib
@@ -198,7 +200,8 @@ points = 2
     assert main(["sweep", str(_write(tmp_path, text)), "--out", str(out)]) == 0
     printed = capsys.readouterr()
     assert "4 points computed (in-process)" in printed.out
-    assert "sweep: 4/4 points" in printed.err  # plain progress lines when not on a terminal
+    # plain progress lines when not on a terminal, the project's Progress format
+    assert re.search(r"  sweep 100 %  4/4 points, [\d.]+ points/s, 0m00s left", printed.err)
     for name in ("residual_vibration.png", "final_error.png", "study.rrd", "points.parquet"):
         assert (out / name).stat().st_size > 0
     # started again: nothing to compute, the same table

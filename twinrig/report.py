@@ -149,14 +149,15 @@ class Progress:
             self.stream.write(text + "\n")
             self.stream.flush()
 
-    def done(self) -> None:
-        """The work is complete: show 100 % and end the display."""
+    def done(self, message: str = "") -> None:
+        """The work is complete: show 100 % (with ``message``) and end the display."""
         if self._closed:
             return
         if self.tty:
-            self._draw(1.0, "")
-        elif self.plain_updates and self._printed_bucket < self._bucket(1.0):
-            self._emit(1.0, "")
+            self._draw(1.0, message)
+        elif self.plain_updates and (self._printed_bucket < self._bucket(1.0)
+                                     or (message and message != self._last_text)):
+            self._emit(1.0, message)
         self.close()
 
     def close(self) -> None:

@@ -8,7 +8,6 @@ are written in the order they finish but tabled in point order.
 from __future__ import annotations
 
 import math
-import sys
 import time
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -52,22 +51,22 @@ def _fmt_time(s: float) -> str:
 
 
 class SweepProgress:
-    """Points done, rate and time left: a tqdm bar on a terminal, plain lines otherwise
-    (at most one every ``every`` seconds, and the last)."""
+    """Points done, rate and time left, shown by the project's one progress display
+    (:class:`twinrig.report.Progress`: a tqdm bar on a terminal, plain lines otherwise — at
+    most one every ``every`` seconds, and the last)."""
 
     def __init__(self, total: int, already: int, stream: TextIO | None = None,
                  every: float = 5.0) -> None:
-        self.total, self.done, self._start_done = total, already, already
-        self.stream = stream if stream is not None else sys.stderr
-        self.every = every
-        self.t0 = time.perf_counter()
-        self._last = -math.inf
-        self._bar: Any = None
-        if getattr(self.stream, "isatty", lambda: False)():
-            from tqdm import tqdm
+        from twinrig.report import Progress
 
-            self._bar = tqdm(total=total, initial=already, unit="point", file=self.stream,
-                             desc="sweep", dynamic_ncols=True)
+        self.total, self.done, self._start_done = total, already, already
+        self.t0 = time.perf_counter()
+        self._display = Progress("sweep", stream=stream, step=0.1, gap=every, interval=every)
+        self._display.update(self.fraction, self.line())
+
+    @property
+    def fraction(self) -> float:
+        return self.done / self.total if self.total > 0 else 1.0
 
     def rate(self) -> float:
         dt = time.perf_counter() - self.t0
@@ -77,22 +76,17 @@ class SweepProgress:
     def line(self) -> str:
         r = self.rate()
         left = (self.total - self.done) / r if r > 0 else math.nan
-        return (f"sweep: {self.done}/{self.total} points, {r:.3g} points/s, "
-                f"{_fmt_time(left)} left")
+        return f"{self.done}/{self.total} points, {r:.3g} points/s, {_fmt_time(left)} left"
 
     def update(self, n: int) -> None:
         self.done += n
-        if self._bar is not None:
-            self._bar.update(n)
-            return
-        now = time.perf_counter()
-        if now - self._last >= self.every or self.done >= self.total:
-            self._last = now
-            print(self.line(), file=self.stream, flush=True)
+        self._display.update(self.fraction, self.line())
 
     def close(self) -> None:
-        if self._bar is not None:
-            self._bar.close()
+        if self.done >= self.total:
+            self._display.done(self.line())
+        else:
+            self._display.close()
 
 
 def chunks(items: Items, size: int) -> Iterator[Items]:
