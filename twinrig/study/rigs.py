@@ -75,13 +75,20 @@ _BELT_PLAN_UNITS = {"q_to": "rad", "q_from": "rad", "v_max": "rad/s", "a_max": "
                     "ts": "s", "gamma": "rad/s", "compensate": "bool", "profile": "str",
                     "step_duration": "s", "tail_tolerance": "rad",
                     "shaper": "str", "jerk": "rad/s³"}
-_BELT_METRIC_UNITS = {
-    "move_time": "s", "velocity_spike": "rad/s", "spike_time": "s",
-    "velocity_spike_derived": "rad/s", "peak_motor_velocity": "rad/s",
-    "peak_motor_acc_filtered": "rad/s²", "peak_tracking_error": "rad",
-    "error_at_move_end": "rad", "final_error": "rad", "residual_vibration": "rad",
-    "belt_mode_peak": "rad", "overshoot": "rad", "settling_time": "s",
-    "peak_motor_torque": "N·m", "belt_mode_hz": "Hz"}
+#: the belt run metrics a study reports (their units: :func:`_belt_metric_units`)
+_BELT_METRICS = ("move_time", "velocity_spike", "spike_time", "velocity_spike_derived",
+                 "peak_motor_velocity", "peak_motor_acc_filtered", "peak_tracking_error",
+                 "error_at_move_end", "final_error", "residual_vibration", "belt_mode_peak",
+                 "overshoot", "settling_time", "peak_motor_torque")
+
+
+def _belt_metric_units() -> dict[str, str]:
+    """The units of :data:`_BELT_METRICS` from the typed metrics (one source), and the plant's
+    belt mode, Hz (imported when wanted: ``sim`` loads MuJoCo)."""
+    from sim.belt_metrics import BeltRunMetrics
+
+    units = BeltRunMetrics.units()
+    return {**{k: units[k] for k in _BELT_METRICS}, "belt_mode_hz": "Hz"}
 
 
 def _fields_of(cls: type, units: Mapping[str, str]) -> dict[str, Field]:
@@ -183,7 +190,7 @@ def _belt() -> StudyRig:
     from planners.belt import BeltMoveSpec
 
     return StudyRig("belt", "trapezoid", _fields_of(BeltMoveSpec, _BELT_PLAN_UNITS),
-                    _fields_of(BeltDriveParams, _BELT_PARAM_UNITS), dict(_BELT_METRIC_UNITS),
+                    _fields_of(BeltDriveParams, _BELT_PARAM_UNITS), _belt_metric_units(),
                     BeltDriveParams, _belt_evaluate, _belt_evaluate_batch)
 
 
