@@ -149,7 +149,7 @@ from planners.coop_trajectory import A_MAX_C, V_MAX_C, CoopTrajectory
 from planners.locus import Locus, s_locus
 from planners.plan import Plan
 from planners.two_stage_seed import SeedSolution, seed_solution
-from planners.two_stage_certificate import knot_certificate
+from planners.two_stage_certificate import knot_certificate, reach_certificate
 from planners.quartic import euler_knot_velocities, interpolate_knots, samples_per_segment
 
 JOINTS = ("A.alpha", "A.beta", "B.alpha", "B.beta")
@@ -263,7 +263,8 @@ class TwoStageSpec:
                               f"plus {self.motion_weight:g} x (max|v_A| + max|v_B|)",
                     "pruning": "necessary conditions at every knot: |v_j,i| <= f T (N - i) "
                                "(rest reachable by the end) and braking within the joint ranges",
-                    "eq_3_16": "per joint |a_dual| <= |a_single-robot| + allowance",
+                    "eq_3_16": "per joint |a_dual| <= |a_single-robot| + allowance; no band "
+                               "for a robot that cannot follow the locus alone",
                     "start": "eq. 3.8's search; if it gives up, restarts from the initial "
                              "solution (single-robot solution shifted within f, sec. 3.4.5)",
                 }}
@@ -452,6 +453,11 @@ def single_robot_accelerations(spec: TwoStageSpec, rel: np.ndarray) -> np.ndarra
     Robot A alone: P_A = start + rel, B still; robot B alone: P_B = start − rel, A still. Second
     differences (eq. 3.15) with the robot at rest before the first and after the last knot.
     These anchor the short-listing criterion (eq. 3.16).
+
+    A robot that cannot follow the whole locus alone (out of its reach or joint ranges: a task
+    only the pair can do) has no single-robot solution; its columns are ``inf`` — no
+    short-listing band for that robot's joints (our reading; the thesis assumes the solution
+    exists) — and :func:`single_robot_missing` names it.
     """
     arms = spec.arms
     P0 = np.asarray(arms.start)
@@ -460,13 +466,18 @@ def single_robot_accelerations(spec: TwoStageSpec, rel: np.ndarray) -> np.ndarra
         P = P0 + sign * rel
         try:
             a, b = arms.ik_global(robot, P[:, 0], P[:, 1])
-        except InfeasibleError as e:
-            raise InfeasibleError(f"the single-robot reference of eq. 3.16 for robot {robot} "
-                                  f"is not reachable: {e}") from None
+        except InfeasibleError:
+            out.append(np.full((rel.shape[0], 2), np.inf))
+            continue
         q = np.stack([a, b], axis=1)
         q = np.vstack([q[:1], q, q[-1:]])
         out.append(np.diff(q, n=2, axis=0) / spec.T**2)
     return np.hstack(out)
+
+
+def single_robot_missing(a_single: np.ndarray) -> tuple[str, ...]:
+    """The robots without a single-robot solution in :func:`single_robot_accelerations`."""
+    return tuple(r for r, c in (("A", 0), ("B", 2)) if np.isinf(a_single[:, c]).all())
 
 
 class _ArmsTree:
@@ -717,8 +728,8 @@ def _failure_text(e: SearchFailed, spec: TwoStageSpec, tree: _ArmsTree, rel: np.
     else:
         hint = "raise node_budget, the grid or the allowance"
     if seed is not None:
-        hint += (f"; the initial solution fitted from the single-robot one (A alone "
-                 f"{seed.single_peak_acceleration:.3g} rad/s²) still needs "
+        hint += (f"; the initial solution fitted from {seed.start_text()} "
+                 f"({seed.single_peak_acceleration:.3g} rad/s²) still needs "
                  f"{seed.peak_acceleration:.3g} rad/s² against f = {spec.f:g}")
     if attempts:
         hint += "; searches: " + ", ".join(
@@ -750,7 +761,10 @@ def _speed_hint(spec: TwoStageSpec, seed: SeedSolution | None, refits: int = 4) 
         c *= math.sqrt(0.95 * spec.f / peak)
         slower = dataclasses.replace(spec, v_max=spec.v_max * c, a_max=spec.a_max * c)
         _, rel, _ = objective_knots(slower)
-        peak = seed_solution(spec.arms, rel, spec.T, spec.f).peak_acceleration
+        try:
+            peak = seed_solution(spec.arms, rel, spec.T, spec.f).peak_acceleration
+        except InfeasibleError:       # no starting point at this speed: keep the estimate
+            break
         if peak <= 0.95 * spec.f * (1 + 1e-6):
             break
     if refits < 0:
@@ -761,6 +775,16 @@ def _speed_hint(spec: TwoStageSpec, seed: SeedSolution | None, refits: int = 4) 
     return (f" by a factor of about {c:.2f} (to {c * spec.v_max:.3g} m/s and "
             f"{c * spec.a_max:.3g} m/s²{there}; twinrig plan arms --fastest finds the largest "
             f"that plans)")
+
+
+def _refuse_if_out_of_reach(spec: TwoStageSpec, rel: np.ndarray, traj: CoopTrajectory) -> None:
+    """Refuse, proven, when the locus asks a relative point no configuration of the two arms
+    within their joint ranges gives (:func:`planners.two_stage_certificate.reach_certificate`:
+    the four knots farthest from the start; no speed cures it)."""
+    s_knots = traj.knots(spec.T).s
+    cert = reach_certificate(spec.arms, rel, spec.T, np.concatenate([s_knots[:1], s_knots]))
+    if cert is not None:
+        raise InfeasibleError(f"two-stage planner: {cert.text()}")
 
 
 def _refuse_if_certified(spec: TwoStageSpec, rel: np.ndarray, traj: CoopTrajectory,
@@ -775,8 +799,13 @@ def _refuse_if_certified(spec: TwoStageSpec, rel: np.ndarray, traj: CoopTrajecto
     knots, cells = (rel.shape[0], 30000) if thorough else (6, 6000)
     cert = knot_certificate(spec.arms, rel, spec.T, spec.f, s_rel, knots=knots,
                             max_cells=cells)
+    if cert is not None and cert.out_of_reach:      # no speed cures it
+        raise InfeasibleError(f"two-stage planner: {cert.text()}")
     if cert is not None:
-        seed = seed_solution(spec.arms, rel, spec.T, spec.f)
+        try:
+            seed: SeedSolution | None = seed_solution(spec.arms, rel, spec.T, spec.f)
+        except InfeasibleError:        # no starting point: the hint cannot estimate a factor
+            seed = None
         raise InfeasibleError(f"two-stage planner: {cert.text()}; lower v_max^c and a_max^c"
                               f"{_speed_hint(spec, seed)}, or plan both arms' own minimum-time "
                               f"motion along the locus with --planner coop-optimal")
@@ -832,11 +861,17 @@ def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None
     attempts: list[dict[str, Any]] = []
     used = 0
     found = None
+    failed: tuple[SearchFailed, _ArmsTree] | None = None
+    no_seed = ""
     for attempt, w in enumerate(weights):
         last = attempt == len(weights) - 1
         budget = spec.node_budget - used if last else shares[attempt]
         if attempt > 0 and seed is None:
-            seed = seed_solution(arms, rel, T, spec.f)
+            try:
+                seed = seed_solution(arms, rel, T, spec.f)
+            except InfeasibleError as no_start:   # no starting point: no restart either
+                no_seed = f"; no restart from an initial solution: {no_start}"
+                break
         tree = _ArmsTree(spec, rel, a_single, seed if attempt > 0 else None, seed_weight=w)
 
         def counted(level: int, nodes: int, before: int = used) -> None:
@@ -848,18 +883,22 @@ def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None
             used += e.stats.nodes_expanded
             attempts.append({"seed_weight": w, "nodes_expanded": e.stats.nodes_expanded,
                              "backtracks": e.stats.deletions, "outcome": e.reason})
-            if last:
-                # a search that gave up is not a proof: try the certificate on every knot
-                _refuse_if_certified(spec, rel, traj, thorough=True)
-                e.stats = dataclasses.replace(e.stats, nodes_expanded=used)
-                raise InfeasibleError(_failure_text(e, spec, tree, rel, n, attempts, seed)
-                                      ) from None
+            failed = (e, tree)
             continue
         attempts.append({"seed_weight": w, "nodes_expanded": found.stats.nodes_expanded,
                          "backtracks": found.stats.deletions, "outcome": "found"})
         used += found.stats.nodes_expanded
         break
-    assert found is not None
+    if found is None:
+        # a search that gave up is not a proof: first whether the locus leaves the arms'
+        # workspace at all, then the certificate on every knot
+        assert failed is not None
+        _refuse_if_out_of_reach(spec, rel, traj)
+        _refuse_if_certified(spec, rel, traj, thorough=True)
+        gave_up, tree = failed
+        gave_up.stats = dataclasses.replace(gave_up.stats, nodes_expanded=used)
+        raise InfeasibleError(_failure_text(gave_up, spec, tree, rel, n, attempts, seed)
+                              + no_seed) from None
     found = dataclasses.replace(found, stats=dataclasses.replace(found.stats, nodes_expanded=used))
 
     if progress is not None and reported["nodes"] != found.stats.nodes_expanded:
@@ -912,6 +951,8 @@ def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None
         interp_error_bound=interpolation_error_bound(spec, samples.f, knot_v)
         + float(np.max(err[::m])))
     metrics = _metrics(stats, spec, traj)
+    # eq. 3.16 had no anchor for a robot that cannot follow the locus alone (no band there)
+    metrics["single_robot_missing"] = list(single_robot_missing(a_single))
     plan = Plan(rig="arms", planner="two-stage", t=t, columns=cols, joints=JOINTS, ts=spec.Ts,
                 params=spec.as_dict(), metrics=metrics,
                 units={k: "rad" if k in JOINTS else "m" for k in cols})
@@ -988,4 +1029,4 @@ def plan(spec: TwoStageSpec, progress: Progress | None = None) -> PlanResult:
 __all__ = ["JOINTS", "SearchFailed", "SearchResult", "SearchStats", "TwoStageResult",
            "TwoStageSpec", "TwoStageStats", "backtracking_search", "ik_b_masked", "k_grid",
            "objective_knots", "plan", "plan_two_stage", "search_progress",
-           "single_robot_accelerations"]
+           "single_robot_accelerations", "single_robot_missing"]

@@ -79,6 +79,7 @@ class KnotCertificate:
         box_half_width: w, how far each joint can be from its start by then, rad.
         step_bound: m̄/T, the largest mean knot velocity a joint can have there, rad/s.
         f: the joint acceleration limit, rad/s².
+        whole_ranges: the box was every joint's whole range (``w`` no bound at all).
     """
 
     knot: int
@@ -90,8 +91,21 @@ class KnotCertificate:
     box_half_width: float
     step_bound: float
     f: float
+    whole_ranges: bool = False
+
+    @property
+    def out_of_reach(self) -> bool:
+        """Whether it proves the locus point unreachable at any speed: closure alone failed
+        and the box was the joints' whole ranges (``w`` at least every range's width)."""
+        return not np.isfinite(self.shortfall) and self.whole_ranges
 
     def text(self) -> str:
+        if self.out_of_reach:
+            return (f"out of the two arms' reach: at s = {self.s:.4g} m (t = {self.t:.3g} s) "
+                    f"no configurations of the two arms within their joint ranges put P_A − "
+                    f"P_B on the locus (proven over {self.cells} configuration boxes by "
+                    f"planners/two_stage_certificate.py, at any speed): shorten or move the "
+                    f"locus, or check its units")
         if not np.isfinite(self.shortfall):
             return (f"infeasible at this speed: at t = {self.t:.3g} s (s = {self.s:.4g} m) no "
                     f"configuration the two arms can reach by then from rest with every joint "
@@ -182,6 +196,32 @@ def _closure_possible(arms: DualArmParams, c: np.ndarray, r: np.ndarray,
     return np.linalg.norm(pa - pb - rel_i, axis=1) <= slack + _CLOSURE_ROUNDING
 
 
+def _halve(c: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each box (centres ``c``, half-widths ``r``, (K, 4) rad) cut in two along its widest
+    joint, (2K, 4) each."""
+    k = np.argmax(r, axis=1)
+    rows = np.arange(r.shape[0])
+    r = r.copy()
+    r[rows, k] /= 2
+    off = np.zeros_like(r)
+    off[rows, k] = r[rows, k]
+    return np.vstack([c - off, c + off]), np.vstack([r, r])
+
+
+def _range_box(arms: DualArmParams, q0: dict[str, float] | None, w: float
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """The box of both arms' joints within ``w`` of ``q0`` (None: anywhere) and their ranges,
+    as a centre and half-widths, (1, 4) rad each."""
+    lo, hi = [], []
+    for robot in ("A", "B"):
+        arm = arms.arm(robot)
+        for j, rng in (("alpha", arm.alpha_range), ("beta", arm.beta_range)):
+            lo.append(rng[0] if q0 is None else max(q0[f"{robot}.{j}"] - w, rng[0]))
+            hi.append(rng[1] if q0 is None else min(q0[f"{robot}.{j}"] + w, rng[1]))
+    return (np.array([[(x + y) / 2 for x, y in zip(lo, hi)]]),
+            np.array([[(y - x) / 2 for x, y in zip(lo, hi)]]))
+
+
 def certify_knot(arms: DualArmParams, rel: np.ndarray, T: float, f: float, i: int,
                  max_cells: int = 20000, directions: int = 72
                  ) -> tuple[bool, int, float]:
@@ -197,15 +237,7 @@ def certify_knot(arms: DualArmParams, rel: np.ndarray, T: float, f: float, i: in
     n_knots = rel.shape[0] - 1
     b = KnotBounds.at(i, n_knots, T, f)
     d2 = rel[i + 1] - 2 * rel[i] + rel[i - 1]
-    q0 = arms.start_configuration()
-    lo, hi = [], []
-    for robot in ("A", "B"):
-        arm = arms.arm(robot)
-        for j, rng in (("alpha", arm.alpha_range), ("beta", arm.beta_range)):
-            lo.append(max(q0[f"{robot}.{j}"] - b.w, rng[0]))
-            hi.append(min(q0[f"{robot}.{j}"] + b.w, rng[1]))
-    c = np.array([[(x + y) / 2 for x, y in zip(lo, hi)]])
-    r = np.array([[(y - x) / 2 for x, y in zip(lo, hi)]])
+    c, r = _range_box(arms, arms.start_configuration(), b.w)
     th = np.linspace(0.0, 2 * np.pi, directions, endpoint=False)
     n = np.stack([np.cos(th), np.sin(th)], axis=1)
     need = n @ d2                                              # (D,)
@@ -229,13 +261,7 @@ def certify_knot(arms: DualArmParams, rel: np.ndarray, T: float, f: float, i: in
             break
         if r.max(axis=1).min() < _MIN_HALF_WIDTH:
             return False, examined, ratio
-        k = np.argmax(r, axis=1)                               # halve the widest joint
-        rows = np.arange(r.shape[0])
-        r = r.copy()
-        r[rows, k] /= 2
-        off = np.zeros_like(r)
-        off[rows, k] = r[rows, k]
-        c, r = np.vstack([c - off, c + off]), np.vstack([r, r])
+        c, r = _halve(c, r)
     return True, examined, ratio
 
 
@@ -259,7 +285,68 @@ def knot_certificate(arms: DualArmParams, rel: np.ndarray, T: float, f: float,
         proven, cells, ratio = certify_knot(arms, rel, T, f, i, max_cells=max_cells)
         if proven:
             b = KnotBounds.at(i, n_knots, T, f)
+            widths = [hi - lo for arm in (arms.a, arms.b)
+                      for lo, hi in (arm.alpha_range, arm.beta_range)]
             return KnotCertificate(knot=i, t=i * T, s=float(s[i]), needed=float(d2[i - 1]) / T**2,
                                    shortfall=ratio, cells=cells, box_half_width=b.w,
-                                   step_bound=b.m_bar / T, f=f)
+                                   step_bound=b.m_bar / T, f=f, whole_ranges=b.w >= max(widths))
+    return None
+
+
+@dataclass(frozen=True)
+class ReachCertificate:
+    """Where the locus leaves the two arms' joint workspace, whatever the speed.
+
+    Attributes:
+        knot, t, s: the knot, its time (s) and the locus's arc length there (m).
+        point: the relative point P_A − P_B the locus asks there (relative to the start), m.
+        cells: configuration boxes examined.
+    """
+
+    knot: int
+    t: float
+    s: float
+    point: np.ndarray
+    cells: int
+
+    def text(self) -> str:
+        return (f"out of the two arms' reach: at s = {self.s:.4g} m (t = {self.t:.3g} s) the "
+                f"locus asks P_A − P_B = ({self.point[0]:.4g}, {self.point[1]:.4g}) m from the "
+                f"start, and no configurations of the two arms within their joint ranges give "
+                f"it (proven over {self.cells} configuration boxes by "
+                f"planners/two_stage_certificate.py, at any speed): shorten or move the locus, "
+                f"or check its units")
+
+
+def certify_out_of_reach(arms: DualArmParams, rel_i: np.ndarray, max_cells: int = 20000
+                         ) -> tuple[bool, int]:
+    """Branch and bound on closure alone (:func:`certify_knot`'s first test) over both arms'
+    whole joint ranges: True when no configuration pair gives P_A − P_B = ``rel_i`` (m,
+    relative to the start); with the boxes examined."""
+    c, r = _range_box(arms, None, 0.0)
+    examined = 0
+    while c.shape[0]:
+        examined += c.shape[0]
+        if examined > max_cells:
+            return False, examined
+        keep = _closure_possible(arms, c, r, rel_i)
+        c, r = c[keep], r[keep]
+        if not c.shape[0]:
+            break
+        if r.max(axis=1).min() < _MIN_HALF_WIDTH:
+            return False, examined
+        c, r = _halve(c, r)
+    return True, examined
+
+
+def reach_certificate(arms: DualArmParams, rel: np.ndarray, T: float, s: np.ndarray,
+                      knots: int = 4, max_cells: int = 20000) -> ReachCertificate | None:
+    """The first of the ``knots`` knots farthest from the start whose relative point no
+    configuration within the joint ranges gives, or None if none is proven out of reach."""
+    dist = np.linalg.norm(rel, axis=1)
+    for i in np.argsort(-dist, kind="stable")[:knots].tolist():
+        proven, cells = certify_out_of_reach(arms, rel[i], max_cells)
+        if proven:
+            return ReachCertificate(knot=i, t=i * T, s=float(s[i]), point=rel[i].copy(),
+                                    cells=cells)
     return None

@@ -42,8 +42,12 @@ class SeedSolution:
     Attributes:
         qa, qb: A's and B's joints at the knots, (N+1, 2) rad each.
         peak_acceleration: largest knot-level |q̈| over all four joints, rad/s².
-        single_peak_acceleration: the same for the single-robot solution it started from.
+        single_peak_acceleration: the same for the solution it started from (the
+            single-robot one unless ``start_share`` < 1).
         evaluations: LP steps of the fit.
+        start_share: the share of the relative motion A took in the solution the fit started
+            from: 1.0 is the single-robot solution (A alone); less when A alone cannot reach
+            the locus (:func:`_starting_point`).
     """
 
     qa: np.ndarray
@@ -51,6 +55,13 @@ class SeedSolution:
     peak_acceleration: float
     single_peak_acceleration: float
     evaluations: int
+    start_share: float = 1.0
+
+    def start_text(self) -> str:
+        """``"A alone"`` or ``"A taking 50 % of the motion"``: what the fit started from."""
+        return ("A alone" if self.start_share == 1.0 else
+                f"A taking {100 * self.start_share:.0f} % of the motion, A alone being out of "
+                f"reach")
 
     def knot_accelerations(self, T: float) -> np.ndarray:
         """Knot-level accelerations of A's and B's joints, (N+1, 4), rad/s² (JOINTS order)."""
@@ -81,6 +92,37 @@ def _b_joints(arms: DualArmParams, qa: np.ndarray, rel: np.ndarray
     return np.stack([a, b], axis=1), bad
 
 
+#: the shares of the relative motion robot A takes in the fit's starting point, tried in turn
+#: (1: the single-robot solution; then splits, then B alone), the first both arms can reach
+_START_SHARES = (1.0, 0.5, 0.25, 0.75, 0.0)
+
+
+def _starting_point(arms: DualArmParams, rel: np.ndarray) -> tuple[np.ndarray, float]:
+    """A's knots of the fit's starting point, (N+1, 2) rad, and A's share of the motion.
+
+    The single-robot solution (A alone, P_A = start + rel) when A can reach it; otherwise A
+    takes a share λ of the motion (P_A = start + λ·rel, B the rest), the first λ of
+    :data:`_START_SHARES` at which both arms reach every knot.
+
+    Raises:
+        InfeasibleError: no share works (names A alone's failure).
+    """
+    P0 = np.asarray(arms.start, dtype=float)
+    first: InfeasibleError | None = None
+    for share in _START_SHARES:
+        try:
+            a, b = arms.ik_global("A", P0[0] + share * rel[:, 0], P0[1] + share * rel[:, 1])
+        except InfeasibleError as e:
+            first = first or e
+            continue
+        qa = np.stack([np.asarray(a, float), np.asarray(b, float)], axis=1)
+        if not _b_joints(arms, qa, rel)[1].any():
+            return qa, share
+    raise InfeasibleError(f"no starting point for the initial solution: robot A alone cannot "
+                          f"follow the locus ({first}), nor can the two arms splitting it "
+                          f"{', '.join(f'{s:g}' for s in _START_SHARES[1:])}") from None
+
+
 def _acceleration_operator(n1: int, T: float) -> np.ndarray:
     """The matrix M with ``_knot_accelerations(q) == M @ q`` for knots (n1, k), (n1, n1)."""
     return _knot_accelerations(np.eye(n1), T)
@@ -100,23 +142,17 @@ def seed_solution(arms: DualArmParams, rel: np.ndarray, T: float, f: float,
             the figure-8 at 0.98 of the default speed at 0.3015 rad/s² where it converges to
             0.2971, within f, and the search refused a request that has a decomposition).
     Raises:
-        InfeasibleError: A alone cannot reach the locus from the start point (the
-            single-robot solution does not exist).
+        InfeasibleError: no starting point: neither A alone nor the splits of
+            :data:`_START_SHARES` reach the locus from the start point.
     """
     from scipy.optimize import linprog
 
-    P0 = np.asarray(arms.start, dtype=float)
-    try:
-        a, b = arms.ik_global("A", P0[0] + rel[:, 0], P0[1] + rel[:, 1])
-    except InfeasibleError as e:
-        raise InfeasibleError(f"the single-robot solution (robot A alone) does not exist: "
-                              f"{e}") from None
-    qa = np.stack([np.asarray(a, float), np.asarray(b, float)], axis=1)
+    qa, share = _starting_point(arms, rel)
     n1 = rel.shape[0]
     qb, bad = _b_joints(arms, qa, rel)
-    qb_still = np.repeat(qb[:1], n1, axis=0)
+    qb_start = np.repeat(qb[:1], n1, axis=0) if share == 1.0 else qb   # A alone: B still
     single = float(np.max(np.abs(np.hstack([_knot_accelerations(qa, T),
-                                            _knot_accelerations(qb_still, T)]))))
+                                            _knot_accelerations(qb_start, T)]))))
 
     def peak(qa_: np.ndarray) -> tuple[float, np.ndarray, bool]:
         qb_, bad_ = _b_joints(arms, qa_, rel)
@@ -127,7 +163,7 @@ def seed_solution(arms: DualArmParams, rel: np.ndarray, T: float, f: float,
     M = _acceleration_operator(n1, T)
     nf = n1 - 2                               # knots 2..N are free (0, 1: the rest segment)
     if nf <= 0:
-        return SeedSolution(qa, qb, cur, single, 0)
+        return SeedSolution(qa, qb, cur, single, 0, share)
     Mf = M[:, 2:]                             # acc = M q; only the free columns vary
     rho = 0.5 * f * T * T * 10.0              # trust region on A's knot joints, rad
     h = 1e-7
@@ -178,4 +214,4 @@ def seed_solution(arms: DualArmParams, rel: np.ndarray, T: float, f: float,
             rho *= 1.5
         else:
             rho *= 0.5
-    return SeedSolution(qa, qb, cur, single, steps)
+    return SeedSolution(qa, qb, cur, single, steps, share)

@@ -44,6 +44,7 @@ from planners.gantry_thesis import plan_thesis
 from planners.locus import Locus, v_locus
 from planners.arm_coop_optimal import CoopOptimalSpec, plan_coop_optimal
 from planners.two_stage import TwoStageSpec, objective_knots, plan_two_stage
+from planners.two_stage_seed import seed_solution
 from planners.two_stage_fastest import fastest_factor
 from planners.two_stage_fastest import scaled as fastest_scaled
 
@@ -191,6 +192,23 @@ def test_two_stage_plans_the_figure8_close_to_the_default_speed():
     check_two_stage(res, spec)
     assert res.stats.seed_peak_acceleration is not None
     assert res.stats.seed_peak_acceleration <= F
+
+
+def test_two_stage_plans_a_locus_only_the_pair_can_reach():
+    # a 10 cm circle: robot A alone cannot follow it (out of its reach), so eq. 3.16 has no
+    # single-robot anchor for A; it was refused as "not reachable" although the pair can do
+    # it. Now A's joints get no band, and the initial solution starts from a split.
+    spec = TwoStageSpec(locus=ll.circle(0.1), v_max=0.01, a_max=0.01)
+    _, rel, _ = objective_knots(spec)
+    P = np.asarray(spec.arms.start) + rel
+    with pytest.raises(InfeasibleError, match="cannot reach"):
+        spec.arms.ik_global("A", P[:, 0], P[:, 1])
+    res = plan_two_stage(spec)
+    check_two_stage(res, spec)
+    assert res.plan.metrics["single_robot_missing"] == ["A"]
+    seed = seed_solution(spec.arms, rel, spec.T, spec.f)
+    assert seed.start_share < 1.0 and "A alone being out of reach" in seed.start_text()
+    assert seed.peak_acceleration <= seed.single_peak_acceleration
 
 
 def test_two_stage_says_plainly_when_it_gives_up_unproven():

@@ -152,3 +152,45 @@ def test_certified_at_the_default_speed_and_a_local_fit_agrees(name):
     _, rel_slow, _ = objective_knots(slow)
     assert not any(certify_knot(slow.arms, rel_slow, slow.T, slow.f, i, max_cells=5000)[0]
                    for i in range(1, rel_slow.shape[0] - 1))
+
+
+def _grid_reaches(point: np.ndarray, n: int = 120) -> bool:
+    """Whether some B configuration on an n x n grid of its ranges and some A configuration
+    within its ranges (either elbow) give P_A − P_B = point (relative to the start), by IK."""
+    a_arm, b_arm = ARMS.a, ARMS.b
+    al, be = np.meshgrid(np.linspace(*b_arm.alpha_range, n), np.linspace(*b_arm.beta_range, n))
+    xb, yb = ARMS.fk_global("B", al.ravel(), be.ravel())
+    x, y = ARMS.to_local("A", xb + point[0], yb + point[1])
+    c = (x * x + y * y - a_arm.l2**2 - a_arm.l3**2) / (2 * a_arm.l2 * a_arm.l3)
+    for elbow in (1, -1):
+        beta = elbow * np.arccos(np.clip(c, -1, 1))
+        alpha = np.arctan2(x, y) - np.arctan2(a_arm.l3 * np.sin(beta),
+                                              a_arm.l2 + a_arm.l3 * np.cos(beta))
+        alpha = (alpha + np.pi) % (2 * np.pi) - np.pi
+        ok = ((np.abs(c) <= 1.0) & (alpha >= a_arm.alpha_range[0])
+              & (alpha <= a_arm.alpha_range[1]) & (beta >= a_arm.beta_range[0])
+              & (beta <= a_arm.beta_range[1]))
+        if ok.any():
+            return True
+    return False
+
+
+def test_a_locus_out_of_both_arms_reach_is_refused_as_such_and_a_grid_agrees():
+    # a 60 cm circle: the pair cannot put P_A − P_B on it at its far side, at any speed
+    spec = TwoStageSpec(locus=ll.circle(0.6))
+    with pytest.raises(InfeasibleError, match=r"out of the two arms' reach: at s = [\d.]+ m "
+                                              r".*at any speed\): shorten or move the locus"):
+        plan_two_stage(spec)
+    _, rel, traj = objective_knots(spec)
+    s = traj.knots(spec.T).s
+    from planners.two_stage_certificate import reach_certificate
+    cert = reach_certificate(ARMS, rel, spec.T, np.r_[s[:1], s])
+    assert cert is not None
+    # independent: on a 120 x 120 grid of B's joint ranges, A cannot reach P_B + point within
+    # its ranges on either elbow branch (and the same grid finds the start point reachable)
+    assert not _grid_reaches(cert.point)
+    assert _grid_reaches(np.zeros(2))
+    # and the slowed-down request is refused the same way (speed does not cure it)
+    slow = dataclasses.replace(spec, v_max=spec.v_max / 4, a_max=spec.a_max / 4)
+    with pytest.raises(InfeasibleError, match="out of the two arms' reach"):
+        plan_two_stage(slow)
