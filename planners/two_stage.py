@@ -724,7 +724,8 @@ def _failure_text(e: SearchFailed, spec: TwoStageSpec, tree: _ArmsTree, rel: np.
         hint = "raise the allowance (inf switches short-listing off)"
     elif here >= 0.5 * float(acc_rel[peak_k - 1]) and here > 0.0:
         hint = ("the objective is sharp there for f at this speed: lower v_max^c and a_max^c"
-                f"{_speed_hint(spec, seed)}, widen its corners (corner radius) or raise f")
+                f"{_speed_hint(spec, seed)}, widen its corners (corner radius), raise f, or "
+                f"plan both arms' own minimum-time motion with --planner coop-optimal")
     else:
         hint = "raise node_budget, the grid or the allowance"
     if seed is not None:

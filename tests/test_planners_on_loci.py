@@ -173,11 +173,18 @@ def test_two_stage_refuses_proven_infeasible_with_a_speed_factor_that_plans(name
     slow = dataclasses.replace(spec, v_max=spec.v_max * c, a_max=spec.a_max * c,
                                node_budget=4000)
     check_two_stage(plan_two_stage(slow), slow)
-    # the other planner it names plans the locus too (a reduced search: the constant split)
+    # the other planner it names plans the locus too (test_coop_optimal_plans_every_locus)
     assert "--planner coop-optimal" in msg
-    coop = plan_coop_optimal(CoopOptimalSpec(spec.locus, evaluations=0, n_grid=400))
+
+
+@pytest.mark.parametrize("name", sorted(ll.named()))
+def test_coop_optimal_plans_every_locus(name):
+    # the planner the two-stage refusals name; a reduced search (the best constant split)
+    locus = ll.named()[name]
+    coop = plan_coop_optimal(CoopOptimalSpec(locus, evaluations=0, n_grid=400))
     rel = np.stack([coop["rel_x"], coop["rel_y"]], 1)
-    assert np.max(spec.locus.distance(rel)) <= 1e-9
+    assert np.max(locus.distance(rel)) <= 1e-9
+    np.testing.assert_allclose(rel[-1], locus.end_point, atol=1e-9)
     sd = np.diff(np.stack([coop[j] for j in ("A.alpha", "A.beta", "B.alpha", "B.beta")], 1),
                  2, axis=0) / TS**2
     assert np.max(np.abs(sd)) <= F * (1 + 1e-6)
@@ -219,6 +226,7 @@ def test_two_stage_says_plainly_when_it_gives_up_unproven():
         plan_two_stage(spec)
     msg = str(e.value)
     assert "rad/s² against f = 0.3" in msg and "by a factor of about 0.9" in msg
+    assert "--planner coop-optimal" in msg     # which plans it (test_coop_optimal_plans_...)
     assert msg.endswith("the search gave up: this is not a proof that no decomposition "
                         "exists at this speed")
 
