@@ -778,12 +778,18 @@ def _speed_hint(spec: TwoStageSpec, seed: SeedSolution | None, refits: int = 4) 
             f"that plans)")
 
 
+def _knot_arc_lengths(spec: TwoStageSpec, traj: CoopTrajectory) -> np.ndarray:
+    """The locus's arc length at each planner knot, (N+1,) m (rel_i = spec((i − 1)T): the rest
+    segment repeats the start)."""
+    s_knots = traj.knots(spec.T).s
+    return np.concatenate([s_knots[:1], s_knots])
+
+
 def _refuse_if_out_of_reach(spec: TwoStageSpec, rel: np.ndarray, traj: CoopTrajectory) -> None:
     """Refuse, proven, when the locus asks a relative point no configuration of the two arms
     within their joint ranges gives (:func:`planners.two_stage_certificate.reach_certificate`:
     the four knots farthest from the start; no speed cures it)."""
-    s_knots = traj.knots(spec.T).s
-    cert = reach_certificate(spec.arms, rel, spec.T, np.concatenate([s_knots[:1], s_knots]))
+    cert = reach_certificate(spec.arms, rel, spec.T, _knot_arc_lengths(spec, traj))
     if cert is not None:
         raise InfeasibleError(f"two-stage planner: {cert.text()}")
 
@@ -795,8 +801,7 @@ def _refuse_if_certified(spec: TwoStageSpec, rel: np.ndarray, traj: CoopTrajecto
 
     Before the search it tries the six sharpest knots with 6000 boxes each (≈0.1 s when it
     proves nothing); ``thorough`` (after the search gave up) tries every knot with 30 000."""
-    s_knots = traj.knots(spec.T).s
-    s_rel = np.concatenate([s_knots[:1], s_knots])          # rel_i = spec((i − 1)T)
+    s_rel = _knot_arc_lengths(spec, traj)
     knots, cells = (rel.shape[0], 30000) if thorough else (6, 6000)
     cert = knot_certificate(spec.arms, rel, spec.T, spec.f, s_rel, knots=knots,
                             max_cells=cells)

@@ -51,6 +51,7 @@ against sampled decompositions (``tests/test_two_stage_certificate.py``).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -222,6 +223,34 @@ def _range_box(arms: DualArmParams, q0: dict[str, float] | None, w: float
             np.array([[(y - x) / 2 for x, y in zip(lo, hi)]]))
 
 
+#: a discard test of :func:`_branch_and_bound`: boxes (centres, half-widths, (K, 4) rad) →
+#: which of them it rules out, (K,) bool
+Discard = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+def _branch_and_bound(arms: DualArmParams, c: np.ndarray, r: np.ndarray, rel_i: np.ndarray,
+                      discard: Discard | None, max_cells: int) -> tuple[bool, int]:
+    """Split the boxes until every one is ruled out — by closure (P_A − P_B = ``rel_i``
+    impossible in it) or by ``discard`` — (True), or until ``max_cells`` boxes were examined or
+    one is narrower than :data:`_MIN_HALF_WIDTH` (False); with the boxes examined."""
+    examined = 0
+    while c.shape[0]:
+        examined += c.shape[0]
+        if examined > max_cells:
+            return False, examined
+        keep = _closure_possible(arms, c, r, rel_i)
+        c, r = c[keep], r[keep]
+        if c.shape[0] and discard is not None:
+            keep = ~discard(c, r)
+            c, r = c[keep], r[keep]
+        if not c.shape[0]:
+            break
+        if r.max(axis=1).min() < _MIN_HALF_WIDTH:
+            return False, examined
+        c, r = _halve(c, r)
+    return True, examined
+
+
 def certify_knot(arms: DualArmParams, rel: np.ndarray, T: float, f: float, i: int,
                  max_cells: int = 20000, directions: int = 72
                  ) -> tuple[bool, int, float]:
@@ -237,32 +266,24 @@ def certify_knot(arms: DualArmParams, rel: np.ndarray, T: float, f: float, i: in
     n_knots = rel.shape[0] - 1
     b = KnotBounds.at(i, n_knots, T, f)
     d2 = rel[i + 1] - 2 * rel[i] + rel[i - 1]
-    c, r = _range_box(arms, arms.start_configuration(), b.w)
     th = np.linspace(0.0, 2 * np.pi, directions, endpoint=False)
     n = np.stack([np.cos(th), np.sin(th)], axis=1)
     need = n @ d2                                              # (D,)
-    examined, ratio = 0, np.inf
-    while c.shape[0]:
-        examined += c.shape[0]
-        if examined > max_cells:
-            return False, examined, ratio
-        keep = _closure_possible(arms, c, r, rel[i])
-        c, r = c[keep], r[keep]
-        if not c.shape[0]:
-            break
+    ratio = [np.inf]
+
+    def beyond_the_bound(c: np.ndarray, r: np.ndarray) -> np.ndarray:
         bound = bound_at(arms, b, c, r, n)
         margin = need[None, :] - bound * (1 + _SLACK)
         done = margin.max(axis=1) > 0
         if done.any():
             best = np.argmax(margin[done], axis=1)
-            ratio = min(ratio, float(np.min(need[best] / bound[done][np.arange(best.size), best])))
-        c, r = c[~done], r[~done]
-        if not c.shape[0]:
-            break
-        if r.max(axis=1).min() < _MIN_HALF_WIDTH:
-            return False, examined, ratio
-        c, r = _halve(c, r)
-    return True, examined, ratio
+            ratio[0] = min(ratio[0], float(np.min(need[best] / bound[done][np.arange(best.size),
+                                                                            best])))
+        return done
+
+    c, r = _range_box(arms, arms.start_configuration(), b.w)
+    proven, examined = _branch_and_bound(arms, c, r, rel[i], beyond_the_bound, max_cells)
+    return proven, examined, ratio[0]
 
 
 def knot_certificate(arms: DualArmParams, rel: np.ndarray, T: float, f: float,
@@ -320,23 +341,11 @@ class ReachCertificate:
 
 def certify_out_of_reach(arms: DualArmParams, rel_i: np.ndarray, max_cells: int = 20000
                          ) -> tuple[bool, int]:
-    """Branch and bound on closure alone (:func:`certify_knot`'s first test) over both arms'
-    whole joint ranges: True when no configuration pair gives P_A − P_B = ``rel_i`` (m,
-    relative to the start); with the boxes examined."""
+    """Branch and bound on closure alone over both arms' whole joint ranges: True when no
+    configuration pair gives P_A − P_B = ``rel_i`` (m, relative to the start); with the boxes
+    examined."""
     c, r = _range_box(arms, None, 0.0)
-    examined = 0
-    while c.shape[0]:
-        examined += c.shape[0]
-        if examined > max_cells:
-            return False, examined
-        keep = _closure_possible(arms, c, r, rel_i)
-        c, r = c[keep], r[keep]
-        if not c.shape[0]:
-            break
-        if r.max(axis=1).min() < _MIN_HALF_WIDTH:
-            return False, examined
-        c, r = _halve(c, r)
-    return True, examined
+    return _branch_and_bound(arms, c, r, rel_i, None, max_cells)
 
 
 def reach_certificate(arms: DualArmParams, rel: np.ndarray, T: float, s: np.ndarray,
