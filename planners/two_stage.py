@@ -795,21 +795,23 @@ def _refuse_if_out_of_reach(spec: TwoStageSpec, rel: np.ndarray, traj: CoopTraje
 
 
 def _refuse_if_certified(spec: TwoStageSpec, rel: np.ndarray, traj: CoopTrajectory,
-                         thorough: bool = False) -> None:
+                         thorough: bool = False, seed: SeedSolution | None = None) -> None:
     """Refuse, proven infeasible, when the knot-level necessary condition of
     ``planners.two_stage_certificate`` fails at some knot (no search can find a plan).
 
     Before the search it tries the six sharpest knots with 6000 boxes each (≈0.1 s when it
-    proves nothing); ``thorough`` (after the search gave up) tries every knot with 30 000."""
+    proves nothing); ``thorough`` (after the search gave up) tries every knot with 30 000.
+    ``seed``: the search's initial solution if it fitted one (the hint's factor starts from it;
+    fitted here otherwise)."""
     s_rel = _knot_arc_lengths(spec, traj)
     knots, cells = (rel.shape[0], 30000) if thorough else (6, 6000)
     cert = knot_certificate(spec.arms, rel, spec.T, spec.f, s_rel, knots=knots,
                             max_cells=cells)
     if cert is not None and cert.out_of_reach:      # no speed cures it
         raise InfeasibleError(f"two-stage planner: {cert.text()}")
-    if cert is not None:
+    if cert is not None and seed is None:      # the search's own, when it had fitted one
         try:
-            seed: SeedSolution | None = seed_solution(spec.arms, rel, spec.T, spec.f)
+            seed = seed_solution(spec.arms, rel, spec.T, spec.f)
         except InfeasibleError:        # no starting point: the hint cannot estimate a factor
             seed = None
         raise InfeasibleError(f"two-stage planner: {cert.text()}; lower v_max^c and a_max^c"
@@ -900,7 +902,7 @@ def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None
         # workspace at all, then the certificate on every knot
         assert failed is not None
         _refuse_if_out_of_reach(spec, rel, traj)
-        _refuse_if_certified(spec, rel, traj, thorough=True)
+        _refuse_if_certified(spec, rel, traj, thorough=True, seed=seed)
         gave_up, tree = failed
         gave_up.stats = dataclasses.replace(gave_up.stats, nodes_expanded=used)
         raise InfeasibleError(_failure_text(gave_up, spec, tree, rel, n, attempts, seed)
