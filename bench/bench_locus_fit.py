@@ -1,10 +1,10 @@
 """Points → smooth locus: the fit's wall time, and what the fit does to a planned time.
 
 Prints
-- the wall time of :func:`planners.locus_fit.points_locus` (C² spline, arc spline, the
+- the wall time of :func:`planners.locus_fit.points_locus` (C² spline, clothoid spline, the
   deviation report and the self-intersection search) on a smooth closed curve — a 20 mm
   circle with a 3-lobed wobble, r(θ) = 20 mm (1 + 0.2 cos 3θ) — given as 10³, 10⁴ and 10⁵
-  points (best of ``--repeat``), with the arcs it took and the deviations it reported; the
+  points (best of ``--repeat``), with the pieces it took and the deviations it reported; the
   self-intersection search's share is printed apart;
 - the exact cooperative gantry optimum (``planners/gantry_optimal.py``, 1 m/s² per axis) on a
   20 mm circle given as 50, 200 and 4 000 points, as a ratio of its continuous time to the
@@ -62,14 +62,14 @@ def main() -> None:
     a = ap.parse_args()
     points_locus(wobble(100))                     # warm-up: scipy's import, caches
     print("fit of a smooth closed curve (20 mm wobbled circle), best of", a.repeat)
-    print(f"{'points':>8} {'wall ms':>9} {'of it: crossings ms':>20} {'arcs':>6} "
+    print(f"{'points':>8} {'wall ms':>9} {'of it: crossings ms':>20} {'pieces':>6} "
           f"{'from points µm':>15} {'from polyline µm':>17}")
     for n in (1_000, 10_000, 100_000):
         pts = wobble(n)
         t, loc = best(functools.partial(points_locus, pts), a.repeat)
         tx, _ = best(functools.partial(self_intersections, loc), a.repeat)
         f = loc.params["fit"]
-        print(f"{n:>8,} {t * 1e3:9.1f} {tx * 1e3:20.1f} {f['n_arcs']:6d} "
+        print(f"{n:>8,} {t * 1e3:9.1f} {tx * 1e3:20.1f} {f['n_pieces']:6d} "
               f"{f['max_point_deviation_m'] * 1e6:15.3g} {f['max_polyline_deviation_m'] * 1e6:17.3g}")
     rig = make_rig(1.0)
     t_ref = plan_optimal(rig, arc_chain(math.pi / 2, [(1 / R, 2 * math.pi * R)])).metrics[

@@ -67,7 +67,7 @@ from scipy.interpolate import PchipInterpolator
 from models.arm import ArmParams, DualArmParams
 from models.errors import InfeasibleError, ParameterError
 from models.validate import in_range, positive
-from planners.locus import Locus
+from planners.locus import _GL_W, _GL_X, Locus
 from planners.plan import Plan
 
 JOINTS = ("A.alpha", "A.beta", "B.alpha", "B.beta")
@@ -151,14 +151,18 @@ def arm_plan(planner: str, rig: DualArmParams, t: np.ndarray, q: Mapping[str, np
                 params=p, metrics=m, units={k: "rad" if k in JOINTS else "m" for k in cols})
 
 
+_GL_XS, _GL_WS = [float(v) for v in _GL_X], [float(v) for v in _GL_W]
+
+
 class _FastLocus:
-    """Scalar point evaluation of a :class:`Locus` (lines and arcs) placed at ``origin``, for
-    per-sample loops."""
+    """Scalar point evaluation of a :class:`Locus` (lines, arcs, clothoid pieces) placed at
+    ``origin``, for per-sample loops."""
 
     def __init__(self, locus: Locus, origin: tuple[float, float]) -> None:
         self.length = locus.length
         self.breaks = [float(b) for b in locus.breaks]
         self.pieces = [(p.start[0], p.start[1], p.heading, p.curvature) for p in locus.primitives]
+        self.rates = [p.curvature_rate for p in locus.primitives]
         self.origin = origin
 
     def point(self, s: float) -> tuple[float, float]:
@@ -168,6 +172,15 @@ class _FastLocus:
         x0, y0, th, kap = self.pieces[k]
         ox, oy = self.origin
         u = s - self.breaks[k]
+        rate = self.rates[k]
+        if rate != 0.0:     # a clothoid piece: the quadrature of planners.locus, in scalars
+            cx = cy = 0.0
+            for xg, wg in zip(_GL_XS, _GL_WS):
+                w = u * xg
+                th_w = th + w * (kap + 0.5 * rate * w)
+                cx += wg * math.cos(th_w)
+                cy += wg * math.sin(th_w)
+            return ox + x0 + u * cx, oy + y0 + u * cy
         if kap == 0.0:
             return ox + (x0 + u * math.cos(th)), oy + (y0 + u * math.sin(th))
         return (ox + (x0 + (math.sin(th + kap * u) - math.sin(th)) / kap),

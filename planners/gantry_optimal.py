@@ -152,10 +152,11 @@ def _grid(locus: Locus, n: int) -> tuple[np.ndarray, np.ndarray]:
 
 def _tangent_terms(locus: Locus, piece: np.ndarray, s: np.ndarray) -> tuple[np.ndarray, ...]:
     """P' and P'' at ``s`` evaluated on the given primitive (left/right limits at junctions)."""
-    starts, heads, kap = locus._arrays()
-    th = heads[piece] + kap[piece] * (s - locus.breaks[piece])
+    _, heads, kap, rate = locus._arrays()
+    u = s - locus.breaks[piece]
+    th = heads[piece] + u * (kap[piece] + 0.5 * rate[piece] * u)
     c, sn = np.cos(th), np.sin(th)
-    k = kap[piece]
+    k = kap[piece] + rate[piece] * u
     return c, sn, -k * sn, k * c  # P'_x, P'_y, P''_x, P''_y
 
 
@@ -298,32 +299,16 @@ def choose_split(a_a: float, a_b: float, fairness: FairnessBand | None,
     return SplitChoice(w, a_eff, a_a + a_b)
 
 
-def _axis_extremes(locus: Locus) -> np.ndarray:
-    """Exact per-axis minimum and maximum of the locus points, ``[[min_x, min_y], [max_x,
-    max_y]]``, m: primitive ends plus the points of arcs whose heading is axis-aligned."""
-    starts, heads, kap = locus._arrays()
-    cand = [locus.breaks]
-    for k in range(len(locus.primitives)):
-        a, b = locus.breaks[k], locus.breaks[k + 1]
-        if abs(kap[k]) <= 0.0:
-            continue
-        th0, th1 = sorted((heads[k], heads[k] + kap[k] * (b - a)))
-        m = np.arange(math.ceil(th0 / (math.pi / 2)), math.floor(th1 / (math.pi / 2)) + 1)
-        cand.append(np.clip(a + (m * math.pi / 2 - heads[k]) / kap[k], a, b))
-    pts = locus.point(np.concatenate(cand))
-    return np.stack([pts.min(axis=0), pts.max(axis=0)])
-
-
 def travel_split_range(rig: DualGantryParams, locus: Locus) -> tuple[float, float]:
     """The constant splits ``w`` (A's share) for which both robots stay within their travel.
 
     With ``dP_A = w·rel`` and ``dP_B = −(1 − w)·rel`` every joint is affine in ``w`` and in one
     axis of ``rel``, so the travel holds along the whole locus iff it holds at the locus's
-    per-axis extremes (:func:`_axis_extremes`): each gives an interval of ``w``. Returns
+    per-axis extremes (:meth:`Locus.bounding_box`): each gives an interval of ``w``. Returns
     ``(w_lo, w_hi)`` within [0, 1]; raises :class:`InfeasibleError` (naming the robots and the
     bounds) if no split fits.
     """
-    ext = _axis_extremes(locus)
+    ext = locus.bounding_box()
     X0, Y0 = rig.start
     w_lo, w_hi = 0.0, 1.0
     why_lo, why_hi = "", ""

@@ -107,7 +107,7 @@ from models.errors import InfeasibleError
 from models.gantry import DualGantryParams
 from models.validate import positive_int
 from planners.gantry_common import FairnessBand, build_plan
-from planners.locus import Locus
+from planners.locus import Locus, _eval_points
 from planners.plan import Plan
 
 _SCAN = 64
@@ -202,9 +202,10 @@ class _IncrementSearch:
         self.W = W                  # half-width of the trial window around n_prev, m
         self.L = locus.length
         self.v_stop = v_stop        # (A, B) stoppage velocities a·T, m/s
-        starts, heads, kap = locus._arrays()
+        starts, heads, kap, rate = locus._arrays()
         self._prims = _Primitives(locus.breaks, starts[:, 0], starts[:, 1], heads, kap,
                                   len(locus.primitives) - 1, locus.length)
+        self._clothoid = (starts, rate) if locus.has_clothoids else None
 
     def _point(self, sq: np.ndarray) -> np.ndarray:
         """Locus points at ``sq`` (already within [0, L] up to rounding), (K, 2), m."""
@@ -212,6 +213,9 @@ class _IncrementSearch:
         sq = np.minimum(sq, L)
         k = np.minimum(np.searchsorted(breaks, sq, side="right") - 1, last)
         u = sq - breaks[k]
+        if self._clothoid is not None:              # a fitted locus: the general evaluation
+            starts, rate = self._clothoid
+            return _eval_points(starts[k], heads[k], kap[k], u, rate[k])
         half = 0.5 * kap[k] * u
         fac = np.sinc(half / np.pi)                     # sin(half)/half, exact at 0
         mid = heads[k] + half

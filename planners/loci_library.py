@@ -1,8 +1,9 @@
 """Test and benchmark loci beyond the thesis's S and V: circles, semicircles, ellipses,
 figure-8s, rounded stars, pentagrams and random smooth curves.
 
-Every locus here is an exact chain of lines and circular arcs (:func:`planners.locus.arc_chain`
-or :func:`planners.locus.polyline_locus`), tangent-continuous, starting at (0, 0):
+Every locus here is an exact chain of lines, circular arcs or clothoid pieces
+(:func:`planners.locus.arc_chain` or :func:`planners.locus.polyline_locus`),
+tangent-continuous, starting at (0, 0):
 
 - :func:`circle`, :func:`semicircle`: one arc of radius ``r`` (the whole turn, half of it),
   starting at the origin heading +x, turning left.
@@ -17,6 +18,9 @@ or :func:`planners.locus.polyline_locus`), tangent-continuous, starting at (0, 0
   (self-intersecting, turns of 144°).
 - :func:`random_smooth`: ``n`` pieces of random curvature in [−1/r_min, 1/r_min] and random
   length, from a seeded generator, within a box of ``size``.
+- :func:`random_clothoid`: the curvature-continuous kind: random curvatures in
+  [−1/r_min, 1/r_min] at ``n + 1`` knots, linear in arc length between them (clothoid
+  pieces, the kind a fitted CSV or CAD curve is made of).
 
 Sizes are metres; the defaults are within both rigs' reach (the arms' workspace around the
 start point, the gantries' travel) — the callers choose the scale.
@@ -121,6 +125,34 @@ def random_smooth(seed: int, n: int = 6, r_min: float = 0.006, size: float = 0.0
         loc = arc_chain(float(rng.uniform(0, 2 * math.pi)),
                         list(zip(kap.tolist(), lens.tolist())), name=f"random{seed}",
                         params={"shape": "random_smooth", "seed": seed, "r_min_m": r_min})
+        if np.max(np.abs(loc.sample(400))) <= 0.5 * size:
+            return loc
+    raise ParameterError(f"no random curve of length {length:g} m with r_min {r_min:g} m stays "
+                         f"within a {size:g} m square in 1000 draws: lengthen the box")
+
+
+def random_clothoid(seed: int, n: int = 5, r_min: float = 0.006, size: float = 0.03,
+                    length: float = 0.05) -> Locus:
+    """A random curvature-continuous chain: curvatures uniform in ±1/``r_min`` at ``n + 1``
+    knots a random distance apart, linear in arc length between them (each stretch split
+    into clothoid pieces turning by at most 0.5 rad), total ``length`` (m); redrawn (same
+    generator) until it stays within a square of side ``size`` (m) around its start."""
+    r_min = positive("r_min", r_min, "m")
+    n = positive_int("random_clothoid stretches n", n)
+    rng = np.random.default_rng(seed)
+    for _ in range(1000):
+        w = rng.uniform(0.5, 1.5, n)
+        lens = length * w / w.sum()
+        kap = rng.uniform(-1.0, 1.0, n + 1) / r_min
+        pieces: list[tuple[float, float, float]] = []
+        for k in range(n):
+            rate = (kap[k + 1] - kap[k]) / lens[k]
+            parts = max(1, math.ceil(max(abs(kap[k]), abs(kap[k + 1])) * lens[k] / 0.5))
+            h = lens[k] / parts
+            pieces.extend((float(kap[k] + rate * h * j), float(h), float(rate))
+                          for j in range(parts))
+        loc = arc_chain(float(rng.uniform(0, 2 * math.pi)), pieces, name=f"clothoid{seed}",
+                        params={"shape": "random_clothoid", "seed": seed, "r_min_m": r_min})
         if np.max(np.abs(loc.sample(400))) <= 0.5 * size:
             return loc
     raise ParameterError(f"no random curve of length {length:g} m with r_min {r_min:g} m stays "

@@ -1,10 +1,14 @@
-"""Loci: planar paths parameterised by arc length, built from exact lines and circular arcs.
+"""Loci: planar paths parameterised by arc length, built from lines, circular arcs and clothoids.
 
-A :class:`Locus` is a chain of :class:`Primitive` pieces (straight segments and circular
-arcs) joined with a continuous tangent (the CSV locus may also join two pieces at a corner
-if asked to; see :func:`csv_locus`). Because every piece is exact, the point, the unit
-tangent, the signed curvature and the second derivative are analytic at every arc length
-``s`` in ``[0, length]``: no sampling, no spline.
+A :class:`Locus` is a chain of :class:`Primitive` pieces joined with a continuous tangent
+(the CSV locus may also join two pieces at a corner if asked to; see :func:`csv_locus`).
+A piece's curvature is linear in its arc length, ``κ(u) = κ0 + σu``: a straight segment
+(κ0 = σ = 0), a circular arc (σ = 0) or a clothoid piece (σ ≠ 0, the pieces a fitted smooth
+curve is made of, so that its curvature is continuous; :mod:`planners.locus_fit`). The
+heading, the signed curvature and the second derivative are analytic at every arc length
+``s`` in ``[0, length]``; the point is analytic on lines and arcs and, on a clothoid piece,
+a 12-point Gauss–Legendre quadrature of the unit tangent, exact to rounding because a piece
+may turn by at most :data:`MAX_CLOTHOID_TURN` (no sampling, no numerical arc length).
 
 Conventions (all SI, metres):
 
@@ -38,53 +42,89 @@ from models.validate import as_float, finite_array, positive
 
 #: A junction whose tangents differ by less than this (rad) counts as smooth.
 SMOOTH_TOL = 1e-9
+#: Largest ``max(|κ0|, |κ1|)·length`` of a clothoid piece, rad: its point quadrature is then
+#: exact to rounding (the fit makes pieces turning far less).
+MAX_CLOTHOID_TURN = 1.0
+# Gauss–Legendre nodes and weights on [0, 1] for the clothoid's point (12 points: the error
+# of a phase varying by at most 1 rad is below 1e-20 of the piece's length)
+_GL_X, _GL_W = np.polynomial.legendre.leggauss(12)
+_GL_X = 0.5 * (_GL_X + 1.0)
+_GL_W = 0.5 * _GL_W
 
 
 @dataclass(frozen=True)
 class Primitive:
-    """One exact piece of a locus: a straight segment (``curvature == 0``) or a circular arc.
+    """One piece of a locus, its curvature linear in its arc length u: ``κ(u) = κ0 + σu``.
+
+    A straight segment (``curvature == curvature_rate == 0``), a circular arc
+    (``curvature_rate == 0``) or a clothoid piece (``curvature_rate != 0``; it may turn by at
+    most :data:`MAX_CLOTHOID_TURN`, ``max(|κ0|, |κ0 + σL|)·L``).
 
     Attributes:
         start: start point (x, y), m, in the locus frame.
         heading: direction of the tangent at the start, rad (from +x, counter-clockwise).
-        curvature: signed curvature, 1/m (> 0 turns left, 0 is a straight segment).
-        length: arc length of the piece, m (> 0).
+        curvature: signed curvature κ0 at the start, 1/m (> 0 turns left).
+        length: arc length L of the piece, m (> 0).
+        curvature_rate: σ = dκ/du, 1/m².
     """
 
     start: tuple[float, float]
     heading: float
     curvature: float
     length: float
+    curvature_rate: float = 0.0
 
     def __post_init__(self) -> None:
         positive("primitive length", self.length, "m")
         as_float("primitive heading", self.heading, "rad")
         as_float("primitive curvature", self.curvature, "1/m")
+        as_float("primitive curvature_rate", self.curvature_rate, "1/m²")
         for v in self.start:
             as_float("primitive start", v, "m")
+        if self.curvature_rate != 0.0:
+            turn = max(abs(self.curvature), abs(self.end_curvature)) * self.length
+            if turn > MAX_CLOTHOID_TURN:
+                raise ParameterError(
+                    f"a clothoid primitive may turn by at most {MAX_CLOTHOID_TURN:g} rad "
+                    f"(max |curvature| × length), got {turn:g} rad: split it")
 
     @property
     def kind(self) -> str:
-        """``"line"`` or ``"arc"``."""
+        """``"line"``, ``"arc"`` or ``"clothoid"``."""
+        if self.curvature_rate != 0.0:
+            return "clothoid"
         return "line" if self.curvature == 0.0 else "arc"
 
     @property
     def end(self) -> tuple[float, float]:
         """End point (x, y), m."""
-        p = _eval_points(np.array(self.start), self.heading, self.curvature, np.array(self.length))
+        p = _eval_points(np.array(self.start), self.heading, self.curvature, np.array(self.length),
+                         self.curvature_rate)
         return float(p[0]), float(p[1])
 
     @property
     def end_heading(self) -> float:
         """Tangent direction at the end, rad."""
-        return self.heading + self.curvature * self.length
+        return self.heading + self.length * (self.curvature + 0.5 * self.curvature_rate
+                                             * self.length)
+
+    @property
+    def end_curvature(self) -> float:
+        """Signed curvature at the end, 1/m."""
+        return self.curvature + self.curvature_rate * self.length
 
 
-def _eval_points(start: np.ndarray, heading: Any, kappa: Any, u: np.ndarray) -> np.ndarray:
-    """Point at local arc length ``u`` of pieces (broadcast); shape (..., 2), m."""
+def _eval_points(start: np.ndarray, heading: Any, kappa: Any, u: Any, rate: Any = None
+                 ) -> np.ndarray:
+    """Point at local arc length ``u`` of pieces (broadcast); shape (..., 2), m.
+
+    ``rate`` (σ, 1/m²; None or 0: lines and arcs) makes a piece a clothoid:
+    ``P(u) = start + ∫0^u (cos θ, sin θ)(w) dw`` with ``θ(w) = heading + κ0 w + σ w²/2``.
+    """
     heading = np.asarray(heading, dtype=float)
     kappa = np.asarray(kappa, dtype=float)
-    th = heading + kappa * u
+    u = np.asarray(u, dtype=float)
+    start = np.asarray(start, dtype=float)
     # chord form that is exact for lines (kappa = 0) and stable for small kappa*u:
     # P = start + u * sinc-like factor * (cos, sin)(heading + kappa u / 2)
     half = 0.5 * kappa * u
@@ -92,10 +132,80 @@ def _eval_points(start: np.ndarray, heading: Any, kappa: Any, u: np.ndarray) -> 
         fac = np.where(np.abs(half) > 1e-8, np.sin(half) / np.where(half == 0, 1.0, half),
                        1.0 - half * half / 6.0)
     mid = heading + half
-    del th
     x = start[..., 0] + u * fac * np.cos(mid)
     y = start[..., 1] + u * fac * np.sin(mid)
+    if rate is not None:
+        rate = np.asarray(rate, dtype=float)
+        if np.any(rate != 0.0):
+            hb, kb, rb, ub = np.broadcast_arrays(heading, kappa, rate, u)
+            w = ub[..., None] * _GL_X
+            th = hb[..., None] + w * (kb[..., None] + 0.5 * rb[..., None] * w)
+            cl = rb != 0.0
+            x = np.where(cl, start[..., 0] + ub * (np.cos(th) @ _GL_W), x)
+            y = np.where(cl, start[..., 1] + ub * (np.sin(th) @ _GL_W), y)
     return np.stack([x, y], axis=-1)
+
+
+def _dist_to_pieces(x: np.ndarray, start: np.ndarray, heading: np.ndarray, kappa: np.ndarray,
+                    rate: np.ndarray, length: np.ndarray) -> np.ndarray:
+    """Distance from each point ``x[i]`` (n, 2) to its own piece i, m; each piece argument
+    (n,) (start (n, 2)).
+
+    Lines: projection on the segment; arcs: radial projection inside the swept angle; both
+    exact. Clothoid pieces (short: they turn by at most MAX_CLOTHOID_TURN): Newton's method on
+    (P(u) − x)·T(u) = 0 from the projection on the chord, clipped to the piece; the piece's
+    ends are always candidates.
+    """
+    n = x.shape[0]
+    end = _eval_points(start, heading, kappa, length, rate)
+    best = np.minimum(np.hypot(*(x - start).T), np.hypot(*(x - end).T))
+    cl = rate != 0.0
+    # an arc whose sagitta κL²/8 is below 1e-13 m is measured as its chord's line: the same
+    # distance to 1e-13 m, without a centre ~1/κ away (a fitted locus's arcs near an
+    # inflection can be that flat)
+    flat = ~cl & ((kappa == 0.0) | (np.abs(kappa) * length ** 2 < 1e-12))
+    arc = ~cl & ~flat
+    if flat.any():
+        i = np.flatnonzero(flat)
+        mid = heading[i] + 0.5 * kappa[i] * length[i]
+        t = np.stack([np.cos(mid), np.sin(mid)], axis=1)
+        rel = x[i] - start[i]
+        u = np.clip(np.einsum("ij,ij->i", rel, t), 0.0, length[i])
+        best[i] = np.minimum(best[i], np.hypot(*(rel - u[:, None] * t).T))
+    if arc.any():
+        i = np.flatnonzero(arc)
+        r = 1.0 / kappa[i]
+        cx = start[i, 0] - r * np.sin(heading[i])
+        cy = start[i, 1] + r * np.cos(heading[i])
+        a0 = np.arctan2(start[i, 1] - cy, start[i, 0] - cx)
+        aq = np.arctan2(x[i, 1] - cy, x[i, 0] - cx)
+        sweep = kappa[i] * length[i]
+        d = np.mod(np.where(sweep > 0, aq - a0, a0 - aq), 2 * np.pi)
+        inside = d <= np.abs(sweep)
+        radial = np.abs(np.hypot(x[i, 0] - cx, x[i, 1] - cy) - np.abs(r))
+        best[i] = np.where(inside, np.minimum(best[i], radial), best[i])
+    if cl.any():
+        i = np.flatnonzero(cl)
+        chord = end[i] - start[i]
+        c2 = np.maximum(np.einsum("ij,ij->i", chord, chord), 1e-300)
+        u = np.clip(np.einsum("ij,ij->i", x[i] - start[i], chord) / c2, 0.0, 1.0) * length[i]
+        for _ in range(8):
+            p = _eval_points(start[i], heading[i], kappa[i], u, rate[i])
+            th = heading[i] + u * (kappa[i] + 0.5 * rate[i] * u)
+            tx, ty = np.cos(th), np.sin(th)
+            dx, dy = p[:, 0] - x[i, 0], p[:, 1] - x[i, 1]
+            g = dx * tx + dy * ty
+            gp = 1.0 + (kappa[i] + rate[i] * u) * (-dx * ty + dy * tx)
+            step = np.where(gp > 0.1, g / np.where(gp > 0.1, gp, 1.0), g)
+            u_new = np.clip(u - step, 0.0, length[i])
+            done = bool(np.all(np.abs(u_new - u) <= 1e-15 * length[i]))
+            u = u_new
+            if done:
+                break
+        p = _eval_points(start[i], heading[i], kappa[i], u, rate[i])
+        best[i] = np.minimum(best[i], np.hypot(*(p - x[i]).T))
+    del n
+    return best
 
 
 @dataclass(frozen=True)
@@ -124,7 +234,8 @@ class Locus:
             st = np.array([p.start for p in prims], dtype=float)
             ends = _eval_points(st[:-1], np.array([p.heading for p in prims[:-1]]),
                                 np.array([p.curvature for p in prims[:-1]]),
-                                np.array([p.length for p in prims[:-1]]))
+                                np.array([p.length for p in prims[:-1]]),
+                                np.array([p.curvature_rate for p in prims[:-1]]))
             gaps = np.hypot(*(ends - st[1:]).T)
             bad = np.flatnonzero(gaps > 1e-9 * np.maximum(1.0, np.hypot(*st[1:].T)))
             if bad.size:
@@ -141,15 +252,23 @@ class Locus:
         self._arrays()  # cache
 
     # -------------------------------------------------------------- internals
-    def _arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Per piece: starts (n, 2) m, headings (n,) rad, start curvatures (n,) 1/m and
+        curvature rates (n,) 1/m²."""
         cache = self.__dict__.get("_cache")
         if cache is None:
             starts = np.array([p.start for p in self.primitives], dtype=float)
             heads = np.array([p.heading for p in self.primitives], dtype=float)
             kap = np.array([p.curvature for p in self.primitives], dtype=float)
-            cache = (starts, heads, kap)
+            rate = np.array([p.curvature_rate for p in self.primitives], dtype=float)
+            cache = (starts, heads, kap, rate)
             object.__setattr__(self, "_cache", cache)
         return cache
+
+    @property
+    def has_clothoids(self) -> bool:
+        """Whether any piece is a clothoid (curvature varying along it)."""
+        return bool(np.any(self._arrays()[3] != 0.0))
 
     def _locate(self, s: Any) -> tuple[np.ndarray, np.ndarray]:
         """Validated ``s`` as an array and the index of the piece each value falls in."""
@@ -178,15 +297,16 @@ class Locus:
     def heading(self, s: Any) -> np.ndarray:
         """Tangent direction at ``s``, rad; shape like ``s``."""
         a, k = self._locate(s)
-        _, heads, kap = self._arrays()
-        return heads[k] + kap[k] * (a - self.breaks[k])
+        _, heads, kap, rate = self._arrays()
+        u = a - self.breaks[k]
+        return heads[k] + u * (kap[k] + 0.5 * rate[k] * u)
 
     # -------------------------------------------------------------- public API
     def point(self, s: Any) -> np.ndarray:
         """Point at arc length ``s`` (scalar or array, m); shape (..., 2), m."""
         a, k = self._locate(s)
-        starts, heads, kap = self._arrays()
-        return _eval_points(starts[k], heads[k], kap[k], a - self.breaks[k])
+        starts, heads, kap, rate = self._arrays()
+        return _eval_points(starts[k], heads[k], kap[k], a - self.breaks[k], rate[k])
 
     def tangent(self, s: Any) -> np.ndarray:
         """Unit tangent dP/ds at ``s``; shape (..., 2)."""
@@ -200,8 +320,42 @@ class Locus:
 
     def curvature(self, s: Any) -> np.ndarray:
         """Signed curvature at ``s``, 1/m; shape like ``s``."""
-        _, k = self._locate(s)
-        return self._arrays()[2][k]
+        a, k = self._locate(s)
+        _, _, kap, rate = self._arrays()
+        return kap[k] + rate[k] * (a - self.breaks[k])
+
+    def curvature_bound(self) -> float:
+        """Largest |curvature| over the whole locus, 1/m (curvature is linear on each piece,
+        so the pieces' ends bound it)."""
+        _, _, kap, rate = self._arrays()
+        ends = kap + rate * np.diff(self.breaks)
+        return float(max(np.abs(kap).max(), np.abs(ends).max()))
+
+    def bounding_box(self) -> np.ndarray:
+        """Exact per-axis minimum and maximum of the locus points, ``[[min_x, min_y], [max_x,
+        max_y]]``, m: the pieces' ends plus the points where the heading is a multiple of
+        90° (on a clothoid piece the heading is quadratic in u: the roots of each)."""
+        _, heads, kap, rate = self._arrays()
+        cand = [self.breaks]
+        q = 0.5 * math.pi
+        for k in range(len(self.primitives)):
+            a, b = float(self.breaks[k]), float(self.breaks[k + 1])
+            L, h, c, r = b - a, float(heads[k]), float(kap[k]), float(rate[k])
+            if c == 0.0 and r == 0.0:
+                continue
+            th = [h, h + L * (c + 0.5 * r * L)]
+            if r != 0.0 and 0.0 < -c / r < L:               # the heading's turning point
+                th.append(h - 0.5 * c * c / r)
+            m = np.arange(math.ceil(min(th) / q), math.floor(max(th) / q) + 1)
+            if r == 0.0:
+                u = (m * q - h) / c
+            else:   # 0.5 r u² + c u + (h − m q) = 0
+                disc = c * c - 2.0 * r * (h - m * q)
+                sq = np.sqrt(np.maximum(disc, 0.0))
+                u = np.concatenate([(-c + sq) / r, (-c - sq) / r])
+            cand.append(a + np.clip(u[(u >= -1e-12 * L) & (u <= L * (1 + 1e-12))], 0.0, L))
+        pts = self.point(np.concatenate(cand))
+        return np.stack([pts.min(axis=0), pts.max(axis=0)])
 
     def second_derivative(self, s: Any) -> np.ndarray:
         """d²P/ds² = curvature * normal at ``s``, 1/m; shape (..., 2)."""
@@ -221,7 +375,8 @@ class Locus:
         """Distance from each point to the locus (the contour error), m.
 
         Exact: the closest point on every piece is computed analytically (projection on a
-        segment, radial projection on an arc, clipped to the piece's ends).
+        segment, radial projection on an arc, clipped to the piece's ends), on a clothoid
+        piece by Newton's method to rounding (:func:`_dist_to_pieces`).
 
         Args:
             points: shape (..., 2), m, in the locus frame (relative to the start).
@@ -232,39 +387,51 @@ class Locus:
         if p.shape[-1:] != (2,):
             raise ParameterError(f"points must have shape (..., 2), got {p.shape}")
         flat = p.reshape(-1, 2)
-        best = np.full(flat.shape[0], np.inf)
-        for prim, s0 in zip(self.primitives, self.breaks[:-1]):
-            # an arc whose sagitta κL²/8 is below 1e-13 m is measured as its chord's line: the
-            # same distance to 1e-13 m, without a centre ~1/κ away (a fitted locus's arcs near
-            # an inflection can be that flat)
-            if prim.curvature == 0.0 or abs(prim.curvature) * prim.length ** 2 < 1e-12:
-                mid = prim.heading + 0.5 * prim.curvature * prim.length
-                t = np.array([math.cos(mid), math.sin(mid)])
-                rel = flat - np.array(prim.start)
-                u = np.clip(rel @ t, 0.0, prim.length)
-            else:
-                rad = 1.0 / prim.curvature
-                c = np.array(prim.start) + rad * np.array(
-                    [-math.sin(prim.heading), math.cos(prim.heading)])
-                # angle of the start point seen from the centre, and of each query point
-                a0 = math.atan2(prim.start[1] - c[1], prim.start[0] - c[0])
-                aq = np.arctan2(flat[:, 1] - c[1], flat[:, 0] - c[0])
-                sweep = prim.curvature * prim.length  # signed angle swept, rad
-                d = (aq - a0) if sweep > 0 else (a0 - aq)
-                d = np.mod(d, 2 * np.pi)
-                span = abs(sweep)
-                # outside the swept angle: the nearer end wins (compare both below)
-                u_in = np.where(d <= span, d, np.where(d - span < 2 * np.pi - d, span, 0.0))
-                u = u_in / abs(prim.curvature)
-            q = self.point(s0 + u)
-            best = np.minimum(best, np.hypot(*(flat - q).T))
+        starts, heads, kap, rate = self._arrays()
+        lens = np.diff(self.breaks)
+        # an upper bound first (the nearest of dense samples, points on the locus), then only
+        # the pieces that can come nearer: every point of a piece lies within half its length
+        # of its middle. Pieces up to 4× the median length are found through a k-d tree of
+        # their middles (in chunks of points, so memory stays bounded), longer ones directly.
+        from scipy.spatial import cKDTree
+
+        best = cKDTree(self.sample(max(200, 4 * len(self.primitives)))).query(flat)[0]
+        mids = self.point(0.5 * (self.breaks[:-1] + self.breaks[1:]))
+        half = 0.5 * lens
+        long_ = half > 4.0 * float(np.median(half))
+        short = np.flatnonzero(~long_)
+        tree = cKDTree(mids[short]) if short.size else None
+        for c in range(0, flat.shape[0], 2000):
+            blk = slice(c, c + 2000)
+            pts_b, best_b = flat[blk], best[blk]
+            cand = []
+            if tree is not None:
+                hits = tree.query_ball_point(pts_b, best_b + float(half[short].max()))
+                cnt = np.fromiter((len(h) for h in hits), dtype=int, count=len(hits))
+                ip = np.repeat(np.arange(pts_b.shape[0]), cnt)
+                if ip.size:
+                    cand.append((ip, short[np.concatenate(hits).astype(int)]))
+            for k in np.flatnonzero(long_):
+                ip = np.arange(pts_b.shape[0])
+                cand.append((ip, np.full(ip.size, k)))
+            if not cand:
+                continue
+            ip = np.concatenate([a for a, _ in cand])
+            ik = np.concatenate([b for _, b in cand])
+            keep = np.hypot(*(pts_b[ip] - mids[ik]).T) - half[ik] < best_b[ip]
+            ip, ik = ip[keep], ik[keep]
+            d = _dist_to_pieces(pts_b[ip], starts[ik], heads[ik], kap[ik], rate[ik], lens[ik])
+            np.minimum.at(best_b, ip, d)
+            best[blk] = best_b
         return best.reshape(p.shape[:-1])
 
     def describe(self) -> dict:
         """JSON-serialisable description for ``plan.json``."""
         return {"name": self.name, "length_m": self.length, **self.params,
                 "primitives": [{"kind": q.kind, "start": list(q.start), "heading_rad": q.heading,
-                                "curvature_1_per_m": q.curvature, "length_m": q.length}
+                                "curvature_1_per_m": q.curvature, "length_m": q.length,
+                                **({"curvature_rate_1_per_m2": q.curvature_rate}
+                                   if q.curvature_rate != 0.0 else {})}
                                for q in self.primitives]}
 
 
@@ -279,7 +446,8 @@ def locus_from_description(d: dict) -> Locus:
         raise FileFormatError("the locus description names no primitives (plan.json params.locus)")
     try:
         prims = tuple(Primitive(start=tuple(q["start"]), heading=q["heading_rad"],
-                                curvature=q["curvature_1_per_m"], length=q["length_m"])
+                                curvature=q["curvature_1_per_m"], length=q["length_m"],
+                                curvature_rate=q.get("curvature_rate_1_per_m2", 0.0))
                       for q in d["primitives"])
     except (KeyError, TypeError) as e:
         raise FileFormatError(f"malformed locus primitive in plan.json: missing {e}") from None
@@ -287,19 +455,23 @@ def locus_from_description(d: dict) -> Locus:
     return Locus(prims, name=str(d.get("name", "locus")), params=extra)
 
 
-def arc_chain(start_heading: float, pieces: Sequence[tuple[float, float]], name: str = "locus",
+def arc_chain(start_heading: float, pieces: Sequence[tuple[float, ...]], name: str = "locus",
               params: dict | None = None) -> Locus:
     """A tangent-continuous locus from ``(curvature 1/m, length m)`` pieces, starting at (0, 0).
 
     Args:
         start_heading: tangent direction at ``s = 0``, rad.
-        pieces: ``(curvature, length)`` per piece; curvature 0 is a straight segment.
+        pieces: ``(curvature, length)`` per piece; curvature 0 is a straight segment; a third
+            element, the curvature rate (1/m²), makes the piece a clothoid.
     """
     prims = []
     p = (0.0, 0.0)
     th = float(start_heading)
-    for kappa, length in pieces:
-        q = Primitive(start=p, heading=th, curvature=float(kappa), length=float(length))
+    for piece in pieces:
+        kappa, length = piece[0], piece[1]
+        rate = piece[2] if len(piece) > 2 else 0.0
+        q = Primitive(start=p, heading=th, curvature=float(kappa), length=float(length),
+                      curvature_rate=float(rate))
         prims.append(q)
         p, th = q.end, q.end_heading
     return Locus(tuple(prims), name=name, params=dict(params or {}))
@@ -452,7 +624,7 @@ def csv_locus(path: str | Path, corner_radius: float = 0.005, units: str = "m",
 
     Args:
         units: ``"m"`` (default) or ``"mm"``: the unit of the file's numbers.
-        corner_angle: rad; fit_tol: the arc spline's distance from the spline, m.
+        corner_angle: rad; fit_tol: the clothoid spline's distance from the spline, m.
         smooth: 0 (the curve through every point) or the RMS distance from the points a
             smoothing spline may take, m (for noisy, measured points).
 

@@ -14,7 +14,8 @@ What is read (everything converted to metres, y up):
   of its layer group), else its id — ``layer`` matches either.
 
 Exact lines stay lines and exact circular arcs stay arcs (Locus primitives); Béziers, splines
-and ellipses become arc splines within the fit tolerance (:func:`planners.locus_fit.fit_arcs`).
+and ellipses become clothoid splines (curvature continuous) within the fit tolerance
+(:func:`planners.locus_fit.fit_clothoids`).
 Pieces are chained end to start (reordered and reversed as needed) when their ends lie within
 ``gap_tol`` (default 10 µm); a contour whose open end lies within 2 % of its size of another
 end, but farther than ``gap_tol``, is an error naming both places. A junction where the tangent
@@ -39,7 +40,7 @@ from models.errors import FileFormatError, ParameterError
 from models.validate import positive
 from planners.locus import Locus, unit_scale
 from planners.locus_fit import (BezierCurve, EllipseCurve, FitSettings, FunctionCurve,
-                                ReversedCurve, Seg, chain_to_locus, fit_arcs, join_with_corners,
+                                ReversedCurve, Seg, chain_to_locus, fit_clothoids, join_with_corners,
                                 self_intersections)
 
 #: Default largest gap between two pieces that are chained, m.
@@ -308,7 +309,8 @@ def dxf_pieces(path: Path, units: str | None) -> tuple[list[Piece], dict[str, in
                 rows = [bs.derivative(float(t), 2) for t in u]
                 a = np.array([[[q[0], q[1]] for q in r] for r in rows]) * scale
                 return a[:, 0], a[:, 1], a[:, 2]
-            pieces.append(Piece(label, layer, curve=FunctionCurve(f, 0.0, tmax)))
+            knots = tuple(float(v) for v in bs.knots())
+            pieces.append(Piece(label, layer, curve=FunctionCurve(f, 0.0, tmax, breaks=knots)))
         elif kind == "ELLIPSE":
             c = np.array([e.dxf.center[0], e.dxf.center[1]]) * scale
             major = np.array([e.dxf.major_axis[0], e.dxf.major_axis[1]]) * scale
@@ -441,12 +443,13 @@ def cad_locus(path: str | Path, settings: FitSettings = FitSettings(), units: st
             runs.append([p.seg])
         else:
             n_curves += 1
-            fit = fit_arcs(p.curve, settings.tol, settings.kappa_tol)
+            fit = fit_clothoids(p.curve, settings.tol, settings.kappa_tol,
+                                periodic=len(c.pieces) == 1 and c.closed(gap_tol))
             dev, kerr, tol_met = max(dev, fit.deviation), max(kerr, fit.kappa_error), \
                 tol_met and fit.tol_met
             runs.append(fit.segs)
     origin = c.start
-    runs = [[Seg(np.asarray(s.start, dtype=float) - origin, s.heading, s.kappa, s.length)
+    runs = [[Seg(np.asarray(s.start, dtype=float) - origin, s.heading, s.kappa, s.length, s.rate)
              for s in r] for r in runs]
     names = [p.label for p in c.pieces]
     at = [(k + 1, (float(runs[k + 1][0].start[0]), float(runs[k + 1][0].start[1])))
@@ -474,10 +477,10 @@ def cad_locus(path: str | Path, settings: FitSettings = FitSettings(), units: st
                            "arcs": sum(1 for p in c.pieces if p.seg is not None and p.seg.kappa != 0),
                            "curves": n_curves},
                 "max_gap_bridged_m": max(gaps) if gaps else 0.0,
-                "arc_spline_deviation_m": dev, "fit_tol_met": bool(tol_met),
+                "spline_deviation_m": dev, "fit_tol_met": bool(tol_met),
                 "corners": [{"index": k.index, "point_m": list(k.point), "turn_deg": k.turn_deg,
                              "radius_m": k.radius_m, "clipped": k.clipped} for k in corners],
-                "n_arcs": len(loc0.primitives),
+                "n_pieces": len(loc0.primitives),
                 "self_intersections": self_intersections(loc0)}
     loc0.params["fit"] = fit_info     # the locus's own params dict, filled in before it is returned
     return loc0

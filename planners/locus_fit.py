@@ -1,4 +1,4 @@
-"""Smooth loci from points and curves: a C² spline held as an arc spline.
+"""Smooth loci from points and curves: a C² spline held as a clothoid spline.
 
 A user's points (a CSV, a sampled CAD curve) sample a smooth curve except at the vertices
 where the contour turns sharply. :func:`points_locus` builds the :class:`planners.locus.Locus`
@@ -12,27 +12,30 @@ of such points in three steps:
    chord-length C² cubic spline (``scipy.interpolate.CubicSpline``: periodic on a smoothly
    closed contour, not-a-knot otherwise). A stretch of two points, or of collinear points, is
    a straight segment.
-3. **Arc spline.** Every smooth stretch is represented by a chain of biarcs — two circular
-   arcs per knot interval, through the spline's points with the spline's unit tangents at
-   the knots (the equal-chord biarc) — refined until the chain lies within ``tol`` (default
-   1 µm) of the spline and each arc's curvature within ``kappa_tol`` (default 1 %) of the
-   spline's curvature over the arc, relative to the stretch's largest curvature (what a
-   curvature error costs a planner is κ_err·v², against the κ_max·v² that limits its speed).
-   Corners are rounded with arcs of ``corner_radius``.
+3. **Clothoid spline.** Every smooth stretch is represented by a chain of clothoid pieces,
+   one per knot interval, whose curvature is linear in arc length and *continuous* across the
+   knots (and across the closure of a closed curve); each piece is as long as the spline's
+   arc over the interval and the chain's heading equals the spline's at every knot
+   (:func:`fit_clothoids`). The knots are refined until the chain lies within ``tol``
+   (default 1 µm) of the spline and its curvature within ``kappa_tol`` (default 1 %) of the
+   spline's, relative to the stretch's largest curvature (what a curvature error costs a
+   planner is κ_err·v², against the κ_max·v² that limits its speed). Corners are rounded
+   with arcs of ``corner_radius`` (a corner is where the curvature may jump).
 
-Why an arc spline rather than the spline itself: every consumer of a :class:`Locus` (the
-planners' fast paths, the exact distance, ``plan.json``) works on exact lines and arcs, so the
-new loci need no change anywhere; arc length is exact by construction (no numerical
-reparameterisation); and the curvature, though piecewise constant, follows the spline's
-continuous curvature within the stated tolerance — its largest step between neighbouring arcs
-is reported (``curvature_step_max``). A densely sampled circle is a chain of arcs of one
-curvature 1/r, not a polyline with a small arc at every vertex.
+Why clothoid pieces rather than the spline itself: every consumer of a :class:`Locus` (the
+planners' fast paths, the exact distance, ``plan.json``) works on pieces whose heading is a
+polynomial in arc length, so arc length is exact by construction (no numerical
+reparameterisation of the spline), and the curvature is continuous like the spline's. A
+densely sampled circle is a chain of pieces of one curvature 1/r, not a polyline with a small
+arc at every vertex. (Until December 2026 the stretches were arc splines, biarcs whose
+curvature was piecewise constant within 1 % of the spline's; the corners still use biarcs.)
 
 What is reported (``Locus.params["fit"]``, also in ``plan.json``): the largest distance of the
 locus from the given points (corner points included: rounding cuts them) and from the
-polyline through them, the arc spline's distance from the spline, the corners found, and the
-self-intersections of the result (:func:`self_intersections`; a figure-8 is a real task, so
-they are reported, not refused).
+polyline through them, the clothoid spline's distance from the spline, the largest curvature
+step between neighbouring pieces (0 up to rounding inside a smooth stretch), the corners
+found, and the self-intersections of the result (:func:`self_intersections`; a figure-8 is a
+real task, so they are reported, not refused).
 """
 
 from __future__ import annotations
@@ -49,15 +52,15 @@ from planners.locus import SMOOTH_TOL, Locus, Primitive, _eval_points, _wrap, po
 
 #: A turn at a vertex of more than this is a corner by default, rad.
 CORNER_ANGLE = math.radians(30.0)
-#: The arc spline's default largest distance from the spline it represents, m.
+#: The clothoid spline's default largest distance from the spline it represents, m.
 FIT_TOL = 1e-6
-#: The default largest difference between an arc's and the spline's curvature, relative to the
+#: The default largest difference between the pieces' and the spline's curvature, relative to the
 #: stretch's largest curvature.
 KAPPA_TOL = 0.01
 #: Most given points stored in ``params["given_points_m"]`` (for the Rerun view).
 MAX_STORED_POINTS = 2000
-#: Most arcs one smooth stretch may take before the fit gives up refining.
-MAX_ARCS = 5000
+#: Most pieces one smooth stretch may take before the fit gives up refining.
+MAX_PIECES = 5000
 
 
 @dataclass(frozen=True)
@@ -67,8 +70,8 @@ class FitSettings:
     Attributes:
         corner_angle: a vertex turning by more than this is a corner, rad, in (0, π).
         corner_radius: radius of the arc that rounds each corner, m (> 0).
-        tol: largest distance of the arc spline from the C² spline, m (> 0).
-        kappa_tol: largest difference of an arc's curvature from the spline's curvature,
+        tol: largest distance of the clothoid spline from the C² spline, m (> 0).
+        kappa_tol: largest difference of the pieces' curvature from the spline's curvature,
             relative to the stretch's largest curvature (at least 1/its length), in (0, 1).
         smooth: 0 (default): the spline passes through every point; > 0: a smoothing
             spline (``scipy.interpolate.splprep``) whose RMS distance from the points of a
@@ -142,9 +145,29 @@ class SplineCurve:
     def u1(self) -> float:
         return float(self.u_points[-1])
 
+    @property
+    def breaks(self) -> np.ndarray:
+        """The spline's knots (where its third derivative jumps)."""
+        return self.u_points
+
     def eval(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         cs = self._cs  # type: ignore[attr-defined]
         return cs(u), cs(u, 1), cs(u, 2)
+
+    def velocity(self, u: np.ndarray, piece: np.ndarray | None = None) -> np.ndarray:
+        """P'(u) alone, (n, 2), m per unit of u (for the arc length); ``piece``: the spline
+        interval of each u if known (then no search)."""
+        cs = self._cs  # type: ignore[attr-defined]
+        if piece is None:
+            return cs(u, 1)
+        t = (u - cs.x[piece])[:, None]
+        c = cs.c[:, piece]                                  # (4, n, 2)
+        return (3.0 * c[0] * t + 2.0 * c[1]) * t + c[2]
+
+    def piece_of(self, u: np.ndarray) -> np.ndarray:
+        """The spline interval each parameter u lies in, (n,) int."""
+        return np.clip(np.searchsorted(self.u_points, u, side="right") - 1, 0,
+                       self.u_points.size - 2)
 
 
 @dataclass(frozen=True)
@@ -171,6 +194,13 @@ class SmoothingSplineCurve:
 
     u0: float = field(default=0.0, init=False)
     u1: float = field(default=1.0, init=False)
+
+    @property
+    def breaks(self) -> np.ndarray:
+        """The B-spline's distinct knots within [0, 1]."""
+        knots: np.ndarray = np.asarray(self._tck[0])  # type: ignore[attr-defined]
+        t = np.unique(knots.astype(float))
+        return t[(t >= 0.0) & (t <= 1.0)]
 
     def eval(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         from scipy.interpolate import splev
@@ -228,6 +258,8 @@ class FunctionCurve:
     f: Callable[..., tuple[np.ndarray, ...]]
     u0: float
     u1: float
+    #: parameters where the curve is less smooth (a B-spline's knots), for the arc length
+    breaks: tuple[float, ...] = ()
 
     def eval(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         p, d1, d2 = self.f(u)
@@ -262,28 +294,35 @@ def curvature_of(d1: np.ndarray, d2: np.ndarray) -> np.ndarray:
 # ------------------------------------------------------------------------------ arcs
 @dataclass
 class Seg:
-    """One arc or line of a chain being built, in absolute coordinates (m, rad, 1/m)."""
+    """One line, arc or clothoid piece of a chain being built, in absolute coordinates (m, rad,
+    1/m; ``rate`` = dκ/du, 1/m²)."""
 
     start: np.ndarray
     heading: float
     kappa: float
     length: float
+    rate: float = 0.0
 
     @property
     def end(self) -> np.ndarray:
-        return _eval_points(self.start, self.heading, self.kappa, np.array(self.length))
+        return _eval_points(self.start, self.heading, self.kappa, np.array(self.length), self.rate)
 
     @property
     def end_heading(self) -> float:
-        return self.heading + self.kappa * self.length
+        return self.heading + self.length * (self.kappa + 0.5 * self.rate * self.length)
+
+    @property
+    def end_kappa(self) -> float:
+        return self.kappa + self.rate * self.length
 
     def at(self, u: float) -> tuple[np.ndarray, float]:
         """Point and heading at local arc length ``u``."""
-        return _eval_points(self.start, self.heading, self.kappa, np.array(u)), \
-            self.heading + self.kappa * u
+        return (_eval_points(self.start, self.heading, self.kappa, np.array(u), self.rate),
+                self.heading + u * (self.kappa + 0.5 * self.rate * u))
 
     def reversed(self) -> "Seg":
-        return Seg(self.end, self.end_heading + math.pi, -self.kappa, self.length)
+        # travelled backwards, v = L − u: κ_rev(v) = −κ(L − v) = −κ_end + σ v
+        return Seg(self.end, self.end_heading + math.pi, -self.end_kappa, self.length, self.rate)
 
 
 def _arc_to(p: np.ndarray, th: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -325,40 +364,17 @@ def biarcs(p0: np.ndarray, t0: np.ndarray, p1: np.ndarray, t1: np.ndarray
     return j, k1, l1, k2, l2, ok
 
 
-def _dist_to_arcs(x: np.ndarray, start: np.ndarray, th: np.ndarray, kappa: np.ndarray,
-                  length: np.ndarray) -> np.ndarray:
-    """Distance from each point x[i] (n, 2) to its own arc i (start, heading, κ, length), m."""
-    end = _eval_points(start, th, kappa, length)
-    d_ends = np.minimum(np.hypot(*(x - start).T), np.hypot(*(x - end).T))
-    straight = np.abs(kappa * length) < 1e-8
-    # straight: projection on the segment
-    tx, ty = np.cos(th), np.sin(th)
-    rel = x - start
-    u = np.clip(rel[:, 0] * tx + rel[:, 1] * ty, 0.0, length)
-    d_line = np.hypot(rel[:, 0] - u * tx, rel[:, 1] - u * ty)
-    # arcs: radial distance inside the swept angle, else the nearer end
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r = np.where(straight, 1.0, 1.0 / np.where(straight, 1.0, kappa))
-    cx, cy = start[:, 0] - r * ty, start[:, 1] + r * tx
-    a0 = np.arctan2(start[:, 1] - cy, start[:, 0] - cx)
-    aq = np.arctan2(x[:, 1] - cy, x[:, 0] - cx)
-    sweep = kappa * length
-    d = np.mod(np.where(sweep > 0, aq - a0, a0 - aq), 2 * np.pi)
-    inside = d <= np.abs(sweep)
-    d_arc = np.where(inside, np.abs(np.hypot(x[:, 0] - cx, x[:, 1] - cy) - np.abs(r)), d_ends)
-    return np.where(straight, d_line, np.minimum(d_arc, d_ends))
-
-
 @dataclass(frozen=True)
-class ArcFit:
-    """The arc spline of one curve: its segments and how well it fits.
+class CurveFit:
+    """The clothoid spline of one curve: its pieces and how well it fits.
 
     Attributes:
-        segs: the arcs in travel order (two per knot interval).
+        segs: the pieces in travel order, one per knot interval (curvature linear in arc
+            length on each, continuous across the knots).
         knots: the curve parameters of the knots, (m+1,).
-        deviation: largest distance of the arcs from the curve at the test points, m.
-        kappa_error: largest |κ_arc − κ_curve| at the test points, 1/m.
-        tol_met: whether both tolerances were met (else the refinement hit MAX_ARCS).
+        deviation: largest distance of the pieces from the curve at the test points, m.
+        kappa_error: largest |κ_piece − κ_curve| at the test points, 1/m.
+        tol_met: whether every tolerance was met (else the refinement hit MAX_PIECES).
     """
 
     segs: list[Seg]
@@ -368,13 +384,117 @@ class ArcFit:
     tol_met: bool
 
 
-def fit_arcs(curve: Any, tol: float = FIT_TOL, kappa_tol: float = KAPPA_TOL,
-             forced: Sequence[float] = (), n0: int = 16) -> ArcFit:
-    """The arc spline of ``curve`` (a :class:`Curve`): biarcs between knots, refined by
-    halving every knot interval that misses ``tol`` (distance at the interval's 1/4, 1/2, 3/4)
-    or ``kappa_tol`` (the first arc against the curve's curvature at 0, 1/4, 1/2 of the
-    interval, the second at 1/2, 3/4, 1). ``forced``:
-    parameters that must be knots (a contour's start inside a stretch)."""
+#: Gauss–Legendre nodes and weights on [0, 1] for the curves' arc length and turning.
+_GX, _GW = np.polynomial.legendre.leggauss(16)
+_GX, _GW = 0.5 * (_GX + 1.0), 0.5 * _GW
+_GX8, _GW8 = np.polynomial.legendre.leggauss(8)
+_GX8, _GW8 = 0.5 * (_GX8 + 1.0), 0.5 * _GW8
+#: Most a fitted piece may turn (max |κ| × length), rad: well inside MAX_CLOTHOID_TURN.
+_PIECE_TURN = 0.25
+
+
+class _ArcLength:
+    """Arc length S(u) of a curve from its start, m, to rounding: Gauss–Legendre over the
+    curve's smooth pieces (between its ``breaks``, if it has any; each halved until 8 points
+    on it and 8 on each half agree to 1e-13), then 16 points within the piece a query falls
+    in."""
+
+    def __init__(self, curve: Any) -> None:
+        u0, u1 = float(curve.u0), float(curve.u1)
+        b = np.asarray(getattr(curve, "breaks", ()), dtype=float)
+        b = np.unique(np.concatenate([[u0, u1], b[(b > u0) & (b < u1)],
+                                      np.linspace(u0, u1, 65)]))
+        lo, hi = b[:-1].copy(), b[1:].copy()
+        pieces: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        for rnd in range(12):
+            mid = 0.5 * (lo + hi)
+            three = self._gl(curve, np.concatenate([lo, lo, mid]), np.concatenate([hi, mid, hi]),
+                             _GX8, _GW8).reshape(3, -1)
+            halves = three[1] + three[2]
+            bad = np.abs(halves - three[0]) > 1e-13 * np.maximum(halves, 1e-300)
+            if rnd == 11:
+                bad[:] = False
+            pieces.append((lo[~bad], hi[~bad], halves[~bad]))
+            if not bad.any():
+                break
+            lo, hi = np.concatenate([lo[bad], mid[bad]]), np.concatenate([mid[bad], hi[bad]])
+        lo = np.concatenate([q[0] for q in pieces])
+        hi = np.concatenate([q[1] for q in pieces])
+        ln = np.concatenate([q[2] for q in pieces])
+        order = np.argsort(lo)
+        self.curve = curve
+        self.b = np.concatenate([lo[order], hi[order][-1:]])
+        self.S = np.concatenate([[0.0], np.cumsum(ln[order])])
+
+    @staticmethod
+    def _gl(curve: Any, a: np.ndarray, c: np.ndarray, x: np.ndarray | None = None,
+            w: np.ndarray | None = None) -> np.ndarray:
+        x = _GX if x is None else x
+        w = _GW if w is None else w
+        uq = a[:, None] + (c - a)[:, None] * x[None, :]
+        if hasattr(curve, "piece_of"):      # each interval lies in one polynomial piece
+            piece = np.repeat(curve.piece_of(np.minimum(a, c) + 0.5 * np.abs(c - a)), x.size)
+            d1 = curve.velocity(uq.ravel(), piece)
+        else:
+            d1 = curve.eval(uq.ravel())[1]
+        sp = np.hypot(d1[:, 0], d1[:, 1]).reshape(uq.shape)
+        return (c - a) * (sp @ w)
+
+    def __call__(self, u: np.ndarray) -> np.ndarray:
+        u = np.asarray(u, dtype=float)
+        j = np.clip(np.searchsorted(self.b, u, side="right") - 1, 0, self.b.size - 2)
+        return self.S[j] + self._gl(self.curve, self.b[j], u)
+
+
+def _knot_curvatures(dtheta: np.ndarray, h: np.ndarray, k_hat: np.ndarray, periodic: bool
+                     ) -> np.ndarray:
+    """Curvatures κ_k at the knots (m+1,) with h_k (κ_k + κ_k+1)/2 = Δθ_k on every interval,
+    so that the heading of the clothoid spline equals the curve's at every knot.
+
+    The m equations leave one free mode, κ_k = a_k + (−1)^k x (a_0 = 0, a_k+1 = 2Δθ_k/h_k
+    − a_k): x is chosen nearest the curve's own knot curvatures ``k_hat`` in least squares, or,
+    on a closed curve (m odd), so that κ_m = κ_0 (the curvature continuous across the
+    closure)."""
+    m = h.size
+    a = np.empty(m + 1)
+    a[0] = 0.0
+    inc = 2.0 * dtheta / h
+    for k in range(m):      # the recurrence (a plain loop: m is a few thousand at most)
+        a[k + 1] = inc[k] - a[k]
+    sign = np.where(np.arange(m + 1) % 2 == 0, 1.0, -1.0)
+    if periodic and m % 2 == 1:
+        x = 0.5 * a[m]
+    else:
+        x = float(np.sum(sign * (k_hat - a)) / (m + 1))
+    return a + sign * x
+
+
+def _clothoid_chain(p0: np.ndarray, th: np.ndarray, kap: np.ndarray, h: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Chords (m, 2) and knot points (m+1, 2) of the clothoid pieces from ``p0``, m."""
+    rate = np.diff(kap) / h
+    chords = _eval_points(np.zeros((h.size, 2)), th[:-1], kap[:-1], h, rate)
+    return chords, np.vstack([p0[None, :], p0[None, :] + np.cumsum(chords, axis=0)])
+
+
+def fit_clothoids(curve: Any, tol: float = FIT_TOL, kappa_tol: float = KAPPA_TOL,
+             forced: Sequence[float] = (), n0: int = 16, periodic: bool = False) -> CurveFit:
+    """The clothoid spline of ``curve`` (a :class:`Curve`): one piece per knot interval, its
+    curvature linear in arc length and continuous across the knots, its heading equal to the
+    curve's at every knot (:func:`_knot_curvatures`), its length the curve's arc length.
+
+    Every knot interval is halved until (i) the piece started at the curve's knot point ends
+    within ``tol/2 · h/L`` of the next one (these errors add up along the chain, to at most
+    tol/2), (ii) at 1/4, 1/2 and 3/4 of it the piece lies within tol/2 of the curve and (iii)
+    its curvature within ``kappa_tol`` of the curve's (relative to the stretch's largest
+    curvature) and (iv) it turns by at most 0.25 rad. Arc lengths are the curve's to
+    rounding (:class:`_ArcLength`). On a closed curve the pieces' lengths are then adjusted
+    (by less than tol/2 in all) so that the chain closes exactly; an open chain ends within
+    tol/2 of the curve's end.
+    ``forced``: parameters that must be knots (a contour's start inside a stretch);
+    ``periodic``: the curve is closed smoothly: if its ends, tangents and curvatures meet, the
+    chain's curvature is made continuous across the closure too.
+    """
     u0, u1 = float(curve.u0), float(curve.u1)
     base = np.linspace(u0, u1, max(int(n0), 1) + 1)
     fk = np.clip(np.asarray(forced, dtype=float), u0, u1)
@@ -389,49 +509,76 @@ def fit_arcs(curve: Any, tol: float = FIT_TOL, kappa_tol: float = KAPPA_TOL,
     # curvature errors are relative to the stretch's largest curvature (or 1/its length):
     # what an error costs a planner is κ_err·v², against the κ_max·v² that limits the speed
     k_ref = max(1.0 / max(scale_len, 1e-12), float(np.abs(curvature_of(pd1, pd2)).max()))
-    fr = np.array([0.0, 0.25, 0.5, 0.75, 1.0])
+    fr = np.array([0.25, 0.5, 0.75])
+    arc = _ArcLength(curve)
+    if periodic:    # closed with the tangent and the curvature continuous across the closure
+        e, e1, e2 = curve.eval(np.array([u0, u1]))
+        ke = curvature_of(e1, e2)
+        periodic = (float(np.hypot(*(e[1] - e[0]))) <= 1e-9 * max(scale_len, 1e-300)
+                    and abs(_wrap(math.atan2(e1[1, 1], e1[1, 0]) - math.atan2(e1[0, 1], e1[0, 0])))
+                    <= SMOOTH_TOL and abs(float(ke[1] - ke[0])) <= 1e-6 * k_ref)
     while True:
-        p, d1, _ = curve.eval(knots)
+        p, d1, d2 = curve.eval(knots)
         sp = np.hypot(d1[:, 0], d1[:, 1])
         if np.any(sp <= 0):
             raise ParameterError("a smooth piece of the locus has a cusp (zero tangent) at "
                                  f"({p[np.argmin(sp)][0]:.6g}, {p[np.argmin(sp)][1]:.6g}) m")
-        t = d1 / sp[:, None]
-        j, k1, l1, k2, l2, ok = biarcs(p[:-1], t[:-1], p[1:], t[1:])
-        du = np.diff(knots)
-        uq = knots[:-1, None] + du[:, None] * fr[None, :]
+        m = knots.size - 1
+        a, b = knots[:-1], knots[1:]
+        s_knots = arc(knots)
+        h = np.diff(s_knots)
+        length = float(h.sum())
+        k_hat = curvature_of(d1, d2)
+        k_ref = max(k_ref, float(np.abs(k_hat).max()))
+        # the curve's headings at the knots, unwrapped by a rough turning (the trapezoid of
+        # κ ds: each interval turns by less than π once (iv) holds): exact to rounding
+        ang = np.arctan2(d1[:, 1], d1[:, 0])
+        rough = 0.5 * h * (k_hat[:-1] + k_hat[1:])
+        turn = rough + np.mod(np.diff(ang) - rough + np.pi, 2 * np.pi) - np.pi
+        th = ang[0] + np.concatenate([[0.0], np.cumsum(turn)])
+        kap = _knot_curvatures(turn, h, k_hat, periodic)
+        rate = np.diff(kap) / h
+        chords, _ = _clothoid_chain(p[0], th, kap, h)
+        local = np.hypot(*(chords - np.diff(p, axis=0)).T)          # (i)
+        # (ii), (iii): the piece from the curve's knot point against the curve at the probes
+        uq = a[:, None] + (b - a)[:, None] * fr[None, :]
+        sq = arc(uq.ravel()) - np.repeat(s_knots[:-1], fr.size)
         xq, dq1, dq2 = curve.eval(uq.ravel())
-        kq = curvature_of(dq1, dq2).reshape(-1, fr.size)
-        th0 = np.arctan2(t[:-1, 1], t[:-1, 0])
-        thj = th0 + k1 * l1
-        m = du.size
-        # distance of each test point to the nearer arc of its biarc
-        xr = xq.reshape(-1, fr.size, 2)
-        dev = np.full((m, 3), np.inf)
-        for q in range(3):
-            da = _dist_to_arcs(xr[:, q + 1], p[:-1], th0, k1, l1)
-            db = _dist_to_arcs(xr[:, q + 1], j, thj, k2, l2)
-            dev[:, q] = np.minimum(da, db)
-        # each arc against the curve's curvature over its half: start, quarter, middle
-        k_ref = max(k_ref, float(np.abs(kq).max()))
-        kerr = np.maximum(np.abs(k1[:, None] - kq[:, :3]).max(axis=1),
-                          np.abs(k2[:, None] - kq[:, 2:]).max(axis=1))
-        dmax = dev.max(axis=1)
-        bad = ~ok | (dmax > tol) | (kerr > kappa_tol * k_ref)
-        if not bad.any() or 2 * (m + int(bad.sum())) > MAX_ARCS:
+        rep = np.repeat(np.arange(m), fr.size)
+        on = p[rep] + _eval_points(np.zeros((rep.size, 2)), th[rep], kap[rep], sq, rate[rep])
+        dev = np.hypot(*(on - xq).T).reshape(m, fr.size).max(axis=1)
+        kerr_q = np.abs(kap[rep] + rate[rep] * sq - curvature_of(dq1, dq2)).reshape(m, fr.size)
+        kerr = np.maximum(kerr_q.max(axis=1),
+                          np.maximum(np.abs(kap[:-1] - k_hat[:-1]), np.abs(kap[1:] - k_hat[1:])))
+        bad = ((local > 0.5 * tol * h / max(length, 1e-300)) | (dev > 0.5 * tol)
+               | (kerr > kappa_tol * k_ref)
+               | (np.maximum(np.abs(kap[:-1]), np.abs(kap[1:])) * h > _PIECE_TURN)
+               | (np.abs(turn) > _PIECE_TURN))
+        if periodic and m % 2 == 0 and not bad.any():
+            bad[int(np.argmax(h))] = True           # a closed curve needs an odd count
+        if not bad.any() or m + int(bad.sum()) > MAX_PIECES:
             break
-        knots = np.sort(np.concatenate([knots, knots[:-1][bad] + 0.5 * du[bad]]))
-    if not ok.all():
-        k = int(np.flatnonzero(~ok)[0])
-        raise ParameterError(f"a smooth piece of the locus turns back on itself near "
-                             f"({p[k][0]:.6g}, {p[k][1]:.6g}) m: no tangent-continuous arcs "
-                             "fit there")
-    segs: list[Seg] = []
-    for i in range(m):
-        segs.append(Seg(p[i].copy(), float(th0[i]), float(k1[i]), float(l1[i])))
-        segs.append(Seg(j[i].copy(), float(thj[i]), float(k2[i]), float(l2[i])))
-    good = not bad.any()
-    return ArcFit(segs, knots, float(dev.max()), float(kerr.max()), good)
+        knots = np.sort(np.concatenate([knots, a[bad] + 0.5 * (b - a)[bad]]))
+    # the lengths' last bit: end exactly where the curve ends (Gauss-Newton on a
+    # scaling h_k (1 + λ·t_k) along each chord's direction t_k, λ in R²)
+    target = p[-1] - p[0]
+    for _ in range(3 if periodic else 0):
+        chords, pts = _clothoid_chain(p[0], th, kap, h)
+        miss = chords.sum(axis=0) - target
+        if float(np.hypot(*miss)) <= 1e-14 * max(length, 1e-300):
+            break
+        t = chords / np.maximum(np.hypot(*chords.T), 1e-300)[:, None]
+        G = np.einsum("k,ki,kj->ij", h, t, t)
+        lam = np.linalg.lstsq(G, -miss, rcond=1e-10)[0]
+        h = h * (1.0 + t @ lam)
+        kap = _knot_curvatures(turn, h, k_hat, periodic)
+    rate = np.diff(kap) / h
+    chords, pts = _clothoid_chain(p[0], th, kap, h)
+    segs = [Seg(pts[i].copy(), float(th[i]), float(kap[i]), float(h[i]), float(rate[i]))
+            for i in range(m)]
+    drift = np.hypot(*(pts - p).T)           # the chain's knots off the curve's knots
+    dev_all = float(max((dev + drift[:-1]).max(), drift[-1]))
+    return CurveFit(segs, knots, dev_all, float(kerr.max()), not bad.any())
 
 
 # ------------------------------------------------------------------------ chains
@@ -447,7 +594,7 @@ def trim_start(chain: list[Seg], t: float) -> list[Seg]:
     if out and t > 0:
         s = out[0]
         p, th = s.at(t)
-        out[0] = Seg(p, th, s.kappa, s.length - t)
+        out[0] = Seg(p, th, s.kappa + s.rate * t, s.length - t, s.rate)
     return out
 
 
@@ -458,7 +605,7 @@ def trim_end(chain: list[Seg], t: float) -> list[Seg]:
         t -= out.pop().length
     if out and t > 0:
         s = out[-1]
-        out[-1] = Seg(s.start, s.heading, s.kappa, s.length - t)
+        out[-1] = Seg(s.start, s.heading, s.kappa, s.length - t, s.rate)
     return out
 
 
@@ -546,10 +693,12 @@ def chain_to_locus(chain: Sequence[Seg], name: str, params: dict) -> Locus:
     th = np.array([s.heading for s in segs], dtype=float)
     ka = np.array([s.kappa for s in segs], dtype=float)
     le = np.array([s.length for s in segs], dtype=float)
-    chords = _eval_points(np.zeros((len(segs), 2)), th, ka, le)
+    ra = np.array([s.rate for s in segs], dtype=float)
+    chords = _eval_points(np.zeros((len(segs), 2)), th, ka, le, ra)
     starts = np.vstack([[0.0, 0.0], np.cumsum(chords, axis=0)[:-1]])
     prims = tuple(Primitive(start=(float(p[0]), float(p[1])), heading=float(h), curvature=float(k),
-                            length=float(L)) for p, h, k, L in zip(starts, th, ka, le))
+                            length=float(L), curvature_rate=float(r))
+                  for p, h, k, L, r in zip(starts, th, ka, le, ra))
     return Locus(prims, name=name, params=params)
 
 
@@ -622,21 +771,10 @@ def _polyline_deviation(curve: Any, pts: np.ndarray) -> float:
     return float(np.hypot(*(x - foot).transpose(2, 0, 1)).max())
 
 
-def _point_deviation(fit: ArcFit, curve: Any, pts: np.ndarray) -> float:
-    """Largest distance of the arc spline from the points the spline was fitted to, m (each
-    point against the biarcs of the knot interval its parameter falls in and its two
-    neighbours)."""
-    u = curve.u_points
-    k = np.clip(np.searchsorted(fit.knots, u, side="right") - 1, 0, fit.knots.size - 2)
-    best = np.full(u.size, np.inf)
-    st = np.array([s.start for s in fit.segs])
-    th = np.array([s.heading for s in fit.segs])
-    ka = np.array([s.kappa for s in fit.segs])
-    le = np.array([s.length for s in fit.segs])
-    for off in range(-2, 4):
-        i = np.clip(2 * k + off, 0, len(fit.segs) - 1)
-        best = np.minimum(best, _dist_to_arcs(pts, st[i], th[i], ka[i], le[i]))
-    return float(best.max())
+def _point_deviation(fit: CurveFit, pts: np.ndarray) -> float:
+    """Largest distance of the fitted pieces from the points the curve was fitted to, m."""
+    loc = chain_to_locus(fit.segs, "fit", {})
+    return float(loc.distance(pts - fit.segs[0].start).max())
 
 
 def points_locus(points: Any, settings: FitSettings = FitSettings(), name: str = "points",
@@ -693,7 +831,7 @@ def points_locus(points: Any, settings: FitSettings = FitSettings(), name: str =
                "corners": [{"index": int(c), "turn_deg": float(math.degrees(turns[c - 1]))}
                            for c in corner_idx],
                "max_point_deviation_m": float(np.max(loc.distance(pts))),
-               "max_polyline_deviation_m": 0.0, "arc_spline_deviation_m": 0.0,
+               "max_polyline_deviation_m": 0.0, "spline_deviation_m": 0.0,
                "curvature_step_max_1_per_m": None,
                "self_intersections": self_intersections(loc)}
         loc.params["fit"] = poly
@@ -732,22 +870,23 @@ def points_locus(points: Any, settings: FitSettings = FitSettings(), name: str =
             curve = SplineCurve(p, closed=periodic)
         forced = [] if start_index is None else [float(curve.u_points[int(start_index)])]
         n0 = int(min(max(p.shape[0] - 1, 4), 64))
-        fit = fit_arcs(curve, settings.tol, settings.kappa_tol, forced=forced, n0=n0)
+        fit = fit_clothoids(curve, settings.tol, settings.kappa_tol, forced=forced, n0=n0,
+                       periodic=periodic)
         tol_met &= fit.tol_met
         dev_fit = max(dev_fit, fit.deviation)
-        dev_pts = max(dev_pts, _point_deviation(fit, curve, p))
+        dev_pts = max(dev_pts, _point_deviation(fit, p))
         dev_poly = max(dev_poly, _polyline_deviation(curve, p))
         if start_index is None:
             chains.append(fit.segs)
         else:   # the wrap stretch: split at the contour's start
             ks = int(np.argmin(np.abs(fit.knots - forced[0])))
-            chains.append(fit.segs[2 * ks:])
-            tail = fit.segs[:2 * ks]
+            chains.append(fit.segs[ks:])
+            tail = fit.segs[:ks]
     if tail:
         chains.append(tail)
     corner_at = [(c, (float(pts[c][0]), float(pts[c][1]))) for c in corner_idx]
     chain, corners = join_with_corners(chains, corner_at, settings.corner_radius, label)
-    steps = [abs(b.kappa - a.kappa) for a, b in zip(chain[:-1], chain[1:])]
+    steps = [abs(b.kappa - a.end_kappa) for a, b in zip(chain[:-1], chain[1:])]
     corner_dev = 0.0
     # the locus starts where the curve does: the first point, or near it for a smoothing
     # spline; the given points are stored relative to that start, in the locus frame
@@ -756,16 +895,16 @@ def points_locus(points: Any, settings: FitSettings = FitSettings(), name: str =
     loc0 = chain_to_locus(chain, name, info)
     if corner_idx:
         corner_dev = float(np.max(loc0.distance(pts[corner_idx] - origin)))
-    fit_info = {"kind": ("arc spline of a C2 smoothing cubic spline" if settings.smooth > 0
-                         else "arc spline of a C2 chord-length cubic spline"),
+    fit_info = {"kind": ("clothoid spline of a C2 smoothing cubic spline" if settings.smooth > 0
+                         else "clothoid spline of a C2 chord-length cubic spline"),
                 "closed": bool(closed), "smooth_close": bool(smooth_close),
                 "corners": [{"index": c.index, "point_m": [c.point[0] - float(origin[0]),
                                                            c.point[1] - float(origin[1])],
                              "turn_deg": c.turn_deg,
                              "radius_m": c.radius_m, "clipped": c.clipped} for c in corners],
                 "max_point_deviation_m": max(dev_pts, corner_dev),
-                "max_polyline_deviation_m": dev_poly, "arc_spline_deviation_m": dev_fit,
-                "fit_tol_met": bool(tol_met), "n_arcs": len(loc0.primitives),
+                "max_polyline_deviation_m": dev_poly, "spline_deviation_m": dev_fit,
+                "fit_tol_met": bool(tol_met), "n_pieces": len(loc0.primitives),
                 "curvature_step_max_1_per_m": float(max(steps)) if steps else 0.0,
                 "self_intersections": self_intersections(loc0)}
     loc0.params["fit"] = fit_info     # the locus's own params dict, filled in before it is returned
@@ -787,16 +926,16 @@ def fit_summary(params: dict) -> list[str]:
         lines.append(f"largest distance from the given points {f['max_point_deviation_m'] * 1e6:.3g} µm,"
                      f" from their polyline {f['max_polyline_deviation_m'] * 1e6:.3g} µm"
                      + ("" if f.get("kind") == "polyline" else
-                        f" (arc spline within {f.get('arc_spline_deviation_m', 0.0) * 1e6:.3g} µm "
-                        f"of the spline, {f.get('n_arcs', 0)} arcs)"))
+                        f" (clothoid spline within {f.get('spline_deviation_m', 0.0) * 1e6:.3g} µm "
+                        f"of the spline, {f.get('n_pieces', 0)} pieces, curvature continuous)"))
     pc = f.get("pieces")
     if isinstance(pc, dict):
         lines.append(f"{pc.get('lines', 0)} line(s), {pc.get('arcs', 0)} arc(s) kept exact, "
-                     f"{pc.get('curves', 0)} curve(s) as arc splines within "
-                     f"{f.get('arc_spline_deviation_m', 0.0) * 1e6:.3g} µm; {f.get('n_arcs', 0)} "
+                     f"{pc.get('curves', 0)} curve(s) as clothoid splines within "
+                     f"{f.get('spline_deviation_m', 0.0) * 1e6:.3g} µm; {f.get('n_pieces', 0)} "
                      f"pieces; largest gap bridged {f.get('max_gap_bridged_m', 0.0) * 1e6:.3g} µm")
     if f.get("fit_tol_met") is False:
-        lines.append(f"warning: the arc spline stopped at {MAX_ARCS} arcs per stretch short of its "
+        lines.append(f"warning: the clothoid spline stopped at {MAX_PIECES} pieces per stretch short of its "
                      "tolerances (noisy points? --smooth M fits a smoothing spline)")
     cs = f.get("corners") or []
     if cs:

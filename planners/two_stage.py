@@ -993,7 +993,7 @@ def interpolation_error_bound(spec: TwoStageSpec, seg_f: np.ndarray, knot_v: np.
     for c, arm in ((0, spec.arms.a), (2, spec.arms.b)):
         tip += arm.l2 * (F[:, c] + V[:, c] ** 2) + arm.l3 * (
             F[:, c] + F[:, c + 1] + (V[:, c] + V[:, c + 1]) ** 2)
-    kappa = max((abs(p.curvature) for p in spec.locus.primitives), default=0.0)
+    kappa = spec.locus.curvature_bound()
     obj = spec.a_max + spec.v_max ** 2 * kappa
     return float(T * T / 8.0 * np.max(tip + obj))
 

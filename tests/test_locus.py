@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -164,3 +165,95 @@ def test_csv_locus_bad_files(tmp_path, body, match):
 def test_csv_missing_file(tmp_path):
     with pytest.raises(FileFormatError, match="does not exist"):
         csv_locus(tmp_path / "nope.csv")
+
+
+# ------------------------------------------------------------------ clothoid pieces
+def _clothoid_locus():
+    """A line, a clothoid from κ = 0 up to 80 /m, an arc of 80 /m and a clothoid back down
+    to −30 /m: curvature continuous, every kind of piece."""
+    from planners.locus import Locus, Primitive
+
+    prims = []
+    p, th = (0.0, 0.0), 0.3
+    for k0, L, rate in [(0.0, 0.01, 0.0), (0.0, 0.01, 8000.0), (80.0, 0.005, 0.0),
+                        (80.0, 0.01, -11000.0)]:
+        q = Primitive(start=p, heading=th, curvature=k0, length=L, curvature_rate=rate)
+        prims.append(q)
+        p, th = q.end, q.end_heading
+    return Locus(tuple(prims), name="clothoids")
+
+
+def test_clothoid_point_is_the_fresnel_integral():
+    """A clothoid from κ = 0 with heading 0: P(u) = a (C(u/a), S(u/a)) with a = √(π/σ)
+    (Fresnel integrals in scipy's normalisation), the textbook closed form."""
+    from scipy.special import fresnel
+
+    from planners.locus import Locus, Primitive
+
+    sigma, L = 5000.0, 0.014                    # turns by σL²/2 = 0.49 rad
+    loc = Locus((Primitive((0.0, 0.0), 0.0, 0.0, L, sigma),))
+    u = np.linspace(0, L, 41)
+    a = math.sqrt(math.pi / sigma)
+    S, C = fresnel(u / a)
+    np.testing.assert_allclose(loc.point(u), np.c_[a * C, a * S], atol=1e-16, rtol=1e-13)
+    np.testing.assert_allclose(loc.heading(u), 0.5 * sigma * u ** 2, atol=1e-15)
+    np.testing.assert_allclose(loc.curvature(u), sigma * u, rtol=1e-14)
+
+
+def test_clothoid_derivatives_match_finite_differences():
+    test_derivatives_match_finite_differences(_clothoid_locus)
+    L = _clothoid_locus()
+    # curvature continuous across every junction (linear on each piece)
+    for b in L.breaks[1:-1]:
+        assert L.curvature(b - 1e-12) == pytest.approx(L.curvature(b), abs=1e-6)
+    s = np.linspace(0, L.length, 20001)
+    assert L.curvature_bound() == pytest.approx(np.abs(L.curvature(s)).max(), rel=1e-9)
+
+
+def test_clothoid_distance_and_bounding_box_against_dense_samples():
+    L = _clothoid_locus()
+    s = np.linspace(0, L.length, 401)
+    off = 0.0004
+    # offsets along the normal, within the curvature radius: the distance is the offset
+    np.testing.assert_allclose(L.distance(L.point(s) + off * L.normal(s)), off, rtol=1e-9)
+    np.testing.assert_allclose(L.distance(L.point(s)), 0.0, atol=1e-15)
+    rng = np.random.default_rng(3)
+    q = rng.uniform(-0.01, 0.03, size=(300, 2))
+    dense = L.point(np.linspace(0, L.length, 400001))
+    from scipy.spatial import cKDTree
+
+    brute = cKDTree(dense).query(q)[0]
+    d = L.distance(q)
+    assert np.all(d <= brute + 1e-12)           # never farther than a point of the locus
+    np.testing.assert_allclose(d, brute, atol=2e-8)   # the samples are 1e-7 m apart
+    box = L.bounding_box()
+    np.testing.assert_allclose(box, [dense.min(axis=0), dense.max(axis=0)], atol=1e-12)
+
+
+def test_clothoid_round_trip_and_turn_limit():
+    from planners.locus import Primitive, locus_from_description
+
+    L = _clothoid_locus()
+    d = L.describe()
+    assert [q["kind"] for q in d["primitives"]] == ["line", "clothoid", "arc", "clothoid"]
+    back = locus_from_description(json.loads(json.dumps(d)))
+    s = np.linspace(0, L.length, 501)
+    np.testing.assert_array_equal(back.point(s), L.point(s))
+    with pytest.raises(ParameterError, match=r"clothoid primitive may turn by at most 1 rad"):
+        Primitive((0.0, 0.0), 0.0, 0.0, 0.1, 300.0)       # κ_end·L = 3 rad
+
+
+def test_fast_scalar_evaluations_agree_with_the_locus():
+    """The planners' own fast point evaluations (Appendix E's scalar loop, the thesis gantry
+    planner's vectorised one) on clothoid pieces are the locus's points."""
+    from planners.arm_single import _FastLocus
+
+    L = _clothoid_locus()
+    s = np.linspace(0, L.length, 301)
+    fast = _FastLocus(L, (0.1, -0.2))
+    np.testing.assert_allclose([fast.point(float(v)) for v in s], L.point(s) + [0.1, -0.2],
+                               atol=1e-15)
+    from planners.gantry_thesis import _IncrementSearch
+
+    search = _IncrementSearch(L, 0.1, 1.0, 1.0, None, False, 0.01, (0.1, 0.1))
+    np.testing.assert_allclose(search._point(s), L.point(s), atol=1e-16)

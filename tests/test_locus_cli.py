@@ -62,7 +62,7 @@ def test_plan_folder_rebuilds_the_same_curve(tmp_path):
     assert loc.primitives == ref.primitives
     assert back.params["locus"]["corner_angle_deg"] == pytest.approx(20.0)
     assert back.params["locus"]["fit_tol_m"] == pytest.approx(2e-7)
-    assert back.params["locus"]["fit"]["arc_spline_deviation_m"] <= 2e-7
+    assert back.params["locus"]["fit"]["spline_deviation_m"] <= 2e-7
     # the plan's relative motion lies on the rebuilt curve at every sample
     rel = np.stack([back["rel_x"], back["rel_y"]], axis=1)
     assert loc.distance(rel).max() < 1e-9

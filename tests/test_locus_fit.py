@@ -30,6 +30,13 @@ def _headings_continuous(loc) -> float:
                 for a, b in zip(p[:-1], p[1:])), default=0.0)
 
 
+def _curvature_steps(loc) -> float:
+    """Largest curvature jump at a junction between pieces, 1/m (the fitted smooth stretches
+    are curvature-continuous: clothoid pieces)."""
+    p = loc.primitives
+    return max((abs(b.curvature - a.end_curvature) for a, b in zip(p[:-1], p[1:])), default=0.0)
+
+
 @pytest.fixture(scope="module")
 def circle_optimum():
     """The exact cooperative gantry optimum (1 m/s²) on the analytic 20 mm circle."""
@@ -47,6 +54,9 @@ def test_sampled_circle_plans_like_the_circle(n, circle_optimum):
     np.testing.assert_allclose(loc.end_point, [0, 0], atol=1e-12)
     assert _headings_continuous(loc) < 1e-9
     np.testing.assert_allclose(loc.tangent(0.0), loc.tangent(loc.length), atol=1e-9)
+    # curvature continuous, across the closure too
+    assert _curvature_steps(loc) <= 1e-9 / R
+    assert loc.curvature(0.0) == pytest.approx(loc.curvature(loc.length), rel=1e-9)
     # the same time as the analytic circle's, within 0.5 % (it was 64 % off as a polyline)
     t = plan_optimal(make_rig(1.0), loc).metrics["continuous_time"]
     assert t == pytest.approx(circle_optimum, rel=5e-3)
@@ -79,9 +89,12 @@ def test_ellipse_points_length_and_curvature():
     k_exact = a * b / (a * a * np.sin(tt) ** 2 + b * b * np.cos(tt) ** 2) ** 1.5
     # within the stated tolerance: 1 % of the largest curvature (plus the spline's own error)
     assert np.abs(loc.curvature(s) - k_exact).max() <= 0.012 * k_exact.max()
-    # curvature continuous up to the stated tolerance: steps between neighbours are small
+    # curvature continuous: no step between neighbouring pieces, nor across the closure
     f = loc.params["fit"]
-    assert f["curvature_step_max_1_per_m"] <= 0.03 * k_exact.max()
+    assert f["curvature_step_max_1_per_m"] <= 1e-9 * k_exact.max()
+    assert _curvature_steps(loc) <= 1e-9 * k_exact.max()
+    assert loc.curvature(0.0) == pytest.approx(loc.curvature(loc.length), rel=1e-9)
+    assert {p.kind for p in loc.primitives} == {"clothoid"}
     assert _headings_continuous(loc) < 1e-9
 
 
@@ -205,7 +218,7 @@ def test_noisy_points_with_a_smoothing_spline_plan_like_the_circle(circle_optimu
     pts[-1] = pts[0]
     loc = points_locus(pts, FitSettings(smooth=5e-6))
     f = loc.params["fit"]
-    assert f["fit_tol_met"] and f["kind"].startswith("arc spline of a C2 smoothing")
+    assert f["fit_tol_met"] and f["kind"].startswith("clothoid spline of a C2 smoothing")
     assert f["max_point_deviation_m"] < 6 * 5e-6
     given = np.array(loc.params["given_points_m"])          # in the locus frame
     assert loc.distance(given).max() == pytest.approx(f["max_point_deviation_m"], rel=1e-6)
@@ -255,6 +268,7 @@ if given is not None:
         ddr = R * np.sum(-a * k * k * np.cos(arg), axis=1)
         kx = _polar_curvature(rr, dr, ddr)
         assert np.abs(loc.curvature(s) - kx).max() <= 0.015 * np.abs(kx).max()
+        assert _curvature_steps(loc) <= 1e-9 * np.abs(kx).max()
 
 
 def test_a_square_starting_mid_side_is_closed_with_all_four_corners_rounded():

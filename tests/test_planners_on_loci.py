@@ -1,5 +1,7 @@
 """Every planner on loci beyond the thesis's S and V: circles, semicircles, ellipses,
-figure-8s, rounded stars, pentagrams and random smooth curves (planners/loci_library.py).
+figure-8s, rounded stars, pentagrams and random smooth curves (planners/loci_library.py), and
+curvature-continuous loci made of clothoid pieces (random ones, and an ellipse fitted to points
+as a user's CSV is).
 
 Each plan is checked against computations of its own (not the planner's metrics):
 
@@ -42,6 +44,7 @@ from planners.gantry_common import second_differences
 from planners.gantry_optimal import plan_optimal
 from planners.gantry_thesis import plan_thesis
 from planners.locus import Locus, v_locus
+from planners.locus_fit import points_locus
 from planners.arm_coop_optimal import CoopOptimalSpec, plan_coop_optimal
 from planners.two_stage import TwoStageSpec, objective_knots, plan_two_stage
 from planners.two_stage_seed import seed_solution
@@ -316,3 +319,68 @@ def test_fastest_factor_bisects_to_a_factor_that_plans_below_one_that_does_not()
     # the plan returned is the one at the factor, limits and locus error checked
     check_two_stage(out.result, fastest_scaled(spec, out.factor))
     assert out.result.plan.metrics["fastest_factor"] == out.factor
+
+
+# --------------------------------------- curvature-continuous loci (clothoid pieces)
+def fitted_ellipse() -> Locus:
+    """The named ellipse (15 × 8 mm, from the bottom, heading +x) as a user gives it: 200
+    points, fitted (a clothoid spline, curvature continuous)."""
+    u = np.linspace(-0.5 * np.pi, 1.5 * np.pi, 201)
+    return points_locus(np.c_[0.015 * np.cos(u), 0.008 * np.sin(u)], name="ellipse_points")
+
+
+def test_a_fitted_ellipse_plans_in_the_time_of_the_ellipse():
+    # two independent constructions of one curve: the clothoid spline fitted to points and the
+    # library's chain of 1 024 arcs whose lengths are the ellipse's (Gauss–Legendre on its
+    # parameter); the exact gantry optimum agrees within 1e-4
+    fit = fitted_ellipse()
+    assert {p.kind for p in fit.primitives} == {"clothoid"}
+    rig = DualGantryParams().with_limits(1.0)
+    t_fit = plan_optimal(rig, fit).metrics["continuous_time"]
+    t_arcs = plan_optimal(rig, ll.ellipse(n=1024)).metrics["continuous_time"]
+    assert t_fit == pytest.approx(t_arcs, rel=1e-4)
+
+
+def test_every_planner_on_a_fitted_locus():
+    locus = fitted_ellipse()
+    rig = DualGantryParams().with_limits(1.0)
+    for planner in (plan_optimal, plan_thesis):
+        check_gantry_plan(rig, locus, planner(rig, locus))
+    single = SingleArmSpec(locus)
+    check_single_arm(plan_single_appendix_e(single), single)
+    check_single_arm(plan_single_optimal(single, n_grid=600), single)
+    coop = plan_coop_optimal(CoopOptimalSpec(locus, evaluations=0, n_grid=400))
+    rel = np.stack([coop["rel_x"], coop["rel_y"]], 1)
+    assert np.max(locus.distance(rel)) <= 1e-9
+    # two-stage: as the arc ellipse, proven infeasible at the default speed, planned slower
+    with pytest.raises(InfeasibleError, match="infeasible at this speed") as e:
+        plan_two_stage(TwoStageSpec(locus=locus, node_budget=600))
+    assert "not a proof" not in str(e.value)
+    spec = TwoStageSpec(locus=locus, v_max=0.035 * 0.69, a_max=0.08 * 0.69, node_budget=4000)
+    check_two_stage(plan_two_stage(spec), spec)
+
+
+@PROPERTY
+@given(seed=st.integers(0, 10_000), a=st.sampled_from([0.5, 1.0]))
+def test_gantry_planners_on_random_curvature_continuous_curves(seed, a):
+    rig = DualGantryParams().with_limits(a)
+    locus = ll.random_clothoid(seed, n=5, r_min=0.006, size=0.03, length=0.05)
+    assert "clothoid" in {p.kind for p in locus.primitives}
+    for planner in (plan_optimal, plan_thesis):       # within travel: no refusal acceptable
+        check_gantry_plan(rig, locus, planner(rig, locus))
+
+
+@PROPERTY
+@given(seed=st.integers(0, 10_000))
+def test_arm_planners_on_random_curvature_continuous_curves(seed):
+    locus = ll.random_clothoid(seed, n=4, r_min=0.008, size=0.04, length=0.04)
+    spec = TwoStageSpec(locus=locus, v_max=0.035 * 0.6, a_max=0.08 * 0.6, node_budget=4000)
+    try:
+        res = plan_two_stage(spec)
+    except InfeasibleError:
+        assert arms_need_more_than_f(spec), "a search that gave up is not infeasible"
+    else:
+        check_two_stage(res, spec)
+    single = SingleArmSpec(locus)
+    check_single_arm(plan_single_appendix_e(single), single)
+    check_single_arm(plan_single_optimal(single, n_grid=600), single)

@@ -44,7 +44,7 @@ def add_locus_arguments(p: argparse.ArgumentParser) -> None:
                    help="CSV: a vertex turning by more than this is a corner, degrees "
                         "(default 30)")
     g.add_argument("--fit-tol", type=float, default=1e-6, metavar="M",
-                   help="largest distance of the arc spline from the fitted curve, m "
+                   help="largest distance of the clothoid spline from the fitted curve, m "
                         "(default 1e-6)")
     g.add_argument("--smooth", type=float, default=0.0, metavar="M",
                    help="CSV: 0 puts the curve through every point; > 0 fits a smoothing "
