@@ -143,6 +143,8 @@ def main() -> None:
     ap.add_argument("--starts", type=int, default=24, help="random SLSQP starts (default 24)")
     ap.add_argument("--seed", type=int, default=1)
     a = ap.parse_args()
+    if a.starts < 1:
+        ap.error(f"--starts must be at least 1, got {a.starts}")
     prob = Decomposition(1.0)
     f = prob.f
     t0 = time.perf_counter()
@@ -195,4 +197,5 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    from models.entry_point import run_script
+    raise SystemExit(run_script(__file__, main))
