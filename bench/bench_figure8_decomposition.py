@@ -27,6 +27,7 @@ computed in this run.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import time
 
@@ -43,12 +44,14 @@ from planners.two_stage_seed import (_acceleration_operator, _b_joints, _knot_ac
 class Decomposition:
     """The knot-level minimax problem of one request: ``peak(qa)`` and an SLSQP solve."""
 
-    def __init__(self, factor: float = 1.0, last: int | None = None) -> None:
-        """``factor`` on v_max^c and a_max^c; ``last``: keep only knots 0..last and drop the
-        stop at the end (a relaxation: its optimum is at most the whole problem's)."""
-        base = TwoStageSpec(locus=figure8(0.008))
-        self.spec = TwoStageSpec(locus=base.locus, v_max=base.v_max * factor,
-                                 a_max=base.a_max * factor)
+    def __init__(self, factor: float = 1.0, last: int | None = None,
+                 spec: TwoStageSpec | None = None) -> None:
+        """``factor`` on v_max^c and a_max^c of ``spec`` (default: the 8 mm figure-8 at the
+        default speed); ``last``: keep only knots 0..last and drop the stop at the end (a
+        relaxation: its optimum is at most the whole problem's)."""
+        base = spec if spec is not None else TwoStageSpec(locus=figure8(0.008))
+        self.spec = dataclasses.replace(base, v_max=base.v_max * factor,
+                                        a_max=base.a_max * factor)
         _, rel, _ = objective_knots(self.spec)
         self.rel = rel if last is None else rel[:last + 1]
         self.arms, self.T, self.f = self.spec.arms, self.spec.T, self.spec.f
