@@ -279,10 +279,9 @@ def test_appendix_e_plans_curves_its_slow_down_had_refused(seed, n, r_min):
     assert plan.t[-1] >= plan_single_optimal(spec, n_grid=600).t[-1] * (1 - 0.01)
 
 
-@PROPERTY
-@given(seed=st.integers(0, 10_000))
-def test_arm_planners_on_random_smooth_curves(seed):
-    locus = ll.random_smooth(seed, n=4, r_min=0.008, size=0.04, length=0.04)
+def check_arm_planners(locus: Locus) -> None:
+    """The two-stage planner (at 0.6 of the default speed) plans ``locus`` or refuses what the
+    independent check confirms; Appendix E and the exact single-arm optimum plan it."""
     spec = TwoStageSpec(locus=locus, v_max=0.035 * 0.6, a_max=0.08 * 0.6, node_budget=4000)
     try:
         res = plan_two_stage(spec)
@@ -293,6 +292,12 @@ def test_arm_planners_on_random_smooth_curves(seed):
     single = SingleArmSpec(locus)
     check_single_arm(plan_single_appendix_e(single), single)
     check_single_arm(plan_single_optimal(single, n_grid=600), single)
+
+
+@PROPERTY
+@given(seed=st.integers(0, 10_000))
+def test_arm_planners_on_random_smooth_curves(seed):
+    check_arm_planners(ll.random_smooth(seed, n=4, r_min=0.008, size=0.04, length=0.04))
 
 
 def test_the_independent_arms_check_confirms_a_gross_infeasibility():
@@ -373,14 +378,4 @@ def test_gantry_planners_on_random_curvature_continuous_curves(seed, a):
 @PROPERTY
 @given(seed=st.integers(0, 10_000))
 def test_arm_planners_on_random_curvature_continuous_curves(seed):
-    locus = ll.random_clothoid(seed, n=4, r_min=0.008, size=0.04, length=0.04)
-    spec = TwoStageSpec(locus=locus, v_max=0.035 * 0.6, a_max=0.08 * 0.6, node_budget=4000)
-    try:
-        res = plan_two_stage(spec)
-    except InfeasibleError:
-        assert arms_need_more_than_f(spec), "a search that gave up is not infeasible"
-    else:
-        check_two_stage(res, spec)
-    single = SingleArmSpec(locus)
-    check_single_arm(plan_single_appendix_e(single), single)
-    check_single_arm(plan_single_optimal(single, n_grid=600), single)
+    check_arm_planners(ll.random_clothoid(seed, n=4, r_min=0.008, size=0.04, length=0.04))
