@@ -478,7 +478,8 @@ def _clothoid_chain(p0: np.ndarray, th: np.ndarray, kap: np.ndarray, h: np.ndarr
 
 
 def fit_clothoids(curve: Any, tol: float = FIT_TOL, kappa_tol: float = KAPPA_TOL,
-             forced: Sequence[float] = (), n0: int = 16, periodic: bool = False) -> CurveFit:
+                  forced: Sequence[float] = (), n0: int = 16, periodic: bool = False
+                  ) -> CurveFit:
     """The clothoid spline of ``curve`` (a :class:`Curve`): one piece per knot interval, its
     curvature linear in arc length and continuous across the knots, its heading equal to the
     curve's at every knot (:func:`_knot_curvatures`), its length the curve's arc length.
@@ -871,7 +872,7 @@ def points_locus(points: Any, settings: FitSettings = FitSettings(), name: str =
         forced = [] if start_index is None else [float(curve.u_points[int(start_index)])]
         n0 = int(min(max(p.shape[0] - 1, 4), 64))
         fit = fit_clothoids(curve, settings.tol, settings.kappa_tol, forced=forced, n0=n0,
-                       periodic=periodic)
+                            periodic=periodic)
         tol_met &= fit.tol_met
         dev_fit = max(dev_fit, fit.deviation)
         dev_pts = max(dev_pts, _point_deviation(fit, p))
@@ -927,7 +928,8 @@ def fit_summary(params: dict) -> list[str]:
                      f" from their polyline {f['max_polyline_deviation_m'] * 1e6:.3g} µm"
                      + ("" if f.get("kind") == "polyline" else
                         f" (clothoid spline within {f.get('spline_deviation_m', 0.0) * 1e6:.3g} µm "
-                        f"of the spline, {f.get('n_pieces', 0)} pieces, curvature continuous)"))
+                        f"of the spline, {f.get('n_pieces', 0)} pieces, curvature continuous between "
+                        f"corners)"))
     pc = f.get("pieces")
     if isinstance(pc, dict):
         lines.append(f"{pc.get('lines', 0)} line(s), {pc.get('arcs', 0)} arc(s) kept exact, "
