@@ -729,8 +729,8 @@ def _failure_text(e: SearchFailed, spec: TwoStageSpec, tree: _ArmsTree, rel: np.
     else:
         hint = "raise node_budget, the grid or the allowance"
     if seed is not None:
-        hint += (f"; the initial solution fitted from {seed.start_text()} "
-                 f"({seed.single_peak_acceleration:.3g} rad/s²) still needs "
+        hint += (f"; the initial solution fitted from {seed.start_text()}, which starts at "
+                 f"{seed.single_peak_acceleration:.3g} rad/s², still needs "
                  f"{seed.peak_acceleration:.3g} rad/s² against f = {spec.f:g}")
     if attempts:
         hint += "; searches: " + ", ".join(
@@ -763,7 +763,8 @@ def _speed_hint(spec: TwoStageSpec, seed: SeedSolution | None, refits: int = 4) 
         slower = dataclasses.replace(spec, v_max=spec.v_max * c, a_max=spec.a_max * c)
         _, rel, _ = objective_knots(slower)
         try:
-            peak = seed_solution(spec.arms, rel, spec.T, spec.f).peak_acceleration
+            peak = seed_solution(spec.arms, rel, spec.T, spec.f, target=0.95,
+                                 every_split=False).peak_acceleration
         except InfeasibleError:       # no starting point at this speed: keep the estimate
             break
         if peak <= 0.95 * spec.f * (1 + 1e-6):

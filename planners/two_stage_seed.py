@@ -27,6 +27,7 @@ rel_1 = 0); returned joints (N+1, 2) rad for A and for B.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -47,7 +48,9 @@ class SeedSolution:
         evaluations: LP steps of the fit.
         start_share: the share of the relative motion A took in the solution the fit started
             from: 1.0 is the single-robot solution (A alone); less when A alone cannot reach
-            the locus (:func:`_starting_point`).
+            the locus, or when a fit from a split ended lower (:func:`_starting_points`).
+        shares_fitted: the starting shares fitted, in order (the fit stops at the first
+            within ``target · f`` and keeps the lowest).
     """
 
     qa: np.ndarray
@@ -56,11 +59,17 @@ class SeedSolution:
     single_peak_acceleration: float
     evaluations: int
     start_share: float = 1.0
+    shares_fitted: tuple[float, ...] = (1.0,)
 
     def start_text(self) -> str:
         """``"A alone"`` or ``"A taking 50 % of the motion"``: what the fit started from."""
-        return ("A alone" if self.start_share == 1.0 else
-                f"A taking {100 * self.start_share:.0f} % of the motion, A alone being out of "
+        if self.start_share == 1.0:
+            return "A alone"
+        if 1.0 in self.shares_fitted:
+            return (f"A taking {100 * self.start_share:.0f} % of the motion (the lowest of the "
+                    f"fits from A taking " + ", ".join(f"{100 * s:.0f}"
+                                                       for s in self.shares_fitted) + " %)")
+        return (f"A taking {100 * self.start_share:.0f} % of the motion, A alone being out of "
                 f"reach")
 
     def knot_accelerations(self, T: float) -> np.ndarray:
@@ -97,18 +106,17 @@ def _b_joints(arms: DualArmParams, qa: np.ndarray, rel: np.ndarray
 _START_SHARES = (1.0, 0.5, 0.25, 0.75, 0.0)
 
 
-def _starting_point(arms: DualArmParams, rel: np.ndarray) -> tuple[np.ndarray, float]:
-    """A's knots of the fit's starting point, (N+1, 2) rad, and A's share of the motion.
-
-    The single-robot solution (A alone, P_A = start + rel) when A can reach it; otherwise A
-    takes a share λ of the motion (P_A = start + λ·rel, B the rest), the first λ of
-    :data:`_START_SHARES` at which both arms reach every knot.
+def _starting_points(arms: DualArmParams, rel: np.ndarray) -> list[tuple[np.ndarray, float]]:
+    """The fit's starting points: A's knots (N+1, 2) rad and A's share of the motion, for each
+    share λ of :data:`_START_SHARES` at which both arms reach every knot (P_A = start + λ·rel,
+    B the rest; λ = 1 is the single-robot solution, A alone), in that order.
 
     Raises:
         InfeasibleError: no share works (names A alone's failure).
     """
     P0 = np.asarray(arms.start, dtype=float)
     first: InfeasibleError | None = None
+    out: list[tuple[np.ndarray, float]] = []
     for share in _START_SHARES:
         try:
             a, b = arms.ik_global("A", P0[0] + share * rel[:, 0], P0[1] + share * rel[:, 1])
@@ -117,10 +125,12 @@ def _starting_point(arms: DualArmParams, rel: np.ndarray) -> tuple[np.ndarray, f
             continue
         qa = np.stack([np.asarray(a, float), np.asarray(b, float)], axis=1)
         if not _b_joints(arms, qa, rel)[1].any():
-            return qa, share
-    raise InfeasibleError(f"no starting point for the initial solution: robot A alone cannot "
-                          f"follow the locus ({first}), nor can the two arms splitting it "
-                          f"{', '.join(f'{s:g}' for s in _START_SHARES[1:])}") from None
+            out.append((qa, share))
+    if not out:
+        raise InfeasibleError(f"no starting point for the initial solution: robot A alone cannot "
+                              f"follow the locus ({first}), nor can the two arms splitting it "
+                              f"{', '.join(f'{s:g}' for s in _START_SHARES[1:])}") from None
+    return out
 
 
 def _acceleration_operator(n1: int, T: float) -> np.ndarray:
@@ -129,14 +139,23 @@ def _acceleration_operator(n1: int, T: float) -> np.ndarray:
 
 
 def seed_solution(arms: DualArmParams, rel: np.ndarray, T: float, f: float,
-                  target: float = 0.9, max_iterations: int = 400) -> SeedSolution:
+                  target: float = 0.9, max_iterations: int = 400,
+                  every_split: bool = True) -> SeedSolution:
     """Shift the single-robot solution (A alone) to minimise the largest knot-level joint
     acceleration of both robots, stopping once it is within ``target · f`` (module docstring).
+
+    The minimax problem is not convex: a fit from A alone can stop in a basin above f while
+    one from a split of the motion ends within it (a random curve at 0.9 of the default
+    speed: 1.0004 f from A alone, 0.980 f from A taking half, and the search then plans it).
+    So when the fit from A alone does not reach ``target · f``, it is run from each split of
+    :data:`_START_SHARES` in turn, stopping at the first within ``target · f``, and the lowest
+    is kept.
 
     Args:
         arms: the two robots. rel: objective at the knots, (N+1, 2) m, rel_0 = rel_1 = 0.
         T: segment time, s. f: joint acceleration limit, rad/s².
         target: the fit stops at ``target · f`` (< 1 leaves the grid search room), in (0, 1].
+        every_split: False fits from the first starting point only (an estimate is enough).
         max_iterations: cap on LP steps; the fit also stops when 25 steps in a row lowered
             the peak by less than 1e-5 · f in all (converged: a fit stopped early had left
             the figure-8 at 0.98 of the default speed at 0.3015 rad/s² where it converges to
@@ -145,9 +164,24 @@ def seed_solution(arms: DualArmParams, rel: np.ndarray, T: float, f: float,
         InfeasibleError: no starting point: neither A alone nor the splits of
             :data:`_START_SHARES` reach the locus from the start point.
     """
+    best: SeedSolution | None = None
+    fitted: list[float] = []
+    for qa, share in _starting_points(arms, rel):
+        fit = _fit_from(arms, rel, T, f, qa, share, target, max_iterations)
+        fitted.append(share)
+        if best is None or fit.peak_acceleration < best.peak_acceleration:
+            best = fit
+        if best.peak_acceleration <= target * f or not every_split:
+            break
+    assert best is not None                   # _starting_points returned at least one
+    return dataclasses.replace(best, shares_fitted=tuple(fitted))
+
+
+def _fit_from(arms: DualArmParams, rel: np.ndarray, T: float, f: float, qa: np.ndarray,
+              share: float, target: float, max_iterations: int) -> SeedSolution:
+    """The fit (module docstring) from one starting point ``qa`` (A taking ``share``)."""
     from scipy.optimize import linprog
 
-    qa, share = _starting_point(arms, rel)
     n1 = rel.shape[0]
     qb, bad = _b_joints(arms, qa, rel)
     qb_start = np.repeat(qb[:1], n1, axis=0) if share == 1.0 else qb   # A alone: B still

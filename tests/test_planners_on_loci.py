@@ -221,6 +221,24 @@ def test_two_stage_plans_a_locus_only_the_pair_can_reach():
     assert seed.peak_acceleration <= seed.single_peak_acceleration
 
 
+def test_two_stage_plans_a_curve_whose_fit_from_a_alone_stops_above_f():
+    # bench_two_stage_outcomes.py gave this request up: the initial-solution fit from A alone
+    # converged to 1.0004 f, a local minimum; SLSQP from random starts found decompositions at
+    # 0.980 f (bench_figure8_decomposition.Decomposition). The fit now also starts from splits
+    # of the motion when A alone stops above its target, and keeps the lowest
+    spec = TwoStageSpec(locus=ll.random_smooth(37859, n=4, r_min=0.006, size=0.05, length=0.06),
+                        v_max=0.035 * 0.9, a_max=0.08 * 0.9, node_budget=4000)
+    _, rel, _ = objective_knots(spec)
+    alone = seed_solution(spec.arms, rel, spec.T, spec.f, every_split=False)
+    assert alone.start_share == 1.0 and alone.peak_acceleration > F
+    seed = seed_solution(spec.arms, rel, spec.T, spec.f)
+    assert seed.shares_fitted[0] == 1.0 and seed.start_share < 1.0
+    assert seed.peak_acceleration <= F and "the lowest of the fits" in seed.start_text()
+    res = plan_two_stage(spec)
+    check_two_stage(res, spec)
+    assert res.stats.search_attempts[-1]["outcome"] == "found"
+
+
 def test_two_stage_says_plainly_when_it_gives_up_unproven():
     # the figure-8 (8 mm) at the default speed: the initial-solution fit needs 0.307 rad/s²
     # against f = 0.3 and no knot is certified either way; the refusal must say so
