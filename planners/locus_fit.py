@@ -923,18 +923,21 @@ def fit_summary(params: dict) -> list[str]:
         head += f" from {src.get('file', '?')} ({src.get('kind', '?')}, {src.get('units', '?')})"
     lines = [head + f": {f.get('kind')}, {params.get('length_m', float('nan')) * 1e3:.3f} mm"
              + (", closed" if f.get("closed") else "")]
+    # a plan.json written before the clothoid spline (December 2026) holds an arc spline
+    arcs = "n_arcs" in f
+    dev = f.get("arc_spline_deviation_m" if arcs else "spline_deviation_m", 0.0) * 1e6
+    n = f.get("n_arcs" if arcs else "n_pieces", 0)
+    spline = "arc spline" if arcs else "clothoid spline"
     if "max_point_deviation_m" in f:
         lines.append(f"largest distance from the given points {f['max_point_deviation_m'] * 1e6:.3g} µm,"
                      f" from their polyline {f['max_polyline_deviation_m'] * 1e6:.3g} µm"
                      + ("" if f.get("kind") == "polyline" else
-                        f" (clothoid spline within {f.get('spline_deviation_m', 0.0) * 1e6:.3g} µm "
-                        f"of the spline, {f.get('n_pieces', 0)} pieces, curvature continuous between "
-                        f"corners)"))
+                        f" ({spline} within {dev:.3g} µm of the spline, {n} "
+                        + ("arcs)" if arcs else "pieces, curvature continuous between corners)")))
     pc = f.get("pieces")
     if isinstance(pc, dict):
         lines.append(f"{pc.get('lines', 0)} line(s), {pc.get('arcs', 0)} arc(s) kept exact, "
-                     f"{pc.get('curves', 0)} curve(s) as clothoid splines within "
-                     f"{f.get('spline_deviation_m', 0.0) * 1e6:.3g} µm; {f.get('n_pieces', 0)} "
+                     f"{pc.get('curves', 0)} curve(s) as {spline}s within {dev:.3g} µm; {n} "
                      f"pieces; largest gap bridged {f.get('max_gap_bridged_m', 0.0) * 1e6:.3g} µm")
     if f.get("fit_tol_met") is False:
         lines.append(f"warning: the clothoid spline stopped at {MAX_PIECES} pieces per stretch short of its "

@@ -292,3 +292,22 @@ def test_summary_prints_the_reported_numbers():
     x = f["self_intersections"][0]
     assert (f"crosses itself 1 time(s): s = {x['s1_m'] * 1e3:.2f} and {x['s2_m'] * 1e3:.2f} mm"
             in text)
+
+
+def test_summary_of_an_older_plan_json_still_says_arc_spline():
+    # plan.json files written before the clothoid spline hold n_arcs and
+    # arc_spline_deviation_m; their summary must describe what they hold
+    from planners.locus_fit import fit_summary
+
+    loc = points_locus(circle_points(50))
+    d = json.loads(json.dumps(loc.describe()))
+    f = d["fit"]
+    new = "\n".join(fit_summary(d))
+    assert f"clothoid spline within {f['spline_deviation_m'] * 1e6:.3g} µm" in new
+    assert f"{f['n_pieces']} pieces, curvature continuous" in new
+    f["arc_spline_deviation_m"] = f.pop("spline_deviation_m")
+    f["n_arcs"] = f.pop("n_pieces")
+    f["kind"] = "arc spline of a C2 chord-length cubic spline"
+    old = "\n".join(fit_summary(d))
+    assert f"arc spline within {f['arc_spline_deviation_m'] * 1e6:.3g} µm" in old
+    assert f"{f['n_arcs']} arcs)" in old and "clothoid" not in old
