@@ -15,7 +15,8 @@ of such points in three steps:
 3. **Clothoid spline.** Every smooth stretch is represented by a chain of clothoid pieces,
    one per knot interval, whose curvature is linear in arc length and *continuous* across the
    knots (and across the closure of a closed curve); each piece is as long as the spline's
-   arc over the interval and the chain's heading equals the spline's at every knot
+   arc over the interval, its knot curvatures are the spline's corrected (least squares,
+   smoothly) so that the chain turns exactly as the spline does over every 8 intervals
    (:func:`fit_clothoids`). The knots are refined until the chain lies within ``tol``
    (default 1 µm) of the spline and its curvature within ``kappa_tol`` (default 1 %) of the
    spline's, relative to the stretch's largest curvature (what a curvature error costs a
@@ -446,27 +447,45 @@ class _ArcLength:
         return self.S[j] + self._gl(self.curve, self.b[j], u)
 
 
+#: Knot intervals per block of :func:`_knot_curvatures` (the heading is exact at block ends).
+_BLOCK = 8
+
+
+def _block_of(m: int) -> np.ndarray:
+    """The block index of each of ``m`` knot intervals, (m,)."""
+    return np.arange(m) // _BLOCK
+
+
 def _knot_curvatures(dtheta: np.ndarray, h: np.ndarray, k_hat: np.ndarray, periodic: bool
                      ) -> np.ndarray:
-    """Curvatures κ_k at the knots (m+1,) with h_k (κ_k + κ_k+1)/2 = Δθ_k on every interval,
-    so that the heading of the clothoid spline equals the curve's at every knot.
+    """Curvatures κ_k at the knots (m+1,): the curve's own ``k_hat`` corrected, as little as
+    possible in least squares, so that the clothoid spline turns exactly as the curve does
+    over every block of :data:`_BLOCK` knot intervals, Σ h_k (κ_k + κ_k+1)/2 = Σ Δθ_k (and, on
+    a closed curve, κ_m = κ_0: the curvature continuous across the closure).
 
-    The m equations leave one free mode, κ_k = a_k + (−1)^k x (a_0 = 0, a_k+1 = 2Δθ_k/h_k
-    − a_k): x is chosen nearest the curve's own knot curvatures ``k_hat`` in least squares, or,
-    on a closed curve (m odd), so that κ_m = κ_0 (the curvature continuous across the
-    closure)."""
+    Why blocks, not every interval: an equation per interval leaves only the mode
+    κ_k = a_k + (−1)^k x free, and the trapezoid errors of unevenly refined intervals then
+    make the curvature zig-zag from knot to knot (within tolerance, but every zig-zag is a
+    local minimum of a planner's velocity limit curve). Over a block the correction is smooth:
+    κ = k_hat + Aᵀy with (A Aᵀ) y = b − A k_hat, A Aᵀ tridiagonal and small."""
     m = h.size
-    a = np.empty(m + 1)
-    a[0] = 0.0
-    inc = 2.0 * dtheta / h
-    for k in range(m):      # the recurrence (a plain loop: m is a few thousand at most)
-        a[k + 1] = inc[k] - a[k]
-    sign = np.where(np.arange(m + 1) % 2 == 0, 1.0, -1.0)
-    if periodic and m % 2 == 1:
-        x = 0.5 * a[m]
-    else:
-        x = float(np.sum(sign * (k_hat - a)) / (m + 1))
-    return a + sign * x
+    blk = _block_of(m)
+    nb = int(blk[-1]) + 1
+    rows = nb + (1 if periodic else 0)
+    A = np.zeros((rows, m + 1))
+    np.add.at(A, (blk, np.arange(m)), 0.5 * h)
+    np.add.at(A, (blk, np.arange(1, m + 1)), 0.5 * h)
+    b = np.bincount(blk, weights=dtheta, minlength=nb).astype(float)
+    if periodic:
+        A[-1, 0], A[-1, m] = -1.0, 1.0
+        b = np.append(b, 0.0)
+    y = np.linalg.solve(A @ A.T, b - A @ k_hat)
+    return k_hat + A.T @ y
+
+
+def _chain_headings(th0: float, kap: np.ndarray, h: np.ndarray) -> np.ndarray:
+    """Headings at the knots (m+1,) of clothoid pieces from heading ``th0``, rad."""
+    return th0 + np.concatenate([[0.0], np.cumsum(0.5 * h * (kap[:-1] + kap[1:]))])
 
 
 def _clothoid_chain(p0: np.ndarray, th: np.ndarray, kap: np.ndarray, h: np.ndarray
@@ -482,7 +501,8 @@ def fit_clothoids(curve: Any, tol: float = FIT_TOL, kappa_tol: float = KAPPA_TOL
                   ) -> CurveFit:
     """The clothoid spline of ``curve`` (a :class:`Curve`): one piece per knot interval, its
     curvature linear in arc length and continuous across the knots, its heading equal to the
-    curve's at every knot (:func:`_knot_curvatures`), its length the curve's arc length.
+    curve's at every :data:`_BLOCK`-th knot (:func:`_knot_curvatures`), its length the curve's
+    arc length.
 
     Every knot interval is halved until (i) the piece started at the curve's knot point ends
     within ``tol/2 · h/L`` of the next one (these errors add up along the chain, to at most
@@ -536,8 +556,8 @@ def fit_clothoids(curve: Any, tol: float = FIT_TOL, kappa_tol: float = KAPPA_TOL
         ang = np.arctan2(d1[:, 1], d1[:, 0])
         rough = 0.5 * h * (k_hat[:-1] + k_hat[1:])
         turn = rough + np.mod(np.diff(ang) - rough + np.pi, 2 * np.pi) - np.pi
-        th = ang[0] + np.concatenate([[0.0], np.cumsum(turn)])
         kap = _knot_curvatures(turn, h, k_hat, periodic)
+        th = _chain_headings(ang[0], kap, h)      # the curve's at every block end
         rate = np.diff(kap) / h
         chords, _ = _clothoid_chain(p[0], th, kap, h)
         local = np.hypot(*(chords - np.diff(p, axis=0)).T)          # (i)
@@ -551,12 +571,13 @@ def fit_clothoids(curve: Any, tol: float = FIT_TOL, kappa_tol: float = KAPPA_TOL
         kerr_q = np.abs(kap[rep] + rate[rep] * sq - curvature_of(dq1, dq2)).reshape(m, fr.size)
         kerr = np.maximum(kerr_q.max(axis=1),
                           np.maximum(np.abs(kap[:-1] - k_hat[:-1]), np.abs(kap[1:] - k_hat[1:])))
-        bad = ((local > 0.5 * tol * h / max(length, 1e-300)) | (dev > 0.5 * tol)
-               | (kerr > kappa_tol * k_ref)
+        # a piece's heading error comes from the block's earlier pieces: (i) and (ii) refine
+        # the whole block
+        blk = _block_of(m)
+        off = (local > 0.5 * tol * h / max(length, 1e-300)) | (dev > 0.5 * tol)
+        bad = (np.isin(blk, blk[off]) | (kerr > kappa_tol * k_ref)
                | (np.maximum(np.abs(kap[:-1]), np.abs(kap[1:])) * h > _PIECE_TURN)
                | (np.abs(turn) > _PIECE_TURN))
-        if periodic and m % 2 == 0 and not bad.any():
-            bad[int(np.argmax(h))] = True           # a closed curve needs an odd count
         if not bad.any() or m + int(bad.sum()) > MAX_PIECES:
             break
         knots = np.sort(np.concatenate([knots, a[bad] + 0.5 * (b - a)[bad]]))
@@ -573,6 +594,7 @@ def fit_clothoids(curve: Any, tol: float = FIT_TOL, kappa_tol: float = KAPPA_TOL
         lam = np.linalg.lstsq(G, -miss, rcond=1e-10)[0]
         h = h * (1.0 + t @ lam)
         kap = _knot_curvatures(turn, h, k_hat, periodic)
+        th = _chain_headings(th[0], kap, h)
     rate = np.diff(kap) / h
     chords, pts = _clothoid_chain(p[0], th, kap, h)
     segs = [Seg(pts[i].copy(), float(th[i]), float(kap[i]), float(h[i]), float(rate[i]))

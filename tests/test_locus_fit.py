@@ -30,6 +30,24 @@ def _headings_continuous(loc) -> float:
                 for a, b in zip(p[:-1], p[1:])), default=0.0)
 
 
+def _extrema(k: np.ndarray, rel: float = 2e-3) -> int:
+    """Local extrema of a sampled curvature that stand out by more than ``rel`` of its
+    largest magnitude (a reversal counts once the curvature has moved back by that much)."""
+    eps = rel * float(np.abs(k).max())
+    count, direction, ref = 0, 0, float(k[0])
+    for v in k[1:]:
+        if direction >= 0 and v > ref:
+            ref = v
+            direction = 1
+        elif direction <= 0 and v < ref:
+            ref = v
+            direction = -1
+        elif abs(v - ref) > eps:          # moved back by more than eps: a reversal
+            count += direction != 0
+            direction, ref = -direction if direction else (1 if v > ref else -1), float(v)
+    return count
+
+
 def _curvature_steps(loc) -> float:
     """Largest curvature jump at a junction between pieces, 1/m (the fitted smooth stretches
     are curvature-continuous: clothoid pieces)."""
@@ -269,6 +287,10 @@ if given is not None:
         kx = _polar_curvature(rr, dr, ddr)
         assert np.abs(loc.curvature(s) - kx).max() <= 0.015 * np.abs(kx).max()
         assert _curvature_steps(loc) <= 1e-9 * np.abs(kx).max()
+        # and it does not zig-zag: about as many curvature extrema as the curve itself (a fit
+        # that turned exactly as the spline over every interval had one at nearly every knot,
+        # and Appendix E a switch point at each)
+        assert _extrema(loc.curvature(s)) <= _extrema(kx) + 6
 
 
 def test_a_square_starting_mid_side_is_closed_with_all_four_corners_rounded():
