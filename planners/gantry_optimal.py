@@ -94,7 +94,7 @@ from models.validate import positive_int
 from planners.api import PlanResult, Progress, result_from_plan
 from planners.gantry_common import (FairnessBand, GantryTask, build_plan, check_fairness,
                                     second_differences)
-from planners.locus import Locus
+from planners.locus import Locus, heading_at
 from planners.plan import Plan
 
 #: |coefficient of u| below this is treated as zero (the row bounds x alone)
@@ -154,7 +154,7 @@ def _tangent_terms(locus: Locus, piece: np.ndarray, s: np.ndarray) -> tuple[np.n
     """P' and P'' at ``s`` evaluated on the given primitive (left/right limits at junctions)."""
     _, heads, kap, rate = locus._arrays()
     u = s - locus.breaks[piece]
-    th = heads[piece] + u * (kap[piece] + 0.5 * rate[piece] * u)
+    th = heading_at(heads[piece], kap[piece], rate[piece], u)
     c, sn = np.cos(th), np.sin(th)
     k = kap[piece] + rate[piece] * u
     return c, sn, -k * sn, k * c  # P'_x, P'_y, P''_x, P''_y

@@ -45,11 +45,22 @@ SMOOTH_TOL = 1e-9
 #: Largest ``max(|κ0|, |κ1|)·length`` of a clothoid piece, rad: its point quadrature is then
 #: exact to rounding (the fit makes pieces turning far less).
 MAX_CLOTHOID_TURN = 1.0
+
+
+def gauss_legendre_01(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` Gauss–Legendre nodes and weights on [0, 1], each (n,)."""
+    x, w = np.polynomial.legendre.leggauss(n)
+    return 0.5 * (x + 1.0), 0.5 * w
+
+
+def heading_at(heading: Any, kappa: Any, rate: Any, u: Any) -> Any:
+    """Heading at local arc length ``u`` of a piece, rad: θ0 + u (κ0 + σu/2) (broadcast)."""
+    return heading + u * (kappa + 0.5 * rate * u)
+
+
 # Gauss–Legendre nodes and weights on [0, 1] for the clothoid's point (12 points: the error
 # of a phase varying by at most 1 rad is below 1e-20 of the piece's length)
-_GL_X, _GL_W = np.polynomial.legendre.leggauss(12)
-_GL_X = 0.5 * (_GL_X + 1.0)
-_GL_W = 0.5 * _GL_W
+_GL_X, _GL_W = gauss_legendre_01(12)
 
 
 @dataclass(frozen=True)
@@ -105,8 +116,7 @@ class Primitive:
     @property
     def end_heading(self) -> float:
         """Tangent direction at the end, rad."""
-        return self.heading + self.length * (self.curvature + 0.5 * self.curvature_rate
-                                             * self.length)
+        return float(heading_at(self.heading, self.curvature, self.curvature_rate, self.length))
 
     @property
     def end_curvature(self) -> float:
@@ -139,7 +149,7 @@ def _eval_points(start: np.ndarray, heading: Any, kappa: Any, u: Any, rate: Any 
         if np.any(rate != 0.0):
             hb, kb, rb, ub = np.broadcast_arrays(heading, kappa, rate, u)
             w = ub[..., None] * _GL_X
-            th = hb[..., None] + w * (kb[..., None] + 0.5 * rb[..., None] * w)
+            th = heading_at(hb[..., None], kb[..., None], rb[..., None], w)
             cl = rb != 0.0
             x = np.where(cl, start[..., 0] + ub * (np.cos(th) @ _GL_W), x)
             y = np.where(cl, start[..., 1] + ub * (np.sin(th) @ _GL_W), y)
@@ -156,7 +166,6 @@ def _dist_to_pieces(x: np.ndarray, start: np.ndarray, heading: np.ndarray, kappa
     (P(u) − x)·T(u) = 0 from the projection on the chord, clipped to the piece; the piece's
     ends are always candidates.
     """
-    n = x.shape[0]
     end = _eval_points(start, heading, kappa, length, rate)
     best = np.minimum(np.hypot(*(x - start).T), np.hypot(*(x - end).T))
     cl = rate != 0.0
@@ -191,7 +200,7 @@ def _dist_to_pieces(x: np.ndarray, start: np.ndarray, heading: np.ndarray, kappa
         u = np.clip(np.einsum("ij,ij->i", x[i] - start[i], chord) / c2, 0.0, 1.0) * length[i]
         for _ in range(8):
             p = _eval_points(start[i], heading[i], kappa[i], u, rate[i])
-            th = heading[i] + u * (kappa[i] + 0.5 * rate[i] * u)
+            th = heading_at(heading[i], kappa[i], rate[i], u)
             tx, ty = np.cos(th), np.sin(th)
             dx, dy = p[:, 0] - x[i, 0], p[:, 1] - x[i, 1]
             g = dx * tx + dy * ty
@@ -204,7 +213,6 @@ def _dist_to_pieces(x: np.ndarray, start: np.ndarray, heading: np.ndarray, kappa
                 break
         p = _eval_points(start[i], heading[i], kappa[i], u, rate[i])
         best[i] = np.minimum(best[i], np.hypot(*(p - x[i]).T))
-    del n
     return best
 
 
@@ -299,7 +307,7 @@ class Locus:
         a, k = self._locate(s)
         _, heads, kap, rate = self._arrays()
         u = a - self.breaks[k]
-        return heads[k] + u * (kap[k] + 0.5 * rate[k] * u)
+        return heading_at(heads[k], kap[k], rate[k], u)
 
     # -------------------------------------------------------------- public API
     def point(self, s: Any) -> np.ndarray:
@@ -343,7 +351,7 @@ class Locus:
             L, h, c, r = b - a, float(heads[k]), float(kap[k]), float(rate[k])
             if c == 0.0 and r == 0.0:
                 continue
-            th = [h, h + L * (c + 0.5 * r * L)]
+            th = [h, heading_at(h, c, r, L)]
             if r != 0.0 and 0.0 < -c / r < L:               # the heading's turning point
                 th.append(h - 0.5 * c * c / r)
             m = np.arange(math.ceil(min(th) / q), math.floor(max(th) / q) + 1)

@@ -49,7 +49,8 @@ import numpy as np
 
 from models.errors import ParameterError
 from models.validate import as_float, finite_array, non_negative, positive
-from planners.locus import SMOOTH_TOL, Locus, Primitive, _eval_points, _wrap, polyline_locus
+from planners.locus import (SMOOTH_TOL, Locus, Primitive, _eval_points, _wrap, gauss_legendre_01,
+                            heading_at, polyline_locus)
 
 #: A turn at a vertex of more than this is a corner by default, rad.
 CORNER_ANGLE = math.radians(30.0)
@@ -310,7 +311,7 @@ class Seg:
 
     @property
     def end_heading(self) -> float:
-        return self.heading + self.length * (self.kappa + 0.5 * self.rate * self.length)
+        return float(heading_at(self.heading, self.kappa, self.rate, self.length))
 
     @property
     def end_kappa(self) -> float:
@@ -319,7 +320,7 @@ class Seg:
     def at(self, u: float) -> tuple[np.ndarray, float]:
         """Point and heading at local arc length ``u``."""
         return (_eval_points(self.start, self.heading, self.kappa, np.array(u), self.rate),
-                self.heading + u * (self.kappa + 0.5 * self.rate * u))
+                heading_at(self.heading, self.kappa, self.rate, u))
 
     def reversed(self) -> "Seg":
         # travelled backwards, v = L − u: κ_rev(v) = −κ(L − v) = −κ_end + σ v
@@ -386,10 +387,8 @@ class CurveFit:
 
 
 #: Gauss–Legendre nodes and weights on [0, 1] for the curves' arc length and turning.
-_GX, _GW = np.polynomial.legendre.leggauss(16)
-_GX, _GW = 0.5 * (_GX + 1.0), 0.5 * _GW
-_GX8, _GW8 = np.polynomial.legendre.leggauss(8)
-_GX8, _GW8 = 0.5 * (_GX8 + 1.0), 0.5 * _GW8
+_GX, _GW = gauss_legendre_01(16)
+_GX8, _GW8 = gauss_legendre_01(8)
 #: Most a fitted piece may turn (max |κ| × length), rad: well inside MAX_CLOTHOID_TURN.
 _PIECE_TURN = 0.25
 
