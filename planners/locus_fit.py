@@ -631,6 +631,53 @@ def trim_end(chain: list[Seg], t: float) -> list[Seg]:
     return out
 
 
+def _abs_turn(kappa: float, rate: float, a: float, b: float) -> float:
+    """∫|κ + rate·u| du over [a, b] of one piece, rad (κ linear in u may change sign)."""
+    def F(u: float) -> float:
+        return kappa * u + 0.5 * rate * u * u
+    if rate != 0.0:
+        u0 = -kappa / rate
+        if a < u0 < b:
+            return abs(F(u0) - F(a)) + abs(F(b) - F(u0))
+    return abs(F(b) - F(a))
+
+
+def turn_near_end(chain: Sequence[Seg], t: float, at_end: bool) -> float:
+    """How much the first (``at_end`` False) or last ``t`` m of ``chain`` turn, ∫|κ| ds, rad."""
+    out = 0.0
+    for s in (reversed(chain) if at_end else chain):
+        if t <= 0:
+            break
+        u = min(t, s.length)
+        out += (_abs_turn(s.kappa, s.rate, s.length - u, s.length) if at_end
+                else _abs_turn(s.kappa, s.rate, 0.0, u))
+        t -= u
+    return out
+
+
+def _largest_fitting_cut(turn: Callable[[float], float], cap: float, allowed: float) -> float:
+    """The largest cut t ≤ ``cap`` (m) with ``turn(t)`` ≤ ``allowed`` (turn grows with t)."""
+    if turn(cap) <= allowed:
+        return cap
+    lo, hi = 0.0, cap
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if turn(mid) <= allowed else (lo, mid)
+    return lo
+
+
+def _round_down(x: float, digits: int = 3) -> float:
+    """``x`` > 0 rounded down to ``digits`` significant figures (a printed bound that holds)."""
+    e = math.floor(math.log10(x)) - digits + 1
+    return math.floor(x / 10.0 ** e) * 10.0 ** e
+
+
+#: a corner's rounding may take from a curved neighbour a stretch that turns by at most this
+#: share of the corner's own turn, so that the arcs replace a nearly straight neighbourhood
+#: (two tangents meeting at the corner's angle) and not a piece of the curve's shape
+CORNER_NEIGHBOUR_TURN = 0.25
+
+
 @dataclass(frozen=True)
 class Corner:
     """A rounded corner: where it was, how much it turned and the radius it got."""
@@ -650,7 +697,9 @@ def join_with_corners(runs: list[list[Seg]], corner_at: list[tuple[int, tuple[fl
     ``radius·tan(|φ|/2)`` (at most all of an end run, half of a run shared with another
     corner), and a biarc joins the cut ends (one arc when the cut is symmetric). A junction
     whose tangent turns by at most ``smooth_tol`` (rad) is left as it is; one that reverses
-    is refused."""
+    is refused, and so is one whose rounding would take from a curved neighbour a stretch
+    turning by more than :data:`CORNER_NEIGHBOUR_TURN` of the corner's turn (the message
+    names the largest radius that fits)."""
     runs = [list(r) for r in runs]
     n = len(runs)
     corners: list[Corner] = []
@@ -670,6 +719,27 @@ def join_with_corners(runs: list[list[Seg]], corner_at: list[tuple[int, tuple[fl
         left = lens[k] if k == 0 else 0.5 * lens[k]
         right = lens[k + 1] if k + 1 == n - 1 else 0.5 * lens[k + 1]
         cut = min(want, left, right)
+        allowed = CORNER_NEIGHBOUR_TURN * abs(phi)
+        before = turn_near_end(runs[k], cut, at_end=True)
+        after = turn_near_end(runs[k + 1], cut, at_end=False)
+        if max(before, after) > allowed:
+            fits = min(_largest_fitting_cut(lambda t: turn_near_end(runs[k], t, True),
+                                            left, allowed),
+                       _largest_fitting_cut(lambda t: turn_near_end(runs[k + 1], t, False),
+                                            right, allowed))
+            side, bent = ("before", before) if before >= after else ("after", after)
+            back = (" The path nearly turns back on itself there: to reverse, the motion must "
+                    "stop, so plan the parts before and after it as two moves."
+                    if abs(phi) > math.radians(170) else "")
+            raise ParameterError(
+                f"the corner at {label(corner_at[k][0])} turns by {math.degrees(phi):.1f}° and "
+                f"cannot be rounded with radius {radius:g} m: the rounding would take "
+                f"{cut * 1e3:.3g} mm of the curved stretch {side} it (r·tan(|φ|/2) = "
+                f"{want * 1e3:.3g} mm wanted), which turns by {math.degrees(bent):.0f}° over "
+                f"that length, more than {CORNER_NEIGHBOUR_TURN:g} of the corner's turn "
+                f"({math.degrees(allowed):.0f}°), so the arcs would replace part of the curve's "
+                f"shape. The largest radius that fits is about "
+                f"{_round_down(fits / math.tan(0.5 * abs(phi))):.3g} m (--corner-radius).{back}")
         cuts_out[k] = cut
         cuts_in[k + 1] = cut
         joins.append((phi, cut))
@@ -726,10 +796,18 @@ def chain_to_locus(chain: Sequence[Seg], name: str, params: dict) -> Locus:
 
 # ----------------------------------------------------------------- self-intersection
 def self_intersections(locus: Locus, n: int = 2000, limit: int = 20) -> list[dict[str, Any]]:
-    """Where the locus crosses itself: ``[{"s1_m", "s2_m", "x_m", "y_m"}, ...]`` (s1 < s2,
-    point relative to the start), at most ``limit``. Found on ``n`` samples evenly spaced in
-    arc length (segments intersected pairwise), so the place is exact to about
-    ``length / n``; the touching ends of a closed locus are not a crossing."""
+    """Where the locus crosses or touches itself: ``[{"s1_m", "s2_m", "x_m", "y_m", "kind"},
+    ...]`` (s1 < s2, point relative to the start, kind ``"crossing"`` or ``"touch"``), at
+    most ``limit``, in order of s1. Found on ``n`` samples evenly spaced in arc length h apart,
+    so the place is exact to about h = ``length / n``:
+
+    - a crossing: two sample segments intersect (pairwise test);
+    - a touch (two tangent branches, as where the two circles of a figure-8 meet, or a path
+      through its own start): two samples at most h/2 apart in the plane that lie more than
+      4h apart along the locus, away from a crossing; the closest pair of each cluster is
+      reported, with its gap ``gap_m``.
+
+    The touching ends of a closed locus are neither."""
     s = np.linspace(0.0, locus.length, max(int(n), 8))
     p = locus.point(s)
     a, b = p[:-1], p[1:]
@@ -761,8 +839,58 @@ def self_intersections(locus: Locus, n: int = 2000, limit: int = 20) -> list[dic
             x = a[ii[k]] + tt[k] * r[k]
             found.append((float(s[ii[k]] + tt[k] * (s[1] - s[0])),
                           float(s[jx[k]] + uu[k] * (s[1] - s[0])), float(x[0]), float(x[1])))
-    found.sort()
-    return [{"s1_m": a1, "s2_m": a2, "x_m": x, "y_m": y} for a1, a2, x, y in found[:limit]]
+    out: list[dict[str, Any]] = [{"s1_m": a1, "s2_m": a2, "x_m": x, "y_m": y, "kind": "crossing"}
+                                 for a1, a2, x, y in found]
+    out.extend(_touches(p, s, closed, [(a1, a2) for a1, a2, _, _ in found]))
+    out.sort(key=lambda e: (e["s1_m"], e["s2_m"]))
+    return out[:limit]
+
+
+def _touches(p: np.ndarray, s: np.ndarray, closed: bool,
+             crossings: list[tuple[float, float]]) -> list[dict[str, Any]]:
+    """The touches of :func:`self_intersections` among samples ``p`` (n, 2) m at arc lengths
+    ``s`` (n,) m."""
+    from scipy.spatial import cKDTree
+
+    h = float(s[1] - s[0])
+    pairs = cKDTree(p).query_pairs(0.5 * h, output_type="ndarray")
+    if pairs.size == 0:
+        return []
+    i, j = pairs.min(axis=1), pairs.max(axis=1)
+    sep = s[j] - s[i]
+    if closed:
+        sep = np.minimum(sep, s[-1] - sep)
+    keep = sep > 4 * h
+    for a1, a2 in crossings:
+        keep &= ~((np.abs(s[i] - a1) < 4 * h) & (np.abs(s[j] - a2) < 4 * h))
+    i, j = i[keep], j[keep]
+    order = np.lexsort((j, i))
+    i, j = i[order], j[order]
+    gap = np.hypot(*(p[i] - p[j]).T)
+    out: list[dict[str, Any]] = []
+    groups: list[list[int]] = []
+    length = float(s[-1])
+
+    def near(a: float, b: float) -> bool:   # along the locus (round the closure if closed)
+        d = abs(a - b)
+        return min(d, length - d) < 4 * h if closed else d < 4 * h
+
+    def same(k: int, m: int) -> bool:       # a closed locus's ends are one point: either order
+        return ((near(s[i[k]], s[i[m]]) and near(s[j[k]], s[j[m]]))
+                or (closed and near(s[i[k]], s[j[m]]) and near(s[j[k]], s[i[m]])))
+
+    for k in range(i.size):       # a cluster: pairs within 4h of its first along both branches
+        g = next((g for g in groups if same(k, g[0])), None)
+        if g is None:
+            groups.append([k])
+        else:
+            g.append(k)
+    for g in groups:
+        k = min(g, key=lambda m: gap[m])
+        mid = 0.5 * (p[i[k]] + p[j[k]])
+        out.append({"s1_m": float(s[i[k]]), "s2_m": float(s[j[k]]), "x_m": float(mid[0]),
+                    "y_m": float(mid[1]), "kind": "touch", "gap_m": float(gap[k])})
+    return out
 
 
 # ------------------------------------------------------------------------ points
@@ -915,8 +1043,8 @@ def points_locus(points: Any, settings: FitSettings = FitSettings(), name: str =
     origin = np.asarray(chain[0].start, dtype=float)
     info["given_points_m"] = [[float(x), float(y)] for x, y in given - origin]
     loc0 = chain_to_locus(chain, name, info)
-    if corner_idx:
-        corner_dev = float(np.max(loc0.distance(pts[corner_idx] - origin)))
+    if corner_idx:   # the roundings moved the curve near the corners: every point, measured
+        corner_dev = float(np.max(loc0.distance(pts - origin)))
     fit_info = {"kind": ("clothoid spline of a C2 smoothing cubic spline" if settings.smooth > 0
                          else "clothoid spline of a C2 chord-length cubic spline"),
                 "closed": bool(closed), "smooth_close": bool(smooth_close),
@@ -976,8 +1104,11 @@ def fit_summary(params: dict) -> list[str]:
     if nr:
         lines.append("not read from the drawing: " + ", ".join(f"{n} {k}" for k, n in sorted(nr.items())))
     xs = f.get("self_intersections") or []
-    if xs:
-        lines.append(f"the locus crosses itself {len(xs)} time(s): " + "; ".join(
-            f"s = {x['s1_m'] * 1e3:.2f} and {x['s2_m'] * 1e3:.2f} mm at "
-            f"({x['x_m'] * 1e3:.2f}, {x['y_m'] * 1e3:.2f}) mm" for x in xs[:4]))
+    for kind, verb in (("crossing", "crosses"), ("touch", "touches")):
+        ks = [x for x in xs if x.get("kind", "crossing") == kind]
+        if ks:
+            lines.append(f"the locus {verb} itself {len(ks)} time(s): " + "; ".join(
+                f"s = {x['s1_m'] * 1e3:.2f} and {x['s2_m'] * 1e3:.2f} mm at "
+                f"({x['x_m'] * 1e3:.2f}, {x['y_m'] * 1e3:.2f}) mm" for x in ks[:4])
+                + (" …" if len(ks) > 4 else ""))
     return lines

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -333,3 +334,91 @@ def test_summary_of_an_older_plan_json_still_says_arc_spline():
     old = "\n".join(fit_summary(d))
     assert f"arc spline within {f['arc_spline_deviation_m'] * 1e6:.3g} µm" in old
     assert f"{f['n_arcs']} arcs)" in old and "clothoid" not in old
+
+
+def _two_loops_reversing(n: int = 200, r: float = 0.008) -> np.ndarray:
+    """Two circles through the start, the second run the other way: the path turns back
+    (≈180°) where they meet, at point n."""
+    th = np.linspace(0.0, 2 * np.pi, n + 1)
+    one = np.c_[r * np.sin(th), r * (1 - np.cos(th))]
+    two = np.c_[-r * np.sin(th), -r * (1 - np.cos(th))]
+    return np.vstack([one, two[1:]])
+
+
+def test_a_corner_that_would_eat_its_curved_neighbours_is_refused_with_the_radius_that_fits():
+    """The rounding of a near-reversal once took both loops whole (a locus 5e-11 m long,
+    reported 5 nm from the points). It is refused, naming the corner and a radius that fits;
+    that radius is accepted and 1 % more is not."""
+    pts = _two_loops_reversing()
+    with pytest.raises(ParameterError, match=r"corner at point 200 turns by .*cannot be "
+                       r"rounded.*turns back on itself") as e:
+        points_locus(pts)
+    r_fit = float(re.search(r"largest radius that fits is about ([0-9.e+-]+) m", str(e.value))[1])
+    loc = points_locus(pts, FitSettings(corner_radius=r_fit))
+    assert loc.length > 0.9 * 4 * math.pi * 0.008          # both loops are still there
+    with pytest.raises(ParameterError, match="cannot be rounded"):
+        points_locus(pts, FitSettings(corner_radius=1.01 * r_fit))
+
+
+def test_a_corner_beside_a_tight_arc_is_refused_beyond_the_radius_that_fits():
+    """A 90° corner between a line and a 2 mm sampled arc: a 5 mm rounding would replace most
+    of the arc; the radius that fits keeps the arc's turn given up within a quarter of the
+    corner's (checked on the locus built with it)."""
+    th = np.linspace(0.0, np.pi, 41)
+    arc = np.c_[0.018 + 0.002 * np.cos(th), 0.002 * np.sin(th)]      # from (0.02, 0) up
+    line = np.c_[np.linspace(0.0, 0.02, 11)[:-1], np.zeros(10)]
+    pts = np.vstack([line, arc])
+    with pytest.raises(ParameterError, match=r"corner at point 10 turns by 90.0°") as e:
+        points_locus(pts, FitSettings(corner_radius=0.005))
+    r_fit = float(re.search(r"largest radius that fits is about ([0-9.e+-]+) m", str(e.value))[1])
+    # the arc may give up at most 22.5° (a quarter of 90°): a cut of 2 mm·π/8 = r·tan(45°)
+    assert r_fit == pytest.approx(0.002 * math.pi / 8, rel=1e-2)
+    loc = points_locus(pts, FitSettings(corner_radius=r_fit))
+    assert loc.length == pytest.approx(0.02 + 0.002 * math.pi, rel=0.05)
+
+
+def test_the_point_deviation_reported_is_measured_on_the_rounded_locus():
+    """With corners the report is the largest distance of every given point from the locus
+    returned, checked by a second method (a dense sampling of the locus)."""
+    from scipy.spatial import cKDTree
+
+    th = np.linspace(-np.pi / 2, np.pi / 2, 61)
+    arc = np.c_[R * np.cos(th), R + R * np.sin(th)]
+    side = np.c_[np.zeros(4), np.linspace(2 * R, 0, 5)[1:]]
+    pts = np.vstack([arc, side])
+    loc = points_locus(pts, FitSettings(corner_radius=0.004))
+    s = np.linspace(0.0, loc.length, 400001)
+    dense, _ = cKDTree(loc.point(s)).query(pts - pts[0])
+    reported = loc.params["fit"]["max_point_deviation_m"]
+    h = loc.length / 400000
+    assert dense.max() - h <= reported <= dense.max() + 1e-12
+    # the rounding of the 90° corner at the top moves the curve off that vertex
+    assert reported == pytest.approx(0.004 * (math.sqrt(2) - 1), rel=0.05)
+
+
+@pytest.mark.parametrize("start_at_touch", [True, False])
+def test_a_figure_eight_of_tangent_circles_reports_where_it_touches_itself(start_at_touch):
+    """Two 8 mm circles meeting tangentially were reported as not meeting at all. One touch
+    where they meet: at the start for the library's figure-8 (the path passes its own start
+    halfway), in the middle when the CSV starts a quarter of the way round."""
+    from planners.loci_library import figure8
+    from planners.locus_fit import self_intersections
+
+    r = 0.008
+    if start_at_touch:
+        loc = figure8(r)
+    else:
+        th = np.linspace(0.0, 2 * np.pi, 201)
+        one = np.c_[r * np.sin(th), r * (1 - np.cos(th))]
+        two = np.c_[r * np.sin(th), -r * (1 - np.cos(th))]
+        ring = np.vstack([one, two[1:-1]])
+        pts = np.vstack([ring[50:], ring[:51]])           # start a quarter round the first loop
+        loc = points_locus(pts)
+    xs = self_intersections(loc)
+    # the exact circles touch; fitted ones may cross at a grazing angle instead, once
+    assert [x["kind"] for x in xs] == ["touch"] if start_at_touch else len(xs) == 1
+    h = loc.length / 2000
+    touch = np.zeros(2) if start_at_touch else -np.array([r, r])     # relative to the start
+    assert math.hypot(xs[0]["x_m"] - touch[0], xs[0]["y_m"] - touch[1]) < 2 * h
+    assert xs[0]["s2_m"] - xs[0]["s1_m"] == pytest.approx(loc.length / 2, abs=4 * h)
+    assert self_intersections(points_locus(circle_points(400))) == []
