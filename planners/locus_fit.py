@@ -655,8 +655,13 @@ def turn_near_end(chain: Sequence[Seg], t: float, at_end: bool) -> float:
     return out
 
 
-def _largest_fitting_cut(turn: Callable[[float], float], cap: float, allowed: float) -> float:
-    """The largest cut t ≤ ``cap`` (m) with ``turn(t)`` ≤ ``allowed`` (turn grows with t)."""
+def _largest_fitting_cut(chain: Sequence[Seg], at_end: bool, cap: float, allowed: float
+                         ) -> float:
+    """The largest cut t ≤ ``cap`` (m) off the end (``at_end``) or start of ``chain`` whose
+    stretch turns by at most ``allowed`` rad (:func:`turn_near_end` grows with t)."""
+    def turn(t: float) -> float:
+        return turn_near_end(chain, t, at_end)
+
     if turn(cap) <= allowed:
         return cap
     lo, hi = 0.0, cap
@@ -723,10 +728,8 @@ def join_with_corners(runs: list[list[Seg]], corner_at: list[tuple[int, tuple[fl
         before = turn_near_end(runs[k], cut, at_end=True)
         after = turn_near_end(runs[k + 1], cut, at_end=False)
         if max(before, after) > allowed:
-            fits = min(_largest_fitting_cut(lambda t: turn_near_end(runs[k], t, True),
-                                            left, allowed),
-                       _largest_fitting_cut(lambda t: turn_near_end(runs[k + 1], t, False),
-                                            right, allowed))
+            fits = min(_largest_fitting_cut(runs[k], True, left, allowed),
+                       _largest_fitting_cut(runs[k + 1], False, right, allowed))
             side, bent = ("before", before) if before >= after else ("after", after)
             back = (" The path nearly turns back on itself there: to reverse, the motion must "
                     "stop, so plan the parts before and after it as two moves."
