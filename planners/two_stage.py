@@ -820,8 +820,8 @@ def _refuse_if_certified(spec: TwoStageSpec, rel: np.ndarray, traj: CoopTrajecto
                               f"motion along the locus with --planner coop-optimal")
 
 
-def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None = None
-                   ) -> TwoStageResult:
+def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None = None,
+                   status: Callable[[str], None] | None = None) -> TwoStageResult:
     """Decompose the cooperative trajectory between the two arms and interpolate it.
 
     Args:
@@ -830,6 +830,9 @@ def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None
             search first expands a segment, every 200 expansions while it backtracks, and once
             when it has found the solution (segment = the one being expanded); the planner
             itself prints nothing.
+        status: optional ``status(message)`` for the stages that are not the search (the
+            initial-solution fit and, after a give-up, the certificate and the speed hint),
+            whose length the planner cannot tell in advance.
     Returns:
         :class:`TwoStageResult`.
     Raises:
@@ -840,6 +843,14 @@ def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None
     t0 = time.perf_counter()
     spec = spec if spec is not None else TwoStageSpec()
     arms, T = spec.arms, spec.T
+
+    def say(message: str) -> None:
+        if status is not None:
+            status(message)
+
+    def fitting(share: float, k: int, n_starts: int) -> None:
+        say(f"two-stage: fitting the initial solution, A taking {share:.0%} of the motion "
+            f"(start {k}/{n_starts})")
     knot_t, rel, traj = objective_knots(spec)
     n = rel.shape[0] - 1
     _refuse_if_certified(spec, rel, traj)
@@ -877,7 +888,7 @@ def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None
         budget = spec.node_budget - used if last else shares[attempt]
         if attempt > 0 and seed is None:
             try:
-                seed = seed_solution(arms, rel, T, spec.f)
+                seed = seed_solution(arms, rel, T, spec.f, on_start=fitting)
             except InfeasibleError as no_start:   # no starting point: no restart either
                 no_seed = f"; no restart from an initial solution: {no_start}"
                 break
@@ -902,8 +913,10 @@ def plan_two_stage(spec: TwoStageSpec | None = None, progress: ProgressFn | None
         # a search that gave up is not a proof: first whether the locus leaves the arms'
         # workspace at all, then the certificate on every knot
         assert failed is not None
+        say("two-stage: the search gave up; looking for a proof of infeasibility at every knot")
         _refuse_if_out_of_reach(spec, rel, traj)
         _refuse_if_certified(spec, rel, traj, thorough=True, seed=seed)
+        say("two-stage: no proof; estimating the speed factor that would plan")
         gave_up, tree = failed
         gave_up.stats = dataclasses.replace(gave_up.stats, nodes_expanded=used)
         raise InfeasibleError(_failure_text(gave_up, spec, tree, rel, n, attempts, seed)
@@ -1031,7 +1044,11 @@ def plan(spec: TwoStageSpec, progress: Progress | None = None) -> PlanResult:
     The plan is the result's ``plan``; the statistics are :class:`TwoStageStats` by name
     (nodes expanded, deletions, fold-backs, deepest segment, …, ``wall_time`` in s). The
     knot-level solution is :func:`plan_two_stage`'s alone."""
-    res = plan_two_stage(spec, progress=search_progress(progress))
+    def status(message: str) -> None:
+        if progress is not None:
+            progress(ProgressReport(None, message, "fit"))
+
+    res = plan_two_stage(spec, progress=search_progress(progress), status=status)
     return PlanResult(res.plan, res.stats.as_dict())
 
 

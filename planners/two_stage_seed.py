@@ -30,6 +30,8 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
+from typing import Callable
+
 import numpy as np
 
 from models.arm import DualArmParams
@@ -140,7 +142,8 @@ def _acceleration_operator(n1: int, T: float) -> np.ndarray:
 
 def seed_solution(arms: DualArmParams, rel: np.ndarray, T: float, f: float,
                   target: float = 0.9, max_iterations: int = 400,
-                  every_split: bool = True) -> SeedSolution:
+                  every_split: bool = True,
+                  on_start: Callable[[float, int, int], None] | None = None) -> SeedSolution:
     """Shift the single-robot solution (A alone) to minimise the largest knot-level joint
     acceleration of both robots, stopping once it is within ``target · f`` (module docstring).
 
@@ -156,6 +159,8 @@ def seed_solution(arms: DualArmParams, rel: np.ndarray, T: float, f: float,
         T: segment time, s. f: joint acceleration limit, rad/s².
         target: the fit stops at ``target · f`` (< 1 leaves the grid search room), in (0, 1].
         every_split: False fits from the first starting point only (an estimate is enough).
+        on_start: called as ``on_start(share, k, n)`` before the fit from the k-th of the n
+            starting points (A taking ``share`` of the motion), for progress.
         max_iterations: cap on LP steps; the fit also stops when 25 steps in a row lowered
             the peak by less than 1e-5 · f in all (converged: a fit stopped early had left
             the figure-8 at 0.98 of the default speed at 0.3015 rad/s² where it converges to
@@ -166,7 +171,10 @@ def seed_solution(arms: DualArmParams, rel: np.ndarray, T: float, f: float,
     """
     best: SeedSolution | None = None
     fitted: list[float] = []
-    for qa, share in _starting_points(arms, rel):
+    starts = _starting_points(arms, rel)
+    for k, (qa, share) in enumerate(starts):
+        if on_start is not None:
+            on_start(share, k + 1, len(starts) if every_split else 1)
         fit = _fit_from(arms, rel, T, f, qa, share, target, max_iterations)
         fitted.append(share)
         if best is None or fit.peak_acceleration < best.peak_acceleration:

@@ -243,9 +243,16 @@ def test_two_stage_says_plainly_when_it_gives_up_unproven():
     # the figure-8 (8 mm) at the default speed: the initial-solution fit needs 0.307 rad/s²
     # against f = 0.3 and no knot is certified either way; the refusal must say so
     spec = TwoStageSpec(locus=ll.named()["figure8"], node_budget=300)
+    said: list[str] = []
     with pytest.raises(InfeasibleError) as e:
-        plan_two_stage(spec)
+        plan_two_stage(spec, status=said.append)
     msg = str(e.value)
+    # the ~20 s after the search are not silent: each fit start, the certificate, the hint
+    starts = [m for m in said if m.startswith("two-stage: fitting the initial solution")]
+    assert starts[0].endswith("A taking 100% of the motion (start 1/5)") and len(starts) == 5
+    assert said[-2:] == ["two-stage: the search gave up; looking for a proof of infeasibility "
+                         "at every knot",
+                         "two-stage: no proof; estimating the speed factor that would plan"]
     assert "rad/s² against f = 0.3" in msg and "by a factor of about 0.9" in msg
     assert "--planner coop-optimal" in msg     # which plans it (test_coop_optimal_plans_...)
     assert msg.endswith("the search gave up: this is not a proof that no decomposition "
