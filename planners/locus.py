@@ -543,8 +543,48 @@ def in_open_range(name: str, value: Any, lo: float, hi: float, unit: str) -> flo
     return x
 
 
+def refuse_swallowing_corner(phi: float, radius: float, cap_in: float, cap_out: float,
+                             where: str) -> float:
+    """The cut r·tan(|φ|/2) of rounding a corner that turns by ``phi`` (rad) with ``radius``
+    (m), clipped to the lengths its two neighbours may give (``cap_in``, ``cap_out``, m: all
+    of an end stretch, half of a shared one), m.
+
+    Clipped, the arc shrinks to fit (its radius cut/tan(|φ|/2), reported) and, tangent to
+    both neighbours at the cut, passes δ = cut·(1 − sin(ψ/2))/cos(ψ/2) from the corner (ψ =
+    π − |φ|, the included angle). When δ exceeds half the cut, which happens only for a corner
+    turning more than about 106°, the neighbours are too short for any clipped rounding to keep
+    the shape (a V that nearly turns back became a 6e-8 m locus, a zig-zag lost half of every
+    leg), and the corner is refused at ``where``, naming a radius that rounds it unclipped
+    with δ at most half of what its neighbours may give.
+    """
+    want = radius * math.tan(0.5 * abs(phi))
+    cap = min(cap_in, cap_out)
+    if want <= cap:
+        return want
+    half = 0.5 * (math.pi - abs(phi))
+    g = (1.0 - math.sin(half)) / math.cos(half)
+    if cap * g <= 0.5 * cap:
+        return cap
+    r_ok = 0.5 * cap / g * math.tan(half)
+    e = math.floor(math.log10(r_ok)) - 2
+    r_ok = math.floor(r_ok / 10.0 ** e) * 10.0 ** e           # printed rounded down
+    smaller = (f"a --corner-radius of at most {r_ok:.3g} m rounds it without clipping, passing "
+               f"at most {0.5 * cap * 1e3:.3g} mm from the corner")
+    advice = (f" The path nearly turns back on itself there: to reverse, the motion must stop, "
+              f"so plan the parts before and after it as two moves ({smaller})."
+              if abs(phi) > math.radians(170) else f" {smaller[0].upper()}{smaller[1:]}.")
+    raise ParameterError(
+        f"the corner at {where} turns by {math.degrees(phi):.1f}° and its neighbours are too "
+        f"short to round it with radius {radius:g} m: that needs r·tan(|φ|/2) = "
+        f"{want * 1e3:.3g} mm of each side, and {cap * 1e3:.3g} mm is there (all of an end "
+        f"stretch, half of a shared one); clipped to fit, the rounding would pass "
+        f"{cap * g * 1e3:.3g} mm from the corner, more than half of that, and the locus would "
+        f"lose its shape there.{advice}")
+
+
 def polyline_locus(points: Any, corner_radius: float, name: str = "polyline",
-                   params: dict | None = None, source: str = "points") -> Locus:
+                   params: dict | None = None, source: str = "points",
+                   keep_shape: bool = True) -> Locus:
     """A polyline whose interior corners are replaced by tangent circular arcs.
 
     Corner handling (the rule :func:`csv_locus` documents):
@@ -553,7 +593,8 @@ def polyline_locus(points: Any, corner_radius: float, name: str = "polyline",
       both segments; it cuts ``t = corner_radius * tan(|φ|/2)`` off each segment.
     - If the cuts do not fit, the arc is clipped: a corner may use at most the whole of an end
       segment and at most half of a segment shared with another corner; the radius then shrinks
-      to ``t_max / tan(|φ|/2)``, so the locus still passes through the same straight lines.
+      to ``t_max / tan(|φ|/2)``, so the locus still passes through the same straight lines —
+      unless that would lose the shape (:func:`refuse_swallowing_corner`: refused).
     - Collinear points (|φ| < 1e-9 rad) are merged without an arc; a reversal (|φ| ≥ π − 1e-6)
       is refused, since the tangent would flip.
 
@@ -562,6 +603,9 @@ def polyline_locus(points: Any, corner_radius: float, name: str = "polyline",
         corner_radius: m, > 0.
         source: ``"row"`` to name points by CSV row (header = row 1, no blank lines) in
             error messages, else points are named by 0-based index.
+        keep_shape: refuse a clipped corner that would lose the polyline's shape
+            (:func:`refuse_swallowing_corner`); False clips it anyway — still a valid locus,
+            for tests that want planners on every chain of lines and arcs.
     """
     pts = finite_array("locus points", points, "m", ndim=2)
     if pts.shape[1] != 2 or pts.shape[0] < 2:
@@ -597,10 +641,11 @@ def polyline_locus(points: Any, corner_radius: float, name: str = "polyline",
     turns = [_wrap(h[k + 1] - h[k]) for k in range(n_seg - 1)]
     cuts = []
     for k, phi in enumerate(turns):
-        want = rad * math.tan(0.5 * abs(phi))
         left_avail = L[k] if k == 0 else 0.5 * L[k]
         right_avail = L[k + 1] if k + 1 == n_seg - 1 else 0.5 * L[k + 1]
-        cuts.append(min(want, left_avail, right_avail))
+        cuts.append(refuse_swallowing_corner(phi, rad, left_avail, right_avail,
+                                             label(keep[k + 1])) if keep_shape
+                    else min(rad * math.tan(0.5 * abs(phi)), left_avail, right_avail))
     pieces: list[tuple[float, float]] = []
     clipped = []
     for k in range(n_seg):

@@ -50,7 +50,12 @@ import numpy as np
 from models.errors import ParameterError
 from models.validate import as_float, finite_array, non_negative, positive
 from planners.locus import (SMOOTH_TOL, Locus, Primitive, _eval_points, _wrap, gauss_legendre_01,
-                            heading_at, polyline_locus)
+                            heading_at, polyline_locus, refuse_swallowing_corner)
+
+#: two consecutive points closer than this share of the points' median spacing, either of them
+#: a corner, are refused as a near-repeat: the chord between them has an arbitrary direction,
+#: which made a pair of ~87° corners with radii of 1e-10 m out of a point 1 nm off a sampled arc
+NEAR_REPEAT = 1e-3
 
 #: A turn at a vertex of more than this is a corner by default, rad.
 CORNER_ANGLE = math.radians(30.0)
@@ -743,6 +748,7 @@ def join_with_corners(runs: list[list[Seg]], corner_at: list[tuple[int, tuple[fl
                 f"({math.degrees(allowed):.0f}°), so the arcs would replace part of the curve's "
                 f"shape. The largest radius that fits is about "
                 f"{_round_down(fits / math.tan(0.5 * abs(phi))):.3g} m (--corner-radius).{back}")
+        refuse_swallowing_corner(phi, radius, left, right, label(corner_at[k][0]))
         cuts_out[k] = cut
         cuts_in[k + 1] = cut
         joins.append((phi, cut))
@@ -756,9 +762,10 @@ def join_with_corners(runs: list[list[Seg]], corner_at: list[tuple[int, tuple[fl
         if jn is None:
             continue
         phi, cut = jn
+        # nothing out yet: the corner took the whole first run, so the arcs start where it did
         a_end = out[-1] if out else None
-        pa = a_end.end if a_end is not None else runs[k][-1].end
-        tha = a_end.end_heading if a_end is not None else runs[k][-1].end_heading
+        pa = a_end.end if a_end is not None else runs[k][0].start
+        tha = a_end.end_heading if a_end is not None else runs[k][0].heading
         nb = trimmed[k + 1]
         pb = nb[0].start if nb else runs[k + 1][-1].end
         thb = nb[0].heading if nb else runs[k + 1][-1].end_heading
@@ -960,6 +967,17 @@ def points_locus(points: Any, settings: FitSettings = FitSettings(), name: str =
         k = int(rep[0])
         raise ParameterError(f"locus {label(k + 1)} repeats the point of {label(k)} "
                              f"({pts[k + 1][0]:g}, {pts[k + 1][1]:g}) m relative to the start")
+    # a near-repeat along the path is harmless; one that makes a corner at either end is not
+    sharp = np.zeros(pts.shape[0], dtype=bool)
+    sharp[1:-1] = np.abs(turning_angles(pts)) > settings.corner_angle
+    near = np.flatnonzero((lens < NEAR_REPEAT * float(np.median(lens))) & (sharp[:-1] | sharp[1:]))
+    if near.size:
+        k = int(near[0])
+        raise ParameterError(
+            f"locus {label(k + 1)} is only {lens[k]:.3g} m from {label(k)}, while the points "
+            f"are {float(np.median(lens)):.3g} m apart (median): a nearly repeated point makes "
+            f"a spurious sharp corner there (the chord between them can point anywhere); "
+            f"remove one of the two")
     n = pts.shape[0]
     closed = n >= 4 and float(np.hypot(*(pts[-1] - pts[0]))) <= 1e-9 * scale
     turns = turning_angles(pts)

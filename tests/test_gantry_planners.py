@@ -249,7 +249,10 @@ def test_optimal_on_random_polylines(seed):
     properties hold, for equal and unequal robots."""
     rng = np.random.default_rng(seed)
     pts = np.cumsum(rng.uniform(-0.02, 0.02, (int(rng.integers(2, 6)), 2)), axis=0)
-    locus = polyline_locus(np.vstack([[0, 0], pts]), float(rng.uniform(0.001, 0.01)))
+    # keep_shape=False: the planners on every chain, also where a clipped corner loses the
+    # polyline's shape (a user's CSV like that is refused)
+    locus = polyline_locus(np.vstack([[0, 0], pts]), float(rng.uniform(0.001, 0.01)),
+                           keep_shape=False)
     a_a, a_b = float(rng.uniform(0.3, 2.0)), float(rng.uniform(0.3, 2.0))
     rig = DualGantryParams().with_limits(a_a, a_b)
     plan = plan_optimal(rig, locus)
@@ -273,7 +276,8 @@ def test_thesis_on_random_polylines(seed):
     earlier reading crawled for 50 000 knots) with every per-sample property intact."""
     rng = np.random.default_rng(seed)
     pts = np.cumsum(rng.uniform(-0.02, 0.02, (int(rng.integers(2, 5)), 2)), axis=0)
-    locus = polyline_locus(np.vstack([[0, 0], pts]), float(rng.uniform(0.002, 0.01)))
+    locus = polyline_locus(np.vstack([[0, 0], pts]), float(rng.uniform(0.002, 0.01)),
+                           keep_shape=False)
     rig = DualGantryParams().with_limits(1.0)
     plan = plan_thesis(rig, locus)
     for j in JOINTS:

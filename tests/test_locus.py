@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -257,3 +258,57 @@ def test_fast_scalar_evaluations_agree_with_the_locus():
 
     search = _IncrementSearch(L, 0.1, 1.0, 1.0, None, False, 0.01, (0.1, 0.1))
     np.testing.assert_allclose(search._point(s), L.point(s), atol=1e-16)
+
+
+def _v(turn_deg: float, leg: float = 0.02) -> np.ndarray:
+    a = math.radians(180.0 - turn_deg)
+    return np.array([[0.0, 0.0], [leg, 0.0], [leg - leg * math.cos(a), leg * math.sin(a)]])
+
+
+@pytest.mark.parametrize("turn", [170.0, 179.9, 179.9999])
+def test_a_v_that_nearly_turns_back_is_refused_not_collapsed(turn):
+    """A V of 20 mm legs turning 170–179.9999°: a 5 mm rounding needs 57 mm to 5.7 km of each
+    leg; clipped, it once took both legs whole (a 5.5e-8 m locus for 40 mm of path). Refused,
+    and the radius it names rounds the V without clipping, the vertex within the stated
+    distance of the locus (a second, geometric check)."""
+    with pytest.raises(ParameterError, match=r"corner at point 1 turns by .*lose its shape") as e:
+        polyline_locus(_v(turn), 0.005)
+    msg = str(e.value)
+    assert ("two moves" in msg) == (turn > 170.0)      # past 170° it says to stop and reverse
+    r_ok = float(re.search(r"at most ([0-9.e+-]+) m rounds it", msg)[1])
+    near = float(re.search(r"passing at most ([0-9.e+-]+) mm", msg)[1]) * 1e-3
+    loc = polyline_locus(_v(turn), r_ok)
+    assert not loc.params["clipped_corners"]
+    assert loc.distance(np.array([[0.02, 0.0]]))[0] <= near * (1 + 1e-9)
+
+
+def test_a_zigzag_of_sharp_turns_is_refused_and_a_right_angle_clip_is_kept():
+    """A zig-zag turning ±175° every 20 mm lost half of every leg to clipped roundings (26.7 mm
+    of 120); refused. A 90° corner clipped to a short end leg keeps the shape: accepted."""
+    pts = [[0.0, 0.0]]
+    for k in range(6):
+        a = math.radians(2.5) * (1 if k % 2 else -1)
+        d = 1 if k % 2 == 0 else -1
+        pts.append([pts[-1][0] + d * 0.02 * math.cos(a), pts[-1][1] + 0.02 * abs(math.sin(a))])
+    with pytest.raises(ParameterError, match="175.0° and its neighbours are too short"):
+        polyline_locus(np.array(pts), 0.005)
+    loc = polyline_locus([[0, 0], [0.05, 0], [0.05, 0.004]], 0.01)
+    assert loc.params["clipped_corners"][0]["radius_m"] == pytest.approx(0.004, rel=1e-12)
+
+
+def test_a_nearly_repeated_point_that_makes_a_corner_is_refused(tmp_path):
+    """A point 1 nm beside the previous one on a sampled arc made two ≈87° corners with radii
+    of 1e-10 m; refused naming both rows. 1 nm along the path makes no corner: accepted."""
+    th = np.linspace(0.0, math.pi, 30)
+    arc = np.c_[0.01 * np.cos(th), 0.01 * np.sin(th)]
+    normal = arc[15] / np.linalg.norm(arc[15])
+    tangent = np.array([-normal[1], normal[0]])
+    for off, refused in ((1e-9 * normal, True), (1e-9 * tangent, False)):
+        pts = np.insert(arc, 16, arc[15] + off, axis=0)
+        f = tmp_path / "p.csv"
+        f.write_text("x,y\n" + "".join(f"{float(x)!r},{float(y)!r}\n" for x, y in pts))
+        if refused:
+            with pytest.raises(FileFormatError, match=r"row 18 is only 1e-09 m from row 17"):
+                csv_locus(f)
+        else:
+            assert csv_locus(f).length == pytest.approx(math.pi * 0.01, rel=1e-4)

@@ -213,3 +213,18 @@ def test_svg_layers_are_inkscape_labels_or_ids(tmp_path):
         cad_locus(f)
     assert cad_locus(f, layer="cut").length == pytest.approx(0.01, rel=1e-12)
     assert cad_locus(f, layer="c1").length == pytest.approx(2 * math.pi * 0.005, rel=1e-12)
+
+
+def test_a_short_first_line_taken_whole_by_its_corner_keeps_the_start(tmp_path):
+    """A 0.3 mm lead-in line, then a cubic at a 47° corner: the rounding takes the whole line
+    (clipped). The arcs once started at the corner instead of the start, so the whole drawing
+    moved by the line (ended 0.3 mm off, unreported). Now the locus starts at the drawn start
+    tangent to the line and ends at the drawn end (relative to the start, y up)."""
+    f = svg(tmp_path, '<path d="M 5 30 L 5.3 30 C 10 25 12 22 15 10" fill="none"/>',
+            size='width="40mm" height="40mm" viewBox="0 0 40 40"')
+    loc = cad_locus(f)
+    corner = loc.params["fit"]["corners"][0]
+    assert corner["clipped"] and abs(corner["turn_deg"]) == pytest.approx(46.77, abs=0.05)
+    np.testing.assert_allclose(loc.end_point, [0.010, 0.020], atol=1e-7)
+    assert loc.primitives[0].heading == pytest.approx(0.0, abs=1e-12)
+    assert _g1(loc) < 1e-9

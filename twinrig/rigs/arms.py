@@ -107,8 +107,8 @@ def _search_lines(plan: Plan) -> list[str]:
         return []
     out = [f"search: {m['nodes_expanded']} nodes expanded, {m.get('backtracks', 0)} "
            f"backtracks, {len(m.get('search_attempts', ()))} attempt(s); locus error between "
-           f"knots {m['max_interp_error'] * 1e3:.3f} mm (bound "
-           f"{m.get('interp_error_bound', float('nan')) * 1e3:.3f} mm)"]
+           f"knots {m['max_interp_error'] * 1e3:.3g} mm (bound "
+           f"{m.get('interp_error_bound', float('nan')) * 1e3:.3g} mm)"]
     if "fastest_factor" in m:
         out.append(f"fastest speed factor {m['fastest_factor']:.4f} (v_max^c "
                    f"{plan.params['v_max_c']:.4g} m/s, a_max^c {plan.params['a_max_c']:.4g} m/s²)")
