@@ -543,6 +543,11 @@ def in_open_range(name: str, value: Any, lo: float, hi: float, unit: str) -> flo
     return x
 
 
+#: a clipped corner rounding may pass at most this share of its cut from the corner; beyond it
+#: (corners turning more than about 147.5°) clipping would lose the locus's shape
+CLIPPED_CORNER_REACH = 0.75
+
+
 def refuse_swallowing_corner(phi: float, radius: float, cap_in: float, cap_out: float,
                              where: str) -> float:
     """The cut r·tan(|φ|/2) of rounding a corner that turns by ``phi`` (rad) with ``radius``
@@ -550,12 +555,13 @@ def refuse_swallowing_corner(phi: float, radius: float, cap_in: float, cap_out: 
     of an end stretch, half of a shared one), m.
 
     Clipped, the arc shrinks to fit (its radius cut/tan(|φ|/2), reported) and, tangent to
-    both neighbours at the cut, passes δ = cut·(1 − sin(ψ/2))/cos(ψ/2) from the corner (ψ =
-    π − |φ|, the included angle). When δ exceeds half the cut, which happens only for a corner
-    turning more than about 106°, the neighbours are too short for any clipped rounding to keep
-    the shape (a V that nearly turns back became a 6e-8 m locus, a zig-zag lost half of every
-    leg), and the corner is refused at ``where``, naming a radius that rounds it unclipped
-    with δ at most half of what its neighbours may give.
+    both neighbours at the cut, passes δ = cut·(1 − sin(ψ/2))/cos(ψ/2) = cut·tan(π/4 − ψ/4)
+    from the corner (ψ = π − |φ|, the included angle). When δ exceeds
+    :data:`CLIPPED_CORNER_REACH` of the cut, which happens only for a corner turning more than
+    about 147.5°, the neighbours are too short for any clipped rounding to keep the shape (a V
+    that nearly turns back became a 6e-8 m locus, a zig-zag lost half of every leg), and the
+    corner is refused at ``where``, naming a radius that rounds it unclipped with δ at most
+    that share of what its neighbours may give.
     """
     want = radius * math.tan(0.5 * abs(phi))
     cap = min(cap_in, cap_out)
@@ -563,13 +569,13 @@ def refuse_swallowing_corner(phi: float, radius: float, cap_in: float, cap_out: 
         return want
     half = 0.5 * (math.pi - abs(phi))
     g = (1.0 - math.sin(half)) / math.cos(half)
-    if cap * g <= 0.5 * cap:
+    if g <= CLIPPED_CORNER_REACH:
         return cap
-    r_ok = 0.5 * cap / g * math.tan(half)
+    r_ok = CLIPPED_CORNER_REACH * cap / g * math.tan(half)
     e = math.floor(math.log10(r_ok)) - 2
     r_ok = math.floor(r_ok / 10.0 ** e) * 10.0 ** e           # printed rounded down
     smaller = (f"a --corner-radius of at most {r_ok:.3g} m rounds it without clipping, passing "
-               f"at most {0.5 * cap * 1e3:.3g} mm from the corner")
+               f"at most {CLIPPED_CORNER_REACH * cap * 1e3:.3g} mm from the corner")
     advice = (f" The path nearly turns back on itself there: to reverse, the motion must stop, "
               f"so plan the parts before and after it as two moves ({smaller})."
               if abs(phi) > math.radians(170) else f" {smaller[0].upper()}{smaller[1:]}.")
@@ -578,8 +584,8 @@ def refuse_swallowing_corner(phi: float, radius: float, cap_in: float, cap_out: 
         f"short to round it with radius {radius:g} m: that needs r·tan(|φ|/2) = "
         f"{want * 1e3:.3g} mm of each side, and {cap * 1e3:.3g} mm is there (all of an end "
         f"stretch, half of a shared one); clipped to fit, the rounding would pass "
-        f"{cap * g * 1e3:.3g} mm from the corner, more than half of that, and the locus would "
-        f"lose its shape there.{advice}")
+        f"{cap * g * 1e3:.3g} mm from the corner, more than {CLIPPED_CORNER_REACH:g} of that, "
+        f"and the locus would lose its shape there.{advice}")
 
 
 def polyline_locus(points: Any, corner_radius: float, name: str = "polyline",

@@ -130,6 +130,33 @@ def _arc_seg(centre: np.ndarray, radius: float, a0: float, sweep: float) -> Seg:
     return Seg(start, heading, math.copysign(1.0 / radius, sweep), abs(sweep) * radius)
 
 
+def _elliptical_arc(c: np.ndarray, a: np.ndarray, b: np.ndarray, start: np.ndarray,
+                    end: np.ndarray, sweep: float, where: str) -> EllipseCurve:
+    """c + cos t·a + sin t·b from ``start`` to ``end`` (m, y flipped), sweeping ``sweep`` rad
+    of the parameter t. a and b are the images of the arc's semi-axes, conjugate semi-diameters
+    of the drawn ellipse: an affine transform (a skew, a scale after a rotation) keeps t, so t
+    at the start comes from solving [a b]·(cos t, sin t) = start − c, not from the axes'
+    angles (which a skew does not keep: such arcs were refused as "cannot parameterise")."""
+    M = np.column_stack([a, b])
+    if abs(float(np.linalg.det(M))) <= 1e-12 * float(np.dot(a, a) + np.dot(b, b)):
+        raise FileFormatError(f"{where}: the elliptical arc is flattened to a line by its "
+                              f"transform")
+    cs = np.linalg.solve(M, start - c)
+    t0 = math.atan2(float(cs[1]), float(cs[0]))
+    size = float(np.hypot(*a) + np.hypot(*b))
+    for sw in (sweep, -sweep):       # the y flip may reverse the sense of t
+        # the fit needs t increasing: a negative sweep is the same arc with b → −b, t → −t
+        cur = (EllipseCurve(tuple(c), tuple(a), tuple(b), t0, t0 + sw) if sw > 0 else
+               EllipseCurve(tuple(c), tuple(a), tuple(-b), -t0, -t0 - sw))
+        ends = cur.eval(np.array([cur.u0, cur.u1]))[0]
+        if (np.hypot(*(ends[0] - start)) <= 1e-6 * size
+                and np.hypot(*(ends[1] - end)) <= 1e-6 * size):
+            return cur
+    raise FileFormatError(f"{where}: the elliptical arc's ends do not lie on its ellipse "
+                          f"(start {start.tolist()} m, end {end.tolist()} m): it cannot be "
+                          f"parameterised; convert it to a path of Béziers in the drawing")
+
+
 def _line_seg(p: np.ndarray, q: np.ndarray) -> Seg | None:
     d = q - p
     L = float(np.hypot(*d))
@@ -206,14 +233,9 @@ def svg_pieces(path: Path, units: str | None) -> tuple[list[Piece], dict[str, in
                 if abs(ra - rb) <= 1e-9 * max(ra, rb):
                     a0 = math.atan2(st[1] - c[1], st[0] - c[0])
                     pieces.append(Piece(label, layer, seg=_arc_seg(c, ra, a0, -float(sg.sweep))))
-                else:   # elliptical: c + cos t·a + sin t·b from the start's t, y flipped
-                    t0 = float(sg.get_start_t())
-                    cur = EllipseCurve(tuple(c), tuple(a), tuple(b), t0, t0 + float(sg.sweep))
-                    p0 = cur.eval(np.array([t0]))[0][0]
-                    if np.hypot(*(p0 - st)) > 1e-6 * max(ra, rb):
-                        raise FileFormatError(f"{path}: {label}: cannot parameterise this "
-                                              "elliptical arc")
-                    pieces.append(Piece(label, layer, curve=cur))
+                else:
+                    pieces.append(Piece(label, layer, curve=_elliptical_arc(
+                        c, a, b, st, P(sg.end), float(sg.sweep), f"{path}: {label}")))
             elif isinstance(sg, se.QuadraticBezier):
                 pieces.append(Piece(label, layer, curve=BezierCurve(
                     np.array([P(sg.start), P(sg.control), P(sg.end)]))))
@@ -443,8 +465,11 @@ def cad_locus(path: str | Path, settings: FitSettings = FitSettings(), units: st
             runs.append([p.seg])
         else:
             n_curves += 1
-            fit = fit_clothoids(p.curve, settings.tol, settings.kappa_tol,
-                                periodic=len(c.pieces) == 1 and c.closed(gap_tol))
+            try:
+                fit = fit_clothoids(p.curve, settings.tol, settings.kappa_tol,
+                                    periodic=len(c.pieces) == 1 and c.closed(gap_tol))
+            except ParameterError as e:       # name the drawing's element; points in m, y up
+                raise FileFormatError(f"{path}: {p.label}: {e} (points in m, y up)") from None
             dev, kerr, tol_met = max(dev, fit.deviation), max(kerr, fit.kappa_error), \
                 tol_met and fit.tol_met
             runs.append(fit.segs)

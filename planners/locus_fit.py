@@ -49,8 +49,9 @@ import numpy as np
 
 from models.errors import ParameterError
 from models.validate import as_float, finite_array, non_negative, positive
-from planners.locus import (SMOOTH_TOL, Locus, Primitive, _eval_points, _wrap, gauss_legendre_01,
-                            heading_at, polyline_locus, refuse_swallowing_corner)
+from planners.locus import (MAX_CLOTHOID_TURN, SMOOTH_TOL, Locus, Primitive, _eval_points, _wrap,
+                            gauss_legendre_01, heading_at, polyline_locus,
+                            refuse_swallowing_corner)
 
 #: two consecutive points closer than this share of the points' median spacing, either of them
 #: a corner, are refused as a near-repeat: the chord between them has an arbitrary direction,
@@ -295,7 +296,7 @@ class ReversedCurve:
 def curvature_of(d1: np.ndarray, d2: np.ndarray) -> np.ndarray:
     """Signed curvature (x'y'' − y'x'')/|P'|³ of a parametric curve, 1/m; shape (n,)."""
     sp = np.hypot(d1[:, 0], d1[:, 1])
-    return (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / np.maximum(sp, 1e-300) ** 3
+    return (d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / np.maximum(sp, 1e-100) ** 3
 
 
 # ------------------------------------------------------------------------------ arcs
@@ -487,6 +488,20 @@ def _knot_curvatures(dtheta: np.ndarray, h: np.ndarray, k_hat: np.ndarray, perio
     return k_hat + A.T @ y
 
 
+def _refuse_too_sharp(p: np.ndarray, k_hat: np.ndarray, h: np.ndarray) -> None:
+    """Raise for a curve that the clothoid spline cannot follow within :data:`MAX_PIECES`
+    pieces (a near-cusp): knot points ``p`` (m+1, 2) m, curvatures ``k_hat`` (m+1,) 1/m,
+    piece lengths ``h`` (m,) m."""
+    k = int(np.argmax(np.abs(k_hat)))
+    kmax = float(abs(k_hat[k]))
+    raise ParameterError(
+        f"a smooth piece of the locus turns too sharply to follow near ({p[k][0]:.6g}, "
+        f"{p[k][1]:.6g}) m: its curvature reaches {kmax:.3g} 1/m (a radius of "
+        f"{1.0 / max(kmax, 1e-300):.3g} m) over {float(h.min()):.3g} m, a near-cusp that "
+        f"{MAX_PIECES} pieces of the clothoid spline do not resolve; round it in the drawing "
+        f"or give the curve a radius the rig can follow")
+
+
 def _chain_headings(th0: float, kap: np.ndarray, h: np.ndarray) -> np.ndarray:
     """Headings at the knots (m+1,) of clothoid pieces from heading ``th0``, rad."""
     return th0 + np.concatenate([[0.0], np.cumsum(0.5 * h * (kap[:-1] + kap[1:]))])
@@ -521,6 +536,8 @@ def fit_clothoids(curve: Any, tol: float = FIT_TOL, kappa_tol: float = KAPPA_TOL
     chain's curvature is made continuous across the closure too.
     """
     u0, u1 = float(curve.u0), float(curve.u1)
+    if not u1 > u0:       # the headings come from P'(u): the curve is travelled as u grows
+        raise ValueError(f"a curve's parameter must increase along it, got [{u0}, {u1}]")
     base = np.linspace(u0, u1, max(int(n0), 1) + 1)
     fk = np.clip(np.asarray(forced, dtype=float), u0, u1)
     if fk.size:     # a forced knot replaces the uniform knots within 1/4 interval of it
@@ -546,13 +563,20 @@ def fit_clothoids(curve: Any, tol: float = FIT_TOL, kappa_tol: float = KAPPA_TOL
         p, d1, d2 = curve.eval(knots)
         sp = np.hypot(d1[:, 0], d1[:, 1])
         if np.any(sp <= 0):
-            raise ParameterError("a smooth piece of the locus has a cusp (zero tangent) at "
-                                 f"({p[np.argmin(sp)][0]:.6g}, {p[np.argmin(sp)][1]:.6g}) m")
+            k = int(np.argmin(sp))
+            end = (" at its end: a control point on the end point, which makes the curvature "
+                   "unbounded there (move the handle off the end point)"
+                   if k in (0, knots.size - 1) else ": a cusp")
+            raise ParameterError(f"a smooth piece of the locus has a zero tangent at "
+                                 f"({p[k][0]:.6g}, {p[k][1]:.6g}) m{end}; the planners need "
+                                 f"its tangent and curvature everywhere")
         m = knots.size - 1
         a, b = knots[:-1], knots[1:]
         s_knots = arc(knots)
         h = np.diff(s_knots)
         length = float(h.sum())
+        if np.any(h <= 1e-12 * length):    # refined down to nothing: the curve nearly stops
+            _refuse_too_sharp(p, curvature_of(d1, d2), h)
         k_hat = curvature_of(d1, d2)
         k_ref = max(k_ref, float(np.abs(k_hat).max()))
         # the curve's headings at the knots, unwrapped by a rough turning (the trapezoid of
@@ -583,6 +607,8 @@ def fit_clothoids(curve: Any, tol: float = FIT_TOL, kappa_tol: float = KAPPA_TOL
                | (np.maximum(np.abs(kap[:-1]), np.abs(kap[1:])) * h > _PIECE_TURN)
                | (np.abs(turn) > _PIECE_TURN))
         if not bad.any() or m + int(bad.sum()) > MAX_PIECES:
+            if np.any(np.maximum(np.abs(kap[:-1]), np.abs(kap[1:])) * h > MAX_CLOTHOID_TURN):
+                _refuse_too_sharp(p, k_hat, h)
             break
         knots = np.sort(np.concatenate([knots, a[bad] + 0.5 * (b - a)[bad]]))
     # the lengths' last bit: end exactly where the curve ends (Gauss-Newton on a

@@ -228,3 +228,52 @@ def test_a_short_first_line_taken_whole_by_its_corner_keeps_the_start(tmp_path):
     np.testing.assert_allclose(loc.end_point, [0.010, 0.020], atol=1e-7)
     assert loc.primitives[0].heading == pytest.approx(0.0, abs=1e-12)
     assert _g1(loc) < 1e-9
+
+
+def test_an_arc_under_a_skew_is_the_skewed_ellipse(tmp_path):
+    """A circular arc under skewX(20): its image is an elliptical arc whose semi-axis images
+    are conjugate, not orthogonal; it was refused ("cannot parameterise"). Checked against
+    the arc computed here by hand (centre from the endpoint rule of SVG's arc, large-arc 1,
+    sweep 0 ⇒ the angle decreasing, the centre below the chord in SVG's y-down frame) and
+    skewed point by point."""
+    f = svg(tmp_path, '<g transform="skewX(20)"><path d="M 10 20 A 8 8 0 1 0 20 20" '
+                      'fill="none"/></g>', size='width="60mm" height="60mm" viewBox="0 0 60 60"')
+    loc = cad_locus(f)
+    h = math.sqrt(64 - 25)
+    c = np.array([15.0, 20.0 + h])
+    th = np.linspace(math.atan2(-h, -5.0) + 2 * math.pi, math.atan2(-h, 5.0), 20001)
+    pts = c + 8.0 * np.c_[np.cos(th), np.sin(th)]                 # SVG units = mm, y down
+    sk = np.c_[pts[:, 0] + math.tan(math.radians(20)) * pts[:, 1], pts[:, 1]]
+    rel = (sk - sk[0]) * np.array([1e-3, -1e-3])                  # m, y up, from the start
+    length = float(np.sum(np.hypot(*np.diff(rel, axis=0).T)))
+    assert loc.length == pytest.approx(length, rel=1e-6)
+    np.testing.assert_allclose(loc.end_point, rel[-1], atol=1e-6)      # the fit's tolerance
+    assert loc.distance(rel).max() < 1e-6
+
+
+@pytest.mark.parametrize("large", [0, 1])
+@pytest.mark.parametrize("sweep", [0, 1])
+def test_svg_elliptical_arcs_of_every_flag_go_from_start_to_end_on_their_ellipse(
+        tmp_path, large, sweep):
+    """An 8 × 4 mm elliptical arc from (10, 20) to (20, 20) with each large-arc and sweep flag.
+    With sweep 0 the locus once left the start the wrong way round and ended at (−10, 0) mm
+    instead of (10, 0): the fit read the parameter as increasing. Checked: it ends at the
+    drawn end, every point lies on one of the two ellipses through the ends (centres
+    (15, 20 ± 4·√(1 − (5/8)²)) by hand), and a large and a small arc together make the whole
+    ellipse."""
+    d = f"M 10 20 A 8 4 0 {large} {sweep} 20 20"
+    f = svg(tmp_path, f'<path d="{d}" fill="none"/>', size='width="60mm" height="60mm" '
+                                                         'viewBox="0 0 60 60"')
+    loc = cad_locus(f)
+    np.testing.assert_allclose(loc.end_point, [0.010, 0.0], atol=1e-6)   # the fit's tolerance
+    p = loc.point(np.linspace(0.0, loc.length, 501)) * 1e3 + np.array([10.0, -20.0])  # mm, y up
+    dy = 4.0 * math.sqrt(1 - (5 / 8) ** 2)
+    on = [np.abs(((p[:, 0] - 15) / 8) ** 2 + ((p[:, 1] + 20 - yc) / 4) ** 2 - 1).max()
+          for yc in (dy, -dy)]
+    assert min(on) < 1e-3          # ≈ 2 µm off the ellipse (the fit: 1 µm); the other: > 0.6
+    other = cad_locus(svg(tmp_path, f'<path d="M 10 20 A 8 4 0 {1 - large} {1 - sweep} 20 20" '
+                          f'fill="none"/>', size='width="60mm" height="60mm" viewBox="0 0 60 60"',
+                          name="o.svg"))
+    # the complementary flags draw the rest of the same ellipse
+    assert loc.length + other.length == pytest.approx(4 * 0.008 * ellipe(1 - 0.25), rel=1e-8)
+    assert (loc.length > other.length) == bool(large)
