@@ -712,6 +712,9 @@ def _round_down(x: float, digits: int = 3) -> float:
 #: share of the corner's own turn, so that the arcs replace a nearly straight neighbourhood
 #: (two tangents meeting at the corner's angle) and not a piece of the curve's shape
 CORNER_NEIGHBOUR_TURN = 0.25
+#: ... and always this much, rad (≈ 2.9°): a slight corner (a smoothing spline's junction)
+#: cuts so little that its neighbour's turn there is no shape to keep
+CORNER_NEIGHBOUR_TURN_MIN = 0.05
 
 
 @dataclass(frozen=True)
@@ -755,7 +758,7 @@ def join_with_corners(runs: list[list[Seg]], corner_at: list[tuple[int, tuple[fl
         left = lens[k] if k == 0 else 0.5 * lens[k]
         right = lens[k + 1] if k + 1 == n - 1 else 0.5 * lens[k + 1]
         cut = min(want, left, right)
-        allowed = CORNER_NEIGHBOUR_TURN * abs(phi)
+        allowed = max(CORNER_NEIGHBOUR_TURN * abs(phi), CORNER_NEIGHBOUR_TURN_MIN)
         before = turn_near_end(runs[k], cut, at_end=True)
         after = turn_near_end(runs[k + 1], cut, at_end=False)
         if max(before, after) > allowed:
@@ -769,9 +772,10 @@ def join_with_corners(runs: list[list[Seg]], corner_at: list[tuple[int, tuple[fl
                 f"the corner at {label(corner_at[k][0])} turns by {math.degrees(phi):.1f}° and "
                 f"cannot be rounded with radius {radius:g} m: the rounding would take "
                 f"{cut * 1e3:.3g} mm of the curved stretch {side} it (r·tan(|φ|/2) = "
-                f"{want * 1e3:.3g} mm wanted), which turns by {math.degrees(bent):.0f}° over "
+                f"{want * 1e3:.3g} mm wanted), which turns by {math.degrees(bent):.1f}° over "
                 f"that length, more than {CORNER_NEIGHBOUR_TURN:g} of the corner's turn "
-                f"({math.degrees(allowed):.0f}°), so the arcs would replace part of the curve's "
+                f"(at least {math.degrees(CORNER_NEIGHBOUR_TURN_MIN):.1f}°: "
+                f"{math.degrees(allowed):.1f}°), so the arcs would replace part of the curve's "
                 f"shape. The largest radius that fits is about "
                 f"{_round_down(fits / math.tan(0.5 * abs(phi))):.3g} m (--corner-radius).{back}")
         refuse_swallowing_corner(phi, radius, left, right, label(corner_at[k][0]))
@@ -1082,7 +1086,16 @@ def points_locus(points: Any, settings: FitSettings = FitSettings(), name: str =
     if tail:
         chains.append(tail)
     corner_at = [(c, (float(pts[c][0]), float(pts[c][1]))) for c in corner_idx]
-    chain, corners = join_with_corners(chains, corner_at, settings.corner_radius, label)
+    try:
+        chain, corners = join_with_corners(chains, corner_at, settings.corner_radius, label)
+    except ParameterError as e:
+        if len(corner_idx) < 3:
+            raise
+        raise ParameterError(
+            f"{e} — {len(corner_idx)} of the {n} points are corners (turning by more than "
+            f"{math.degrees(settings.corner_angle):g}°): if they are measured, noisy points, "
+            f"use --smooth M, a smoothing spline about M (m) from them, or a larger "
+            f"--corner-angle") from None
     steps = [abs(b.kappa - a.end_kappa) for a, b in zip(chain[:-1], chain[1:])]
     corner_dev = 0.0
     # the locus starts where the curve does: the first point, or near it for a smoothing

@@ -422,3 +422,16 @@ def test_a_figure_eight_of_tangent_circles_reports_where_it_touches_itself(start
     assert math.hypot(xs[0]["x_m"] - touch[0], xs[0]["y_m"] - touch[1]) < 2 * h
     assert xs[0]["s2_m"] - xs[0]["s1_m"] == pytest.approx(loc.length / 2, abs=4 * h)
     assert self_intersections(points_locus(circle_points(400))) == []
+
+
+def test_points_too_noisy_for_their_corners_are_pointed_at_smooth():
+    """A 10 mm circle in 2 000 points with 2 µm of noise: the noise turns half the vertices
+    into corners, and the corner rounding refuses; the refusal says the points are noisy and
+    names --smooth (with which the same points fit)."""
+    rng = np.random.default_rng(3)
+    pts = circle_points(2000, 0.01) + rng.normal(0.0, 2e-6, (2001, 2))
+    pts[-1] = pts[0]
+    with pytest.raises(ParameterError, match=r"of the 2001 points are corners .* --smooth M"):
+        points_locus(pts)
+    loc = points_locus(pts, FitSettings(smooth=2e-6))
+    assert loc.length == pytest.approx(2 * math.pi * 0.01, rel=1e-3)
