@@ -133,10 +133,13 @@ def _arc_seg(centre: np.ndarray, radius: float, a0: float, sweep: float) -> Seg:
 def _elliptical_arc(c: np.ndarray, a: np.ndarray, b: np.ndarray, start: np.ndarray,
                     end: np.ndarray, sweep: float, where: str) -> EllipseCurve:
     """c + cos t·a + sin t·b from ``start`` to ``end`` (m, y flipped), sweeping ``sweep`` rad
-    of the parameter t. a and b are the images of the arc's semi-axes, conjugate semi-diameters
-    of the drawn ellipse: an affine transform (a skew, a scale after a rotation) keeps t, so t
-    at the start comes from solving [a b]·(cos t, sin t) = start − c, not from the axes'
-    angles (which a skew does not keep: such arcs were refused as "cannot parameterise")."""
+    of the parameter t. a and b are the images of the arc's semi-axes, conjugate
+    semi-diameters of the drawn ellipse: an affine transform (a skew, a scale after a
+    rotation) keeps t, so t at the start comes from solving [a b]·(cos t, sin t) = start − c,
+    not from the axes' angles (which a skew does not keep: such arcs were refused as "cannot
+    parameterise"). Under a mirroring transform svgelements reverses the sweep; the images'
+    handedness (the cross product of a and b) tells it, and a half ellipse, which reaches its
+    end either way, was read on the wrong side before."""
     M = np.column_stack([a, b])
     if abs(float(np.linalg.det(M))) <= 1e-12 * float(np.dot(a, a) + np.dot(b, b)):
         raise FileFormatError(f"{where}: the elliptical arc is flattened to a line by its "
@@ -144,13 +147,15 @@ def _elliptical_arc(c: np.ndarray, a: np.ndarray, b: np.ndarray, start: np.ndarr
     cs = np.linalg.solve(M, start - c)
     t0 = math.atan2(float(cs[1]), float(cs[0]))
     size = float(np.hypot(*a) + np.hypot(*b))
-    for sw in (sweep, -sweep):       # the y flip may reverse the sense of t
+    # the semi-axes' images keep their handedness unless the transform mirrors (sign of its
+    # determinant; y is flipped here once more), and svgelements then reverses the sweep
+    mirrored = float(a[0] * b[1] - a[1] * b[0]) > 0.0
+    for sw in ((-sweep, sweep) if mirrored else (sweep, -sweep)):
         # the fit needs t increasing: a negative sweep is the same arc with b → −b, t → −t
         cur = (EllipseCurve(tuple(c), tuple(a), tuple(b), t0, t0 + sw) if sw > 0 else
                EllipseCurve(tuple(c), tuple(a), tuple(-b), -t0, -t0 - sw))
         ends = cur.eval(np.array([cur.u0, cur.u1]))[0]
-        if (np.hypot(*(ends[0] - start)) <= 1e-6 * size
-                and np.hypot(*(ends[1] - end)) <= 1e-6 * size):
+        if max(np.hypot(*(ends[0] - start)), np.hypot(*(ends[1] - end))) <= 1e-6 * size:
             return cur
     raise FileFormatError(f"{where}: the elliptical arc's ends do not lie on its ellipse "
                           f"(start {start.tolist()} m, end {end.tolist()} m): it cannot be "
@@ -230,7 +235,10 @@ def svg_pieces(path: Path, units: str | None) -> tuple[list[Piece], dict[str, in
                 c, a, b = P(sg.center), P(sg.prx) - P(sg.center), P(sg.pry) - P(sg.center)
                 ra, rb = float(np.hypot(*a)), float(np.hypot(*b))
                 st = P(sg.start)
-                if abs(ra - rb) <= 1e-9 * max(ra, rb):
+                # a circle only if the axes' images stay equal *and* perpendicular (a shear can
+                # keep their lengths: such an arc was read as a circle, 2.3 mm off)
+                if (abs(ra - rb) <= 1e-9 * max(ra, rb)
+                        and abs(float(np.dot(a, b))) <= 1e-9 * ra * rb):
                     a0 = math.atan2(st[1] - c[1], st[0] - c[0])
                     pieces.append(Piece(label, layer, seg=_arc_seg(c, ra, a0, -float(sg.sweep))))
                 else:

@@ -53,8 +53,8 @@ from planners.locus import (MAX_CLOTHOID_TURN, SMOOTH_TOL, Locus, Primitive, _ev
                             gauss_legendre_01, heading_at, polyline_locus,
                             refuse_swallowing_corner)
 
-#: two consecutive points closer than this share of the points' median spacing, either of them
-#: a corner, are refused as a near-repeat: the chord between them has an arbitrary direction,
+#: two consecutive points of a curve closer than this share of the chords beside them, either
+#: of them a corner, are refused as a near-repeat: the chord between them has an arbitrary direction,
 #: which made a pair of ~87° corners with radii of 1e-10 m out of a point 1 nm off a sampled arc
 NEAR_REPEAT = 1e-3
 
@@ -639,6 +639,16 @@ def chain_length(chain: Sequence[Seg]) -> float:
     return float(sum(s.length for s in chain))
 
 
+def _point_along(chain: Sequence[Seg], t: float) -> tuple[np.ndarray, float]:
+    """Point (m) and heading (rad) ``t`` m along ``chain`` (its end if t ≥ its length)."""
+    for s in chain:
+        if t <= s.length:
+            p, th = s.at(t)
+            return np.asarray(p, dtype=float), float(th)
+        t -= s.length
+    return chain[-1].end, chain[-1].end_heading
+
+
 def trim_start(chain: list[Seg], t: float) -> list[Seg]:
     """``chain`` without its first ``t`` m of arc length."""
     out = list(chain)
@@ -796,9 +806,10 @@ def join_with_corners(runs: list[list[Seg]], corner_at: list[tuple[int, tuple[fl
         a_end = out[-1] if out else None
         pa = a_end.end if a_end is not None else runs[k][0].start
         tha = a_end.end_heading if a_end is not None else runs[k][0].heading
+        # the next run taken whole: the arcs end where its own corners meet, cuts_in along it
         nb = trimmed[k + 1]
-        pb = nb[0].start if nb else runs[k + 1][-1].end
-        thb = nb[0].heading if nb else runs[k + 1][-1].end_heading
+        pb, thb = ((nb[0].start, nb[0].heading) if nb
+                   else _point_along(runs[k + 1], cuts_in[k + 1]))
         ta = np.array([[math.cos(tha), math.sin(tha)]])
         tb = np.array([[math.cos(thb), math.sin(thb)]])
         j, k1, l1, k2, l2, ok = biarcs(pa[None], ta, pb[None], tb)
@@ -835,6 +846,11 @@ def chain_to_locus(chain: Sequence[Seg], name: str, params: dict) -> Locus:
 
 
 # ----------------------------------------------------------------- self-intersection
+#: a locus coming this close to itself along two branches without crossing touches itself, m
+#: (twice the default fit tolerance: two fitted branches of one tangent contact)
+TOUCH_GAP = 2e-6
+
+
 def self_intersections(locus: Locus, n: int = 2000, limit: int = 20) -> list[dict[str, Any]]:
     """Where the locus crosses or touches itself: ``[{"s1_m", "s2_m", "x_m", "y_m", "kind"},
     ...]`` (s1 < s2, point relative to the start, kind ``"crossing"`` or ``"touch"``), at
@@ -843,9 +859,12 @@ def self_intersections(locus: Locus, n: int = 2000, limit: int = 20) -> list[dic
 
     - a crossing: two sample segments intersect (pairwise test);
     - a touch (two tangent branches, as where the two circles of a figure-8 meet, or a path
-      through its own start): two samples at most h/2 apart in the plane that lie more than
-      4h apart along the locus, away from a crossing; the closest pair of each cluster is
-      reported, with its gap ``gap_m``.
+      through its own start): the locus within :data:`TOUCH_GAP` of itself at two places more
+      than 4h apart along it, with no crossing there (:func:`_touches`); its closest approach
+      is reported, with its gap ``gap_m``. A contact at a grazing angle may come out as one
+      crossing or one touch, depending on the sampling; never both.
+
+    Crossings come first within ``limit``.
 
     The touching ends of a closed locus are neither."""
     s = np.linspace(0.0, locus.length, max(int(n), 8))
@@ -879,59 +898,105 @@ def self_intersections(locus: Locus, n: int = 2000, limit: int = 20) -> list[dic
             x = a[ii[k]] + tt[k] * r[k]
             found.append((float(s[ii[k]] + tt[k] * (s[1] - s[0])),
                           float(s[jx[k]] + uu[k] * (s[1] - s[0])), float(x[0]), float(x[1])))
+    found.sort()
+    h = float(s[1] - s[0])
+    merged: list[tuple[float, float, float, float]] = []
+    for c in found:     # a grazing contact crosses the sampled polygon several times: once
+        if not any(abs(c[0] - o[0]) < 4 * h and abs(c[1] - o[1]) < 4 * h for o in merged):
+            merged.append(c)
+    found = merged
     out: list[dict[str, Any]] = [{"s1_m": a1, "s2_m": a2, "x_m": x, "y_m": y, "kind": "crossing"}
-                                 for a1, a2, x, y in found]
-    out.extend(_touches(p, s, closed, [(a1, a2) for a1, a2, _, _ in found]))
+                                 for a1, a2, x, y in found[:limit]]
+    if len(out) < limit:          # crossings first: touches never crowd them out
+        out.extend(_touches(locus, p, s, closed,
+                            [(a1, a2) for a1, a2, _, _ in found])[:limit - len(out)])
     out.sort(key=lambda e: (e["s1_m"], e["s2_m"]))
-    return out[:limit]
+    return out
 
 
-def _touches(p: np.ndarray, s: np.ndarray, closed: bool,
+def _touches(locus: Locus, p: np.ndarray, s: np.ndarray, closed: bool,
              crossings: list[tuple[float, float]]) -> list[dict[str, Any]]:
     """The touches of :func:`self_intersections` among samples ``p`` (n, 2) m at arc lengths
-    ``s`` (n,) m."""
+    ``s`` (n,) m, h apart: pairs of samples within h/2 of each other and more than 4h apart
+    along the locus, grouped into contacts (pairs next to each other on both branches, round
+    the closure too); each contact's closest approach refined on the locus itself, and kept
+    when it is within :data:`TOUCH_GAP` and no crossing lies in it."""
     from scipy.spatial import cKDTree
 
     h = float(s[1] - s[0])
+    length = float(s[-1])
+    if closed:                      # the last sample is the first
+        p, s = p[:-1], s[:-1]
+    m = p.shape[0]
     pairs = cKDTree(p).query_pairs(0.5 * h, output_type="ndarray")
     if pairs.size == 0:
         return []
     i, j = pairs.min(axis=1), pairs.max(axis=1)
-    sep = s[j] - s[i]
+    sep = j - i
     if closed:
-        sep = np.minimum(sep, s[-1] - sep)
-    keep = sep > 4 * h
-    for a1, a2 in crossings:
-        keep &= ~((np.abs(s[i] - a1) < 4 * h) & (np.abs(s[j] - a2) < 4 * h))
+        sep = np.minimum(sep, m - sep)
+    keep = sep > 4
     i, j = i[keep], j[keep]
-    order = np.lexsort((j, i))
-    i, j = i[order], j[order]
-    gap = np.hypot(*(p[i] - p[j]).T)
-    out: list[dict[str, Any]] = []
-    groups: list[list[int]] = []
-    length = float(s[-1])
+    if i.size == 0:
+        return []
+    # contacts: connected pairs (union-find; neighbours within 2 samples on both branches)
+    index = {(int(a), int(b)): k for k, (a, b) in enumerate(zip(i, j))}
+    parent = list(range(i.size))
 
-    def near(a: float, b: float) -> bool:   # along the locus (round the closure if closed)
+    def root(k: int) -> int:
+        while parent[k] != k:
+            parent[k] = parent[parent[k]]
+            k = parent[k]
+        return k
+
+    for k, (a, b) in enumerate(zip(i.tolist(), j.tolist())):
+        for da in range(-2, 3):
+            for db in range(-2, 3):
+                a2, b2 = a + da, b + db
+                if closed:
+                    a2, b2 = a2 % m, b2 % m
+                elif not (0 <= a2 < m and 0 <= b2 < m):
+                    continue
+                other = index.get((min(a2, b2), max(a2, b2)))
+                if other is not None:
+                    parent[root(other)] = root(k)
+    groups: dict[int, list[int]] = {}
+    for k in range(i.size):
+        groups.setdefault(root(k), []).append(k)
+
+    def along(a: float, b: float) -> float:      # distance along the locus
         d = abs(a - b)
-        return min(d, length - d) < 4 * h if closed else d < 4 * h
+        return min(d, length - d) if closed else d
 
-    def same(k: int, m: int) -> bool:       # a closed locus's ends are one point: either order
-        return ((near(s[i[k]], s[i[m]]) and near(s[j[k]], s[j[m]]))
-                or (closed and near(s[i[k]], s[j[m]]) and near(s[j[k]], s[i[m]])))
+    def samples(c: float, w: float) -> tuple[np.ndarray, np.ndarray]:
+        u = np.linspace(c - w, c + w, 401)
+        u = np.mod(u, length) if closed else np.clip(u, 0.0, length)
+        return u, locus.point(u)
 
-    for k in range(i.size):       # a cluster: pairs within 4h of its first along both branches
-        g = next((g for g in groups if same(k, g[0])), None)
-        if g is None:
-            groups.append([k])
-        else:
-            g.append(k)
-    for g in groups:
-        k = min(g, key=lambda m: gap[m])
-        mid = 0.5 * (p[i[k]] + p[j[k]])
-        out.append({"s1_m": float(s[i[k]]), "s2_m": float(s[j[k]]), "x_m": float(mid[0]),
-                    "y_m": float(mid[1]), "kind": "touch", "gap_m": float(gap[k])})
+    out: list[dict[str, Any]] = []
+    for g in groups.values():
+        ga, gb = i[g], j[g]
+        best = int(np.argmin(np.hypot(*(p[ga] - p[gb]).T)))
+        c1, c2 = float(s[ga[best]]), float(s[gb[best]])
+        w1 = max(along(float(x), c1) for x in s[ga]) + 2 * h
+        w2 = max(along(float(x), c2) for x in s[gb]) + 2 * h
+        if any((along(x1, c1) <= w1 and along(x2, c2) <= w2)
+               or (along(x2, c1) <= w1 and along(x1, c2) <= w2) for x1, x2 in crossings):
+            continue                 # a crossing at a grazing angle: reported as the crossing
+        for _ in range(3):           # the closest approach, zooming in on the locus
+            u1, q1 = samples(c1, w1)
+            u2, q2 = samples(c2, w2)
+            d, k2 = cKDTree(q2).query(q1)
+            k1 = int(np.argmin(d))
+            c1, c2, gap = float(u1[k1]), float(u2[k2[k1]]), float(d[k1])
+            w1, w2 = 4 * w1 / 400, 4 * w2 / 400
+        if gap > TOUCH_GAP:
+            continue
+        mid = 0.5 * (locus.point(np.array([c1]))[0] + locus.point(np.array([c2]))[0])
+        a1, a2 = sorted((c1, c2))
+        out.append({"s1_m": a1, "s2_m": a2, "x_m": float(mid[0]), "y_m": float(mid[1]),
+                    "kind": "touch", "gap_m": gap})
     return out
-
 
 # ------------------------------------------------------------------------ points
 def turning_angles(pts: np.ndarray) -> np.ndarray:
@@ -967,6 +1032,27 @@ def _point_deviation(fit: CurveFit, pts: np.ndarray) -> float:
     return float(loc.distance(pts - fit.segs[0].start).max())
 
 
+def _refuse_near_repeats(pts: np.ndarray, lens: np.ndarray, corner_angle: float,
+                         label: Callable[[int], str]) -> None:
+    """Refuse two consecutive points of a curve closer than :data:`NEAR_REPEAT` of the chords
+    beside them, either point a corner: the chord between them points anywhere, and makes
+    spurious corners (a point 1 nm beside its neighbour on a sampled arc gave two ≈87° corners
+    of 1e-10 m radius). A polyline's short sides (a chamfer) are real and not checked."""
+    sharp = np.zeros(pts.shape[0], dtype=bool)
+    sharp[1:-1] = np.abs(turning_angles(pts)) > corner_angle
+    beside = np.full(lens.size, np.inf)
+    beside[1:] = lens[:-1]
+    beside[:-1] = np.minimum(beside[:-1], lens[1:])
+    near = np.flatnonzero((lens < NEAR_REPEAT * beside) & (sharp[:-1] | sharp[1:]))
+    if near.size:
+        k = int(near[0])
+        raise ParameterError(
+            f"locus {label(k + 1)} is only {lens[k]:.3g} m from {label(k)}, while the points "
+            f"beside them are {float(beside[k]):.3g} m apart or more: a nearly repeated point "
+            f"makes a spurious sharp corner there (the chord between them can point anywhere); "
+            f"remove one of the two")
+
+
 def points_locus(points: Any, settings: FitSettings = FitSettings(), name: str = "points",
                  params: dict | None = None, source: str = "points") -> Locus:
     """The smooth locus through ``points`` (N, 2), m (see the module docstring).
@@ -997,17 +1083,6 @@ def points_locus(points: Any, settings: FitSettings = FitSettings(), name: str =
         k = int(rep[0])
         raise ParameterError(f"locus {label(k + 1)} repeats the point of {label(k)} "
                              f"({pts[k + 1][0]:g}, {pts[k + 1][1]:g}) m relative to the start")
-    # a near-repeat along the path is harmless; one that makes a corner at either end is not
-    sharp = np.zeros(pts.shape[0], dtype=bool)
-    sharp[1:-1] = np.abs(turning_angles(pts)) > settings.corner_angle
-    near = np.flatnonzero((lens < NEAR_REPEAT * float(np.median(lens))) & (sharp[:-1] | sharp[1:]))
-    if near.size:
-        k = int(near[0])
-        raise ParameterError(
-            f"locus {label(k + 1)} is only {lens[k]:.3g} m from {label(k)}, while the points "
-            f"are {float(np.median(lens)):.3g} m apart (median): a nearly repeated point makes "
-            f"a spurious sharp corner there (the chord between them can point anywhere); "
-            f"remove one of the two")
     n = pts.shape[0]
     closed = n >= 4 and float(np.hypot(*(pts[-1] - pts[0]))) <= 1e-9 * scale
     turns = turning_angles(pts)
@@ -1026,6 +1101,8 @@ def points_locus(points: Any, settings: FitSettings = FitSettings(), name: str =
     runs_idx = [(bounds[i], bounds[i + 1]) for i in range(len(bounds) - 1)]
     wrap = smooth_close and bool(corner_idx)
     all_straight = all(_collinear(pts[a:b + 1]) for a, b in runs_idx)
+    if not all_straight:
+        _refuse_near_repeats(pts, lens, settings.corner_angle, label)
     if all_straight and not smooth_close:
         loc = polyline_locus(pts, settings.corner_radius, name=name, params=info, source=source)
         poly = {"kind": "polyline", "closed": bool(closed), "smooth_close": False,

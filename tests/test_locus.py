@@ -11,6 +11,7 @@ import pytest
 
 from models.errors import FileFormatError, ParameterError
 from planners.locus import csv_locus, polyline_locus, s_locus, v_locus
+from planners.locus_fit import FitSettings
 
 
 def _interior(locus, n=997):
@@ -312,3 +313,18 @@ def test_a_nearly_repeated_point_that_makes_a_corner_is_refused(tmp_path):
                 csv_locus(f)
         else:
             assert csv_locus(f).length == pytest.approx(math.pi * 0.01, rel=1e-4)
+
+
+def test_short_sides_that_are_real_are_not_near_repeats():
+    """The near-repeat rule compares a chord with the chords beside it, on curves only: a
+    0.03 mm chamfer on a 100 × 50 mm rectangle (a polyline) and a 50 µm arc sampled every
+    0.8 µm after a line sampled every 1 mm (first refused against the median spacing) pass."""
+    from planners.locus_fit import points_locus
+
+    chamfer = [[0, 0], [0.1, 0], [0.1, 0.05], [0.00003, 0.05], [0, 0.04997], [0, 0]]
+    assert points_locus(chamfer, FitSettings(corner_radius=1e-5)).length > 0.29
+    line = np.c_[np.linspace(0.0, 0.5, 501), np.zeros(501)]
+    th = np.linspace(-math.pi / 2, 0.0, 100)[1:]
+    arc = np.c_[0.5 + 5e-5 * np.cos(th), 5e-5 + 5e-5 * np.sin(th)]
+    loc = points_locus(np.vstack([line, arc]), FitSettings(corner_radius=1e-5))
+    assert loc.length == pytest.approx(0.5 + 0.5 * math.pi * 5e-5, rel=1e-3)

@@ -277,3 +277,29 @@ def test_svg_elliptical_arcs_of_every_flag_go_from_start_to_end_on_their_ellipse
     # the complementary flags draw the rest of the same ellipse
     assert loc.length + other.length == pytest.approx(4 * 0.008 * ellipe(1 - 0.25), rel=1e-8)
     assert (loc.length > other.length) == bool(large)
+
+
+@pytest.mark.parametrize("matrix", [(1, 0, 0, 1, 0, 0), (1, 0, 0, -1, 0, 60), (-1, 0, 0, 1, 60, 0),
+                                    (-1, 0, 0.4, 1, 60, 0), (1, 0, 0.5, 0.866, 0, 0)])
+@pytest.mark.parametrize("sweep", [0, 1])
+def test_svg_half_ellipses_under_mirrors_and_shears_lie_on_the_drawn_side(tmp_path, matrix,
+                                                                           sweep):
+    """A half ellipse reaches its end going either way round: under a mirror it was read on the
+    wrong side (8 mm off). And a circle under a shear that keeps both axis images equally long
+    was read as a circle (2.3 mm off). Checked against the arc computed by hand (SVG y down:
+    sweep 0 turns the angle from π down through π/2, sweep 1 up through 3π/2) and mapped
+    through the matrix point by point."""
+    m = " ".join(str(v) for v in matrix)
+    rx, ry = (8, 8) if matrix[2] == 0.5 else (8, 4)
+    f = svg(tmp_path, f'<g transform="matrix({m})"><path d="M 10 30 A {rx} {ry} 0 0 {sweep} '
+                      f'26 30" fill="none"/></g>', size='width="60mm" height="60mm" '
+                                                      'viewBox="0 0 60 60"')
+    loc = cad_locus(f)
+    th = np.linspace(math.pi, 0.0 if sweep == 0 else 2 * math.pi, 4001)
+    p = np.c_[18 + rx * np.cos(th), 30 + ry * np.sin(th)]
+    a, b, c, d, e, f_ = matrix
+    q = np.c_[a * p[:, 0] + c * p[:, 1] + e, b * p[:, 0] + d * p[:, 1] + f_]
+    rel = (q - q[0]) * np.array([1e-3, -1e-3])                   # m, y up, from the start
+    assert loc.distance(rel).max() < 1e-6
+    assert loc.length == pytest.approx(float(np.sum(np.hypot(*np.diff(rel, axis=0).T))),
+                                       rel=1e-6)

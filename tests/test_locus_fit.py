@@ -414,20 +414,24 @@ def test_a_figure_eight_of_tangent_circles_reports_where_it_touches_itself(start
         ring = np.vstack([one, two[1:-1]])
         pts = np.vstack([ring[50:], ring[:51]])           # start a quarter round the first loop
         loc = points_locus(pts)
-    xs = self_intersections(loc)
-    # the exact circles touch; fitted ones may cross at a grazing angle instead, once
-    assert [x["kind"] for x in xs] == ["touch"] if start_at_touch else len(xs) == 1
-    h = loc.length / 2000
     touch = np.zeros(2) if start_at_touch else -np.array([r, r])     # relative to the start
-    assert math.hypot(xs[0]["x_m"] - touch[0], xs[0]["y_m"] - touch[1]) < 2 * h
-    assert xs[0]["s2_m"] - xs[0]["s1_m"] == pytest.approx(loc.length / 2, abs=4 * h)
+    for n in (1500, 1999, 2000, 2001, 3000):
+        xs = self_intersections(loc, n=n)
+        # one contact, whatever the sampling: a touch, or at a grazing angle a crossing
+        assert len(xs) == 1, (n, xs)
+        h = loc.length / n
+        assert math.hypot(xs[0]["x_m"] - touch[0], xs[0]["y_m"] - touch[1]) < 2 * h
+        assert xs[0]["s2_m"] - xs[0]["s1_m"] == pytest.approx(loc.length / 2, abs=4 * h)
+    if start_at_touch:           # the exact circles at the default sampling: a touch, no gap
+        xs = self_intersections(loc)
+        assert xs[0]["kind"] == "touch" and xs[0]["gap_m"] < 1e-12
     assert self_intersections(points_locus(circle_points(400))) == []
 
 
 def test_points_too_noisy_for_their_corners_are_pointed_at_smooth():
-    """A 10 mm circle in 2 000 points with 2 µm of noise: the noise turns half the vertices
-    into corners, and the corner rounding refuses; the refusal says the points are noisy and
-    names --smooth (with which the same points fit)."""
+    """A 10 mm circle in 2 000 points with 2 µm of noise: the noise turns a few vertices into
+    corners whose rounding is refused; the refusal says the points may be noisy and names
+    --smooth, with which the same points fit."""
     rng = np.random.default_rng(3)
     pts = circle_points(2000, 0.01) + rng.normal(0.0, 2e-6, (2001, 2))
     pts[-1] = pts[0]
@@ -435,3 +439,30 @@ def test_points_too_noisy_for_their_corners_are_pointed_at_smooth():
         points_locus(pts)
     loc = points_locus(pts, FitSettings(smooth=2e-6))
     assert loc.length == pytest.approx(2 * math.pi * 0.01, rel=1e-3)
+
+
+def test_a_small_circle_inside_a_large_one_touches_it_once_and_parallel_legs_do_not():
+    """A 5 mm circle run inside a 20 mm one, tangent to it: once reported as several touches
+    and crossings at the one place; one contact now, wherever the locus starts and however it
+    is sampled. A serpentine of legs 0.2 mm apart (closer than half the sampling step) never
+    touches itself, and its real crossings are all reported, not crowded out by touches."""
+    from planners.locus import arc_chain
+    from planners.locus_fit import self_intersections
+
+    big, small = 0.02, 0.005
+    for f in (0.1, 0.3, 0.5, 0.77):
+        loc = arc_chain(0.0, [(1 / big, 2 * math.pi * big * (1 - f)), (1 / small,
+                        2 * math.pi * small), (1 / big, 2 * math.pi * big * f)])
+        for n in (2000, 2001):
+            xs = self_intersections(loc, n=n)
+            assert len(xs) == 1, (f, n, xs)
+            # the contact is where the small circle starts and ends: s = 2πR(1 − f) and + 2πr
+            s1 = 2 * math.pi * big * (1 - f)
+            assert xs[0]["s1_m"] == pytest.approx(s1, abs=4 * loc.length / n)
+    pts = []
+    for k in range(100):
+        xs0 = (0.0, 0.01) if k % 2 == 0 else (0.01, 0.0)
+        pts += [[xs0[0], k * 2e-4], [xs0[1], k * 2e-4]]
+    pts.append([0.005, -0.005])                  # back across every leg: 99 real crossings
+    xs = self_intersections(polyline_locus(np.array(pts), 1e-4, keep_shape=False))
+    assert [x["kind"] for x in xs] == ["crossing"] * 20
