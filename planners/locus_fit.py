@@ -721,7 +721,7 @@ def _round_down(x: float, digits: int = 3) -> float:
 #: a corner's rounding may take from a curved neighbour a stretch that turns by at most this
 #: share of the corner's own turn, so that the arcs replace a nearly straight neighbourhood
 #: (two tangents meeting at the corner's angle) and not a piece of the curve's shape
-CORNER_NEIGHBOUR_TURN = 0.25
+CORNER_NEIGHBOUR_TURN = 0.5
 #: ... and always this much, rad (≈ 2.9°): a slight corner (a smoothing spline's junction)
 #: cuts so little that its neighbour's turn there is no shape to keep
 CORNER_NEIGHBOUR_TURN_MIN = 0.05

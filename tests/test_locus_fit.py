@@ -362,7 +362,7 @@ def test_a_corner_that_would_eat_its_curved_neighbours_is_refused_with_the_radiu
 
 def test_a_corner_beside_a_tight_arc_is_refused_beyond_the_radius_that_fits():
     """A 90° corner between a line and a 2 mm sampled arc: a 5 mm rounding would replace most
-    of the arc; the radius that fits keeps the arc's turn given up within a quarter of the
+    of the arc; the radius that fits keeps the arc's turn given up within half of the
     corner's (checked on the locus built with it)."""
     th = np.linspace(0.0, np.pi, 41)
     arc = np.c_[0.018 + 0.002 * np.cos(th), 0.002 * np.sin(th)]      # from (0.02, 0) up
@@ -371,8 +371,8 @@ def test_a_corner_beside_a_tight_arc_is_refused_beyond_the_radius_that_fits():
     with pytest.raises(ParameterError, match=r"corner at point 10 turns by 90.0°") as e:
         points_locus(pts, FitSettings(corner_radius=0.005))
     r_fit = float(re.search(r"largest radius that fits is about ([0-9.e+-]+) m", str(e.value))[1])
-    # the arc may give up at most 22.5° (a quarter of 90°): a cut of 2 mm·π/8 = r·tan(45°)
-    assert r_fit == pytest.approx(0.002 * math.pi / 8, rel=1e-2)
+    # the arc may give up at most 45° (half of 90°): a cut of 2 mm·π/4 = r·tan(45°)
+    assert r_fit == pytest.approx(0.002 * math.pi / 4, rel=1e-2)
     loc = points_locus(pts, FitSettings(corner_radius=r_fit))
     assert loc.length == pytest.approx(0.02 + 0.002 * math.pi, rel=0.05)
 
@@ -466,3 +466,16 @@ def test_a_small_circle_inside_a_large_one_touches_it_once_and_parallel_legs_do_
     pts.append([0.005, -0.005])                  # back across every leg: 99 real crossings
     xs = self_intersections(polyline_locus(np.array(pts), 1e-4, keep_shape=False))
     assert [x["kind"] for x in xs] == ["crossing"] * 20
+
+
+def test_a_d_shape_keeps_the_default_corner_radius():
+    """A 10 mm semicircle closed by its diameter, 5 mm corners: the rounding takes a stretch
+    of the arc turning 29°, within half of the corners' 90°, so the curved-neighbour rule
+    leaves this ordinary shape alone (the length: arc and side less the two cuts, plus the
+    rounding's arcs, within a few per cent)."""
+    th = np.linspace(-np.pi / 2, np.pi / 2, 61)
+    arc = np.c_[0.01 * np.cos(th), 0.01 + 0.01 * np.sin(th)]
+    side = np.c_[np.zeros(4), np.linspace(0.02, 0.0, 5)[1:]]
+    loc = points_locus(np.vstack([arc, side]))
+    assert len(loc.params["fit"]["corners"]) == 1
+    assert 0.8 * (math.pi * 0.01 + 0.02) < loc.length < math.pi * 0.01 + 0.02
