@@ -543,6 +543,12 @@ def in_open_range(name: str, value: Any, lo: float, hi: float, unit: str) -> flo
     return x
 
 
+def round_down(x: float, digits: int = 3) -> float:
+    """``x`` > 0 rounded down to ``digits`` significant figures (a printed bound that holds)."""
+    e = math.floor(math.log10(x)) - digits + 1
+    return math.floor(x / 10.0 ** e) * 10.0 ** e
+
+
 #: a clipped corner rounding may pass at most this share of its cut from the corner; beyond it
 #: (corners turning more than about 147.5°) clipping would lose the locus's shape
 CLIPPED_CORNER_REACH = 0.75
@@ -571,9 +577,7 @@ def refuse_swallowing_corner(phi: float, radius: float, cap_in: float, cap_out: 
     g = (1.0 - math.sin(half)) / math.cos(half)
     if g <= CLIPPED_CORNER_REACH:
         return cap
-    r_ok = CLIPPED_CORNER_REACH * cap / g * math.tan(half)
-    e = math.floor(math.log10(r_ok)) - 2
-    r_ok = math.floor(r_ok / 10.0 ** e) * 10.0 ** e           # printed rounded down
+    r_ok = round_down(CLIPPED_CORNER_REACH * cap / g * math.tan(half))   # printed: holds
     smaller = (f"a --corner-radius of at most {r_ok:.3g} m rounds it without clipping, passing "
                f"at most {CLIPPED_CORNER_REACH * cap * 1e3:.3g} mm from the corner")
     advice = (f" The path nearly turns back on itself there: to reverse, the motion must stop, "

@@ -51,7 +51,7 @@ from models.errors import ParameterError
 from models.validate import as_float, finite_array, non_negative, positive
 from planners.locus import (MAX_CLOTHOID_TURN, SMOOTH_TOL, Locus, Primitive, _eval_points, _wrap,
                             gauss_legendre_01, heading_at, polyline_locus,
-                            refuse_swallowing_corner)
+                            refuse_swallowing_corner, round_down)
 
 #: two consecutive points of a curve closer than this share of the chords beside them, either
 #: of them a corner, are refused as a near-repeat: the chord between them has an arbitrary direction,
@@ -712,12 +712,6 @@ def _largest_fitting_cut(chain: Sequence[Seg], at_end: bool, cap: float, allowed
     return lo
 
 
-def _round_down(x: float, digits: int = 3) -> float:
-    """``x`` > 0 rounded down to ``digits`` significant figures (a printed bound that holds)."""
-    e = math.floor(math.log10(x)) - digits + 1
-    return math.floor(x / 10.0 ** e) * 10.0 ** e
-
-
 #: a corner's rounding may take from a curved neighbour a stretch that turns by at most this
 #: share of the corner's own turn, so that the arcs replace a nearly straight neighbourhood
 #: (two tangents meeting at the corner's angle) and not a piece of the curve's shape
@@ -787,7 +781,7 @@ def join_with_corners(runs: list[list[Seg]], corner_at: list[tuple[int, tuple[fl
                 f"(at least {math.degrees(CORNER_NEIGHBOUR_TURN_MIN):.1f}°: "
                 f"{math.degrees(allowed):.1f}°), so the arcs would replace part of the curve's "
                 f"shape. The largest radius that fits is about "
-                f"{_round_down(fits / math.tan(0.5 * abs(phi))):.3g} m (--corner-radius).{back}")
+                f"{round_down(fits / math.tan(0.5 * abs(phi))):.3g} m (--corner-radius).{back}")
         refuse_swallowing_corner(phi, radius, left, right, label(corner_at[k][0]))
         cuts_out[k] = cut
         cuts_in[k + 1] = cut
