@@ -14,6 +14,7 @@ where it came from.
 from __future__ import annotations
 
 import socket
+import time
 from pathlib import Path
 
 import numpy as np
@@ -209,6 +210,12 @@ def test_the_emulators_logs_carry_the_same_header(tmp_path):
     with emulator_thread(spec, log=tmp_path / "emu.jsonl") as emu:
         with adapter(spec, emu.address) as act:
             act.configure()
+            # configure() returns once it has sent the heartbeat that proves the key; the
+            # emulator begins the session (and its log) when that datagram is read, which on a
+            # loaded machine can come after the emulator was told to stop (a CI run failed so)
+            deadline = time.monotonic() + 10.0
+            while emu.s is None and time.monotonic() < deadline:
+                time.sleep(0.005)
     udp = read_log(tmp_path / "emu.jsonl").header
     _common_header(udp)
     assert udp["role"] == "emulator" and udp["peer"][0] == "127.0.0.1"
