@@ -545,6 +545,8 @@ def in_open_range(name: str, value: Any, lo: float, hi: float, unit: str) -> flo
 
 def round_down(x: float, digits: int = 3) -> float:
     """``x`` > 0 rounded down to ``digits`` significant figures (a printed bound that holds)."""
+    if not x > 0:
+        return x
     e = math.floor(math.log10(x)) - digits + 1
     return math.floor(x / 10.0 ** e) * 10.0 ** e
 
@@ -552,6 +554,28 @@ def round_down(x: float, digits: int = 3) -> float:
 #: a clipped corner rounding may pass at most this share of its cut from the corner; beyond it
 #: (corners turning more than about 147.5°) clipping would lose the locus's shape
 CLIPPED_CORNER_REACH = 0.75
+
+
+class CornerRefusal(ParameterError):
+    """A corner that cannot be rounded with the radius asked; ``fits``: a radius that rounds
+    it, m (a smaller one does too)."""
+
+    def __init__(self, message: str, fits: float) -> None:
+        super().__init__(message)
+        self.fits = fits
+
+
+def refuse_corners(refusals: list[CornerRefusal], radius: float) -> None:
+    """Raise the first of ``refusals`` (if any), naming how many more corners fail and a
+    radius that fits every one, so that a drawing is mended in one go, not corner by corner."""
+    if not refusals:
+        return
+    if len(refusals) == 1:
+        raise refusals[0]
+    fits = min(r.fits for r in refusals)
+    raise CornerRefusal(f"{refusals[0]} {len(refusals) - 1} more corner(s) cannot be rounded "
+                        f"with radius {radius:g} m either; a --corner-radius of at most "
+                        f"{fits:.3g} m fits all {len(refusals)}.", fits)
 
 
 def refuse_swallowing_corner(phi: float, radius: float, cap_in: float, cap_out: float,
@@ -583,13 +607,13 @@ def refuse_swallowing_corner(phi: float, radius: float, cap_in: float, cap_out: 
     advice = (f" The path nearly turns back on itself there: to reverse, the motion must stop, "
               f"so plan the parts before and after it as two moves ({smaller})."
               if abs(phi) > math.radians(170) else f" {smaller[0].upper()}{smaller[1:]}.")
-    raise ParameterError(
+    raise CornerRefusal(
         f"the corner at {where} turns by {math.degrees(phi):.1f}° and its neighbours are too "
         f"short to round it with radius {radius:g} m: that needs r·tan(|φ|/2) = "
         f"{want * 1e3:.3g} mm of each side, and {cap * 1e3:.3g} mm is there (all of an end "
         f"stretch, half of a shared one); clipped to fit, the rounding would pass "
         f"{cap * g * 1e3:.3g} mm from the corner, more than {CLIPPED_CORNER_REACH:g} of that, "
-        f"and the locus would lose its shape there.{advice}")
+        f"and the locus would lose its shape there.{advice}", r_ok)
 
 
 def polyline_locus(points: Any, corner_radius: float, name: str = "polyline",
@@ -650,12 +674,18 @@ def polyline_locus(points: Any, corner_radius: float, name: str = "polyline",
     n_seg = len(L)
     turns = [_wrap(h[k + 1] - h[k]) for k in range(n_seg - 1)]
     cuts = []
+    refused: list[CornerRefusal] = []
     for k, phi in enumerate(turns):
         left_avail = L[k] if k == 0 else 0.5 * L[k]
         right_avail = L[k + 1] if k + 1 == n_seg - 1 else 0.5 * L[k + 1]
-        cuts.append(refuse_swallowing_corner(phi, rad, left_avail, right_avail,
-                                             label(keep[k + 1])) if keep_shape
-                    else min(rad * math.tan(0.5 * abs(phi)), left_avail, right_avail))
+        cut = min(rad * math.tan(0.5 * abs(phi)), left_avail, right_avail)
+        if keep_shape:
+            try:
+                refuse_swallowing_corner(phi, rad, left_avail, right_avail, label(keep[k + 1]))
+            except CornerRefusal as e:
+                refused.append(e)
+        cuts.append(cut)
+    refuse_corners(refused, rad)
     pieces: list[tuple[float, float]] = []
     clipped = []
     for k in range(n_seg):

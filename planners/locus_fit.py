@@ -51,7 +51,8 @@ from models.errors import ParameterError
 from models.validate import as_float, finite_array, non_negative, positive
 from planners.locus import (MAX_CLOTHOID_TURN, SMOOTH_TOL, Locus, Primitive, _eval_points, _wrap,
                             gauss_legendre_01, heading_at, polyline_locus,
-                            refuse_swallowing_corner, round_down)
+                            CornerRefusal, refuse_corners, refuse_swallowing_corner,
+                            round_down)
 
 #: two consecutive points of a curve closer than this share of the chords beside them, either
 #: of them a corner, are refused as a near-repeat: the chord between them has an arbitrary direction,
@@ -749,6 +750,7 @@ def join_with_corners(runs: list[list[Seg]], corner_at: list[tuple[int, tuple[fl
     cuts_in = [0.0] * n
     cuts_out = [0.0] * n
     joins: list[tuple[float, float] | None] = []
+    refused: list[CornerRefusal] = []
     lens = [chain_length(r) for r in runs]
     for k in range(n - 1):
         phi = _wrap(runs[k + 1][0].heading - runs[k][-1].end_heading)
@@ -772,7 +774,7 @@ def join_with_corners(runs: list[list[Seg]], corner_at: list[tuple[int, tuple[fl
             back = (" The path nearly turns back on itself there: to reverse, the motion must "
                     "stop, so plan the parts before and after it as two moves."
                     if abs(phi) > math.radians(170) else "")
-            raise ParameterError(
+            refused.append(CornerRefusal(
                 f"the corner at {label(corner_at[k][0])} turns by {math.degrees(phi):.1f}° and "
                 f"cannot be rounded with radius {radius:g} m: the rounding would take "
                 f"{cut * 1e3:.3g} mm of the curved stretch {side} it (r·tan(|φ|/2) = "
@@ -781,11 +783,17 @@ def join_with_corners(runs: list[list[Seg]], corner_at: list[tuple[int, tuple[fl
                 f"(at least {math.degrees(CORNER_NEIGHBOUR_TURN_MIN):.1f}°: "
                 f"{math.degrees(allowed):.1f}°), so the arcs would replace part of the curve's "
                 f"shape. The largest radius that fits is about "
-                f"{round_down(fits / math.tan(0.5 * abs(phi))):.3g} m (--corner-radius).{back}")
-        refuse_swallowing_corner(phi, radius, left, right, label(corner_at[k][0]))
+                f"{round_down(fits / math.tan(0.5 * abs(phi))):.3g} m (--corner-radius).{back}",
+                round_down(fits / math.tan(0.5 * abs(phi)))))
+        else:
+            try:
+                refuse_swallowing_corner(phi, radius, left, right, label(corner_at[k][0]))
+            except CornerRefusal as e:
+                refused.append(e)
         cuts_out[k] = cut
         cuts_in[k + 1] = cut
         joins.append((phi, cut))
+    refuse_corners(refused, radius)
     trimmed = [trim_end(trim_start(r, cuts_in[k]), cuts_out[k]) for k, r in enumerate(runs)]
     out: list[Seg] = []
     for k in range(n):

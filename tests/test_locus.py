@@ -291,8 +291,12 @@ def test_a_zigzag_of_sharp_turns_is_refused_and_a_right_angle_clip_is_kept():
         a = math.radians(2.5) * (1 if k % 2 else -1)
         d = 1 if k % 2 == 0 else -1
         pts.append([pts[-1][0] + d * 0.02 * math.cos(a), pts[-1][1] + 0.02 * abs(math.sin(a))])
-    with pytest.raises(ParameterError, match="175.0° and its neighbours are too short"):
+    with pytest.raises(ParameterError, match="175.0° and its neighbours are too short") as e:
         polyline_locus(np.array(pts), 0.005)
+    # every bad corner at once, with a radius that fits them all (and does)
+    assert "4 more corner(s) cannot be rounded with radius 0.005 m either" in str(e.value)
+    fits = float(re.search(r"at most ([0-9.e+-]+) m fits all 5", str(e.value))[1])
+    assert not polyline_locus(np.array(pts), fits).params["clipped_corners"]
     loc = polyline_locus([[0, 0], [0.05, 0], [0.05, 0.004]], 0.01)
     assert loc.params["clipped_corners"][0]["radius_m"] == pytest.approx(0.004, rel=1e-12)
 
