@@ -579,10 +579,10 @@ def refuse_corners(refusals: list[CornerRefusal], radius: float) -> None:
 
 
 def refuse_swallowing_corner(phi: float, radius: float, cap_in: float, cap_out: float,
-                             where: str) -> float:
-    """The cut r·tan(|φ|/2) of rounding a corner that turns by ``phi`` (rad) with ``radius``
-    (m), clipped to the lengths its two neighbours may give (``cap_in``, ``cap_out``, m: all
-    of an end stretch, half of a shared one), m.
+                             where: str) -> None:
+    """Check the rounding of a corner that turns by ``phi`` (rad) with ``radius`` (m), its cut
+    r·tan(|φ|/2) clipped to the lengths its two neighbours may give (``cap_in``, ``cap_out``,
+    m: all of an end stretch, half of a shared one).
 
     Clipped, the arc shrinks to fit (its radius cut/tan(|φ|/2), reported) and, tangent to
     both neighbours at the cut, passes δ = cut·(1 − sin(ψ/2))/cos(ψ/2) = cut·tan(π/4 − ψ/4)
@@ -596,11 +596,11 @@ def refuse_swallowing_corner(phi: float, radius: float, cap_in: float, cap_out: 
     want = radius * math.tan(0.5 * abs(phi))
     cap = min(cap_in, cap_out)
     if want <= cap:
-        return want
+        return
     half = 0.5 * (math.pi - abs(phi))
     g = (1.0 - math.sin(half)) / math.cos(half)
     if g <= CLIPPED_CORNER_REACH:
-        return cap
+        return
     r_ok = round_down(CLIPPED_CORNER_REACH * cap / g * math.tan(half))   # printed: holds
     smaller = (f"a --corner-radius of at most {r_ok:.3g} m rounds it without clipping, passing "
                f"at most {CLIPPED_CORNER_REACH * cap * 1e3:.3g} mm from the corner")

@@ -49,10 +49,9 @@ import numpy as np
 
 from models.errors import ParameterError
 from models.validate import as_float, finite_array, non_negative, positive
-from planners.locus import (MAX_CLOTHOID_TURN, SMOOTH_TOL, Locus, Primitive, _eval_points, _wrap,
-                            gauss_legendre_01, heading_at, polyline_locus,
-                            CornerRefusal, refuse_corners, refuse_swallowing_corner,
-                            round_down)
+from planners.locus import (MAX_CLOTHOID_TURN, SMOOTH_TOL, CornerRefusal, Locus, Primitive,
+                            _eval_points, _wrap, gauss_legendre_01, heading_at, polyline_locus,
+                            refuse_corners, refuse_swallowing_corner, round_down)
 
 #: two consecutive points of a curve closer than this share of the chords beside them, either
 #: of them a corner, are refused as a near-repeat: the chord between them has an arbitrary direction,
