@@ -41,7 +41,7 @@ from models.validate import positive
 from planners.locus import Locus, unit_scale
 from planners.locus_fit import (BezierCurve, EllipseCurve, FitSettings, FunctionCurve,
                                 ReversedCurve, Seg, chain_to_locus, fit_clothoids, join_with_corners,
-                                self_intersections)
+                                self_contacts)
 
 #: Default largest gap between two pieces that are chained, m.
 GAP_TOL = 1e-5
@@ -514,6 +514,6 @@ def cad_locus(path: str | Path, settings: FitSettings = FitSettings(), units: st
                 "corners": [{"index": k.index, "point_m": list(k.point), "turn_deg": k.turn_deg,
                              "radius_m": k.radius_m, "clipped": k.clipped} for k in corners],
                 "n_pieces": len(loc0.primitives),
-                "self_intersections": self_intersections(loc0)}
+                **self_contacts(loc0)}
     loc0.params["fit"] = fit_info     # the locus's own params dict, filled in before it is returned
     return loc0

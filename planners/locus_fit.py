@@ -852,55 +852,69 @@ def chain_to_locus(chain: Sequence[Seg], name: str, params: dict) -> Locus:
 TOUCH_GAP = 2e-6
 
 
-def self_intersections(locus: Locus, n: int = 2000, limit: int = 20) -> list[dict[str, Any]]:
+#: samples per radius of curvature when looking for self-contacts (chords sag by R/512)
+CONTACT_SAMPLES_PER_RADIUS = 8
+#: fewest and most samples of a locus when looking for self-contacts
+CONTACT_SAMPLES_MIN, CONTACT_SAMPLES_MAX = 2000, 200_000
+
+
+def contact_samples(locus: Locus) -> int:
+    """How many samples :func:`self_intersections` takes by default: enough that the spacing
+    is at most 1/:data:`CONTACT_SAMPLES_PER_RADIUS` of the smallest radius of curvature (two
+    branches closer than that are bent by a radius at least that small), at least
+    :data:`CONTACT_SAMPLES_MIN`, at most :data:`CONTACT_SAMPLES_MAX`."""
+    want = locus.length * locus.curvature_bound() * CONTACT_SAMPLES_PER_RADIUS
+    return int(min(CONTACT_SAMPLES_MAX, max(CONTACT_SAMPLES_MIN, math.ceil(want))))
+
+
+def self_intersections(locus: Locus, n: int | None = None, limit: int = 20,
+                       counts: dict[str, int] | None = None) -> list[dict[str, Any]]:
     """Where the locus crosses or touches itself: ``[{"s1_m", "s2_m", "x_m", "y_m", "kind"},
     ...]`` (s1 < s2, point relative to the start, kind ``"crossing"`` or ``"touch"``), at
-    most ``limit``, in order of s1. Found on ``n`` samples evenly spaced in arc length h apart,
-    so the place is exact to about h = ``length / n``:
+    most ``limit``, in order of s1. Found on ``n`` samples (default :func:`contact_samples`)
+    evenly spaced in arc length h apart, so the place is exact to about h = ``length / n``:
 
-    - a crossing: two sample segments intersect (pairwise test);
+    - a crossing: two sample segments intersect (the pairs whose midpoints are within h, a
+      kd-tree query: two chords no longer than h can meet only then);
     - a touch (two tangent branches, as where the two circles of a figure-8 meet, or a path
       through its own start): the locus within :data:`TOUCH_GAP` of itself at two places more
       than 4h apart along it, with no crossing there (:func:`_touches`); its closest approach
       is reported, with its gap ``gap_m``. A contact at a grazing angle may come out as one
       crossing or one touch, depending on the sampling; never both.
 
-    Crossings come first within ``limit``.
+    Crossings come first within ``limit``; ``counts``, if given, receives how many of each
+    kind were found in all (``{"crossing": n, "touch": m}``), since the list may be cut.
 
     The touching ends of a closed locus are neither."""
-    s = np.linspace(0.0, locus.length, max(int(n), 8))
+    from scipy.spatial import cKDTree
+
+    s = np.linspace(0.0, locus.length, max(int(contact_samples(locus) if n is None else n), 8))
+    h = float(s[1] - s[0])
     p = locus.point(s)
     a, b = p[:-1], p[1:]
     m = a.shape[0]
-    lo, hi = np.minimum(a, b), np.maximum(a, b)
-    found: list[tuple[float, float, float, float]] = []
     closed = bool(np.hypot(*(p[-1] - p[0])) <= 1e-9 * max(locus.length, 1e-12))
-    block = 256
-    for i0 in range(0, m, block):
-        i = np.arange(i0, min(m, i0 + block))
-        jj = np.arange(m)
-        ov = ((lo[i, None, 0] <= hi[None, :, 0]) & (hi[i, None, 0] >= lo[None, :, 0])
-              & (lo[i, None, 1] <= hi[None, :, 1]) & (hi[i, None, 1] >= lo[None, :, 1])
-              & (jj[None, :] > i[:, None] + 1))
-        if closed:
-            ov &= ~((i[:, None] == 0) & (jj[None, :] == m - 1))
-        ii, jx = np.nonzero(ov)
-        if ii.size == 0:
-            continue
-        ii = i[ii]
-        r, q = b[ii] - a[ii], b[jx] - a[jx]
-        den = r[:, 0] * q[:, 1] - r[:, 1] * q[:, 0]
-        w = a[jx] - a[ii]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            tt = (w[:, 0] * q[:, 1] - w[:, 1] * q[:, 0]) / den
-            uu = (w[:, 0] * r[:, 1] - w[:, 1] * r[:, 0]) / den
-        hit = (np.abs(den) > 0) & (tt >= 0) & (tt < 1) & (uu >= 0) & (uu < 1)
-        for k in np.flatnonzero(hit):
-            x = a[ii[k]] + tt[k] * r[k]
-            found.append((float(s[ii[k]] + tt[k] * (s[1] - s[0])),
-                          float(s[jx[k]] + uu[k] * (s[1] - s[0])), float(x[0]), float(x[1])))
+    pairs = cKDTree(0.5 * (a + b)).query_pairs(h * (1 + 1e-9), output_type="ndarray")
+    pairs = pairs.reshape(-1, 2)
+    ii, jx = pairs.min(axis=1), pairs.max(axis=1)
+    keep = jx > ii + 1                       # neighbours share a sample
+    if closed:                               # and so do the last and the first
+        keep &= ~((ii == 0) & (jx == m - 1))
+    ii, jx = ii[keep], jx[keep]
+    r, q = b[ii] - a[ii], b[jx] - a[jx]
+    den = r[:, 0] * q[:, 1] - r[:, 1] * q[:, 0]
+    w = a[jx] - a[ii]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        tt = (w[:, 0] * q[:, 1] - w[:, 1] * q[:, 0]) / den
+        uu = (w[:, 0] * r[:, 1] - w[:, 1] * r[:, 0]) / den
+    hit = (np.abs(den) > 0) & (tt >= 0) & (tt < 1) & (uu >= 0) & (uu < 1)
+    found: list[tuple[float, float, float, float]] = []
+    for k in np.flatnonzero(hit):
+        x = a[ii[k]] + tt[k] * r[k]
+        found.append((float(s[ii[k]] + tt[k] * h), float(s[jx[k]] + uu[k] * h),
+                      float(x[0]), float(x[1])))
     found.sort()
-    h = float(s[1] - s[0])
+    raw = found
     merged: list[tuple[float, float, float, float]] = []
     for c in found:     # a grazing contact crosses the sampled polygon several times: once
         if not any(abs(c[0] - o[0]) < 4 * h and abs(c[1] - o[1]) < 4 * h for o in merged):
@@ -908,11 +922,20 @@ def self_intersections(locus: Locus, n: int = 2000, limit: int = 20) -> list[dic
     found = merged
     out: list[dict[str, Any]] = [{"s1_m": a1, "s2_m": a2, "x_m": x, "y_m": y, "kind": "crossing"}
                                  for a1, a2, x, y in found[:limit]]
-    if len(out) < limit:          # crossings first: touches never crowd them out
-        out.extend(_touches(locus, p, s, closed,
-                            [(a1, a2) for a1, a2, _, _ in found])[:limit - len(out)])
+    touches = _touches(locus, p, s, closed, [(a1, a2) for a1, a2, _, _ in raw])
+    if counts is not None:
+        counts.update(crossing=len(found), touch=len(touches))
+    out.extend(touches[:max(0, limit - len(out))])   # crossings first: touches never crowd them out
     out.sort(key=lambda e: (e["s1_m"], e["s2_m"]))
     return out
+
+
+def self_contacts(locus: Locus) -> dict[str, Any]:
+    """The fit report's self-contact entries: ``self_intersections`` (at most 20 listed) and
+    ``self_intersection_counts`` (how many crossings and touches there are in all)."""
+    counts: dict[str, int] = {}
+    listed = self_intersections(locus, counts=counts)
+    return {"self_intersections": listed, "self_intersection_counts": counts}
 
 
 def _touches(locus: Locus, p: np.ndarray, s: np.ndarray, closed: bool,
@@ -987,9 +1010,13 @@ def _touches(locus: Locus, p: np.ndarray, s: np.ndarray, closed: bool,
         for _ in range(3):           # the closest approach, zooming in on the locus
             u1, q1 = samples(c1, w1)
             u2, q2 = samples(c2, w2)
-            d, k2 = cKDTree(q2).query(q1)
-            k1 = int(np.argmin(d))
-            c1, c2, gap = float(u1[k1]), float(u2[k2[k1]]), float(d[k1])
+            d = np.hypot(q1[:, None, 0] - q2[None, :, 0], q1[:, None, 1] - q2[None, :, 1])
+            apart = np.abs(u1[:, None] - u2[None, :])
+            if closed:
+                apart = np.minimum(apart, length - apart)
+            d[apart <= 4 * h] = np.inf   # the windows may overlap: one branch is no contact
+            k1, k2 = np.unravel_index(int(np.argmin(d)), d.shape)
+            c1, c2, gap = float(u1[k1]), float(u2[k2]), float(d[k1, k2])
             w1, w2 = 4 * w1 / 400, 4 * w2 / 400
         if gap > TOUCH_GAP:
             continue
@@ -1112,7 +1139,7 @@ def points_locus(points: Any, settings: FitSettings = FitSettings(), name: str =
                "max_point_deviation_m": float(np.max(loc.distance(pts))),
                "max_polyline_deviation_m": 0.0, "spline_deviation_m": 0.0,
                "curvature_step_max_1_per_m": None,
-               "self_intersections": self_intersections(loc)}
+               **self_contacts(loc)}
         loc.params["fit"] = poly
         return loc
     stretches: list[tuple[np.ndarray, bool, float | None]] = []  # points, periodic, forced u
@@ -1194,7 +1221,7 @@ def points_locus(points: Any, settings: FitSettings = FitSettings(), name: str =
                 "max_polyline_deviation_m": dev_poly, "spline_deviation_m": dev_fit,
                 "fit_tol_met": bool(tol_met), "n_pieces": len(loc0.primitives),
                 "curvature_step_max_1_per_m": float(max(steps)) if steps else 0.0,
-                "self_intersections": self_intersections(loc0)}
+                **self_contacts(loc0)}
     loc0.params["fit"] = fit_info     # the locus's own params dict, filled in before it is returned
     return loc0
 
@@ -1242,10 +1269,13 @@ def fit_summary(params: dict) -> list[str]:
     if nr:
         lines.append("not read from the drawing: " + ", ".join(f"{n} {k}" for k, n in sorted(nr.items())))
     xs = f.get("self_intersections") or []
+    totals = f.get("self_intersection_counts") or {}
     for kind, verb in (("crossing", "crosses"), ("touch", "touches")):
         ks = [x for x in xs if x.get("kind", "crossing") == kind]
-        if ks:
-            lines.append(f"the locus {verb} itself {len(ks)} time(s): " + "; ".join(
+        total = max(len(ks), int(totals.get(kind, 0)))
+        if total:
+            listed = "" if total == len(ks) else f", {len(ks)} listed in plan.json"
+            lines.append(f"the locus {verb} itself {total} time(s){listed}: " + "; ".join(
                 f"s = {x['s1_m'] * 1e3:.2f} and {x['s2_m'] * 1e3:.2f} mm at "
                 f"({x['x_m'] * 1e3:.2f}, {x['y_m'] * 1e3:.2f}) mm" for x in ks[:4])
                 + (" …" if len(ks) > 4 else ""))

@@ -13,7 +13,7 @@ from scipy.special import ellipe
 from models.errors import FileFormatError, ParameterError
 from planners.gantry_optimal import plan_optimal
 from planners.locus import arc_chain, csv_locus, locus_from_description, polyline_locus
-from planners.locus_fit import FitSettings, biarcs, points_locus
+from planners.locus_fit import FitSettings, biarcs, fit_summary, points_locus
 from twinrig.rigs.gantry import make_rig
 
 R = 0.02
@@ -466,6 +466,29 @@ def test_a_small_circle_inside_a_large_one_touches_it_once_and_parallel_legs_do_
     pts.append([0.005, -0.005])                  # back across every leg: 99 real crossings
     xs = self_intersections(polyline_locus(np.array(pts), 1e-4, keep_shape=False))
     assert [x["kind"] for x in xs] == ["crossing"] * 20
+
+
+def test_every_crossing_of_a_tight_serpentine_is_counted_and_the_count_is_printed():
+    """A serpentine of 100 legs 0.2 mm apart (U-turns of r = 0.1 mm), crossed back by one line:
+    it crosses each of the 99 legs below its start once (analytic) and touches nothing. At
+    2 000 samples (0.5 mm apart) neighbouring crossings near a U-turn were merged, 85 were
+    found, and the merged ones came out as 42 'touches' of zero gap, the refinement comparing
+    a branch with itself; the summary counted only the 20 listed. The default sampling now
+    follows the smallest radius, every crossing is counted, and the summary gives the count."""
+    pts = []
+    for k in range(100):
+        xs0 = (0.0, 0.01) if k % 2 == 0 else (0.01, 0.0)
+        pts += [[xs0[0], k * 2e-4], [xs0[1], k * 2e-4]]
+    pts.append([0.005, -0.005])
+    loc = points_locus(np.array(pts), FitSettings(corner_radius=1e-4))
+    fit = loc.params["fit"]
+    assert fit["self_intersection_counts"] == {"crossing": 99, "touch": 0}
+    xs = fit["self_intersections"]
+    assert len(xs) == 20 and {x["kind"] for x in xs} == {"crossing"}
+    for x in xs:     # each on the line back, x = 5 mm × (19.8 mm − y) / 24.8 mm from the start
+        assert x["x_m"] == pytest.approx(0.005 * (0.0198 - x["y_m"]) / 0.0248, abs=2e-5)
+    line = [ln for ln in fit_summary(loc.params) if "crosses itself" in ln]
+    assert line and "crosses itself 99 time(s), 20 listed in plan.json" in line[0]
 
 
 def test_a_d_shape_keeps_the_default_corner_radius():
