@@ -72,6 +72,7 @@ class Piece:
     curve: Any = None
     reversed_: bool = False
     alt: str = ""           #: another name ``--layer`` matches (an SVG element's id)
+    retracted: int = 0      #: Bézier handles found on their end point and moved off it
 
     def endpoints(self) -> tuple[np.ndarray, np.ndarray]:
         if self.seg is not None:
@@ -168,6 +169,70 @@ def _line_seg(p: np.ndarray, q: np.ndarray) -> Seg | None:
     return Seg(p.copy(), math.atan2(d[1], d[0]), 0.0, L) if L > 0 else None
 
 
+#: a Bézier handle within this share of the curve's size of its end point is retracted
+RETRACTED_HANDLE = 1e-9
+#: how far a retracted handle is moved off its end point, m: the curve moves by at most 4/9
+#: of it (the largest cubic Bernstein weight), well within the fit tolerance
+HANDLE_NUDGE = 1e-6
+
+
+def _increasing(a: np.ndarray) -> bool:
+    """Whether the 1-D Bézier of degree ≤ 3 with coefficients ``a`` never decreases on [0, 1]
+    (its derivative, of degree ≤ 2, checked at both ends and at its vertex)."""
+    e = np.diff(a)
+    if e.size == 1:
+        return bool(e[0] >= 0)
+    if e.size == 2:
+        return bool(min(e) >= 0)
+    q2, q1, q0 = e[0] - 2 * e[1] + e[2], 2 * (e[1] - e[0]), e[0]   # q(t) ∝ the derivative
+    vals = [e[0], e[2]]
+    if q2 > 0 and 0 < -q1 / (2 * q2) < 1:
+        t = -q1 / (2 * q2)
+        vals.append(q2 * t * t + q1 * t + q0)
+    return bool(min(vals) >= 0)
+
+
+def _bezier_piece(label: str, layer: str, ctrl: np.ndarray, where: str) -> Piece:
+    """The piece of one quadratic or cubic Bézier with control points ``ctrl`` (3 or 4, 2), m.
+
+    Drawing programs write straight segments as Béziers with their handles on the end points
+    (Inkscape after a path operation, most PDF and DXF converters): control points all on the
+    chord, run forward, are read as the exact line. A cubic with one handle retracted onto
+    its end point has a zero tangent there and unbounded curvature (κ ~ 1/√s); it is read
+    with the handle moved :data:`HANDLE_NUDGE` off the end point towards the next control
+    point, along the curve's limit tangent (the curve moves by at most 4/9 of that), and the
+    piece counts it. A straight one that runs back along itself is refused (``where`` names
+    the element); both handles of one end point on it stays a cusp, refused by the fit."""
+    c = np.array(ctrl, dtype=float)
+    size = max(float(np.ptp(c, axis=0).max()), 1e-300)
+    d = c[-1] - c[0]
+    chord = float(np.hypot(*d))
+    if chord > 0:
+        u = d / chord
+        off = (c - c[0]) @ np.array([-u[1], u[0]])
+        if float(np.abs(off).max()) <= RETRACTED_HANDLE * size:
+            if _increasing((c - c[0]) @ u):
+                return Piece(label, layer, seg=_line_seg(c[0], c[-1]))
+            raise FileFormatError(
+                f"{where}: a straight Bézier from ({c[0][0]:.6g}, {c[0][1]:.6g}) to "
+                f"({c[-1][0]:.6g}, {c[-1][1]:.6g}) m runs back along itself (a handle lies "
+                f"beyond its end point): the motion would stop and reverse there; draw it as "
+                f"lines (points in m, y up)")
+    moved = 0
+    n = c.shape[0] - 1
+    if n == 3:
+        for end, inner, far in ((0, 1, 2), (3, 2, 1)):
+            if float(np.hypot(*(c[inner] - c[end]))) > RETRACTED_HANDLE * size:
+                continue
+            w = c[far] - c[end]
+            lw = float(np.hypot(*w))
+            if lw <= RETRACTED_HANDLE * size:
+                continue                       # nothing to point the tangent at: a cusp
+            c[inner] = c[end] + min(HANDLE_NUDGE, 0.05 * lw) * w / lw
+            moved += 1
+    return Piece(label, layer, curve=BezierCurve(c), retracted=moved)
+
+
 _INKSCAPE_LABEL = "{http://www.inkscape.org/namespaces/inkscape}label"
 _LENGTH_UNITS = {"mm": 1e-3, "cm": 1e-2, "m": 1.0, "in": 0.0254, "pt": 0.0254 / 72,
                  "pc": 0.0254 / 6, "px": 0.0254 / 96, "": 0.0254 / 96}
@@ -245,11 +310,11 @@ def svg_pieces(path: Path, units: str | None) -> tuple[list[Piece], dict[str, in
                     pieces.append(Piece(label, layer, curve=_elliptical_arc(
                         c, a, b, st, P(sg.end), float(sg.sweep), f"{path}: {label}")))
             elif isinstance(sg, se.QuadraticBezier):
-                pieces.append(Piece(label, layer, curve=BezierCurve(
-                    np.array([P(sg.start), P(sg.control), P(sg.end)]))))
+                pieces.append(_bezier_piece(label, layer, np.array(
+                    [P(sg.start), P(sg.control), P(sg.end)]), f"{path}: {label}"))
             elif isinstance(sg, se.CubicBezier):
-                pieces.append(Piece(label, layer, curve=BezierCurve(
-                    np.array([P(sg.start), P(sg.control1), P(sg.control2), P(sg.end)]))))
+                pieces.append(_bezier_piece(label, layer, np.array(
+                    [P(sg.start), P(sg.control1), P(sg.control2), P(sg.end)]), f"{path}: {label}"))
         for p in pieces[n0:]:
             p.alt = ident
     return pieces, ignored
@@ -514,6 +579,8 @@ def cad_locus(path: str | Path, settings: FitSettings = FitSettings(), units: st
                 "corners": [{"index": k.index, "point_m": list(k.point), "turn_deg": k.turn_deg,
                              "radius_m": k.radius_m, "clipped": k.clipped} for k in corners],
                 "n_pieces": len(loc0.primitives),
+                "retracted_handles_moved": sum(p.retracted for p in c.pieces),
+                "retracted_handle_shift_m": HANDLE_NUDGE,
                 **self_contacts(loc0)}
     loc0.params["fit"] = fit_info     # the locus's own params dict, filled in before it is returned
     return loc0

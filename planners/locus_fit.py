@@ -893,7 +893,9 @@ def self_intersections(locus: Locus, n: int | None = None, limit: int = 20,
     p = locus.point(s)
     a, b = p[:-1], p[1:]
     m = a.shape[0]
-    closed = bool(np.hypot(*(p[-1] - p[0])) <= 1e-9 * max(locus.length, 1e-12))
+    # closed when its ends meet within a touch: the fit of a closed drawing may end a few nm
+    # off its start (a square with one Bézier side ended 8 nm off and "touched itself" there)
+    closed = bool(np.hypot(*(p[-1] - p[0])) <= min(TOUCH_GAP, 0.01 * locus.length))
     pairs = cKDTree(0.5 * (a + b)).query_pairs(h * (1 + 1e-9), output_type="ndarray")
     pairs = pairs.reshape(-1, 2)
     ii, jx = pairs.min(axis=1), pairs.max(axis=1)
@@ -1253,6 +1255,11 @@ def fit_summary(params: dict) -> list[str]:
         lines.append(f"{pc.get('lines', 0)} line(s), {pc.get('arcs', 0)} arc(s) kept exact, "
                      f"{pc.get('curves', 0)} curve(s) as {spline}s within {dev:.3g} µm; {n} "
                      f"pieces; largest gap bridged {f.get('max_gap_bridged_m', 0.0) * 1e6:.3g} µm")
+    if f.get("retracted_handles_moved"):
+        lines.append(f"{f['retracted_handles_moved']} Bézier handle(s) lay on their end point "
+                     f"(a zero tangent, unbounded curvature): moved "
+                     f"{f.get('retracted_handle_shift_m', 0.0) * 1e6:.3g} µm off it along the "
+                     f"curve's tangent")
     if f.get("fit_tol_met") is False:
         lines.append(f"warning: the clothoid spline stopped at {MAX_PIECES} pieces per stretch short of its "
                      "tolerances (noisy points? --smooth M fits a smoothing spline)")

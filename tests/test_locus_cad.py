@@ -303,3 +303,61 @@ def test_svg_half_ellipses_under_mirrors_and_shears_lie_on_the_drawn_side(tmp_pa
     assert loc.distance(rel).max() < 1e-6
     assert loc.length == pytest.approx(float(np.sum(np.hypot(*np.diff(rel, axis=0).T))),
                                        rel=1e-6)
+
+
+def test_straight_beziers_with_retracted_handles_are_the_lines_they_draw(tmp_path):
+    """Drawing programs write straight sides as cubics with both handles on the end points.
+    Such a square was refused ("a zero tangent ... at its end"); it is now read exactly as the
+    same square drawn with lines: the same pieces, length and corners."""
+    d_curves = ("M 10,10 C 10,10 30,10 30,10 C 30,10 30,30 30,30 "
+                "C 30,30 10,30 10,30 Q 10,20 10,10 Z")     # the last side a straight quadratic
+    lines = cad_locus(svg(tmp_path, f'<path d="M 10,10 L 30,10 L 30,30 L 10,30 Z"/>', name="l.svg"))
+    curves = cad_locus(svg(tmp_path, f'<path d="{d_curves}"/>'))
+    assert curves.params["fit"]["pieces"] == {"lines": 4, "arcs": 0, "curves": 0}
+    assert curves.length == pytest.approx(lines.length, rel=1e-12)
+    s = np.linspace(0.0, lines.length, 400)
+    np.testing.assert_allclose(curves.point(s), lines.point(s), atol=1e-12)
+    assert curves.params["fit"]["retracted_handles_moved"] == 0
+
+
+def test_a_cubic_with_a_retracted_end_handle_is_read_within_the_fit_tolerance(tmp_path):
+    """A cubic whose end handle lies on its end point has a zero tangent and unbounded
+    curvature there (κ ~ 1/√s); it was refused. The handle is now moved 1 µm off the end
+    point along the limit tangent (P3 − P1), which moves the curve by at most 4/9 µm: every
+    point of the drawn Bézier lies within that plus the fit tolerance of the locus, both ends
+    are the drawn ends within it, the end heading is the limit tangent's, and the report counts it."""
+    f = svg(tmp_path, '<path d="M 0,0 C 10,10 20,0 20,0" fill="none"/>')
+    loc = cad_locus(f)
+    fit = loc.params["fit"]
+    assert fit["retracted_handles_moved"] == 1
+    c = np.array([[0, 0], [10, -10], [20, 0], [20, 0]], dtype=float) * 1e-3   # m, y up
+    t = np.linspace(0.0, 1.0, 2001)[:, None]
+    drawn = ((1 - t) ** 3 * c[0] + 3 * t * (1 - t) ** 2 * c[1] + 3 * t ** 2 * (1 - t) * c[2]
+             + t ** 3 * c[3])
+    assert float(loc.distance(drawn).max()) <= 4 / 9 * 1e-6 + FitSettings().tol
+    np.testing.assert_allclose(loc.end_point, c[3], atol=FitSettings().tol)
+    lim = c[3] - c[1]
+    assert loc.primitives[-1].end_heading == pytest.approx(math.atan2(lim[1], lim[0]), abs=1e-3)
+    from planners.locus_fit import fit_summary
+    assert any("1 Bézier handle(s) lay on their end point" in ln for ln in fit_summary(loc.params))
+
+
+def test_a_straight_bezier_that_runs_back_along_itself_is_refused_naming_it(tmp_path):
+    """Control points on one line but beyond the end: the curve goes past its end and comes
+    back; it was refused as a curvature of "0 1/m (a radius of 1e+300 m)"; now it says what it
+    is and where."""
+    f = svg(tmp_path, '<path d="M 0,0 C 20,0 -10,0 10,0" fill="none"/>')
+    with pytest.raises(FileFormatError, match=r"Path #\d+ segment 1: a straight Bézier from "
+                       r"\(0, -?0\) to \(0\.01, -?0\) m runs back along itself"):
+        cad_locus(f)
+
+
+def test_a_closed_drawing_whose_fit_ends_nanometres_off_its_start_does_not_touch_itself(tmp_path):
+    """A square with one side a cubic: the fitted contour ends 8 nm off its start, and it was
+    reported as touching itself there ("s = 0.00 and 85.75 mm"). Its ends meet within a touch,
+    so it is closed and meets itself nowhere."""
+    f = svg(tmp_path, '<path d="M 10,10 L 30,10 C 40,10 40,30 30,30 L 10,30 Z"/>')
+    loc = cad_locus(f)
+    assert loc.params["fit"]["closed"]
+    assert loc.params["fit"]["self_intersections"] == []
+    assert loc.params["fit"]["self_intersection_counts"] == {"crossing": 0, "touch": 0}
