@@ -311,7 +311,7 @@ def test_straight_beziers_with_retracted_handles_are_the_lines_they_draw(tmp_pat
     same square drawn with lines: the same pieces, length and corners."""
     d_curves = ("M 10,10 C 10,10 30,10 30,10 C 30,10 30,30 30,30 "
                 "C 30,30 10,30 10,30 Q 10,20 10,10 Z")     # the last side a straight quadratic
-    lines = cad_locus(svg(tmp_path, f'<path d="M 10,10 L 30,10 L 30,30 L 10,30 Z"/>', name="l.svg"))
+    lines = cad_locus(svg(tmp_path, '<path d="M 10,10 L 30,10 L 30,30 L 10,30 Z"/>', name="l.svg"))
     curves = cad_locus(svg(tmp_path, f'<path d="{d_curves}"/>'))
     assert curves.params["fit"]["pieces"] == {"lines": 4, "arcs": 0, "curves": 0}
     assert curves.length == pytest.approx(lines.length, rel=1e-12)
