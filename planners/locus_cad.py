@@ -394,16 +394,29 @@ def dxf_pieces(path: Path, units: str | None) -> tuple[list[Piece], dict[str, in
             bs = e.construction_tool()
             tmax = float(bs.max_t)
 
-            def f(u: np.ndarray, bs: Any = bs, tmax: float = tmax) -> tuple[np.ndarray, ...]:
-                if bs.is_rational:      # derivatives by central differences of the NURBS
-                    h = 1e-6 * tmax
-                    pts = lambda t: np.array([[q[0], q[1]] for q in bs.points(  # noqa: E731
-                        np.clip(t, 0, tmax).tolist())]) * scale
-                    p0, pp, pm = pts(u), pts(u + h), pts(u - h)
-                    return p0, (pp - pm) / (2 * h), (pp - 2 * p0 + pm) / (h * h)
-                rows = [bs.derivative(float(t), 2) for t in u]
-                a = np.array([[[q[0], q[1]] for q in r] for r in rows]) * scale
-                return a[:, 0], a[:, 1], a[:, 2]
+            if bs.is_rational:
+                # a NURBS is the projection of a plain B-spline of the weighted points
+                # (w·x, w·y, w): its derivatives follow exactly from that one's (central
+                # differences, as before, halved the tangent and lost the curvature at the ends)
+                ws = [float(w) for w in bs.weights()]
+                hom = ezdxf.math.BSpline([(w * q[0], w * q[1], w) for q, w in
+                                          zip(bs.control_points, ws)], order=bs.order,
+                                         knots=bs.knots())
+            else:
+                hom = None
+
+            def f(u: np.ndarray, bs: Any = bs, hom: Any = hom) -> tuple[np.ndarray, ...]:
+                if hom is None:
+                    rows = [bs.derivative(float(t), 2) for t in u]
+                    a = np.array([[[q[0], q[1]] for q in r] for r in rows]) * scale
+                    return a[:, 0], a[:, 1], a[:, 2]
+                h = np.array([[[q[0], q[1], q[2]] for q in hom.derivative(float(t), 2)]
+                              for t in u])               # (n, 3 derivatives, [A, w])
+                A, w = h[:, :, :2], h[:, :, 2:]
+                c = A[:, 0] / w[:, 0]
+                c1 = (A[:, 1] - w[:, 1] * c) / w[:, 0]
+                c2 = (A[:, 2] - 2 * w[:, 1] * c1 - w[:, 2] * c) / w[:, 0]
+                return c * scale, c1 * scale, c2 * scale
             knots = tuple(float(v) for v in bs.knots())
             pieces.append(Piece(label, layer, curve=FunctionCurve(f, 0.0, tmax, breaks=knots)))
         elif kind == "ELLIPSE":

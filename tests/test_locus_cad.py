@@ -361,3 +361,22 @@ def test_a_closed_drawing_whose_fit_ends_nanometres_off_its_start_does_not_touch
     assert loc.params["fit"]["closed"]
     assert loc.params["fit"]["self_intersections"] == []
     assert loc.params["fit"]["self_intersection_counts"] == {"crossing": 0, "touch": 0}
+
+
+def test_a_rational_spline_quarter_circle_has_the_circles_curvature_everywhere(tmp_path):
+    """A DXF SPLINE with weights (1, √2/2, 1) is an exact quarter circle of 10 mm. Its
+    derivatives were taken by central differences clipped at the ends: the tangent was halved
+    and the curvature lost there (10 and 2.6 1/m at the ends instead of 100), the interior
+    noisy, and the fit ran out of pieces. From the homogeneous B-spline they are exact."""
+    doc = ezdxf.new()
+    doc.header["$INSUNITS"] = 4
+    doc.modelspace().add_rational_spline([(10, 0), (10, 10), (0, 10)],
+                                         [1, math.sqrt(2) / 2, 1], degree=2)
+    f = tmp_path / "q.dxf"
+    doc.saveas(f)
+    loc = cad_locus(f)
+    assert loc.length == pytest.approx(math.pi * 0.005, rel=1e-9)
+    s = np.linspace(0.0, loc.length, 101)
+    np.testing.assert_allclose(loc.curvature(s), 100.0, rtol=1e-6)
+    np.testing.assert_allclose(loc.end_point, [-0.01, 0.01], atol=1e-9)
+    assert loc.params["fit"]["fit_tol_met"]
