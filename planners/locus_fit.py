@@ -721,6 +721,18 @@ CORNER_NEIGHBOUR_TURN = 0.5
 CORNER_NEIGHBOUR_TURN_MIN = 0.05
 
 
+#: a gap between two runs up to this is closed by shifting what follows, m; a larger one
+#: (a drawing's pieces within --gap-tol of each other) is bridged by the junction's arcs
+GAP_SHIFT = 1e-9
+
+
+def bridge_cut(gap: float, radius: float) -> float:
+    """The cut each side of a junction needs to bridge a gap of ``gap`` (m) with arcs about as
+    gentle as ``radius`` (m): a biarc that shifts sideways by g over 2c bends by about 2g/c²,
+    within 1/(2r) for c ≥ 2√(g·r). Zero for a gap up to :data:`GAP_SHIFT`."""
+    return 2.0 * math.sqrt(gap * radius) if gap > GAP_SHIFT else 0.0
+
+
 @dataclass(frozen=True)
 class Corner:
     """A rounded corner: where it was, how much it turned and the radius it got."""
@@ -739,16 +751,21 @@ def join_with_corners(runs: list[list[Seg]], corner_at: list[tuple[int, tuple[fl
     run k+1, at ``corner_at[k]``) with arcs of ``radius``: each neighbour gives up
     ``radius·tan(|φ|/2)`` (at most all of an end run, half of a run shared with another
     corner), and a biarc joins the cut ends (one arc when the cut is symmetric). A junction
-    whose tangent turns by at most ``smooth_tol`` (rad) is left as it is; one that reverses
-    is refused, and so is one whose rounding would take from a curved neighbour a stretch
-    turning by more than :data:`CORNER_NEIGHBOUR_TURN` of the corner's turn (the message
-    names the largest radius that fits)."""
+    whose tangent turns by at most ``smooth_tol`` (rad) and whose runs meet within
+    :data:`GAP_SHIFT` is left as it is; one that reverses is refused, and so is one whose
+    rounding would take from a curved neighbour a stretch turning by more than
+    :data:`CORNER_NEIGHBOUR_TURN` of the corner's turn (the message names the largest radius
+    that fits). Where the runs leave a gap (a drawing's pieces within its gap tolerance) the
+    cut is at least :func:`bridge_cut`, so that the arcs bridging it stay about as gentle as
+    ``radius`` (a 0.1 µm gap at a 10⁻⁵ rad kink once got a 31 nm rounding, curvature 3·10⁷
+    1/m); a junction that only bridges a gap is no corner, and its cut is shortened rather
+    than refused where a curved neighbour cannot give it."""
     runs = [list(r) for r in runs]
     n = len(runs)
     corners: list[Corner] = []
     cuts_in = [0.0] * n
     cuts_out = [0.0] * n
-    joins: list[tuple[float, float] | None] = []
+    joins: list[tuple[float, float, float] | None] = []
     refused: list[CornerRefusal] = []
     lens = [chain_length(r) for r in runs]
     for k in range(n - 1):
@@ -756,16 +773,27 @@ def join_with_corners(runs: list[list[Seg]], corner_at: list[tuple[int, tuple[fl
         if abs(phi) >= math.pi - 1e-6:
             raise ParameterError(f"the locus reverses at {label(corner_at[k][0])}: the path turns "
                                  f"back on itself ({math.degrees(phi):.1f}°), which has no tangent")
-        if abs(phi) <= smooth_tol:
+        gap = float(np.hypot(*(np.asarray(runs[k + 1][0].start, dtype=float)
+                               - runs[k][-1].end)))
+        bridge = bridge_cut(gap, radius)
+        if abs(phi) <= smooth_tol and bridge == 0.0:
             joins.append(None)
             continue
-        want = radius * math.tan(0.5 * abs(phi))
+        turn_cut = radius * math.tan(0.5 * abs(phi))
+        want = max(turn_cut, bridge)
         left = lens[k] if k == 0 else 0.5 * lens[k]
         right = lens[k + 1] if k + 1 == n - 1 else 0.5 * lens[k + 1]
         cut = min(want, left, right)
         allowed = max(CORNER_NEIGHBOUR_TURN * abs(phi), CORNER_NEIGHBOUR_TURN_MIN)
         before = turn_near_end(runs[k], cut, at_end=True)
         after = turn_near_end(runs[k + 1], cut, at_end=False)
+        if max(before, after) > allowed and cut > turn_cut:
+            # the gap's part of the cut is no shape to keep: taken only as far as it fits
+            cut = max(min(turn_cut, cut), min(_largest_fitting_cut(runs[k], True, left, allowed),
+                                              _largest_fitting_cut(runs[k + 1], False, right,
+                                                                   allowed)))
+            before = turn_near_end(runs[k], cut, at_end=True)
+            after = turn_near_end(runs[k + 1], cut, at_end=False)
         if max(before, after) > allowed:
             fits = min(_largest_fitting_cut(runs[k], True, left, allowed),
                        _largest_fitting_cut(runs[k + 1], False, right, allowed))
@@ -791,7 +819,7 @@ def join_with_corners(runs: list[list[Seg]], corner_at: list[tuple[int, tuple[fl
                 refused.append(e)
         cuts_out[k] = cut
         cuts_in[k + 1] = cut
-        joins.append((phi, cut))
+        joins.append((phi, cut, want))
     refuse_corners(refused, radius)
     trimmed = [trim_end(trim_start(r, cuts_in[k]), cuts_out[k]) for k, r in enumerate(runs)]
     out: list[Seg] = []
@@ -802,7 +830,7 @@ def join_with_corners(runs: list[list[Seg]], corner_at: list[tuple[int, tuple[fl
         jn = joins[k]
         if jn is None:
             continue
-        phi, cut = jn
+        phi, cut, want = jn
         # nothing out yet: the corner took the whole first run, so the arcs start where it did
         a_end = out[-1] if out else None
         pa = a_end.end if a_end is not None else runs[k][0].start
@@ -823,9 +851,11 @@ def join_with_corners(runs: list[list[Seg]], corner_at: list[tuple[int, tuple[fl
             arcs = [Seg(pa, tha, float(k1[0]), float(l1[0])),
                     Seg(j[0], tha + float(k1[0] * l1[0]), float(k2[0]), float(l2[0]))]
         out.extend(arcs)
-        r_min = min(1.0 / abs(a.kappa) for a in arcs)
+        if abs(phi) <= smooth_tol:       # a gap bridged, no corner
+            continue
+        r_min = min(1.0 / abs(a.kappa) if a.kappa else math.inf for a in arcs)
         corners.append(Corner(corner_at[k][0], corner_at[k][1], math.degrees(phi), r_min,
-                              cut < radius * math.tan(0.5 * abs(phi)) * (1 - 1e-12)))
+                              cut < want * (1 - 1e-12)))
     return out, corners
 
 

@@ -380,3 +380,60 @@ def test_a_rational_spline_quarter_circle_has_the_circles_curvature_everywhere(t
     np.testing.assert_allclose(loc.curvature(s), 100.0, rtol=1e-6)
     np.testing.assert_allclose(loc.end_point, [-0.01, 0.01], atol=1e-9)
     assert loc.params["fit"]["fit_tol_met"]
+
+
+def _slot(tmp_path, angle_deg: float, decimals: int, name: str):
+    """A 14 × 6 mm slot (two lines, two tangent half circles of 3 mm) turned by ``angle_deg``,
+    its coordinates rounded to ``decimals`` places of a millimetre, as drawings are saved."""
+    c, s = math.cos(math.radians(angle_deg)), math.sin(math.radians(angle_deg))
+
+    def R(x: float, y: float) -> tuple[float, float]:
+        return round(c * x - s * y, decimals), round(s * x + c * y, decimals)
+
+    doc = ezdxf.new()
+    doc.header["$INSUNITS"] = 4
+    m = doc.modelspace()
+    m.add_line(R(0, -3), R(8, -3))
+    m.add_line(R(8, 3), R(0, 3))
+    m.add_arc(R(8, 0), 3, angle_deg - 90, angle_deg + 90)
+    m.add_arc(R(0, 0), 3, angle_deg + 90, angle_deg + 270)
+    f = tmp_path / name
+    doc.saveas(f)
+    return f
+
+
+@pytest.mark.parametrize("angle", [17.0, 43.0, 71.0])
+def test_a_drawing_saved_with_rounded_coordinates_keeps_its_curvature(tmp_path, angle):
+    """Rounded to 0.001 mm, the slot's pieces meet up to 0.7 µm apart and up to 10⁻⁴ rad
+    askew. Each junction became a 'corner' whose rounding was as short as r·tan(φ/2), tens of
+    nm, bridging the gap with curvatures of 10⁶–10⁸ 1/m (the plan 40 % slower). The arcs now
+    take at least 2√(g·r) each side: the curvature stays within 1.5 × the drawn 1/(3 mm)
+    and the exact gantry optimum's time within 1 % of the unrounded drawing's."""
+    from planners.gantry_optimal import plan_optimal
+    from twinrig.rigs.gantry import make_rig
+
+    exact = cad_locus(_slot(tmp_path, angle, 12, "exact.dxf"))
+    rounded = cad_locus(_slot(tmp_path, angle, 3, "rounded.dxf"))
+    assert rounded.length == pytest.approx(exact.length, rel=1e-4)
+    assert rounded.curvature_bound() <= 1.5 / 0.003
+    rig = make_rig(a_max=1.0)
+    t_exact = plan_optimal(rig, exact).t[-1]
+    assert plan_optimal(rig, rounded).t[-1] <= t_exact * 1.01
+    # the bridges are no corners where the pieces were drawn tangent: none turns by 0.01°
+    assert all(abs(c["turn_deg"]) < 0.01 for c in rounded.params["fit"]["corners"])
+
+
+def test_a_tiny_gap_at_a_tiny_kink_is_bridged_gently(tmp_path):
+    """A line ending 0.1 µm off a tangent 10 mm arc's start (tilted by 10⁻⁵ rad): read with
+    a 31 nm rounding, curvature 3·10⁷ 1/m. Now within 1.5 × the arc's 100 1/m, and the locus
+    ends where the drawing does (the gap bridged, not carried on)."""
+    doc = ezdxf.new()
+    doc.header["$INSUNITS"] = 4
+    m = doc.modelspace()
+    m.add_line((0, 0), (10, 1e-4))
+    m.add_arc((10, 10), 10, 270, 360)
+    f = tmp_path / "kink.dxf"
+    doc.saveas(f)
+    loc = cad_locus(f)
+    assert loc.curvature_bound() <= 150.0
+    np.testing.assert_allclose(loc.end_point, [0.020, 0.010], atol=2e-9)
