@@ -757,11 +757,12 @@ def csv_locus(path: str | Path, corner_radius: float = 0.005, units: str = "m",
 MAX_CSV_POINTS = 1_000_000
 
 #: Length units a locus file may be given in, and their size in metres.
-UNITS = {"m": 1.0, "mm": 1e-3}
+#: units a locus file may be given in (--units), metres per unit
+UNITS = {"m": 1.0, "cm": 1e-2, "mm": 1e-3, "um": 1e-6, "in": 0.0254}
 
 
 def unit_scale(units: str) -> float:
-    """Metres per ``units`` (``"m"`` or ``"mm"``); ParameterError naming the choices otherwise."""
+    """Metres per ``units`` (a key of :data:`UNITS`); ParameterError naming the choices otherwise."""
     if units not in UNITS:
         raise ParameterError(f"units must be one of {', '.join(UNITS)}, got {units!r}")
     return UNITS[units]

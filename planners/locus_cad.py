@@ -38,7 +38,7 @@ import numpy as np
 
 from models.errors import FileFormatError, ParameterError
 from models.validate import positive
-from planners.locus import Locus, unit_scale
+from planners.locus import UNITS, Locus, unit_scale
 from planners.locus_fit import (BezierCurve, EllipseCurve, FitSettings, FunctionCurve,
                                 ReversedCurve, Seg, chain_to_locus, fit_clothoids, join_with_corners,
                                 self_contacts)
@@ -48,8 +48,10 @@ GAP_TOL = 1e-5
 #: A junction turning by less than this (rad) is smooth in a drawing (no rounding arc).
 CAD_SMOOTH_TOL = 1e-6
 #: DXF $INSUNITS codes → metres (0: unitless).
-INSUNITS = {1: 0.0254, 2: 0.3048, 4: 1e-3, 5: 1e-2, 6: 1.0, 8: 0.0254e-6, 9: 0.0254e-3,
-            10: 0.9144, 14: 0.1}
+INSUNITS = {1: 0.0254, 2: 0.3048, 3: 1609.344, 4: 1e-3, 5: 1e-2, 6: 1.0, 7: 1e3,
+            8: 0.0254e-6, 9: 0.0254e-3, 10: 0.9144, 11: 1e-10, 12: 1e-9, 13: 1e-6, 14: 0.1,
+            15: 10.0, 16: 100.0, 17: 1e9, 18: 1.495978707e11, 19: 9.4607304725808e15,
+            20: 3.0856775814913673e16, 21: 1200.0 / 3937.0}
 
 
 def _need(module: str) -> Any:
@@ -73,6 +75,7 @@ class Piece:
     reversed_: bool = False
     alt: str = ""           #: another name ``--layer`` matches (an SVG element's id)
     retracted: int = 0      #: Bézier handles found on their end point and moved off it
+    hidden: bool = False    #: on a layer that is off or frozen (read only if --layer names it)
 
     def endpoints(self) -> tuple[np.ndarray, np.ndarray]:
         if self.seg is not None:
@@ -320,6 +323,75 @@ def svg_pieces(path: Path, units: str | None) -> tuple[list[Piece], dict[str, in
     return pieces, ignored
 
 
+def _spline_pieces(ezdxf: Any, bs: Any, label: str, layer: str, scale: float, where: str
+                   ) -> list[Piece]:
+    """The pieces of one DXF SPLINE (ezdxf ``BSpline`` ``bs``, drawing units × ``scale`` = m).
+
+    - Its domain is [t_p, t_n] (degree p, n control points): the whole knot vector of a
+      clamped spline, the inner part of an unclamped (periodic, closed) one, which was once
+      read from t = 0 as an open curve through a control point.
+    - Degree 1 is the polyline of its control points (exact lines).
+    - At an inner knot of multiplicity ≥ p the spline is only C0 there: it is split into
+      pieces, and the junction is a corner like any other.
+    - A clamped end whose next control point lies on it (a zero tangent) has that point
+      moved :data:`HANDLE_NUDGE` × 4/9 towards the one after (no basis weight exceeds 1, so
+      the curve moves by at most that); counted like a Bézier's.
+    - Rational splines are differentiated exactly through the homogeneous B-spline
+      (w·x, w·y, w); central differences, as before, halved the tangent and lost the
+      curvature at the ends.
+    - One not in a plane z = const is refused."""
+    cps = np.array([[q[0], q[1], q[2]] for q in bs.control_points], dtype=float)
+    if not np.all(np.isfinite(cps)):
+        raise FileFormatError(f"{where}: a control point is not a finite number")
+    size = max(float(np.ptp(cps[:, :2], axis=0).max()), 1e-300)
+    if float(np.ptp(cps[:, 2])) > 1e-9 * size:
+        raise FileFormatError(f"{where} is not in the XY plane (z from {cps[:, 2].min():g} to "
+                              f"{cps[:, 2].max():g} drawing units): a planar locus is needed")
+    p = int(bs.degree)
+    knots = [float(v) for v in bs.knots()]
+    n = cps.shape[0]
+    xy = cps[:, :2] * scale
+    if p == 1:
+        return [Piece(f"{label} segment {i}", layer, seg=sg)
+                for i in range(n - 1) if (sg := _line_seg(xy[i], xy[i + 1])) is not None]
+    lo, hi = knots[p], knots[n]
+    ws = [float(w) for w in bs.weights()] if bs.is_rational else [1.0] * n
+    moved = 0
+    for end, inner, far, clamped in ((0, 1, 2, knots[0] == knots[p]),
+                                     (n - 1, n - 2, n - 3, knots[n] == knots[-1])):
+        if (clamped and n >= 3 and float(np.hypot(*(xy[inner] - xy[end]))) <= RETRACTED_HANDLE
+                * size * scale):
+            w = xy[far] - xy[end]
+            lw = float(np.hypot(*w))
+            if lw > RETRACTED_HANDLE * size * scale:
+                xy[inner] = xy[end] + min(HANDLE_NUDGE * 4 / 9, 0.05 * lw) * w / lw
+                moved += 1
+    hom = ezdxf.math.BSpline([(w * x, w * y, w) for (x, y), w in zip(xy.tolist(), ws)],
+                             order=p + 1, knots=knots)
+    # inner knots where the spline is only C0: split there
+    inner_knots = sorted({t for t in knots if lo < t < hi and knots.count(t) >= p})
+    cuts = [lo, *inner_knots, hi]
+    out: list[Piece] = []
+    for i, (a, b) in enumerate(zip(cuts[:-1], cuts[1:])):
+        # at a knot ezdxf takes the span that starts there: a piece's end is evaluated just
+        # before it (its own side of a C0 knot; inside an unclamped spline's domain)
+        b_in = b if b >= float(bs.max_t) else b - 1e-12 * (b - a)
+
+        def f(u: np.ndarray, a: float = a, b: float = b_in) -> tuple[np.ndarray, ...]:
+            h = np.array([[[q[0], q[1], q[2]] for q in hom.derivative(float(t), 2)]
+                          for t in np.clip(u, a, b)])     # (n, 3 derivatives, [A, w])
+            A, w = h[:, :, :2], h[:, :, 2:]
+            c = A[:, 0] / w[:, 0]
+            c1 = (A[:, 1] - w[:, 1] * c) / w[:, 0]
+            c2 = (A[:, 2] - 2 * w[:, 1] * c1 - w[:, 2] * c) / w[:, 0]
+            return c, c1, c2
+        brk = tuple(t for t in sorted(set(knots)) if a <= t <= b)
+        out.append(Piece(label if len(cuts) == 2 else f"{label} part {i}", layer,
+                         curve=FunctionCurve(f, a, b, breaks=brk),
+                         retracted=moved if i == 0 else 0))
+    return out
+
+
 def dxf_pieces(path: Path, units: str | None) -> tuple[list[Piece], dict[str, int]]:
     """The pieces of a DXF file's modelspace, m, and how many entities of which other type
     (POLYLINE, INSERT, HATCH, TEXT, …) were not read."""
@@ -334,7 +406,8 @@ def dxf_pieces(path: Path, units: str | None) -> tuple[list[Piece], dict[str, in
         code = int(doc.header.get("$INSUNITS", 0))
         if code not in INSUNITS:
             raise FileFormatError(f"{path}: the drawing states no usable units ($INSUNITS = "
-                                  f"{code}); give them with --units mm or --units m")
+                                  f"{code}); give them with --units "
+                                  f"{'|'.join(UNITS)}")
         scale = INSUNITS[code]
     pieces: list[Piece] = []
     ignored: dict[str, int] = {}
@@ -345,23 +418,37 @@ def dxf_pieces(path: Path, units: str | None) -> tuple[list[Piece], dict[str, in
         layer = str(e.dxf.get("layer", "0"))
         ext = tuple(e.dxf.get("extrusion", (0.0, 0.0, 1.0))) if e.dxf.hasattr("extrusion") \
             else (0.0, 0.0, 1.0)
-        if kind in ("ARC", "CIRCLE", "LWPOLYLINE"):
+        if kind in ("ARC", "CIRCLE", "LWPOLYLINE", "ELLIPSE"):
             if abs(ext[0]) > 1e-9 or abs(ext[1]) > 1e-9:
                 raise FileFormatError(f"{path}: {label} is not in the XY plane "
                                       f"(extrusion {ext})")
+        lay = doc.layers.get(layer) if layer in doc.layers else None
+        hidden = bool(lay is not None and (lay.is_off() or lay.is_frozen()))
         mir = -1.0 if ext[2] < 0 else 1.0      # OCS (0, 0, -1): x mirrored, turns reversed
 
-        def P(x: float, y: float, mir: float = mir) -> np.ndarray:
-            return np.array([mir * float(x) * scale, float(y) * scale])
+        def P(x: float, y: float, mir: float = mir, label: str = label) -> np.ndarray:
+            q = np.array([mir * float(x) * scale, float(y) * scale])
+            if not np.all(np.isfinite(q)):
+                raise FileFormatError(f"{path}: {label} has a coordinate that is not a finite "
+                                      f"number ({x}, {y})")
+            return q
 
+        n_before = len(pieces)
         if kind == "LINE":
-            s = _line_seg(np.array([e.dxf.start[0], e.dxf.start[1]]) * scale,
-                          np.array([e.dxf.end[0], e.dxf.end[1]]) * scale)
+            a, b = e.dxf.start, e.dxf.end
+            if abs(float(a[2]) - float(b[2])) > 1e-9 * max(1.0, abs(float(a[2])), abs(float(b[2]))):
+                raise FileFormatError(f"{path}: {label} is not in the XY plane (z from "
+                                      f"{a[2]:g} to {b[2]:g} drawing units): a planar locus "
+                                      f"is needed")
+            s = _line_seg(P(a[0], a[1], 1.0), P(b[0], b[1], 1.0))
             if s is not None:
                 pieces.append(Piece(label, layer, seg=s))
         elif kind in ("ARC", "CIRCLE"):
             c = P(e.dxf.center[0], e.dxf.center[1])
             r = float(e.dxf.radius) * scale
+            if not r > 0:                     # a point: nothing to follow
+                ignored[f"{kind} of zero radius"] = ignored.get(f"{kind} of zero radius", 0) + 1
+                continue
             if kind == "CIRCLE":
                 a0, sweep = 0.0, 2 * math.pi
             else:
@@ -391,37 +478,11 @@ def dxf_pieces(path: Path, units: str | None) -> tuple[list[Piece], dict[str, in
                 pieces.append(Piece(lab, layer, seg=Seg(p, heading, math.copysign(1 / rad, sweep),
                                                         abs(sweep) * rad)))
         elif kind == "SPLINE":
-            bs = e.construction_tool()
-            tmax = float(bs.max_t)
-
-            if bs.is_rational:
-                # a NURBS is the projection of a plain B-spline of the weighted points
-                # (w·x, w·y, w): its derivatives follow exactly from that one's (central
-                # differences, as before, halved the tangent and lost the curvature at the ends)
-                ws = [float(w) for w in bs.weights()]
-                hom = ezdxf.math.BSpline([(w * q[0], w * q[1], w) for q, w in
-                                          zip(bs.control_points, ws)], order=bs.order,
-                                         knots=bs.knots())
-            else:
-                hom = None
-
-            def f(u: np.ndarray, bs: Any = bs, hom: Any = hom) -> tuple[np.ndarray, ...]:
-                if hom is None:
-                    rows = [bs.derivative(float(t), 2) for t in u]
-                    a = np.array([[[q[0], q[1]] for q in r] for r in rows]) * scale
-                    return a[:, 0], a[:, 1], a[:, 2]
-                h = np.array([[[q[0], q[1], q[2]] for q in hom.derivative(float(t), 2)]
-                              for t in u])               # (n, 3 derivatives, [A, w])
-                A, w = h[:, :, :2], h[:, :, 2:]
-                c = A[:, 0] / w[:, 0]
-                c1 = (A[:, 1] - w[:, 1] * c) / w[:, 0]
-                c2 = (A[:, 2] - 2 * w[:, 1] * c1 - w[:, 2] * c) / w[:, 0]
-                return c * scale, c1 * scale, c2 * scale
-            knots = tuple(float(v) for v in bs.knots())
-            pieces.append(Piece(label, layer, curve=FunctionCurve(f, 0.0, tmax, breaks=knots)))
+            pieces.extend(_spline_pieces(ezdxf, e.construction_tool(), label, layer, scale,
+                                         f"{path}: {label}"))
         elif kind == "ELLIPSE":
-            c = np.array([e.dxf.center[0], e.dxf.center[1]]) * scale
-            major = np.array([e.dxf.major_axis[0], e.dxf.major_axis[1]]) * scale
+            c = P(e.dxf.center[0], e.dxf.center[1], 1.0)
+            major = P(e.dxf.major_axis[0], e.dxf.major_axis[1], 1.0)
             ez = tuple(e.dxf.get("extrusion", (0, 0, 1)))
             minor = float(e.dxf.ratio) * np.array([-major[1], major[0]]) * (1 if ez[2] >= 0 else -1)
             t0, t1 = float(e.dxf.start_param), float(e.dxf.end_param)
@@ -431,6 +492,8 @@ def dxf_pieces(path: Path, units: str | None) -> tuple[list[Piece], dict[str, in
                                                                  tuple(minor), t0, t1)))
         else:
             ignored[kind] = ignored.get(kind, 0) + 1
+        for pc in pieces[n_before:]:
+            pc.hidden = hidden
     return pieces, ignored
 
 
@@ -520,7 +583,18 @@ def cad_locus(path: str | Path, settings: FitSettings = FitSettings(), units: st
     skipped = ", ".join(f"{n} {k}" for k, n in sorted(ignored.items()))
     # pieces shorter than the gap tolerance (a closing segment of rounding length, an arc of
     # no sweep) are dropped: the gap they leave is within the tolerance
+    n_read = len(pieces)
     pieces = [p for p in pieces if p.length() > gap_tol]
+    if n_read and not pieces:
+        raise FileFormatError(
+            f"{path}: all {n_read} piece(s) are shorter than the gap tolerance "
+            f"({gap_tol * 1e6:g} µm) in the units read ({units or 'the drawing’s own'}): check "
+            f"the drawing's units, or give them with --units {'|'.join(UNITS)}")
+    n_hidden = sum(1 for p in pieces if p.hidden and layer not in (p.layer, p.alt))
+    if n_hidden:      # construction lines on a layer switched off: not part of the drawing
+        pieces = [p for p in pieces if not p.hidden or layer in (p.layer, p.alt)]
+        ignored["pieces on layers that are off or frozen"] = n_hidden
+        skipped = ", ".join(f"{n} {k}" for k, n in sorted(ignored.items()))
     if layer is not None:
         layers = sorted({p.layer for p in pieces})
         pieces = [p for p in pieces if layer in (p.layer, p.alt)]

@@ -161,7 +161,7 @@ def test_dxf_gap_and_units(tmp_path):
     assert len(loc.params["fit"]["corners"]) == 1
     doc.header["$INSUNITS"] = 0
     doc.saveas(f)
-    with pytest.raises(FileFormatError, match=r"states no usable units.*--units mm"):
+    with pytest.raises(FileFormatError, match=r"states no usable units.*--units m\|cm\|mm"):
         cad_locus(f, gap_tol=3e-4)
     assert cad_locus(f, gap_tol=3e-4, units="mm").params["source"]["units"] == "mm"
 
@@ -437,3 +437,117 @@ def test_a_tiny_gap_at_a_tiny_kink_is_bridged_gently(tmp_path):
     loc = cad_locus(f)
     assert loc.curvature_bound() <= 150.0
     np.testing.assert_allclose(loc.end_point, [0.020, 0.010], atol=2e-9)
+
+
+def _dxf(tmp_path, build, name: str = "d.dxf", insunits: int = 4):
+    doc = ezdxf.new()
+    doc.header["$INSUNITS"] = insunits
+    build(doc, doc.modelspace())
+    f = tmp_path / name
+    doc.saveas(f)
+    return f, doc
+
+
+def _ezdxf_points(doc, t0: float | None = None, t1: float | None = None, n: int = 20001):
+    """The SPLINE's own points by ezdxf, mm, over [t0, t1] (default its valid domain)."""
+    bs = doc.modelspace().query("SPLINE")[0].construction_tool()
+    k = list(bs.knots())
+    lo = k[bs.degree] if t0 is None else t0
+    hi = k[len(bs.control_points)] if t1 is None else t1
+    return np.array([[v[0], v[1]] for v in bs.points(np.linspace(lo, hi, n))])
+
+
+def test_a_closed_periodic_spline_is_read_closed_on_its_own_domain(tmp_path):
+    """A closed spline (flags 3, unclamped knots 0 … 14) was read from t = 0 as an open curve
+    from a control point, 118 mm long instead of 56.7 mm. Its domain is [t_p, t_n]: closed, and
+    on the curve ezdxf evaluates there."""
+    cp = [(10 * math.cos(a), 10 * math.sin(a), 0) for a in np.linspace(0, 2 * math.pi, 8,
+                                                                          endpoint=False)]
+    f, doc = _dxf(tmp_path, lambda d, m: m.add_spline().set_closed(cp, degree=3))
+    loc = cad_locus(f)
+    dense = _ezdxf_points(doc) * 1e-3
+    assert loc.params["fit"]["closed"]
+    assert loc.length == pytest.approx(np.sum(np.hypot(*np.diff(dense, axis=0).T)), rel=1e-6)
+    assert loc.distance(dense - dense[0]).max() < 2e-6
+
+
+def test_spline_degree_one_and_c0_knots_are_lines_and_corners(tmp_path):
+    """A degree-1 spline crashed inside ezdxf (IndexError); it is the polyline of its control
+    points. A degree-2 spline with a double inner knot has a real corner there (90° at
+    (10, 10) mm); it was refused as a 'near-cusp' at another place. It is split there and the
+    corner rounded like any other junction."""
+    pts = [(0, 0), (10, 0), (10, 10), (20, 10)]
+    f, _ = _dxf(tmp_path, lambda d, m: m.add_open_spline(pts, degree=1), "d1.dxf")
+    g, _ = _dxf(tmp_path, lambda d, m: m.add_lwpolyline(pts), "lw.dxf")
+    a, b = cad_locus(f), cad_locus(g)
+    assert a.params["fit"]["pieces"]["lines"] == 3
+    assert a.length == pytest.approx(b.length, rel=1e-12)
+    s = np.linspace(0.0, b.length, 500)
+    np.testing.assert_allclose(a.point(s), b.point(s), atol=1e-12)
+    knots = [0, 0, 0, 1, 1, 2, 2, 2]
+    h, doc = _dxf(tmp_path, lambda d, m: m.add_open_spline(
+        [(0, 0), (10, 0), (10, 10), (20, 10), (30, 0)], degree=2, knots=knots), "c0.dxf")
+    loc = cad_locus(h)
+    corners = loc.params["fit"]["corners"]
+    assert len(corners) == 1 and abs(corners[0]["turn_deg"]) == pytest.approx(90.0, abs=1e-6)
+    assert corners[0]["point_m"] == pytest.approx([0.010, 0.010], abs=1e-9)
+    # away from the rounding the locus is the spline
+    far = _ezdxf_points(doc) * 1e-3
+    far = far[np.hypot(*(far - [0.010, 0.010]).T) > 0.008]
+    assert loc.distance(far).max() < 2e-6
+
+
+def test_a_spline_whose_end_control_points_coincide_is_read(tmp_path):
+    """A clamped spline whose first two control points coincide has a zero tangent at its
+    start (refused before); the second is moved 0.44 µm towards the third, the report counts
+    it, and the locus stays within that plus the fit tolerance of ezdxf's curve."""
+    f, doc = _dxf(tmp_path, lambda d, m: m.add_open_spline(
+        [(0, 0), (0, 0), (10, 10), (20, 0), (30, 5)], degree=3))
+    loc = cad_locus(f)
+    assert loc.params["fit"]["retracted_handles_moved"] == 1
+    dense = _ezdxf_points(doc, n=4001) * 1e-3
+    assert loc.distance(dense).max() <= 4 / 9 * 1e-6 + FitSettings().tol
+
+
+@pytest.mark.parametrize("what, build", [
+    ("LINE", lambda d, m: m.add_line((0, 0, 0), (10, 0, 10))),
+    ("LINE", lambda d, m: m.add_line((0, 0, 0), (0, 0, 10))),     # once dropped unreported
+    ("SPLINE", lambda d, m: m.add_open_spline([(0, 0, 0), (10, 10, 10), (20, -10, 20),
+                                               (30, 0, 30)], degree=3)),
+    ("ELLIPSE", lambda d, m: m.add_ellipse((0, 0, 0), (20, 0, 0), 0.5, 0, math.pi,
+                                           dxfattribs={"extrusion": (0, -0.6, 0.8)})),
+])
+def test_entities_out_of_the_xy_plane_are_refused(tmp_path, what, build):
+    """A 3-D line was read as its projection (10 mm for 14.1), a vertical one vanished, a
+    tilted ellipse was read flat with the wrong minor axis: refused, naming the entity."""
+    f, _ = _dxf(tmp_path, build)
+    with pytest.raises(FileFormatError, match=rf"{what} #0 .* is not in the XY plane"):
+        cad_locus(f)
+
+
+def test_hidden_layers_zero_circles_bad_numbers_and_unit_codes(tmp_path):
+    """A construction line on a layer switched off was chained into the contour (an extra
+    40 mm leg): it is left out and counted, unless --layer names its layer. A circle of zero
+    radius crashed (ZeroDivisionError): counted as not read. A LINE with a NaN coordinate was
+    dropped unreported: refused naming it. $INSUNITS 13 (µm) was 'no usable units'."""
+    def build(d, m):
+        d.layers.add("constr")
+        m.add_line((0, 0), (20, 0), dxfattribs={"layer": "cut"})
+        m.add_line((20, 0), (20, 20), dxfattribs={"layer": "cut"})
+        m.add_line((20, 20), (60, 20), dxfattribs={"layer": "constr"})
+        m.add_circle((5, 5), 0.0, dxfattribs={"layer": "cut"})
+        lay = d.layers.get("constr")
+        lay.off()
+        lay.freeze()
+    f, _ = _dxf(tmp_path, build)
+    loc = cad_locus(f)
+    assert loc.length < 0.040           # the two visible legs, rounded: no 40 mm leg
+    assert loc.params["source"]["not_read"] == {"CIRCLE of zero radius": 1,
+                                                "pieces on layers that are off or frozen": 1}
+    assert cad_locus(f, layer="constr").length == pytest.approx(0.040, rel=1e-12)
+    g, _ = _dxf(tmp_path, lambda d, m: (m.add_line((0, 0), (10, 0)),
+                                        m.add_line((10, 0), (float("nan"), 0))), "nan.dxf")
+    with pytest.raises(FileFormatError, match=r"LINE #1 .* not a finite number \(nan, 0"):
+        cad_locus(g)
+    h, _ = _dxf(tmp_path, lambda d, m: m.add_circle((0, 0), 10_000), "um.dxf", insunits=13)
+    assert cad_locus(h).length == pytest.approx(2 * math.pi * 0.01, rel=1e-12)

@@ -95,3 +95,20 @@ def test_recording_shows_the_given_points(tmp_path):
     ents = set(list_entities(path))
     assert "/gantry/locus/given" in ents and "/gantry/locus/objective" in ents
     assert len(plan.params["locus"]["given_points_m"]) == 41
+
+
+def test_a_locus_in_metres_read_as_millimetres_is_named_as_such(tmp_path):
+    """The other way round: a 20 mm circle in metres read with --units mm was planned as a
+    circle of 20 µm, without a word. A file's locus under 0.1 mm is refused, naming the likely
+    unit; read in inches or centimetres, the same numbers give the circle in those units."""
+    f = tmp_path / "circle_m.csv"
+    _circle_csv(f, 0.01)
+    for units, span in (("mm", r"0\.02 × 0\.02"), ("um", r"2e-05 × 2e-05")):
+        with pytest.raises(ParameterError, match=rf"spans {span} mm \(read in {units}\) — "
+                           r"smaller than 0\.1 mm.*is it in metres\? use --units m"):
+            gantry.plan_from_args(_args(gantry, locus=f, planner="optimal", units=units))
+    g = tmp_path / "circle.csv"
+    _circle_csv(g, 1.0)
+    for units, scale in (("cm", 0.01), ("in", 0.0254)):
+        plan = gantry.plan_from_args(_args(gantry, locus=g, planner="optimal", units=units))
+        assert plan.params["locus"]["length_m"] == pytest.approx(2 * math.pi * scale, rel=1e-6)

@@ -222,8 +222,8 @@ def test_bad_settings(kw, match):
 def test_bad_units_and_files(tmp_path):
     f = tmp_path / "c.csv"
     f.write_text("x,y\n0,0\n1,0\n1,1\n")
-    with pytest.raises(ParameterError, match="units must be one of m, mm, got 'in'"):
-        csv_locus(f, units="in")
+    with pytest.raises(ParameterError, match="units must be one of m, cm, mm, um, in, got 'ft'"):
+        csv_locus(f, units="ft")
     f.write_text("x,y\n0,0\n1,0\n0,0\n")
     with pytest.raises(FileFormatError, match="reverses at row 3"):
         csv_locus(f)

@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from models.errors import FileFormatError, ParameterError
-from planners.locus import Locus, csv_locus, s_locus, v_locus
+from planners.locus import UNITS, Locus, csv_locus, s_locus, v_locus
 
 if TYPE_CHECKING:
     from models.arm import DualArmParams
@@ -35,7 +35,7 @@ def add_locus_arguments(p: argparse.ArgumentParser) -> None:
                         "contour of an SVG or DXF drawing; taken relative to its start "
                         "(default s)")
     g = p.add_argument_group("loci from files (--locus FILE)")
-    g.add_argument("--units", choices=("m", "mm"), default=None,
+    g.add_argument("--units", choices=tuple(UNITS), default=None,
                    help="unit of the file's numbers (default: m for CSV, the drawing's own for "
                         "SVG/DXF)")
     g.add_argument("--corner-radius", type=float, default=0.005, metavar="M",
@@ -102,18 +102,36 @@ def locus_span(locus: Locus) -> tuple[float, float]:
     return float(ext[0]), float(ext[1])
 
 
+#: a locus from a file spanning less than this, m, is refused as a likely unit mistake (a
+#: drawing in metres read in millimetres: a 20 mm circle became one of 20 µm, and planned)
+MIN_SPAN = 1e-4
+
+
 def check_locus_size(locus: Locus, room: tuple[float, float], what: str) -> None:
     """Refuse a locus whose span exceeds ``room`` (width, height, m) — the most relative motion
     the rig can make — naming the likely unit mistake (a drawing in millimetres read as
     metres, or the other way)."""
     w, h = locus_span(locus)
-    if w <= room[0] * (1 + 1e-9) and h <= room[1] * (1 + 1e-9):
-        return
     src = (locus.params.get("source") or {}) if isinstance(locus.params, dict) else {}
     units = src.get("units")
+    if src and max(w, h) < MIN_SPAN:     # a file's locus this small is a unit mistake
+        if units == "drawing":
+            hint = "; check the drawing's units, or give them with --units"
+        elif units != "m" and w * 1e3 <= room[0] and h * 1e3 <= room[1]:
+            hint = "; is it in metres? use --units m"
+        else:
+            hint = ""
+        read = "the drawing's units" if units == "drawing" else units
+        raise ParameterError(f"the locus {locus.name!r} spans {w * 1e3:.3g} × {h * 1e3:.3g} mm "
+                             f"(read in {read}) — smaller than {MIN_SPAN * 1e3:g} mm, too small "
+                             f"to be meant for these rigs{hint}")
+    if w <= room[0] * (1 + 1e-9) and h <= room[1] * (1 + 1e-9):
+        return
     hint = ""
     if units != "mm" and w * 1e-3 <= room[0] and h * 1e-3 <= room[1]:
         hint = "; is it in millimetres? use --units mm"
+    elif units == "drawing":
+        hint = "; check the drawing's units, or give them with --units"
     raise ParameterError(f"the locus {locus.name!r} spans {w:.4g} × {h:.4g} m — larger than "
                          f"{what} ({room[0]:.3g} × {room[1]:.3g} m){hint}")
 
