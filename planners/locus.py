@@ -618,6 +618,7 @@ def refuse_swallowing_corner(phi: float, radius: float, cap_in: float, cap_out: 
 
 def polyline_locus(points: Any, corner_radius: float, name: str = "polyline",
                    params: dict | None = None, source: str = "points",
+                   rows: Any = None,
                    keep_shape: bool = True) -> Locus:
     """A polyline whose interior corners are replaced by tangent circular arcs.
 
@@ -635,8 +636,10 @@ def polyline_locus(points: Any, corner_radius: float, name: str = "polyline",
     Args:
         points: shape (N, 2), m, N ≥ 2; taken relative to the first point.
         corner_radius: m, > 0.
-        source: ``"row"`` to name points by CSV row (header = row 1, no blank lines) in
-            error messages, else points are named by 0-based index.
+        source: ``"row"`` to name points by CSV row (header = row 1) in error messages,
+            else points are named by 0-based index.
+        rows: with ``"row"``, the file line of each point (blank lines skipped; default:
+            point j on line j + 2).
         keep_shape: refuse a clipped corner that would lose the polyline's shape
             (:func:`refuse_swallowing_corner`); False clips it anyway — still a valid locus,
             for tests that want planners on every chain of lines and arcs.
@@ -650,7 +653,9 @@ def polyline_locus(points: Any, corner_radius: float, name: str = "polyline",
     lens = np.hypot(seg[:, 0], seg[:, 1])
     scale = max(1.0, float(np.abs(pts).max()))
     def label(j: int) -> str:  # j: 0-based point index
-        return f"row {j + 2}" if source == "row" else f"point {j}"
+        if source != "row":
+            return f"point {j}"
+        return f"row {int(rows[j]) if rows is not None else j + 2}"
 
     for k, L in enumerate(lens):
         if L <= 1e-12 * scale:
@@ -705,6 +710,29 @@ def polyline_locus(points: Any, corner_radius: float, name: str = "polyline",
     return arc_chain(float(h[0]), pieces, name=name, params=info)
 
 
+def _check_csv_header(path: Path) -> None:
+    """Refuse a locus CSV whose first line is not the header ``x,y`` before its rows are
+    read, saying why when the cause is plain (another separator, a comment line): the rows'
+    parse error ("column 'x;y' is not a number") pointed at the wrong line."""
+    if not path.is_file():
+        return                       # read_numeric_csv names the missing file
+    with open(path, "rb") as fh:
+        first = fh.readline(4096).decode("utf-8", errors="replace").removeprefix("\ufeff")
+    head = first.strip()
+    cols = [c.strip().lower() for c in head.split(",")]
+    if cols == ["x", "y"]:
+        return
+    why = ""
+    for sep, name in ((";", "semicolons"), ("\t", "tabs"), ("|", "bars")):
+        if len(cols) == 1 and [c.strip().lower() for c in head.split(sep)] == ["x", "y"]:
+            why = f": the file is separated by {name}; use commas"
+    if head.startswith("#"):
+        why = ": the first line must be the header (comment lines are not read)"
+    elif not head:
+        why = ": the first line is blank"
+    raise FileFormatError(f"{path}:1: header must be 'x,y', got {head[:60]!r}{why}")
+
+
 def csv_locus(path: str | Path, corner_radius: float = 0.005, units: str = "m",
               corner_angle: float | None = None, fit_tol: float | None = None,
               smooth: float = 0.0) -> Locus:
@@ -732,7 +760,8 @@ def csv_locus(path: str | Path, corner_radius: float = 0.005, units: str = "m",
 
     path = Path(path)
     scale = unit_scale(units)
-    header, data = read_numeric_csv(path, max_rows=MAX_CSV_POINTS)
+    _check_csv_header(path)
+    header, data, lines = read_numeric_csv(path, max_rows=MAX_CSV_POINTS, lines=True)
     if [h.lower() for h in header] != ["x", "y"]:
         raise FileFormatError(f"{path}: header must be 'x,y', got {','.join(header)!r}")
     if data.shape[0] < 2:
@@ -748,7 +777,7 @@ def csv_locus(path: str | Path, corner_radius: float = 0.005, units: str = "m",
     try:
         return points_locus(data * scale, settings, name=path.stem,
                             params={"shape": "csv", "file": str(path), "source": source},
-                            source="row")
+                            source="row", rows=lines)
     except ParameterError as e:
         raise FileFormatError(f"{path}: {e}") from None
 
@@ -756,8 +785,7 @@ def csv_locus(path: str | Path, corner_radius: float = 0.005, units: str = "m",
 #: Most points a CSV locus may hold (a spline through more would take gigabytes).
 MAX_CSV_POINTS = 1_000_000
 
-#: Length units a locus file may be given in, and their size in metres.
-#: units a locus file may be given in (--units), metres per unit
+#: Length units a locus file may be given in (--units), and their size in metres.
 UNITS = {"m": 1.0, "cm": 1e-2, "mm": 1e-3, "um": 1e-6, "in": 0.0254}
 
 

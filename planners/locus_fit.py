@@ -1114,7 +1114,8 @@ def _refuse_near_repeats(pts: np.ndarray, lens: np.ndarray, corner_angle: float,
 
 
 def points_locus(points: Any, settings: FitSettings = FitSettings(), name: str = "points",
-                 params: dict | None = None, source: str = "points") -> Locus:
+                 params: dict | None = None, source: str = "points", rows: Any = None
+                 ) -> Locus:
     """The smooth locus through ``points`` (N, 2), m (see the module docstring).
 
     A polyline all of whose vertices are corners or exactly straight is
@@ -1124,6 +1125,7 @@ def points_locus(points: Any, settings: FitSettings = FitSettings(), name: str =
         points: shape (N, 2), N ≥ 2; taken relative to the first point.
         settings: corner threshold and radius, fit tolerances.
         source: ``"row"`` names points by CSV row in messages (header = row 1).
+        rows: the file line of each point (blank lines skipped), for those names.
     Returns:
         the locus; ``params["fit"]`` reports the fit (module docstring).
     """
@@ -1133,7 +1135,9 @@ def points_locus(points: Any, settings: FitSettings = FitSettings(), name: str =
     pts = pts - pts[0]
 
     def label(jx: int) -> str:
-        return f"row {jx + 2}" if source == "row" else f"point {jx}"
+        if source != "row":
+            return f"point {jx}"
+        return f"row {int(rows[jx]) if rows is not None else jx + 2}"
 
     seg = np.diff(pts, axis=0)
     lens = np.hypot(seg[:, 0], seg[:, 1])
@@ -1164,7 +1168,8 @@ def points_locus(points: Any, settings: FitSettings = FitSettings(), name: str =
     if not all_straight:
         _refuse_near_repeats(pts, lens, settings.corner_angle, label)
     if all_straight and not smooth_close:
-        loc = polyline_locus(pts, settings.corner_radius, name=name, params=info, source=source)
+        loc = polyline_locus(pts, settings.corner_radius, name=name, params=info, source=source,
+                             rows=rows)
         poly = {"kind": "polyline", "closed": bool(closed), "smooth_close": False,
                "corners": [{"index": int(c), "turn_deg": float(math.degrees(turns[c - 1]))}
                            for c in corner_idx],

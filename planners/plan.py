@@ -42,7 +42,7 @@ import re
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator, Mapping, Protocol, Sequence, TypeVar
+from typing import Any, Iterator, Literal, Mapping, Protocol, Sequence, TypeVar, overload
 
 import numpy as np
 
@@ -823,8 +823,24 @@ def _line_of_row(block: bytes, lineno: int, k: int) -> int:
     return lineno + block.count(b"\n")
 
 
-def read_numeric_csv(path: str | Path, max_rows: int | None = None) -> tuple[list[str], np.ndarray]:
-    """Read a UTF-8 CSV with one header row and numeric rows; returns (header, data (N, C)).
+def _lines_of_rows(block: bytes, lineno: int, n: int) -> np.ndarray:
+    """File line of each of the ``n`` rows in ``block`` (blank lines skipped)."""
+    total = block.count(b"\n") + (0 if block.endswith(b"\n") else 1)
+    if total == n:                      # no blank lines: consecutive
+        return np.arange(lineno, lineno + n)
+    return np.array([lineno + i for i, raw in enumerate(block.split(b"\n")) if raw.strip()])
+
+
+@overload
+def read_numeric_csv(path: str | Path, max_rows: int | None = ...,
+                     lines: Literal[False] = ...) -> tuple[list[str], np.ndarray]: ...
+@overload
+def read_numeric_csv(path: str | Path, max_rows: int | None = ..., *,
+                     lines: Literal[True]) -> tuple[list[str], np.ndarray, np.ndarray]: ...
+def read_numeric_csv(path: str | Path, max_rows: int | None = None, lines: bool = False
+                     ) -> Any:
+    """Read a UTF-8 CSV with one header row and numeric rows; returns (header, data (N, C)),
+    and with ``lines`` the file line of each row (N,), since blank lines are skipped.
 
     A leading byte-order mark is ignored. Raises :class:`FileFormatError` naming the file,
     the line and the column on bad data (non-UTF-8 bytes, a column name twice, a wrong number
@@ -836,6 +852,7 @@ def read_numeric_csv(path: str | Path, max_rows: int | None = None) -> tuple[lis
         raise FileFormatError(f"{str(path)!r} does not exist")
     reader = _CsvReader(path, strip_bom=True)
     parts: list[np.ndarray] = []
+    where: list[np.ndarray] = []
     k = 0
     try:
         for lineno, block, a in reader.blocks():
@@ -845,12 +862,17 @@ def read_numeric_csv(path: str | Path, max_rows: int | None = None) -> tuple[lis
                                       f"allowed (reading stopped here)")
             if a.shape[0]:
                 parts.append(a)
+                if lines:
+                    where.append(_lines_of_rows(block, lineno, a.shape[0]))
             k += a.shape[0]
     finally:
         reader.close()
     if not parts:
         raise FileFormatError(f"{path}: no data rows")
-    return reader.header, parts[0] if len(parts) == 1 else np.concatenate(parts)
+    data = parts[0] if len(parts) == 1 else np.concatenate(parts)
+    if lines:
+        return reader.header, data, np.concatenate(where)
+    return reader.header, data
 
 
 def _jsonable(obj: Any) -> Any:

@@ -502,3 +502,22 @@ def test_a_d_shape_keeps_the_default_corner_radius():
     loc = points_locus(np.vstack([arc, side]))
     assert len(loc.params["fit"]["corners"]) == 1
     assert 0.8 * (math.pi * 0.01 + 0.02) < loc.length < math.pi * 0.01 + 0.02
+
+
+def test_csv_rows_are_named_by_their_file_line_and_bad_headers_say_why(tmp_path):
+    """Blank lines are skipped, and messages once counted rows as if they were not there
+    ("row 5 repeats row 4" for lines 7 and 6). A header with another separator or a comment
+    line first got a row-level parse error ("column 'x;y' is not a number")."""
+    f = tmp_path / "c.csv"
+    f.write_text("x,y\n0,0\n\n\n0.01,0\n0.01,0.01\n0.01,0.01\n0,0.02\n")
+    with pytest.raises(FileFormatError, match="row 7 repeats the point of row 6"):
+        csv_locus(f)
+    f.write_text("x,y\r\n0,0\r\n\r\n0.01,0\r\n0.01,0\r\n")
+    with pytest.raises(FileFormatError, match="row 5 repeats the point of row 4"):
+        csv_locus(f)
+    for text, why in (("x;y\n0;0\n1;0\n", "separated by semicolons; use commas"),
+                      ("x\ty\n0\t0\n1\t0\n", "separated by tabs; use commas"),
+                      ("# a circle\nx,y\n0,0\n1,0\n", r"comment lines are not read")):
+        f.write_text(text)
+        with pytest.raises(FileFormatError, match=rf"c\.csv:1: header must be 'x,y', got .*{why}"):
+            csv_locus(f)
