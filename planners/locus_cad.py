@@ -533,8 +533,16 @@ def _mm(p: np.ndarray) -> str:
 
 def _check_gaps(path: Path, c: Contour, others: list[Contour], gap_tol: float) -> None:
     """Refuse a contour with an open end near another end (a gap larger than ``gap_tol``)."""
+    gap = _gap_of(c, others, gap_tol)
+    if gap is not None:
+        raise FileFormatError(f"{path}: the contour has {gap}")
+
+
+def _gap_of(c: Contour, others: list[Contour], gap_tol: float) -> str | None:
+    """"a gap of … mm between … and …" when an open end of ``c`` lies within 2 % of its
+    size of another end (its own other end, or one of ``others``), farther than ``gap_tol``."""
     if c.closed(gap_tol):
-        return
+        return None
     near = 0.02 * max(c.size(), 1e-12)
     ends = [(c.start, f"the start of {c.pieces[0].label}"), (c.end, f"the end of {c.pieces[-1].label}")]
     cands = list(ends)
@@ -547,10 +555,10 @@ def _check_gaps(path: Path, c: Contour, others: list[Contour], gap_tol: float) -
                 continue
             d = float(np.hypot(*(q - p)))
             if gap_tol < d <= near:
-                raise FileFormatError(
-                    f"{path}: the contour has a gap of {d * 1e3:.4g} mm between {what} at "
-                    f"{_mm(p)} and {other} at {_mm(q)} (more than the gap tolerance "
-                    f"{gap_tol * 1e3:.4g} mm): close it in the drawing or raise --gap-tol")
+                return (f"a gap of {d * 1e3:.4g} mm between {what} at {_mm(p)} and {other} at "
+                        f"{_mm(q)} (more than the gap tolerance {gap_tol * 1e3:.4g} mm): close "
+                        f"it in the drawing or raise --gap-tol")
+    return None
 
 
 def describe_contours(contours: list[Contour], gap_tol: float) -> list[str]:
@@ -607,9 +615,14 @@ def cad_locus(path: str | Path, settings: FitSettings = FitSettings(), units: st
     contours = chain_pieces(pieces, gap_tol)
     if contour is None:
         if len(contours) > 1:
+            # open pieces of one contour that a gap split apart: the gap is the news
+            gaps = [f"  contour {i} has {g}" for i, c in enumerate(contours)
+                    if (g := _gap_of(c, contours, gap_tol)) is not None]
             raise FileFormatError(
                 f"{path} holds {len(contours)} contours; choose one with --contour INDEX or "
-                f"--layer NAME:\n" + "\n".join(describe_contours(contours, gap_tol)))
+                f"--layer NAME:\n" + "\n".join(describe_contours(contours, gap_tol))
+                + ("\nsome may be one contour broken by a gap:\n" + "\n".join(gaps)
+                   if gaps else ""))
         contour = 0
     if not 0 <= contour < len(contours):
         raise FileFormatError(f"{path}: --contour must lie in 0 … {len(contours) - 1}, got "

@@ -1296,8 +1296,10 @@ def fit_summary(params: dict) -> list[str]:
                      f"{f.get('retracted_handle_shift_m', 0.0) * 1e6:.3g} µm off it along the "
                      f"curve's tangent")
     if f.get("fit_tol_met") is False:
-        lines.append(f"warning: the clothoid spline stopped at {MAX_PIECES} pieces per stretch short of its "
-                     "tolerances (noisy points? --smooth M fits a smoothing spline)")
+        hint = ("a curve of the drawing too intricate for them? a larger --fit-tol"
+                if isinstance(pc, dict) else "noisy points? --smooth M fits a smoothing spline")
+        lines.append(f"warning: the clothoid spline stopped at {MAX_PIECES} pieces per stretch "
+                     f"short of its tolerances ({hint})")
     cs = f.get("corners") or []
     if cs:
         why = ("where the tangent turns" if isinstance(pc, dict)

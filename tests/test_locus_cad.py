@@ -551,3 +551,23 @@ def test_hidden_layers_zero_circles_bad_numbers_and_unit_codes(tmp_path):
         cad_locus(g)
     h, _ = _dxf(tmp_path, lambda d, m: m.add_circle((0, 0), 10_000), "um.dxf", insunits=13)
     assert cad_locus(h).length == pytest.approx(2 * math.pi * 0.01, rel=1e-12)
+
+
+def test_a_contour_broken_by_gaps_is_reported_as_gaps_not_just_as_contours(tmp_path):
+    """A slot whose two junctions leave 0.04 mm gaps chains into two open contours; the
+    refusal listed them as a choice and said nothing of the gaps until one was chosen. It
+    now names the gaps in the same message."""
+    def build(d, m):
+        m.add_line((0, -10), (30, -10))
+        m.add_arc((30, 0), 10, -90, 90)
+        m.add_line((30, 10), (0, 10))
+        m.add_arc((0, 0), 10, 90, 270)
+        for e in m:      # open the two junctions at the right half circle's ends by 0.04 mm
+            if e.dxftype() == "LINE":
+                s, t = e.dxf.start, e.dxf.end
+                e.dxf.start, e.dxf.end = ((s[0] - 0.04, s[1]) if s[0] > 15 else s,
+                                          (t[0] - 0.04, t[1]) if t[0] > 15 else t)
+    f, _ = _dxf(tmp_path, build)
+    with pytest.raises(FileFormatError, match=r"(?s)holds 2 contours.*one contour broken by a "
+                                              r"gap:\n  contour 0 has a gap of 0\.04 mm"):
+        cad_locus(f)
