@@ -616,13 +616,13 @@ def cad_locus(path: str | Path, settings: FitSettings = FitSettings(), units: st
     if contour is None:
         if len(contours) > 1:
             # open pieces of one contour that a gap split apart: the gap is the news
-            gaps = [f"  contour {i} has {g}" for i, c in enumerate(contours)
-                    if (g := _gap_of(c, contours, gap_tol)) is not None]
+            notes = [f"  contour {i} has {g}" for i, oc in enumerate(contours)
+                     if (g := _gap_of(oc, contours, gap_tol)) is not None]
             raise FileFormatError(
                 f"{path} holds {len(contours)} contours; choose one with --contour INDEX or "
                 f"--layer NAME:\n" + "\n".join(describe_contours(contours, gap_tol))
-                + ("\nsome may be one contour broken by a gap:\n" + "\n".join(gaps)
-                   if gaps else ""))
+                + ("\nsome may be one contour broken by a gap:\n" + "\n".join(notes)
+                   if notes else ""))
         contour = 0
     if not 0 <= contour < len(contours):
         raise FileFormatError(f"{path}: --contour must lie in 0 … {len(contours) - 1}, got "
