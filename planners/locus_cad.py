@@ -287,6 +287,10 @@ def svg_pieces(path: Path, units: str | None) -> tuple[list[Piece], dict[str, in
             if isinstance(el, (se.SVGText, se.SVGImage)):
                 ignored[type(el).__name__] = ignored.get(type(el).__name__, 0) + 1
             continue
+        if str(el.values.get("visibility", "")).strip() in ("hidden", "collapse"):
+            # not drawn (svgelements already leaves out display:none, <defs> and clip paths)
+            ignored["hidden shapes"] = ignored.get("hidden shapes", 0) + 1
+            continue
         # the layer: Inkscape's layer label (inherited by the layer's elements), else the id
         ident = str(getattr(el, "id", None) or "")
         layer = str(el.values.get(_INKSCAPE_LABEL) or ident)

@@ -571,3 +571,17 @@ def test_a_contour_broken_by_gaps_is_reported_as_gaps_not_just_as_contours(tmp_p
     with pytest.raises(FileFormatError, match=r"(?s)holds 2 contours.*one contour broken by a "
                                               r"gap:\n  contour 0 has a gap of 0\.04 mm"):
         cad_locus(f)
+
+
+def test_svg_shapes_that_are_not_drawn_are_not_read(tmp_path):
+    """A hidden Inkscape layer (display:none), <defs> and clip paths were already left out;
+    a shape with visibility hidden (attribute or style) was read as a second contour. It is
+    left out and counted."""
+    body = ('<defs><path id="p1" d="M 0,0 L 50,50"/></defs>'
+            '<g style="display:none"><path d="M 10,10 L 90,10"/></g>'
+            '<path d="M 10,50 L 40,50 L 40,80 Z"/>'
+            '<path d="M 60,60 L 70,60" visibility="hidden"/>'
+            '<path d="M 60,70 L 70,70" style="visibility:hidden"/>')
+    loc = cad_locus(svg(tmp_path, body))
+    assert loc.params["source"]["not_read"] == {"hidden shapes": 2}
+    assert loc.params["fit"]["closed"]
