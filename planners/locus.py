@@ -30,6 +30,7 @@ The thesis's two loci:
 
 from __future__ import annotations
 
+import csv
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -719,7 +720,7 @@ def _check_csv_header(path: Path) -> None:
     with open(path, "rb") as fh:
         first = fh.readline(4096).decode("utf-8", errors="replace").removeprefix("\ufeff")
     head = first.strip()
-    cols = [c.strip().lower() for c in head.split(",")]
+    cols = [c.strip().lower() for c in next(csv.reader([head]), [])]
     if cols == ["x", "y"]:
         return
     why = ""

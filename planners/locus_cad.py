@@ -210,6 +210,9 @@ def _bezier_piece(label: str, layer: str, ctrl: np.ndarray, where: str) -> Piece
     size = max(float(np.ptp(c, axis=0).max()), 1e-300)
     d = c[-1] - c[0]
     chord = float(np.hypot(*d))
+    if chord <= RETRACTED_HANDLE * size:     # back to its start: along its farthest point
+        d = c[int(np.argmax(np.hypot(*(c - c[0]).T)))] - c[0]
+        chord = float(np.hypot(*d))
     if chord > 0:
         u = d / chord
         off = (c - c[0]) @ np.array([-u[1], u[0]])
@@ -219,8 +222,8 @@ def _bezier_piece(label: str, layer: str, ctrl: np.ndarray, where: str) -> Piece
             raise FileFormatError(
                 f"{where}: a straight Bézier from ({c[0][0]:.6g}, {c[0][1]:.6g}) to "
                 f"({c[-1][0]:.6g}, {c[-1][1]:.6g}) m runs back along itself (a handle lies "
-                f"beyond its end point): the motion would stop and reverse there; draw it as "
-                f"lines (points in m, y up)")
+                f"beyond an end point, or it returns to its start): the motion would stop and "
+                f"reverse there; draw it as lines (points in m, y up)")
     moved = 0
     n = c.shape[0] - 1
     if n == 3:
@@ -335,8 +338,10 @@ def _spline_pieces(ezdxf: Any, bs: Any, label: str, layer: str, scale: float, wh
       clamped spline, the inner part of an unclamped (periodic, closed) one, which was once
       read from t = 0 as an open curve through a control point.
     - Degree 1 is the polyline of its control points (exact lines).
-    - At an inner knot of multiplicity ≥ p the spline is only C0 there: it is split into
-      pieces, and the junction is a corner like any other.
+    - At an inner knot of multiplicity ≥ p − 1 the spline is only C1 there (its curvature
+      jumps, which no clothoid spline follows: every quadratic spline was refused as a
+      near-cusp) or C0 (a corner): it is split into pieces there, joined tangent or as a
+      corner like any other junction.
     - A clamped end whose next control point lies on it (a zero tangent) has that point
       moved :data:`HANDLE_NUDGE` × 4/9 towards the one after (no basis weight exceeds 1, so
       the curve moves by at most that); counted like a Bézier's.
@@ -372,8 +377,9 @@ def _spline_pieces(ezdxf: Any, bs: Any, label: str, layer: str, scale: float, wh
                 moved += 1
     hom = ezdxf.math.BSpline([(w * x, w * y, w) for (x, y), w in zip(xy.tolist(), ws)],
                              order=p + 1, knots=knots)
-    # inner knots where the spline is only C0: split there
-    inner_knots = sorted({t for t in knots if lo < t < hi and knots.count(t) >= p})
+    # inner knots where the spline is only C1 (its curvature jumps: a clothoid spline follows
+    # no jump) or C0 (a corner): split there; every knot of a quadratic spline
+    inner_knots = sorted({t for t in knots if lo < t < hi and knots.count(t) >= p - 1})
     cuts = [lo, *inner_knots, hi]
     out: list[Piece] = []
     for i, (a, b) in enumerate(zip(cuts[:-1], cuts[1:])):
@@ -437,6 +443,13 @@ def dxf_pieces(path: Path, units: str | None) -> tuple[list[Piece], dict[str, in
                                       f"number ({x}, {y})")
             return q
 
+        def num(v: Any, what: str, label: str = label) -> float:
+            x = float(v)
+            if not math.isfinite(x):
+                raise FileFormatError(f"{path}: {label} has {'an' if what[0] in 'aeiou' else 'a'}"
+                                      f" {what} that is not a finite number ({v})")
+            return x
+
         n_before = len(pieces)
         if kind == "LINE":
             a, b = e.dxf.start, e.dxf.end
@@ -449,15 +462,17 @@ def dxf_pieces(path: Path, units: str | None) -> tuple[list[Piece], dict[str, in
                 pieces.append(Piece(label, layer, seg=s))
         elif kind in ("ARC", "CIRCLE"):
             c = P(e.dxf.center[0], e.dxf.center[1])
-            r = float(e.dxf.radius) * scale
+            r = num(e.dxf.radius, "radius") * scale
             if not r > 0:                     # a point: nothing to follow
                 ignored[f"{kind} of zero radius"] = ignored.get(f"{kind} of zero radius", 0) + 1
                 continue
             if kind == "CIRCLE":
                 a0, sweep = 0.0, 2 * math.pi
             else:
-                a0 = math.radians(float(e.dxf.start_angle))
-                sweep = math.radians((float(e.dxf.end_angle) - float(e.dxf.start_angle)) % 360.0)
+                a_start, a_end = num(e.dxf.start_angle, "start angle"), num(e.dxf.end_angle,
+                                                                             "end angle")
+                a0 = math.radians(a_start)
+                sweep = math.radians((a_end - a_start) % 360.0)
                 sweep = sweep or 2 * math.pi
             if mir < 0:
                 a0, sweep = math.pi - a0, -sweep
@@ -467,7 +482,8 @@ def dxf_pieces(path: Path, units: str | None) -> tuple[list[Piece], dict[str, in
             if e.closed and len(v) > 1:
                 v.append(v[0])
             for i in range(len(v) - 1):
-                p, q, bulge = P(v[i][0], v[i][1]), P(v[i + 1][0], v[i + 1][1]), float(v[i][2])
+                p, q = P(v[i][0], v[i][1]), P(v[i + 1][0], v[i + 1][1])
+                bulge = num(v[i][2], f"bulge at vertex {i}")
                 lab = f"{label} vertex {i}"
                 d = q - p
                 c_len = float(np.hypot(*d))
@@ -482,14 +498,19 @@ def dxf_pieces(path: Path, units: str | None) -> tuple[list[Piece], dict[str, in
                 pieces.append(Piece(lab, layer, seg=Seg(p, heading, math.copysign(1 / rad, sweep),
                                                         abs(sweep) * rad)))
         elif kind == "SPLINE":
-            pieces.extend(_spline_pieces(ezdxf, e.construction_tool(), label, layer, scale,
-                                         f"{path}: {label}"))
+            try:
+                bs = e.construction_tool()
+            except (ezdxf.DXFError, ValueError, IndexError) as err:
+                raise FileFormatError(f"{path}: {label} is not a valid spline ({err})") from None
+            pieces.extend(_spline_pieces(ezdxf, bs, label, layer, scale, f"{path}: {label}"))
         elif kind == "ELLIPSE":
             c = P(e.dxf.center[0], e.dxf.center[1], 1.0)
             major = P(e.dxf.major_axis[0], e.dxf.major_axis[1], 1.0)
             ez = tuple(e.dxf.get("extrusion", (0, 0, 1)))
-            minor = float(e.dxf.ratio) * np.array([-major[1], major[0]]) * (1 if ez[2] >= 0 else -1)
-            t0, t1 = float(e.dxf.start_param), float(e.dxf.end_param)
+            minor = (num(e.dxf.ratio, "axis ratio") * np.array([-major[1], major[0]])
+                     * (1 if ez[2] >= 0 else -1))
+            t0, t1 = num(e.dxf.start_param, "start parameter"), num(e.dxf.end_param,
+                                                                     "end parameter")
             if t1 <= t0:
                 t1 += 2 * math.pi
             pieces.append(Piece(label, layer, curve=EllipseCurve(tuple(c), tuple(major),
@@ -539,12 +560,14 @@ def _check_gaps(path: Path, c: Contour, others: list[Contour], gap_tol: float) -
     """Refuse a contour with an open end near another end (a gap larger than ``gap_tol``)."""
     gap = _gap_of(c, others, gap_tol)
     if gap is not None:
-        raise FileFormatError(f"{path}: the contour has {gap}")
+        raise FileFormatError(f"{path}: the contour has {gap[0]}")
 
 
-def _gap_of(c: Contour, others: list[Contour], gap_tol: float) -> str | None:
-    """"a gap of … mm between … and …" when an open end of ``c`` lies within 2 % of its
-    size of another end (its own other end, or one of ``others``), farther than ``gap_tol``."""
+def _gap_of(c: Contour, others: list[Contour], gap_tol: float
+            ) -> tuple[str, frozenset[tuple[float, float]]] | None:
+    """("a gap of … mm between … and …", its two end points) when an open end of ``c`` lies
+    within 2 % of its size of another end (its own other end, or one of ``others``), farther
+    than ``gap_tol``."""
     if c.closed(gap_tol):
         return None
     near = 0.02 * max(c.size(), 1e-12)
@@ -561,7 +584,8 @@ def _gap_of(c: Contour, others: list[Contour], gap_tol: float) -> str | None:
             if gap_tol < d <= near:
                 return (f"a gap of {d * 1e3:.4g} mm between {what} at {_mm(p)} and {other} at "
                         f"{_mm(q)} (more than the gap tolerance {gap_tol * 1e3:.4g} mm): close "
-                        f"it in the drawing or raise --gap-tol")
+                        f"it in the drawing or raise --gap-tol",
+                        frozenset({(float(p[0]), float(p[1])), (float(q[0]), float(q[1]))}))
     return None
 
 
@@ -620,8 +644,13 @@ def cad_locus(path: str | Path, settings: FitSettings = FitSettings(), units: st
     if contour is None:
         if len(contours) > 1:
             # open pieces of one contour that a gap split apart: the gap is the news
-            notes = [f"  contour {i} has {g}" for i, oc in enumerate(contours)
-                     if (g := _gap_of(oc, contours, gap_tol)) is not None]
+            notes: list[str] = []
+            seen: list[frozenset[tuple[float, float]]] = []
+            for i, oc in enumerate(contours):
+                g = _gap_of(oc, contours, gap_tol)
+                if g is not None and g[1] not in seen:     # one gap: named once
+                    seen.append(g[1])
+                    notes.append(f"  contour {i} has {g[0]}")
             raise FileFormatError(
                 f"{path} holds {len(contours)} contours; choose one with --contour INDEX or "
                 f"--layer NAME:\n" + "\n".join(describe_contours(contours, gap_tol))
@@ -684,7 +713,7 @@ def cad_locus(path: str | Path, settings: FitSettings = FitSettings(), units: st
                              "radius_m": k.radius_m, "clipped": k.clipped} for k in corners],
                 "n_pieces": len(loc0.primitives),
                 "retracted_handles_moved": sum(p.retracted for p in c.pieces),
-                "retracted_handle_shift_m": HANDLE_NUDGE,
+                "retracted_curve_shift_m": HANDLE_NUDGE * 4 / 9,
                 **self_contacts(loc0)}
     loc0.params["fit"] = fit_info     # the locus's own params dict, filled in before it is returned
     return loc0

@@ -758,8 +758,9 @@ def join_with_corners(runs: list[list[Seg]], corner_at: list[tuple[int, tuple[fl
     that fits). Where the runs leave a gap (a drawing's pieces within its gap tolerance) the
     cut is at least :func:`bridge_cut`, so that the arcs bridging it stay about as gentle as
     ``radius`` (a 0.1 µm gap at a 10⁻⁵ rad kink once got a 31 nm rounding, curvature 3·10⁷
-    1/m); a junction that only bridges a gap is no corner, and its cut is shortened rather
-    than refused where a curved neighbour cannot give it."""
+    1/m); a junction that only bridges a gap is no corner. Where the neighbours cannot give
+    that cut (too short, or curved more than the corner rule allows) the gap is closed by
+    shifting what follows instead, as a gap within :data:`GAP_SHIFT` always is."""
     runs = [list(r) for r in runs]
     n = len(runs)
     corners: list[Corner] = []
@@ -768,6 +769,7 @@ def join_with_corners(runs: list[list[Seg]], corner_at: list[tuple[int, tuple[fl
     joins: list[tuple[float, float, float] | None] = []
     refused: list[CornerRefusal] = []
     lens = [chain_length(r) for r in runs]
+    shifted = [False] * n     # junction k closes its gap by shifting run k + 1 and after
     for k in range(n - 1):
         phi = _wrap(runs[k + 1][0].heading - runs[k][-1].end_heading)
         if abs(phi) >= math.pi - 1e-6:
@@ -776,24 +778,25 @@ def join_with_corners(runs: list[list[Seg]], corner_at: list[tuple[int, tuple[fl
         gap = float(np.hypot(*(np.asarray(runs[k + 1][0].start, dtype=float)
                                - runs[k][-1].end)))
         bridge = bridge_cut(gap, radius)
+        left = lens[k] if k == 0 else 0.5 * lens[k]
+        right = lens[k + 1] if k + 1 == n - 1 else 0.5 * lens[k + 1]
+        allowed = max(CORNER_NEIGHBOUR_TURN * abs(phi), CORNER_NEIGHBOUR_TURN_MIN)
+        if bridge > 0.0 and (bridge > min(left, right)
+                             or turn_near_end(runs[k], bridge, at_end=True) > allowed
+                             or turn_near_end(runs[k + 1], bridge, at_end=False) > allowed):
+            # the neighbours cannot give the cut that bridges the gap gently (too short, or
+            # curved): it is closed by shifting what follows instead, by the gap (within the
+            # gap tolerance), and the junction is rounded as if it were closed
+            bridge = 0.0
+            shifted[k] = True
         if abs(phi) <= smooth_tol and bridge == 0.0:
             joins.append(None)
             continue
         turn_cut = radius * math.tan(0.5 * abs(phi))
         want = max(turn_cut, bridge)
-        left = lens[k] if k == 0 else 0.5 * lens[k]
-        right = lens[k + 1] if k + 1 == n - 1 else 0.5 * lens[k + 1]
         cut = min(want, left, right)
-        allowed = max(CORNER_NEIGHBOUR_TURN * abs(phi), CORNER_NEIGHBOUR_TURN_MIN)
         before = turn_near_end(runs[k], cut, at_end=True)
         after = turn_near_end(runs[k + 1], cut, at_end=False)
-        if max(before, after) > allowed and cut > turn_cut:
-            # the gap's part of the cut is no shape to keep: taken only as far as it fits
-            cut = max(min(turn_cut, cut), min(_largest_fitting_cut(runs[k], True, left, allowed),
-                                              _largest_fitting_cut(runs[k + 1], False, right,
-                                                                   allowed)))
-            before = turn_near_end(runs[k], cut, at_end=True)
-            after = turn_near_end(runs[k + 1], cut, at_end=False)
         if max(before, after) > allowed:
             fits = min(_largest_fitting_cut(runs[k], True, left, allowed),
                        _largest_fitting_cut(runs[k + 1], False, right, allowed))
@@ -805,8 +808,8 @@ def join_with_corners(runs: list[list[Seg]], corner_at: list[tuple[int, tuple[fl
                 f"the corner at {label(corner_at[k][0])} turns by {math.degrees(phi):.1f}° and "
                 f"cannot be rounded with radius {radius:g} m: the rounding would take "
                 f"{cut * 1e3:.3g} mm of the curved stretch {side} it (r·tan(|φ|/2) = "
-                f"{want * 1e3:.3g} mm wanted), which turns by {math.degrees(bent):.1f}° over "
-                f"that length, more than {CORNER_NEIGHBOUR_TURN:g} of the corner's turn "
+                f"{turn_cut * 1e3:.3g} mm wanted), which turns by {math.degrees(bent):.1f}° "
+                f"over that length, more than {CORNER_NEIGHBOUR_TURN:g} of the corner's turn "
                 f"(at least {math.degrees(CORNER_NEIGHBOUR_TURN_MIN):.1f}°: "
                 f"{math.degrees(allowed):.1f}°), so the arcs would replace part of the curve's "
                 f"shape. The largest radius that fits is about "
@@ -839,6 +842,9 @@ def join_with_corners(runs: list[list[Seg]], corner_at: list[tuple[int, tuple[fl
         nb = trimmed[k + 1]
         pb, thb = ((nb[0].start, nb[0].heading) if nb
                    else _point_along(runs[k + 1], cuts_in[k + 1]))
+        if shifted[k]:    # as if the gap were closed: run k + 1 moved onto run k's end
+            pb = np.asarray(pb, dtype=float) - (np.asarray(runs[k + 1][0].start, dtype=float)
+                                                - runs[k][-1].end)
         ta = np.array([[math.cos(tha), math.sin(tha)]])
         tb = np.array([[math.cos(thb), math.sin(thb)]])
         j, k1, l1, k2, l2, ok = biarcs(pa[None], ta, pb[None], tb)
@@ -1291,10 +1297,11 @@ def fit_summary(params: dict) -> list[str]:
                      f"{pc.get('curves', 0)} curve(s) as {spline}s within {dev:.3g} µm; {n} "
                      f"pieces; largest gap bridged {f.get('max_gap_bridged_m', 0.0) * 1e6:.3g} µm")
     if f.get("retracted_handles_moved"):
-        lines.append(f"{f['retracted_handles_moved']} Bézier handle(s) lay on their end point "
-                     f"(a zero tangent, unbounded curvature): moved "
-                     f"{f.get('retracted_handle_shift_m', 0.0) * 1e6:.3g} µm off it along the "
-                     f"curve's tangent")
+        lines.append(f"{f['retracted_handles_moved']} handle(s) or control point(s) lay on "
+                     f"their end point (a zero tangent, unbounded curvature): moved off it "
+                     f"along the curve's tangent, which moves the curve by at most "
+                     f"{f.get('retracted_curve_shift_m', 0.0) * 1e6:.3g} µm; the curvature "
+                     f"there stays large (a radius of some µm), where the motion slows down")
     if f.get("fit_tol_met") is False:
         hint = ("a curve of the drawing too intricate for them? a larger --fit-tol"
                 if isinstance(pc, dict) else "noisy points? --smooth M fits a smoothing spline")

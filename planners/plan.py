@@ -828,7 +828,9 @@ def _lines_of_rows(block: bytes, lineno: int, n: int) -> np.ndarray:
     total = block.count(b"\n") + (0 if block.endswith(b"\n") else 1)
     if total == n:                      # no blank lines: consecutive
         return np.arange(lineno, lineno + n)
-    return np.array([lineno + i for i, raw in enumerate(block.split(b"\n")) if raw.strip()])
+    # the rows the careful parser skips: blank, or every field blank ("," or '"",""')
+    return np.array([lineno + i for i, raw in enumerate(block.split(b"\n"))
+                     if raw.replace(b",", b"").replace(b'"', b"").strip()])
 
 
 @overload

@@ -339,7 +339,8 @@ def test_a_cubic_with_a_retracted_end_handle_is_read_within_the_fit_tolerance(tm
     lim = c[3] - c[1]
     assert loc.primitives[-1].end_heading == pytest.approx(math.atan2(lim[1], lim[0]), abs=1e-3)
     from planners.locus_fit import fit_summary
-    assert any("1 Bézier handle(s) lay on their end point" in ln for ln in fit_summary(loc.params))
+    assert any("1 handle(s) or control point(s) lay on their end point" in ln
+               and "by at most 0.444 µm" in ln for ln in fit_summary(loc.params))
 
 
 def test_a_straight_bezier_that_runs_back_along_itself_is_refused_naming_it(tmp_path):
@@ -585,3 +586,69 @@ def test_svg_shapes_that_are_not_drawn_are_not_read(tmp_path):
     loc = cad_locus(svg(tmp_path, body))
     assert loc.params["source"]["not_read"] == {"hidden shapes": 2}
     assert loc.params["fit"]["closed"]
+
+
+def test_quadratic_splines_and_splines_with_too_few_points(tmp_path):
+    """A quadratic spline's curvature jumps at every knot, which a clothoid spline cannot
+    follow: every one with 4 or more control points was refused as a 'near-cusp'. It is read
+    piece by piece between knots, tangent at each, open or closed, on ezdxf's curve. A spline
+    with fewer control points than its order crashed inside ezdxf; it is refused naming it."""
+    f, doc = _dxf(tmp_path, lambda d, m: m.add_open_spline([(0, 0), (10, 5), (20, 0), (30, 5)],
+                                                           degree=2))
+    loc = cad_locus(f)
+    assert loc.params["fit"]["corners"] == []
+    assert loc.distance(_ezdxf_points(doc, n=4001) * 1e-3).max() < 2e-6
+    pts = [(10 * math.cos(a), 10 * math.sin(a), 0) for a in np.arange(8) * math.pi / 4]
+    g, doc = _dxf(tmp_path, lambda d, m: m.add_spline().set_closed(pts, degree=2), "c.dxf")
+    loc = cad_locus(g)
+    dense = _ezdxf_points(doc, n=4001) * 1e-3
+    assert loc.params["fit"]["closed"] and loc.params["fit"]["corners"] == []
+    assert loc.distance(dense - dense[0]).max() < 2e-6
+    h, _ = _dxf(tmp_path, lambda d, m: m.add_open_spline([(0, 0), (10, 5), (20, 0)], degree=3),
+                "few.dxf")
+    with pytest.raises(FileFormatError, match=r"SPLINE #0 .* is not a valid spline \(got 3 "
+                                              r"control points"):
+        cad_locus(h)
+
+
+def test_a_gap_beside_a_short_piece_is_closed_by_a_shift_not_a_tight_bend(tmp_path):
+    """A 15 µm piece, then a 9 µm sideways gap to a collinear line: the bridge wanted 2√(g·r)
+    = 0.42 mm each side and got 7.5 µm, a bend of 1.2·10⁵ 1/m without a word. Where the
+    neighbours cannot give the bridge, the rest is shifted by the gap instead: straight."""
+    f, _ = _dxf(tmp_path, lambda d, m: (m.add_line((0, 0), (10, 0)),
+                                        m.add_line((10, 0), (10.015, 0)),
+                                        m.add_line((10.015, 0.009), (20, 0.009))))
+    loc = cad_locus(f)
+    assert loc.curvature_bound() == 0.0
+    assert loc.length == pytest.approx(0.020, rel=1e-9)
+
+
+def test_non_numbers_anywhere_in_a_dxf_entity_are_refused(tmp_path):
+    """A NaN arc angle, bulge or circle radius (or ellipse ratio, which ezdxf will not write)
+    made the piece's length NaN, and it was dropped without a word (the radius counted as
+    'zero'); each is refused, naming the entity and the value."""
+    cases = [("end angle", lambda m: m.add_arc((0, 0), 5, 0, float("nan"))),
+             ("bulge at vertex 0", lambda m: m.add_lwpolyline([(0, 0, 0, 0, float("nan")),
+                                                               (10, 0)], format="xyseb")),
+             ("radius", lambda m: m.add_circle((0, 0), float("nan")))]
+    for i, (what, add) in enumerate(cases):
+        f, _ = _dxf(tmp_path, lambda d, m, add=add: (add(m), m.add_line((30, 0), (40, 0))),
+                    f"n{i}.dxf")
+        with pytest.raises(FileFormatError, match=rf"#0 .* has an? {what} that is not a finite"):
+            cad_locus(f)
+
+
+def test_a_bezier_out_and_back_to_its_start_is_refused_as_reversing(tmp_path):
+    """``C 0,0 20,20 0,0``: straight out and back, its chord zero, so the straightness check
+    was skipped and the message spoke of a curvature of '0 1/m (a radius of 1e+300 m)'."""
+    for d in ("M 0,0 C 0,0 20,20 0,0", "M 0,0 C 10,10 20,20 0,0"):
+        with pytest.raises(FileFormatError, match="runs back along itself"):
+            cad_locus(svg(tmp_path, f'<path d="{d}" fill="none"/>'))
+
+
+def test_one_gap_between_two_contours_is_named_once(tmp_path):
+    f, _ = _dxf(tmp_path, lambda d, m: (m.add_line((0, 0), (10, 0)),
+                                        m.add_line((10.05, 0), (20, 5))))
+    with pytest.raises(FileFormatError) as e:
+        cad_locus(f)
+    assert str(e.value).count("has a gap of 0.05 mm") == 1

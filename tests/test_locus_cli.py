@@ -112,3 +112,13 @@ def test_a_locus_in_metres_read_as_millimetres_is_named_as_such(tmp_path):
     for units, scale in (("cm", 0.01), ("in", 0.0254)):
         plan = gantry.plan_from_args(_args(gantry, locus=g, planner="optimal", units=units))
         assert plan.params["locus"]["length_m"] == pytest.approx(2 * math.pi * scale, rel=1e-6)
+
+
+def test_the_unit_hint_names_the_unit_that_fits(tmp_path):
+    """A 20 mm circle written in millimetres read in micrometres was told 'is it in metres?',
+    which gives 20 m; the hint now names the first unit in which the numbers fit the rig."""
+    f = tmp_path / "circle_mm.csv"
+    _circle_csv(f, 10.0)
+    with pytest.raises(ParameterError, match=r"read in um\) .* is it in millimetres\? use "
+                                             r"--units mm"):
+        gantry.plan_from_args(_args(gantry, locus=f, planner="optimal", units="um"))

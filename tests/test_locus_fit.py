@@ -521,3 +521,15 @@ def test_csv_rows_are_named_by_their_file_line_and_bad_headers_say_why(tmp_path)
         f.write_text(text)
         with pytest.raises(FileFormatError, match=rf"c\.csv:1: header must be 'x,y', got .*{why}"):
             csv_locus(f)
+
+
+def test_quoted_headers_and_rows_of_blank_fields(tmp_path):
+    """A quoted header ("x","y") was read until the header check was moved before the rows;
+    it is read again. A row of blank fields (",") is skipped like a blank line, and the rows
+    after it keep their file lines in messages."""
+    f = tmp_path / "c.csv"
+    f.write_text('"x","y"\n0,0\n0.01,0\n0.01,0.01\n')
+    assert csv_locus(f).length > 0.01
+    f.write_text("x,y\n0,0\n0.005,0.001\n,\n0.01,0\n0.01,0\n0.02,0.01\n")
+    with pytest.raises(FileFormatError, match="row 6 repeats the point of row 5"):
+        csv_locus(f)

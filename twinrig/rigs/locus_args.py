@@ -107,33 +107,40 @@ def locus_span(locus: Locus) -> tuple[float, float]:
 MIN_SPAN = 1e-4
 
 
+def _unit_hint(w: float, h: float, units: str | None, room: tuple[float, float]) -> str:
+    """"; is it in U? use --units U" for the first unit (m, mm, cm, in, um) in which the
+    file's numbers give a span within ``room`` and at least :data:`MIN_SPAN`; for a drawing
+    read in its own units, a word to check them."""
+    if units == "drawing":
+        return "; check the drawing's units, or give them with --units"
+    if units not in UNITS:
+        return ""
+    names = {"m": "metres", "mm": "millimetres", "cm": "centimetres", "in": "inches",
+             "um": "micrometres"}
+    for u in ("m", "mm", "cm", "in", "um"):
+        k = UNITS[u] / UNITS[units]
+        if u != units and w * k <= room[0] and h * k <= room[1] and max(w, h) * k >= MIN_SPAN:
+            return f"; is it in {names[u]}? use --units {u}"
+    return ""
+
+
 def check_locus_size(locus: Locus, room: tuple[float, float], what: str) -> None:
     """Refuse a locus whose span exceeds ``room`` (width, height, m) — the most relative motion
-    the rig can make — naming the likely unit mistake (a drawing in millimetres read as
-    metres, or the other way)."""
+    the rig can make — or, read from a file, is under :data:`MIN_SPAN`, naming the likely unit
+    mistake (a drawing in millimetres read as metres, or the other way)."""
     w, h = locus_span(locus)
     src = (locus.params.get("source") or {}) if isinstance(locus.params, dict) else {}
     units = src.get("units")
     if src and max(w, h) < MIN_SPAN:     # a file's locus this small is a unit mistake
-        if units == "drawing":
-            hint = "; check the drawing's units, or give them with --units"
-        elif units != "m" and w * 1e3 <= room[0] and h * 1e3 <= room[1]:
-            hint = "; is it in metres? use --units m"
-        else:
-            hint = ""
         read = "the drawing's units" if units == "drawing" else units
         raise ParameterError(f"the locus {locus.name!r} spans {w * 1e3:.3g} × {h * 1e3:.3g} mm "
                              f"(read in {read}) — smaller than {MIN_SPAN * 1e3:g} mm, too small "
-                             f"to be meant for these rigs{hint}")
+                             f"to be meant for these rigs{_unit_hint(w, h, units, room)}")
     if w <= room[0] * (1 + 1e-9) and h <= room[1] * (1 + 1e-9):
         return
-    hint = ""
-    if units != "mm" and w * 1e-3 <= room[0] and h * 1e-3 <= room[1]:
-        hint = "; is it in millimetres? use --units mm"
-    elif units == "drawing":
-        hint = "; check the drawing's units, or give them with --units"
     raise ParameterError(f"the locus {locus.name!r} spans {w:.4g} × {h:.4g} m — larger than "
-                         f"{what} ({room[0]:.3g} × {room[1]:.3g} m){hint}")
+                         f"{what} ({room[0]:.3g} × {room[1]:.3g} m)"
+                         f"{_unit_hint(w, h, units if src else None, room)}")
 
 
 def gantry_room(rig: "DualGantryParams") -> tuple[float, float]:
