@@ -754,8 +754,15 @@ def slow_down_within_limits(spec: SingleArmSpec,
     """
     scale = 1.0
     before: tuple[float, float] | None = None      # (scale, ratio) of the try before
+    last_end: float | None = None
     for k in range(max_tries):
         t, s = resample_at(scale)
+        if last_end is not None and float(t[-1]) <= last_end * (1 + 1e-12):
+            # a stretch under one sample rounds to the same samples (a 0.007 % excess was
+            # "cured" ten times over without a change, then refused): one sample more
+            scale *= (last_end + spec.ts) / last_end
+            t, s = resample_at(scale)
+        last_end = float(t[-1])
         check = check_limits(spec, s)
         ratio = check.ratio
         if ratio <= 1.0 + LIMIT_TOL:
@@ -769,11 +776,13 @@ def slow_down_within_limits(spec: SingleArmSpec,
         before = (scale, ratio)
         scale *= ratio ** (1.0 / p) * (1 + 1e-6)
     else:
+        other = ("--planner single-optimal" if "Appendix E" in what
+                 else "a finer grid (--n-grid), or --planner single-appendix-e")
         raise InfeasibleError(
-            f"{what} still exceeds a limit by {ratio:.4g}x after {max_tries} uniform "
-            f"slow-downs (total {scale:.4g}x): {check.where(spec, t, s)}; the time law "
-            f"resampled at T_s keeps a kink there (a sharp corner of the locus or a joint of "
-            f"two passes): try --planner single-optimal, or widen the corner")
+            f"{what} still exceeds a limit by {ratio:.6g}x after {max_tries} uniform "
+            f"slow-downs (total {scale:.6g}x): {check.where(spec, t, s)}; the time law "
+            f"resampled at T_s keeps a kink there (a sharp corner of the locus, a joint of "
+            f"two passes or of two grid intervals): try {other}, or widen the corner")
     q0 = spec.rig.start_configuration()
     n = t.size
     q = {"A.alpha": check.q["A.alpha"], "A.beta": check.q["A.beta"],

@@ -114,4 +114,30 @@ def test_a_refusal_names_the_limit_the_joint_the_time_and_the_value():
     assert ("A.alpha acceleration" in msg or "A.beta acceleration" in msg
             or "tip speed" in msg)
     assert "rad/s² > 0.3 rad/s²" in msg or "m/s > 1 m/s" in msg
-    assert " at t = " in msg and "s = " in msg and "single-optimal" in msg
+    assert " at t = " in msg and "s = " in msg and "--planner single-appendix-e" in msg
+    # the planner named is never the one that refused
+    with pytest.raises(InfeasibleError, match="try --planner single-optimal"):
+        slow_down_within_limits(spec, lambda sc: resample(spec, fast, s_grid, sc),
+                                "Appendix E plan", 1)
+
+
+def test_an_excess_smaller_than_one_sample_of_stretch_is_cured(tmp_path):
+    """A smooth spline drawing (fit points) whose time-optimal law breaks a limit by 8e-5 at
+    a kink of the resampling: each try stretched it by less than one sample, the resampling
+    rounded to the same samples, and single-optimal refused it after ten identical tries
+    ("exceeds a limit by 1x ... try --planner single-optimal"). Each try now changes the
+    samples; the plan holds the limits at every sample (independent check) and is at most a
+    few samples longer than the raw optimum."""
+    ezdxf = pytest.importorskip("ezdxf")
+    from planners.arm_optimal import plan_single_optimal
+    from planners.locus_cad import cad_locus
+
+    doc = ezdxf.new()
+    doc.header["$INSUNITS"] = 4
+    doc.modelspace().add_spline([(0, 0), (5, 4), (10, -2), (15, 3), (20, 0)])
+    f = tmp_path / "spline.dxf"
+    doc.saveas(f)
+    spec = SingleArmSpec(cad_locus(f))
+    plan = plan_single_optimal(spec)
+    assert _independent_ratio(plan, spec) <= 1 + 1e-9
+    assert plan.duration <= plan.metrics["raw_duration"] + 5 * TS
