@@ -476,9 +476,9 @@ class ThesisGantryPlanner:
         if st.evaluated > self.max_steps:
             k = len(st.s) - 1
             raise InfeasibleError(
-                f"the thesis planner did not finish within {self.max_steps} knot evaluations: "
-                f"stuck at s = {st.s[k]:.6g} m of {self.L:.6g} m, t = {k * self.T:.6g} s "
-                f"({len(st.events)} fold-backs)")
+                f"the thesis planner did not finish within {self.max_steps} knot evaluations "
+                f"(--max-steps): stuck at s = {st.s[k]:.6g} m of {self.L:.6g} m, t = "
+                f"{k * self.T:.6g} s ({len(st.events)} fold-backs)")
 
     def _next_increment(self, k: int, fold_a: bool, fold_b: bool, forced: float | None = None,
                         capped: bool = False) -> _Choice:

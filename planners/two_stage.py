@@ -727,7 +727,7 @@ def _failure_text(e: SearchFailed, spec: TwoStageSpec, tree: _ArmsTree, rel: np.
                 f"{_speed_hint(spec, seed)}, widen its corners (corner radius), raise f, or "
                 f"plan both arms' own minimum-time motion with --planner coop-optimal")
     else:
-        hint = "raise node_budget, the grid or the allowance"
+        hint = "raise --node-budget, --grid or --allowance"
     if seed is not None:
         hint += (f"; the initial solution fitted from {seed.start_text()}, which starts at "
                  f"{seed.single_peak_acceleration:.3g} rad/s², still needs "

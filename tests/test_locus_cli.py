@@ -122,3 +122,16 @@ def test_the_unit_hint_names_the_unit_that_fits(tmp_path):
     with pytest.raises(ParameterError, match=r"read in um\) .* is it in millimetres\? use "
                                              r"--units mm"):
         gantry.plan_from_args(_args(gantry, locus=f, planner="optimal", units="um"))
+
+
+def test_the_thesis_planners_step_cap_is_a_cli_option_named_when_it_is_reached(tmp_path):
+    """The thesis gantry planner gives up after a cap of knot evaluations; the cap had no
+    option, and the message named no setting to raise."""
+    from models.errors import InfeasibleError
+
+    f = tmp_path / "c.csv"
+    _circle_csv(f, 0.02)
+    with pytest.raises(InfeasibleError, match=r"within 50 knot evaluations \(--max-steps\)"):
+        gantry.plan_from_args(_args(gantry, locus=f, planner="thesis", max_steps=50))
+    plan = gantry.plan_from_args(_args(gantry, locus=f, planner="thesis", max_steps=200_000))
+    assert plan.metrics["knots_evaluated"] <= 200_000

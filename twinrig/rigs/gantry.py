@@ -33,6 +33,7 @@ from planners.api import Progress
 from planners.gantry_common import JOINTS, FairnessBand
 from planners.locus import Locus
 from planners.plan import Plan, rig_params
+from planners.specs import THESIS_MAX_STEPS
 from sim.gantry_metrics import GantryRunMetrics, gantry_metrics, gantry_run_signals
 from sim.run import Run
 from twinrig.report import Progress as ProgressDisplay
@@ -65,12 +66,13 @@ def make_rig(a_max: float, a_max_b: float | None = None, ts: float = 0.002) -> D
 
 def make_plan(locus: Locus, planner: str, rig: DualGantryParams,
               fairness: FairnessBand | None = FairnessBand(), n_grid: int = 3000,
-              progress: Progress | None = None) -> Plan:
+              progress: Progress | None = None, max_steps: int = THESIS_MAX_STEPS) -> Plan:
     """Plan ``locus`` with one of :data:`PLANNERS`: its spec takes those of ``rig``,
-    ``locus``, ``fairness`` (the cooperative planners) and ``n_grid`` (the optimal ones)
-    that are its fields."""
+    ``locus``, ``fairness`` (the cooperative planners), ``n_grid`` (the optimal ones) and
+    ``max_steps`` (the thesis ones) that are its fields."""
     info = api.planner(NAME, planner)
-    spec = info.spec_from({"rig": rig, "locus": locus, "fairness": fairness, "n_grid": n_grid})
+    spec = info.spec_from({"rig": rig, "locus": locus, "fairness": fairness, "n_grid": n_grid,
+                           "max_steps": max_steps})
     return info.plan(spec, progress=progress).plan
 
 
@@ -139,6 +141,9 @@ class GantryRig(CoopRig[DualGantryParams, GantryRunMetrics]):
                        help="S-locus arc radius r, m (default 0.01)")
         p.add_argument("--n-grid", type=int, default=3000, metavar="N",
                        help="optimal/single: phase-plane grid intervals (default 3000)")
+        p.add_argument("--max-steps", type=int, default=THESIS_MAX_STEPS, metavar="N",
+                       help=f"thesis/thesis-single: knot evaluations before the planner gives "
+                            f"up (default {THESIS_MAX_STEPS})")
 
     def plan_from_args(self, args: argparse.Namespace) -> Plan:
         loc = locus_from_args(args)
@@ -147,7 +152,7 @@ class GantryRig(CoopRig[DualGantryParams, GantryRunMetrics]):
         check_locus_size(loc, gantry_room(rig), "what the two gantries' travels allow together")
         try:
             return make_plan(loc, args.planner, rig, FairnessBand.parse(args.fairness),
-                             args.n_grid, progress=print_progress)
+                             args.n_grid, progress=print_progress, max_steps=args.max_steps)
         finally:
             end_line()       # the last progress line, if the planner reported any
 
