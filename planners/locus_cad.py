@@ -330,8 +330,7 @@ def svg_pieces(path: Path, units: str | None) -> tuple[list[Piece], dict[str, in
     return pieces, ignored
 
 
-def _spline_pieces(ezdxf: Any, bs: Any, label: str, layer: str, scale: float, where: str
-                   ) -> list[Piece]:
+def _spline_pieces(bs: Any, label: str, layer: str, scale: float, where: str) -> list[Piece]:
     """The pieces of one DXF SPLINE (ezdxf ``BSpline`` ``bs``, drawing units × ``scale`` = m).
 
     - Its domain is [t_p, t_n] (degree p, n control points): the whole knot vector of a
@@ -375,8 +374,10 @@ def _spline_pieces(ezdxf: Any, bs: Any, label: str, layer: str, scale: float, wh
             if lw > RETRACTED_HANDLE * size * scale:
                 xy[inner] = xy[end] + min(HANDLE_NUDGE * 4 / 9, 0.05 * lw) * w / lw
                 moved += 1
-    hom = ezdxf.math.BSpline([(w * x, w * y, w) for (x, y), w in zip(xy.tolist(), ws)],
-                             order=p + 1, knots=knots)
+    from scipy.interpolate import BSpline
+
+    hom = BSpline(np.asarray(knots), np.array([(w * x, w * y, w) for (x, y), w in
+                                               zip(xy.tolist(), ws)]), p)   # vectorised
     # inner knots where the spline is only C1 (its curvature jumps: a clothoid spline follows
     # no jump) or C0 (a corner): split there; every knot of a quadratic spline
     inner_knots = sorted({t for t in knots if lo < t < hi and knots.count(t) >= p - 1})
@@ -388,12 +389,12 @@ def _spline_pieces(ezdxf: Any, bs: Any, label: str, layer: str, scale: float, wh
         b_in = b if b >= float(bs.max_t) else b - 1e-12 * (b - a)
 
         def f(u: np.ndarray, a: float = a, b: float = b_in) -> tuple[np.ndarray, ...]:
-            h = np.array([[[q[0], q[1], q[2]] for q in hom.derivative(float(t), 2)]
-                          for t in np.clip(u, a, b)])     # (n, 3 derivatives, [A, w])
-            A, w = h[:, :, :2], h[:, :, 2:]
-            c = A[:, 0] / w[:, 0]
-            c1 = (A[:, 1] - w[:, 1] * c) / w[:, 0]
-            c2 = (A[:, 2] - 2 * w[:, 1] * c1 - w[:, 2] * c) / w[:, 0]
+            t = np.clip(np.asarray(u, dtype=float), a, b)
+            h0, h1, h2 = hom(t), hom(t, 1), hom(t, 2)      # each (n, [w·x, w·y, w])
+            w0, w1, w2 = h0[:, 2:], h1[:, 2:], h2[:, 2:]
+            c = h0[:, :2] / w0
+            c1 = (h1[:, :2] - w1 * c) / w0
+            c2 = (h2[:, :2] - 2 * w1 * c1 - w2 * c) / w0
             return c, c1, c2
         brk = tuple(t for t in sorted(set(knots)) if a <= t <= b)
         out.append(Piece(label if len(cuts) == 2 else f"{label} part {i}", layer,
@@ -502,7 +503,7 @@ def dxf_pieces(path: Path, units: str | None) -> tuple[list[Piece], dict[str, in
                 bs = e.construction_tool()
             except (ezdxf.DXFError, ValueError, IndexError) as err:
                 raise FileFormatError(f"{path}: {label} is not a valid spline ({err})") from None
-            pieces.extend(_spline_pieces(ezdxf, bs, label, layer, scale, f"{path}: {label}"))
+            pieces.extend(_spline_pieces(bs, label, layer, scale, f"{path}: {label}"))
         elif kind == "ELLIPSE":
             c = P(e.dxf.center[0], e.dxf.center[1], 1.0)
             major = P(e.dxf.major_axis[0], e.dxf.major_axis[1], 1.0)
