@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 import sys
 
 import numpy as np
@@ -652,3 +653,78 @@ def test_one_gap_between_two_contours_is_named_once(tmp_path):
     with pytest.raises(FileFormatError) as e:
         cad_locus(f)
     assert str(e.value).count("has a gap of 0.05 mm") == 1
+
+
+# ------------------------------------------------------------- property: drawn curves as read
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+CAD_PROPERTY = settings(max_examples=25, deadline=None, derandomize=True,
+                        suppress_health_check=[HealthCheck.too_slow])
+_coord = st.integers(0, 30).map(float)        # whole millimetres: coincident points happen
+
+
+def _max_curvature(d1: np.ndarray, d2: np.ndarray) -> float:
+    sp = np.hypot(d1[:, 0], d1[:, 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / sp ** 3
+    return float(np.nanmax(np.where(sp > 0, k, np.inf)))
+
+
+@CAD_PROPERTY
+@given(pts=st.lists(st.tuples(_coord, _coord), min_size=4, max_size=4))
+def test_any_drawn_cubic_is_read_within_the_tolerance_or_refused_for_a_reason(tmp_path_factory,
+                                                                              pts):
+    """A random cubic Bézier (whole-mm control points, so handles on end points, straight
+    and reversing ones occur): either every point of the drawn curve lies within the fit
+    tolerance (plus the 0.44 µm of a moved handle) of the locus, or the refusal is a clear
+    one and the curve, sampled independently, really has a cusp, a reversal or a curvature
+    beyond what the clothoid spline resolves."""
+    c = np.array(pts) * np.array([1e-3, -1e-3])          # m, y up (the SVG's y is down)
+    tmp = tmp_path_factory.mktemp("cubic")
+    d = "M {} {} C {} {} {} {} {} {}".format(*np.ravel(pts))
+    t = np.linspace(0.0, 1.0, 4001)[:, None]
+    drawn = ((1 - t) ** 3 * c[0] + 3 * t * (1 - t) ** 2 * c[1] + 3 * t ** 2 * (1 - t) * c[2]
+             + t ** 3 * c[3])
+    d1 = 3 * ((1 - t) ** 2 * (c[1] - c[0]) + 2 * t * (1 - t) * (c[2] - c[1]) + t ** 2 * (c[3] - c[2]))
+    d2 = 6 * ((1 - t) * (c[2] - 2 * c[1] + c[0]) + t * (c[3] - 2 * c[2] + c[1]))
+    try:
+        loc = cad_locus(svg(tmp, f'<path d="{d}" fill="none"/>'))
+    except FileFormatError as e:
+        msg = str(e)
+        assert re.search(r"runs back along itself|zero tangent|turns too sharply|shorter than "
+                         r"the gap tolerance", msg), msg
+        chord = np.hypot(*(c[3] - c[0]))
+        assert (_max_curvature(d1[1:-1], d2[1:-1]) > 1e3 or chord < 1e-5
+                or "runs back" in msg), msg
+        return
+    assert loc.distance(drawn - drawn[0]).max() <= FitSettings().tol + 4 / 9 * 1e-6 + 1e-9
+
+
+@CAD_PROPERTY
+@given(degree=st.integers(2, 4), data=st.data())
+def test_any_dxf_spline_is_read_on_ezdxfs_curve(tmp_path_factory, degree, data):
+    """A random spline (rational or not, clamped or closed): read on the curve ezdxf itself
+    evaluates (an independent implementation), within the fit tolerance, or refused for a
+    stated reason."""
+    n = data.draw(st.integers(degree + 1, degree + 5))
+    cps = data.draw(st.lists(st.tuples(_coord, _coord), min_size=n, max_size=n, unique=True))
+    kind = data.draw(st.sampled_from(["open", "rational", "closed"]))
+    tmp = tmp_path_factory.mktemp("spline")
+
+    def build(d, m):
+        if kind == "open":
+            m.add_open_spline(cps, degree=degree)
+        elif kind == "rational":
+            m.add_rational_spline(cps, data.draw(st.lists(st.floats(0.3, 3.0), min_size=n,
+                                                          max_size=n)), degree=degree)
+        else:
+            m.add_spline().set_closed([(x, y, 0) for x, y in cps], degree=degree)
+    f, doc = _dxf(tmp, build)
+    try:
+        loc = cad_locus(f)
+    except FileFormatError as e:
+        assert re.search(r"turns too sharply|zero tangent|reverses|shorter than the gap", str(e)), e
+        return
+    dense = _ezdxf_points(doc, n=3001) * 1e-3
+    assert loc.distance(dense - dense[0]).max() <= FitSettings().tol + 4 / 9 * 1e-6 + 1e-9
