@@ -76,6 +76,7 @@ class Piece:
     alt: str = ""           #: another name ``--layer`` matches (an SVG element's id)
     retracted: int = 0      #: Bézier handles found on their end point and moved off it
     hidden: bool = False    #: on a layer that is off or frozen (read only if --layer names it)
+    z: float = 0.0          #: height of a DXF entity's plane, m (WCS z)
 
     def endpoints(self) -> tuple[np.ndarray, np.ndarray]:
         if self.seg is not None:
@@ -403,6 +404,26 @@ def _spline_pieces(bs: Any, label: str, layer: str, scale: float, where: str) ->
     return out
 
 
+def _height(e: Any, kind: str, mir: float) -> float:
+    """The WCS z of a planar DXF entity's plane, drawing units (OCS elevation for ARC,
+    CIRCLE, LWPOLYLINE: mirrored with the extrusion (0, 0, −1))."""
+    try:
+        if kind == "LINE":
+            return float(e.dxf.start[2])
+        if kind in ("ARC", "CIRCLE"):
+            return mir * float(e.dxf.center[2])
+        if kind == "LWPOLYLINE":
+            return mir * float(e.dxf.get("elevation", 0.0))
+        if kind == "ELLIPSE":
+            return float(e.dxf.center[2])
+        if kind == "SPLINE":
+            cps = list(e.control_points) or list(e.fit_points)
+            return float(cps[0][2]) if cps else 0.0
+    except (AttributeError, IndexError, TypeError):
+        pass
+    return 0.0
+
+
 def dxf_pieces(path: Path, units: str | None) -> tuple[list[Piece], dict[str, int]]:
     """The pieces of a DXF file's modelspace, m, and how many entities of which other type
     (POLYLINE, INSERT, HATCH, TEXT, …) were not read."""
@@ -518,8 +539,10 @@ def dxf_pieces(path: Path, units: str | None) -> tuple[list[Piece], dict[str, in
                                                                  tuple(minor), t0, t1)))
         else:
             ignored[kind] = ignored.get(kind, 0) + 1
+        z = _height(e, kind, mir) * scale
         for pc in pieces[n_before:]:
             pc.hidden = hidden
+            pc.z = z
     return pieces, ignored
 
 
@@ -663,6 +686,13 @@ def cad_locus(path: str | Path, settings: FitSettings = FitSettings(), units: st
                               f"{contour}:\n" + "\n".join(describe_contours(contours, gap_tol)))
     c = contours[contour]
     _check_gaps(path, c, contours, gap_tol)
+    zs = [p.z for p in c.pieces]
+    if max(zs) - min(zs) > gap_tol:      # chained in plan view, but not one planar contour
+        lo, hi = min(range(len(zs)), key=zs.__getitem__), max(range(len(zs)), key=zs.__getitem__)
+        raise FileFormatError(
+            f"{path}: the contour's pieces lie at different heights: {c.pieces[lo].label} at "
+            f"z = {zs[lo] * 1e3:.4g} mm, {c.pieces[hi].label} at z = {zs[hi] * 1e3:.4g} mm; a "
+            f"locus is one planar contour (choose the pieces with --layer)")
     runs: list[list[Seg]] = []
     dev = kerr = 0.0
     tol_met = True

@@ -728,3 +728,19 @@ def test_any_dxf_spline_is_read_on_ezdxfs_curve(tmp_path_factory, degree, data):
         return
     dense = _ezdxf_points(doc, n=3001) * 1e-3
     assert loc.distance(dense - dense[0]).max() <= FitSettings().tol + 4 / 9 * 1e-6 + 1e-9
+
+
+def test_pieces_at_different_heights_are_not_one_contour(tmp_path):
+    """Two lines meeting in plan view but 5 mm apart in z were chained into one contour; a
+    contour drawn wholly at z = 5 mm (a line, an arc, a polyline with that elevation) is
+    read as before."""
+    f, _ = _dxf(tmp_path, lambda d, m: (m.add_line((0, 0, 0), (10, 0, 0)),
+                                        m.add_line((10, 0, 5), (10, 10, 5))))
+    with pytest.raises(FileFormatError, match=r"lie at different heights: LINE #0 .* z = 0 mm, "
+                                              r"LINE #1 .* z = 5 mm"):
+        cad_locus(f)
+    g, _ = _dxf(tmp_path, lambda d, m: (m.add_line((0, 0, 5), (10, 0, 5)),
+                                        m.add_arc((10, 5, 5), 5, -90, 90),
+                                        m.add_lwpolyline([(10, 10), (0, 10)],
+                                                         dxfattribs={"elevation": 5})), "z5.dxf")
+    assert cad_locus(g).length == pytest.approx(0.020 + math.pi * 0.005, rel=1e-9)
