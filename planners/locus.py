@@ -745,7 +745,7 @@ def csv_locus(path: str | Path, corner_radius: float = 0.005, units: str = "m",
     (a polyline whose every vertex is a corner is :func:`polyline_locus`, as before).
 
     Args:
-        units: ``"m"`` (default) or ``"mm"``: the unit of the file's numbers.
+        units: a key of :data:`UNITS` (default ``"m"``): the unit of the file's numbers.
         corner_angle: rad; fit_tol: the clothoid spline's distance from the spline, m.
         smooth: 0 (the curve through every point) or the RMS distance from the points a
             smoothing spline may take, m (for noisy, measured points).

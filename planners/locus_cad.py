@@ -625,7 +625,8 @@ def cad_locus(path: str | Path, settings: FitSettings = FitSettings(), units: st
     """The locus of one contour of an SVG or DXF drawing (module docstring).
 
     Args:
-        units: ``"m"`` or ``"mm"`` to override the drawing's units (None: the drawing's).
+        units: a key of :data:`planners.locus.UNITS` to override the drawing's units (None: the
+            drawing's).
         contour: index of the contour (as listed in the error when there are several).
         layer: keep only the pieces on this layer (DXF layer, SVG element id).
         gap_tol: largest gap between chained pieces, m.
