@@ -30,7 +30,6 @@ The thesis's two loci:
 
 from __future__ import annotations
 
-import csv
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -711,21 +710,17 @@ def polyline_locus(points: Any, corner_radius: float, name: str = "polyline",
     return arc_chain(float(h[0]), pieces, name=name, params=info)
 
 
-def _check_csv_header(path: Path) -> None:
-    """Refuse a locus CSV whose first line is not the header ``x,y`` before its rows are
-    read, saying why when the cause is plain (another separator, a comment line): the rows'
-    parse error ("column 'x;y' is not a number") pointed at the wrong line."""
-    if not path.is_file():
-        return                       # read_numeric_csv names the missing file
-    with open(path, "rb") as fh:
-        first = fh.readline(4096).decode("utf-8", errors="replace").removeprefix("\ufeff")
-    head = first.strip()
-    cols = [c.strip().lower() for c in next(csv.reader([head]), [])]
+def _check_csv_header(path: Path, header: list[str]) -> None:
+    """Refuse a locus CSV whose header (its first line, parsed) is not ``x,y``, before its rows
+    are read, saying why when the cause is plain (another separator, a comment line): the
+    rows' parse error ("column 'x;y' is not a number") pointed at the wrong line."""
+    cols = [c.lower() for c in header]
     if cols == ["x", "y"]:
         return
+    head = ",".join(header)
     why = ""
     for sep, name in ((";", "semicolons"), ("\t", "tabs"), ("|", "bars")):
-        if len(cols) == 1 and [c.strip().lower() for c in head.split(sep)] == ["x", "y"]:
+        if len(cols) == 1 and [c.strip() for c in cols[0].split(sep)] == ["x", "y"]:
             why = f": the file is separated by {name}; use commas"
     if head.startswith("#"):
         why = ": the first line must be the header (comment lines are not read)"
@@ -761,10 +756,8 @@ def csv_locus(path: str | Path, corner_radius: float = 0.005, units: str = "m",
 
     path = Path(path)
     scale = unit_scale(units)
-    _check_csv_header(path)
-    header, data, lines = read_numeric_csv(path, max_rows=MAX_CSV_POINTS, lines=True)
-    if [h.lower() for h in header] != ["x", "y"]:
-        raise FileFormatError(f"{path}: header must be 'x,y', got {','.join(header)!r}")
+    _, data, lines = read_numeric_csv(path, max_rows=MAX_CSV_POINTS, lines=True,
+                                      check_header=lambda h: _check_csv_header(path, h))
     if data.shape[0] < 2:
         raise FileFormatError(f"{path}: a locus needs at least 2 points, got {data.shape[0]}")
     kw: dict[str, float] = {"corner_radius": corner_radius, "smooth": smooth}

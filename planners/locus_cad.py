@@ -180,6 +180,20 @@ RETRACTED_HANDLE = 1e-9
 HANDLE_NUDGE = 1e-6
 
 
+def _unretract(c: np.ndarray, end: int, inner: int, far: int, tol: float, shift: float) -> bool:
+    """Move control point ``inner`` of ``c`` (k, 2) m off the end point ``end`` when it lies
+    within ``tol`` of it (a zero tangent there): by ``shift`` (at most 5 % of the way) towards
+    control point ``far``, along the curve's limit tangent. Whether it moved (in place)."""
+    if float(np.hypot(*(c[inner] - c[end]))) > tol:
+        return False
+    w = c[far] - c[end]
+    lw = float(np.hypot(*w))
+    if lw <= tol:
+        return False                 # nothing to point the tangent at: a cusp, left to the fit
+    c[inner] = c[end] + min(shift, 0.05 * lw) * w / lw
+    return True
+
+
 def _increasing(a: np.ndarray) -> bool:
     """Whether the 1-D Bézier of degree ≤ 3 with coefficients ``a`` never decreases on [0, 1]
     (its derivative, of degree ≤ 2, checked at both ends and at its vertex)."""
@@ -226,17 +240,9 @@ def _bezier_piece(label: str, layer: str, ctrl: np.ndarray, where: str) -> Piece
                 f"beyond an end point, or it returns to its start): the motion would stop and "
                 f"reverse there; draw it as lines (points in m, y up)")
     moved = 0
-    n = c.shape[0] - 1
-    if n == 3:
-        for end, inner, far in ((0, 1, 2), (3, 2, 1)):
-            if float(np.hypot(*(c[inner] - c[end]))) > RETRACTED_HANDLE * size:
-                continue
-            w = c[far] - c[end]
-            lw = float(np.hypot(*w))
-            if lw <= RETRACTED_HANDLE * size:
-                continue                       # nothing to point the tangent at: a cusp
-            c[inner] = c[end] + min(HANDLE_NUDGE, 0.05 * lw) * w / lw
-            moved += 1
+    if c.shape[0] == 4:
+        moved = sum(_unretract(c, end, inner, far, RETRACTED_HANDLE * size, HANDLE_NUDGE)
+                    for end, inner, far in ((0, 1, 2), (3, 2, 1)))
     return Piece(label, layer, curve=BezierCurve(c), retracted=moved)
 
 
@@ -365,16 +371,11 @@ def _spline_pieces(bs: Any, label: str, layer: str, scale: float, where: str) ->
                 for i in range(n - 1) if (sg := _line_seg(xy[i], xy[i + 1])) is not None]
     lo, hi = knots[p], knots[n]
     ws = [float(w) for w in bs.weights()] if bs.is_rational else [1.0] * n
-    moved = 0
-    for end, inner, far, clamped in ((0, 1, 2, knots[0] == knots[p]),
-                                     (n - 1, n - 2, n - 3, knots[n] == knots[-1])):
-        if (clamped and n >= 3 and float(np.hypot(*(xy[inner] - xy[end]))) <= RETRACTED_HANDLE
-                * size * scale):
-            w = xy[far] - xy[end]
-            lw = float(np.hypot(*w))
-            if lw > RETRACTED_HANDLE * size * scale:
-                xy[inner] = xy[end] + min(HANDLE_NUDGE * 4 / 9, 0.05 * lw) * w / lw
-                moved += 1
+    moved = sum(clamped and n >= 3 and _unretract(xy, end, inner, far,
+                                                  RETRACTED_HANDLE * size * scale,
+                                                  HANDLE_NUDGE * 4 / 9)
+                for end, inner, far, clamped in ((0, 1, 2, knots[0] == knots[p]),
+                                                 (n - 1, n - 2, n - 3, knots[n] == knots[-1])))
     from scipy.interpolate import BSpline
 
     hom = BSpline(np.asarray(knots), np.array([(w * x, w * y, w) for (x, y), w in
@@ -641,7 +642,6 @@ def cad_locus(path: str | Path, settings: FitSettings = FitSettings(), units: st
     if units is not None:
         unit_scale(units)
     pieces, ignored = svg_pieces(path, units) if kind == "svg" else dxf_pieces(path, units)
-    skipped = ", ".join(f"{n} {k}" for k, n in sorted(ignored.items()))
     # pieces shorter than the gap tolerance (a closing segment of rounding length, an arc of
     # no sweep) are dropped: the gap they leave is within the tolerance
     n_read = len(pieces)
@@ -655,7 +655,7 @@ def cad_locus(path: str | Path, settings: FitSettings = FitSettings(), units: st
     if n_hidden:      # construction lines on a layer switched off: not part of the drawing
         pieces = [p for p in pieces if not p.hidden or layer in (p.layer, p.alt)]
         ignored["pieces on layers that are off or frozen"] = n_hidden
-        skipped = ", ".join(f"{n} {k}" for k, n in sorted(ignored.items()))
+    skipped = ", ".join(f"{n} {k}" for k, n in sorted(ignored.items()))
     if layer is not None:
         layers = sorted({p.layer for p in pieces})
         pieces = [p for p in pieces if layer in (p.layer, p.alt)]

@@ -800,6 +800,7 @@ def join_with_corners(runs: list[list[Seg]], corner_at: list[tuple[int, tuple[fl
         if max(before, after) > allowed:
             fits = min(_largest_fitting_cut(runs[k], True, left, allowed),
                        _largest_fitting_cut(runs[k + 1], False, right, allowed))
+            r_fits = round_down(fits / math.tan(0.5 * abs(phi)))
             side, bent = ("before", before) if before >= after else ("after", after)
             back = (" The path nearly turns back on itself there: to reverse, the motion must "
                     "stop, so plan the parts before and after it as two moves."
@@ -812,9 +813,8 @@ def join_with_corners(runs: list[list[Seg]], corner_at: list[tuple[int, tuple[fl
                 f"over that length, more than {CORNER_NEIGHBOUR_TURN:g} of the corner's turn "
                 f"(at least {math.degrees(CORNER_NEIGHBOUR_TURN_MIN):.1f}°: "
                 f"{math.degrees(allowed):.1f}°), so the arcs would replace part of the curve's "
-                f"shape. The largest radius that fits is about "
-                f"{round_down(fits / math.tan(0.5 * abs(phi))):.3g} m (--corner-radius).{back}",
-                round_down(fits / math.tan(0.5 * abs(phi)))))
+                f"shape. The largest radius that fits is about {r_fits:.3g} m "
+                f"(--corner-radius).{back}", r_fits))
         else:
             try:
                 refuse_swallowing_corner(phi, radius, left, right, label(corner_at[k][0]))

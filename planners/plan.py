@@ -42,7 +42,7 @@ import re
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator, Literal, Mapping, Protocol, Sequence, TypeVar, overload
+from typing import Any, Callable, Iterator, Literal, Mapping, Protocol, Sequence, TypeVar, overload
 
 import numpy as np
 
@@ -835,14 +835,20 @@ def _lines_of_rows(block: bytes, lineno: int, n: int) -> np.ndarray:
 
 @overload
 def read_numeric_csv(path: str | Path, max_rows: int | None = ...,
-                     lines: Literal[False] = ...) -> tuple[list[str], np.ndarray]: ...
+                     lines: Literal[False] = ...,
+                     check_header: Callable[[list[str]], None] | None = ...
+                     ) -> tuple[list[str], np.ndarray]: ...
 @overload
 def read_numeric_csv(path: str | Path, max_rows: int | None = ..., *,
-                     lines: Literal[True]) -> tuple[list[str], np.ndarray, np.ndarray]: ...
-def read_numeric_csv(path: str | Path, max_rows: int | None = None, lines: bool = False
-                     ) -> Any:
+                     lines: Literal[True],
+                     check_header: Callable[[list[str]], None] | None = ...
+                     ) -> tuple[list[str], np.ndarray, np.ndarray]: ...
+def read_numeric_csv(path: str | Path, max_rows: int | None = None, lines: bool = False,
+                     check_header: Callable[[list[str]], None] | None = None) -> Any:
     """Read a UTF-8 CSV with one header row and numeric rows; returns (header, data (N, C)),
     and with ``lines`` the file line of each row (N,), since blank lines are skipped.
+    ``check_header`` is called with the header before any row is parsed (a wrong header
+    then gets its own message, not a row's parse error).
 
     A leading byte-order mark is ignored. Raises :class:`FileFormatError` naming the file,
     the line and the column on bad data (non-UTF-8 bytes, a column name twice, a wrong number
@@ -857,6 +863,8 @@ def read_numeric_csv(path: str | Path, max_rows: int | None = None, lines: bool 
     where: list[np.ndarray] = []
     k = 0
     try:
+        if check_header is not None:
+            check_header(reader.header)
         for lineno, block, a in reader.blocks():
             if max_rows is not None and k + a.shape[0] > max_rows:
                 line = _line_of_row(block, lineno, max_rows - k)
